@@ -188,6 +188,18 @@ class CobylaSolver(SymmetricBounds):
             self._costs[id(track)] = cost
         return cost
 
+    def evaluate_plan(self, query: PathTrackingQuery, plan: np.ndarray) -> tuple[float, float]:
+        """``(cost, accumulated |xte|)`` of ``plan`` (``(H, 2)``, physical units): one evaluation.
+
+        Non-finite entries count as 0 and out-of-bound ones are clipped (as in :meth:`solve`,
+        without its logged warning: judging a poor guess is what this is for).
+        """
+        g = np.nan_to_num(np.asarray(plan, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        z = np.ascontiguousarray((g.reshape(self.horizon, 2) / self.u_scale).ravel())
+        cq = self.cost_for(query.track).query(query.state, query.last_control, query.segment)
+        cost, acc = cq(z)
+        return float(cost), float(acc)
+
     def solve(self, query: PathTrackingQuery, initial_guess: np.ndarray) -> SolveResult:
         """Runs COBYLA from ``initial_guess`` (``(H, 2)``, physical units).
 
@@ -241,4 +253,4 @@ class CobylaSolver(SymmetricBounds):
         return SolveResult(solution=solution, cost=float(state["best"]), n_evals=state["n"],
                            solve_time=time.perf_counter() - t0,
                            early_stop=status == SolveStatus.EARLY_STOP, status=status,
-                           plan_xte=float(state["best_acc"]))
+                           quality=float(state["best_acc"]))

@@ -218,6 +218,23 @@ class MPPISolver(SymmetricBounds):
         new = nominal + (w @ eps.reshape(eps.shape[0], -1)).view_as(nominal)
         return new, costs, samples
 
+    @torch.no_grad()
+    def evaluate_plan(self, query: NavigationQuery, plan: np.ndarray) -> tuple[float, float]:
+        """``(cost, quality)`` of ``plan`` (``(H, 2)``, physical units): one rollout, no search.
+
+        ``quality`` is the plan's unweighted obstacle + border cost (as in :meth:`solve`).
+        Non-finite entries count as 0 and out-of-bound ones are clipped.
+        """
+        g = np.nan_to_num(np.asarray(plan, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        g = np.clip(g.reshape(self.horizon, -1), self.u_low, self.u_high)
+        state, local = self.prepare(query)
+        u = torch.as_tensor(g, device=self.device, dtype=self.dtype)
+        states = fast_bicycle_rollout(state, u, self.params)
+        cost = navigation_cost(states, u, local, self.weights, self.v_ref)
+        terms = navigation_cost_terms(states, u, local, self.weights, self.v_ref)
+        quality = terms["obstacle"].sum() + terms["border"].sum()
+        return float(cost.cpu()), float(quality.cpu())
+
     def solve(self, query: NavigationQuery, initial_guess: np.ndarray) -> SolveResult:
         """Runs ``iterations`` MPPI updates from ``initial_guess`` (``(H, 2)``, physical units).
 
@@ -267,4 +284,4 @@ class MPPISolver(SymmetricBounds):
                 "device": str(self.device)}
         return SolveResult(solution=solution, cost=cost, n_evals=self.max_evals,
                            solve_time=elapsed, early_stop=False, status=status,
-                           plan_xte=float(parts_np[6] + parts_np[7]), info=info)
+                           quality=float(parts_np[6] + parts_np[7]), info=info)

@@ -34,10 +34,12 @@ class SolveResult:
         n_evals: number of cost evaluations (COBYLA) or sampled trajectories (MPPI).
         solve_time: wall time of the solve in seconds (the solver only; the policy's
             inference time is added by whoever reports it).
-        early_stop: whether the early-stop criterion fired.
+        early_stop: whether the stop rule fired.
         status: one of :class:`SolveStatus`.
-        plan_xte: accumulated absolute cross-track error of ``solution``'s plan (m), or
-            the domain's quality measure of the plan.
+        quality: the problem's plan-quality measure of ``solution`` (lower is better, in
+            the problem's own unit: accumulated |xte| in m for path tracking, the
+            unweighted obstacle + border cost for navigation). Stop rules and the DAgger
+            gate compare it with a threshold.
         info: backend-specific extras.
     """
 
@@ -47,19 +49,37 @@ class SolveResult:
     solve_time: float
     early_stop: bool
     status: str
-    plan_xte: float = float("nan")
+    quality: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def plan_xte(self) -> float:
+        """Deprecated alias of :attr:`quality` (kept while callers migrate)."""
+        return self.quality
 
 
 @runtime_checkable
 class Solver(Protocol):
-    """An MPC solver: a problem instance plus an initial guess in, a :class:`SolveResult` out."""
+    """An MPC solver: a problem instance plus an initial guess in, a :class:`SolveResult` out.
+
+    Every solver also evaluates a single plan (``evaluate_plan``: one cost evaluation, no
+    search), which is what the DAgger gate and the portfolio warm start use, and may
+    define ``reset()`` (called by the MPC transform at the start of every episode) when
+    it keeps state across solves.
+    """
 
     horizon: int
     max_evals: int
 
     def solve(self, query: Any, initial_guess: np.ndarray) -> SolveResult:
-        """Solves from ``initial_guess`` (``(H, 2)``) for the problem instance ``query``."""
+        """Solves from ``initial_guess`` (``(H, m)``) for the problem instance ``query``."""
+        ...
+
+    def evaluate_plan(self, query: Any, plan: np.ndarray) -> tuple[float, float]:
+        """``(cost, quality)`` of the plan ``(H, m)`` (physical units) on ``query``'s problem.
+
+        Non-finite entries count as 0 and out-of-bound ones are clipped, as in ``solve``.
+        """
         ...
 
 
