@@ -18,6 +18,7 @@ exp_name: default
 seed: 0
 resume: false               # continue the run in this run directory from its latest checkpoint
 overwrite: false            # allow starting over in a non-empty run directory
+fork: false                 # with resume=true and a changed config: start a new run beside it
 device: cpu
 threads: 1                  # torch intra-op threads (1: parallel multirun jobs don't oversubscribe)
 # Expert data is shared by every run with the same env/expert/data settings (keyed by a hash),

@@ -6,14 +6,23 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from torchrl_warmstart.builders import ConfigError
-from torchrl_warmstart.evaluate import evaluate_laps
-from torchrl_warmstart.evaluation import LapResult, RECORD_FIELDS, summarize_lap
+from torchrl_warmstart.config import load_group
+from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.evaluate import evaluate
+from torchrl_warmstart.problems import Episode, make_problem
+from torchrl_warmstart.problems.path_tracking import PathTrackingProblem
+
+RECORD_FIELDS = PathTrackingProblem.record_fields
+evaluate_laps = evaluate
+
+
+def _problem():
+    return make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
 
 
 def _cfg(**kw):
-    c = {"env": OmegaConf.to_container(OmegaConf.load("conf/env/f1tenth.yaml")),
-         "solver": OmegaConf.to_container(OmegaConf.load("conf/solver/cobyla.yaml")),
+    c = {"env": OmegaConf.to_container(load_group("env", "f1tenth")),
+         "solver": OmegaConf.to_container(load_group("solver", "cobyla")),
          "tracks": ["generated_0"], "methods": ["zeros", "previous"], "caps": [40],
          "seeds": [0, 1], "checkpoint": None, "max_steps": 60, "n_jobs": 1,
          "progress_bar": False, "save_records": True}
@@ -45,11 +54,41 @@ def test_evaluate_writes_records_summary_and_figures(tmp_path):
 
 def test_segment_that_leaves_the_track_is_not_completed():
     rec = {k: np.zeros(3) for k in RECORD_FIELDS}
-    off = LapResult(rec, lap_completed=False, off_track=True, stopped_at_max_steps=False)
-    cut = LapResult(rec, lap_completed=False, off_track=False, stopped_at_max_steps=True)
-    slow = LapResult(rec, lap_completed=False, off_track=False, stopped_at_max_steps=False)
+    off = Episode(rec, success=False, failure=True, truncated=False)
+    cut = Episode(rec, success=False, failure=False, truncated=True)
+    slow = Episode(rec, success=False, failure=False, truncated=False)
     assert not off.completed and cut.completed and not slow.completed
-    assert summarize_lap(cut)["completed"] and not summarize_lap(slow)["completed"]
+    p = _problem()
+    assert p.summarize(cut)["completed"] and not p.summarize(slow)["completed"]
+
+
+def test_finished_episodes_are_kept_and_a_rerun_resumes(tmp_path):
+    first = evaluate(_cfg(methods=["zeros"], seeds=[0]), tmp_path)
+    row = tmp_path / "laps" / "generated_0" / "zeros_cap40_seed0.json"
+    mtime = row.stat().st_mtime_ns
+    again = evaluate(_cfg(methods=["zeros", "previous"], seeds=[0]), tmp_path)
+    assert row.stat().st_mtime_ns == mtime  # the finished episode was not run again
+    assert again["runs"][0] == first["runs"][0]
+    assert {r["method"] for r in again["runs"]} == {"zeros", "previous"}
+
+
+def test_bad_inputs_fail_before_the_first_episode(tmp_path):
+    for kw, match in (({"tracks": ["generated_0", "Monza"]}, "Monza"), ({"caps": [0]}, "caps"),
+                      ({"caps": 60}, "must be a list"), ({"seeds": []}, "seeds is empty"),
+                      ({"max_steps": 0}, "max_steps"), ({"tracks": "generated_0"}, "must be a list")):
+        with pytest.raises((ConfigError, FileNotFoundError), match=match):
+            evaluate(_cfg(**kw), tmp_path / "bad")
+        assert not (tmp_path / "bad" / "laps").exists()
+
+
+def test_checkpoint_of_another_problem_is_refused(tmp_path):
+    from torchrl_warmstart.learning.checkpoint import save_checkpoint
+    from torchrl_warmstart.learning.policy import make_policy
+
+    nav_like = make_policy(24, 25, [0.6, 5.0], hidden=(8,))
+    save_checkpoint(tmp_path / "nav.pt", nav_like)
+    with pytest.raises(ConfigError, match="does not fit"):
+        evaluate(_cfg(methods=["learned"], checkpoint=str(tmp_path / "nav.pt")), tmp_path / "o")
 
 
 def test_seeds_change_the_noise_not_the_setup(tmp_path):
@@ -75,7 +114,7 @@ def test_reported_solve_time_includes_policy_inference():
     rec = {k: np.zeros(n) for k in RECORD_FIELDS}
     rec["solve_time"] = np.full(n, 0.004)
     rec["policy_time"] = np.full(n, 0.001)
-    s = summarize_lap(LapResult(rec, True, False))
+    s = _problem().summarize(Episode(rec, True, False, False))
     assert s["solve_time_ms_mean"] == pytest.approx(5.0)
     assert s["solver_time_ms_mean"] == pytest.approx(4.0)
     assert s["policy_time_ms_mean"] == pytest.approx(1.0)

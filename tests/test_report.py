@@ -45,7 +45,8 @@ def _nav_run(tmp_path, name, ablation, seed, episodes):
     (d / "config.yaml").write_text(
         f"exp_name: nav\nseed: {seed}\nablation:\n  name: {ablation}\n"
         "eval:\n  tracks: [straight_0]\n  zero_shot_tracks: [curved_103]\n")
-    runs = [{"track": t, "method": m, "cap": 200, "seed": seed, "spawn": sp, "goal_reached": ok,
+    runs = [{"problem": "navigation", "track": t, "method": m, "cap": 200, "seed": seed,
+             "spawn": sp, "goal_reached": ok,
              "steps": steps + sp, "steer_std": std, "hit_steps": hits, "hit_events": min(hits, 1),
              "solve_time_ms_mean": 5.0} for (t, m, sp, ok, steps, std, hits) in episodes]
     (d / "eval" / "summary.json").write_text(json.dumps({"runs": runs}))

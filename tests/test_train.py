@@ -66,16 +66,35 @@ def test_rerun_needs_resume_and_resume_skips_done_phases(smoke_run):
         run_training(_cfg(tmp), run_dir)
     state = json.loads((run_dir / "run_state.json").read_text())
     assert state["bc_done"] and state["rl_done"] and state["eval_done"]
-    res = run_training(_cfg(tmp, "resume=true", "eval.tracks=[generated_0]",
-                            "eval.zero_shot_tracks=[]", "eval.baselines=[]"), run_dir)
-    assert [a["method"] for a in res["eval"]] == ["learned"]
     # the same config again: the finished run is returned as it is, nothing re-evaluated
     summary = run_dir / "eval" / "summary.json"
     mtime = summary.stat().st_mtime_ns
-    res2 = run_training(_cfg(tmp, "resume=true", "eval.tracks=[generated_0]",
-                             "eval.zero_shot_tracks=[]", "eval.baselines=[]"), run_dir)
-    assert res2 == json.loads((run_dir / "summary.json").read_text())
+    res = run_training(_cfg(tmp, "resume=true"), run_dir)
+    assert res == json.loads((run_dir / "summary.json").read_text())
     assert summary.stat().st_mtime_ns == mtime
+
+
+def test_resume_with_a_changed_config_is_refused_and_fork_starts_a_new_run(smoke_run):
+    tmp, run_dir, _ = smoke_run
+    config_before = (run_dir / "config.yaml").read_text()
+    changed = ("resume=true", "collector.total_frames=200", "ablation.lambda_=0.5")
+    with pytest.raises(ConfigError, match=r"\['ablation.lambda_', 'collector.total_frames'\]"):
+        run_training(_cfg(tmp, *changed), run_dir)
+    assert (run_dir / "config.yaml").read_text() == config_before  # nothing relabelled
+    res = run_training(_cfg(tmp, *changed, "fork=true", "eval.zero_shot_tracks=[]",
+                            "eval.baselines=[]"), run_dir)
+    fork = Path(res["run_dir"])
+    assert fork != run_dir and fork.name.startswith(run_dir.name + "-fork-")
+    assert res["rl"]["frames"] >= 200 and res["meta"]["forked_from"] == str(run_dir)
+    assert (run_dir / "config.yaml").read_text() == config_before
+
+
+def test_damaged_run_state_is_named(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run_state.json").write_text('{"bc_done": tr')
+    with pytest.raises(ConfigError, match="run_state.json is unreadable.*overwrite=true"):
+        run_training(_cfg(tmp_path, "resume=true"), run)
 
 
 def test_wrong_config_key_fails_at_startup_naming_it(tmp_path):

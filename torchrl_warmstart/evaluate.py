@@ -1,160 +1,256 @@
-"""``python -m torchrl_warmstart.evaluate``: full laps of warm starts on tracks, seeds and caps.
+"""``python -m torchrl_warmstart.evaluate``: episodes of warm starts on any problem's scenes.
 
-Writes into the run directory:
+For every (scene, method, cap, seed) and each of the scene's starts (one lap of a track;
+every spawn of a map) one episode is driven by the one runner
+(:func:`torchrl_warmstart.runner.run_episode`). A cap is the solver's budget: COBYLA's
+evaluation cap, MPPI's sample count. Everything is validated before the first episode
+(scene names, method names, caps, seeds, the checkpoint and its fit to the env), each
+episode's result is written as soon as it finishes, and re-running the same command in
+the same output directory skips the finished episodes (``resume``).
 
-- ``laps/<track>/<method>_cap<cap>_seed<seed>.csv``: per-step records;
-- ``summary.json``: one row per lap, aggregates per (track, method, cap), the config,
-  package versions and machine;
-- ``paths_<track>_cap<cap>.png``: the driven paths (seed 0) over the centerline;
-- ``evals_hist_<track>_cap<cap>.png``: evaluations per solve for each method.
+Writes into the output directory:
+
+- ``<records_dir>/<scene>/<method>_cap<cap>[_spawn<i>]_seed<seed>.csv``: per-step records
+  (``laps/`` for path tracking, ``episodes/`` for navigation), and next to it a ``.json``
+  with the episode's summary row;
+- ``summary.json``: every row, aggregates per (scene, method, cap), the config, package
+  versions and machine;
+- the problem's figures (path tracking: driven paths and evaluations per solve).
 """
 from __future__ import annotations
 
 import json
 import logging
-from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import hydra
 import numpy as np
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.builders import (ConfigError, make_env, make_solver, make_tracks,
-                                        make_warmstart)
-from torchrl_warmstart.evaluation import RECORD_FIELDS, LapResult, run_lap, summarize_lap
-from torchrl_warmstart.plots import plot_eval_histogram, plot_paths
-from torchrl_warmstart.run_info import run_metadata
+from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.problems import Episode, Problem, make_problem
+from torchrl_warmstart.run_info import config_hash, run_metadata
+from torchrl_warmstart.runner import run_episode
+from torchrl_warmstart.warmstarts import WARMSTARTS, load_learned, make_warmstart
 
-__all__ = ["evaluate_laps", "aggregate", "main"]
+__all__ = ["evaluate", "validate_evaluation", "episode_stem", "main"]
 
 log = get_logger(__name__)
 
-
-def _load_policy(cfg: DictConfig):
-    if not cfg.get("checkpoint"):
-        return None
-    from torchrl_warmstart.learning.checkpoint import load_policy  # learned warm start
-
-    return load_policy(cfg.checkpoint)
+#: what an episode's result depends on besides its own (scene, method, cap, seed, start)
+_EPISODE_KEYS = ("env", "solver", "max_steps", "fast_inference")
 
 
-def _one_lap(cfg: dict, track_name: str, method: str, cap: int, seed: int) -> tuple[dict, LapResult]:
-    env_cfg, solver_cfg = cfg["env"], cfg["solver"]
-    tracks = make_tracks([track_name], env_cfg)
-    solver = make_solver(solver_cfg, env_cfg, max_evals=int(cap))
-    env = make_env(env_cfg, solver_cfg, tracks, seed=seed, solver=solver)
-    learned = None
-    if method == "learned":
-        learned = _load_policy(OmegaConf.create(cfg))
-        if cfg.get("fast_inference", True):
-            from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
+def episode_stem(problem: Problem, method: str, cap: int, seed: int, start: int) -> str:
+    """File stem of one episode's records: ``<method>_cap<cap>[_spawn<i>]_seed<seed>``.
 
-            learned = NumpyWarmStart(learned)  # same outputs, ~5x less inference time
-    policy = make_warmstart(method, solver.horizon, policy=learned)
-    lap = run_lap(env, policy, seed=seed, max_steps=cfg.get("max_steps"),
-                  progress_bar=bool(cfg.get("progress_bar", True)),
-                  desc=f"{track_name} {method} cap{cap} s{seed}")
-    lap.meta = {"track": track_name, "method": method, "cap": int(cap), "seed": int(seed)}
-    return summarize_lap(lap), lap
+    Examples:
+        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.problems import make_problem
+        >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
+        >>> episode_stem(p, "zeros", 100, 0, 0)
+        'zeros_cap100_seed0'
+    """
+    extra = "".join(f"_{k}{v}" for k, v in problem.episode_meta(start).items())
+    return f"{method}_cap{int(cap)}{extra}_seed{int(seed)}"
 
 
-def aggregate(rows: list[dict]) -> list[dict]:
-    """Mean over seeds of the per-lap means, per (track, method, cap)."""
-    groups: dict[tuple, list[dict]] = defaultdict(list)
-    for r in rows:
-        groups[(r["track"], r["method"], r["cap"])].append(r)
-    out = []
-    for (track, method, cap), rs in sorted(groups.items()):
-        def m(k):
-            return float(np.mean([r[k] for r in rs]))
-
-        out.append({
-            "track": track, "method": method, "cap": cap, "seeds": len(rs),
-            "laps_completed": int(sum(r["lap_completed"] for r in rs)),
-            "completed": int(sum(r.get("completed", r["lap_completed"]) for r in rs)),
-            "solve_time_ms_mean": m("solve_time_ms_mean"),
-            "solve_time_ms_std_over_seeds": float(np.std([r["solve_time_ms_mean"] for r in rs])),
-            "solver_time_ms_mean": m("solver_time_ms_mean"),
-            "policy_time_ms_mean": m("policy_time_ms_mean"),
-            "n_evals_mean": m("n_evals_mean"),
-            "xte_abs_mean": m("xte_abs_mean"),
-            "early_stop_rate": m("early_stop_rate"),
-            "progress_mean": m("progress"),
-        })
+def _positive_ints(values: Any, key: str) -> list[int]:
+    if isinstance(values, (int, float)) and not isinstance(values, bool):
+        raise ConfigError(f"{key}={values} must be a list, e.g. {key}=[{values}]")
+    try:
+        out = [int(v) for v in values]
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{key}={values!r} must be a list of integers") from err
+    if not out:
+        raise ConfigError(f"{key} is empty; give at least one value, e.g. {key}=[100]")
     return out
 
 
-def _write_records(path: Path, lap: LapResult) -> None:
+def validate_evaluation(c: Mapping, problem: Problem):
+    """Checks everything an evaluation needs before its first episode.
+
+    Returns:
+        ``(scenes by name, caps, seeds, learned policy or None)``.
+
+    Raises:
+        ConfigError: naming the key and the fix (unknown method, empty or non-list caps /
+            seeds, a cap < 1, ``max_steps`` < 1, a missing checkpoint or one that does not
+            fit the env's observation and action).
+    """
+    methods = list(c["methods"]) if not isinstance(c["methods"], str) else [c["methods"]]
+    for m in methods:
+        if m not in WARMSTARTS:
+            raise ConfigError(f"unknown warm start {m!r} in methods; choose from {WARMSTARTS}")
+    if not methods:
+        raise ConfigError("methods is empty; e.g. methods=[zeros,previous]")
+    caps = _positive_ints(c["caps"], "caps")
+    if min(caps) < 1:
+        raise ConfigError(f"caps={caps}: every cap (solver budget) must be >= 1")
+    seeds = _positive_ints(c["seeds"], "seeds")
+    if min(seeds) < 0:
+        raise ConfigError(f"seeds={seeds} must be >= 0")
+    ms = c.get("max_steps")
+    if ms is not None and int(ms) < 1:
+        raise ConfigError(f"max_steps={ms} must be >= 1 (or null: the env's own truncation)")
+    names = c["tracks"] if not isinstance(c["tracks"], str) else None
+    if names is None:
+        raise ConfigError(f"tracks={c['tracks']!r} must be a list of {problem.scene_word} names, "
+                          f"e.g. tracks=[{c['tracks']}]")
+    if not names:
+        raise ConfigError(f"tracks is empty; name at least one {problem.scene_word}")
+    scenes = dict(zip([str(n) for n in names], problem.load_scenes([str(n) for n in names])))
+    learned = None
+    if "learned" in methods:
+        if not c.get("checkpoint"):
+            raise ConfigError("methods contains 'learned' but checkpoint is null; pass "
+                              "checkpoint=PATH/TO/policy.pt")
+        learned = load_learned(c["checkpoint"])
+        probe = problem.make_env(list(scenes.values())[:1], seed=0, solver=problem.make_solver(budget=caps[0]))
+        arch = learned.module.architecture()
+        obs = probe.observation_spec["observation"].shape[-1]
+        act = tuple(probe.action_spec.shape)
+        if int(arch["obs_dim"]) != int(obs) or (int(arch["horizon"]), len(arch["action_high"])) != act:
+            raise ConfigError(
+                f"checkpoint {c['checkpoint']} does not fit the {problem.name} env: it maps "
+                f"observation {arch['obs_dim']} -> guess ({arch['horizon']}, "
+                f"{len(arch['action_high'])}), the env has observation {obs} and guess {act}; "
+                f"use a checkpoint trained on env={problem.env_cfg.get('name')}")
+    return scenes, caps, seeds, learned
+
+
+def _write_records(path: Path, episode: Episode, fields) -> None:
     def w(tmp: Path) -> None:
-        data = np.column_stack([lap.records[k].astype(np.float64) for k in RECORD_FIELDS])
-        np.savetxt(tmp, data, delimiter=",", header=",".join(RECORD_FIELDS), comments="",
-                   fmt="%.6g")
+        data = np.column_stack([np.asarray(episode.records[k], dtype=np.float64) for k in fields])
+        np.savetxt(tmp, data, delimiter=",", header=",".join(fields), comments="", fmt="%.6g")
 
     atomic_write(path, w)
 
 
-def evaluate_laps(cfg: DictConfig | dict[str, Any], output_dir: str | Path) -> dict:
-    """Runs every (track, method, cap, seed) lap and writes records, summary and figures."""
+def _read_records(path: Path) -> dict[str, np.ndarray]:
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    header = path.read_text().split("\n", 1)[0].split(",")
+    return {k: data[:, i] for i, k in enumerate(header)}
+
+
+def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
+         learned, out: Path, key: str) -> list[tuple[dict, Episode, int]]:
+    solver = problem.make_solver(budget=int(cap), seed=int(seed))
+    env = problem.make_env([scene], seed=int(seed), solver=solver)
+    if method == "learned" and c.get("fast_inference", True):
+        from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
+
+        policy = NumpyWarmStart(learned)  # same outputs, ~5x less inference time
+    else:
+        policy = make_warmstart(method, solver.horizon, policy=learned)
+    results = []
+    for start in range(problem.num_starts(scene)):
+        stem = episode_stem(problem, method, cap, seed, start)
+        base = out / problem.records_dir / scene_name / stem
+        row_file = base.with_suffix(".json")
+        if row_file.is_file() and base.with_suffix(".csv").is_file():
+            try:
+                saved = json.loads(row_file.read_text())
+            except json.JSONDecodeError:
+                saved = {}
+            if saved.get("eval_key") == key:
+                ep = Episode(_read_records(base.with_suffix(".csv")), saved["_success"],
+                             saved["_failure"], saved["_truncated"], saved["meta"])
+                results.append((saved["row"], ep, start))
+                continue
+        meta = {"track": scene_name, "method": method, "cap": int(cap), "seed": int(seed),
+                **problem.episode_meta(start)}
+        ep = run_episode(problem, env, policy, int(seed), start=start, max_steps=c.get("max_steps"),
+                         progress_bar=bool(c.get("progress_bar", True)),
+                         desc=f"{scene_name} {method} cap{cap} s{seed}", meta=meta)
+        row = {**problem.summarize(ep), "problem": problem.name}
+        if c.get("save_records", True):
+            _write_records(base.with_suffix(".csv"), ep, problem.record_fields)
+            atomic_write(row_file, lambda p, r=row, e=ep: p.write_text(json.dumps(
+                {"eval_key": key, "row": r, "meta": e.meta, "_success": e.success,
+                 "_failure": e.failure, "_truncated": e.truncated}, default=str)))
+        results.append((row, ep, start))
+    return results
+
+
+def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
+             problem: Problem | None = None) -> dict:
+    """Runs every episode of the evaluation config and writes records, summary and figures.
+
+    Args:
+        cfg: ``env``, ``solver``, ``tracks`` (scene names), ``methods``, ``caps``,
+            ``seeds``, ``checkpoint``, ``max_steps``, ``n_jobs``, ``progress_bar``,
+            ``save_records``, ``fast_inference``.
+        output_dir: where everything is written (finished episodes there are reused).
+        problem: the problem (default: built from ``cfg.env`` / ``cfg.solver``).
+
+    Returns:
+        The summary (``runs``, ``aggregate``, ``config``, ``meta``).
+
+    Examples:
+        >>> from torchrl_warmstart.config import load_group
+        >>> cfg = {"env": load_group("env", "f1tenth"), "solver": load_group("solver", "cobyla"),
+        ...        "tracks": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
+        ...        "max_steps": 5, "progress_bar": False}
+        >>> evaluate(cfg, "/tmp/eval_doc")["aggregate"][0]["n_evals_mean"] <= 20
+        True
+    """
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    for k in ("env", "solver"):
+        if hasattr(c[k], "keys") and not isinstance(c[k], dict):
+            c[k] = OmegaConf.to_container(c[k], resolve=True) if isinstance(c[k], DictConfig) else dict(c[k])
     out = Path(output_dir)
-    for m in c["methods"]:
-        make_warmstart(m, policy=object() if m == "learned" else None)  # validate names early
-        if m == "learned" and not c.get("checkpoint"):
-            raise ConfigError("methods contains 'learned' but checkpoint is null; pass "
-                              "checkpoint=PATH/TO/policy.pt")
-    jobs = [(t, m, int(cap), int(s)) for t in c["tracks"] for cap in c["caps"]
-            for m in c["methods"] for s in c["seeds"]]
-    log.info("evaluating %d laps (%s)", len(jobs), ", ".join(map(str, c["tracks"])))
+    problem = problem or make_problem(c["env"], c["solver"])
+    scenes, caps, seeds, learned = validate_evaluation(c, problem)
+    methods = list(c["methods"])
+    key_cfg = {k: c.get(k) for k in _EPISODE_KEYS}
+    if learned is not None:  # a learned episode also depends on the checkpoint's bytes
+        import hashlib
+
+        key_cfg["checkpoint_sha256"] = hashlib.sha256(Path(c["checkpoint"]).read_bytes()).hexdigest()
+    keys = {"learned": config_hash(key_cfg)}
+    key_cfg.pop("checkpoint_sha256", None)
+    key = config_hash(key_cfg)
+    jobs = [(t, m, cap, s) for t in scenes for cap in caps for m in methods for s in seeds]
+    log.info("evaluating %d job(s) on %s %s", len(jobs), problem.scene_word + "s",
+             ", ".join(scenes))
     n_jobs = int(c.get("n_jobs", 1))
     if n_jobs > 1:
         from joblib import Parallel, delayed
 
-        results = Parallel(n_jobs=n_jobs)(delayed(_one_lap)(c, *j) for j in jobs)
+        results = Parallel(n_jobs=n_jobs)(delayed(_job)(c, problem, t, scenes[t], m, cap, s,
+                                                        learned, out, keys.get(m, key))
+                                          for t, m, cap, s in jobs)
     else:
         from tqdm.auto import tqdm
 
-        results = [_one_lap(c, *j) for j in tqdm(jobs, desc="laps", disable=not c.get("progress_bar", True))]
-    rows = [r for r, _ in results]
-    laps = {(lap.meta["track"], lap.meta["method"], lap.meta["cap"], lap.meta["seed"]): lap
-            for _, lap in results}
-    if c.get("save_records", True):
-        for (t, m, cap, s), lap in laps.items():
-            _write_records(out / "laps" / t / f"{m}_cap{cap}_seed{s}.csv", lap)
-    tracks = {t.name: t for t in make_tracks(c["tracks"], c["env"])}
-    seed0 = min(c["seeds"])
-    for t in c["tracks"]:
-        for cap in c["caps"]:
-            paths = {m: np.c_[laps[(t, m, int(cap), seed0)].records["x"],
-                              laps[(t, m, int(cap), seed0)].records["y"]] for m in c["methods"]}
-            failed = [m for m in c["methods"] if not laps[(t, m, int(cap), seed0)].lap_completed]
-            plot_paths(tracks[t], paths, out / f"paths_{t}_cap{cap}.png",
-                       title=f"{t}, cap {cap}, seed {seed0}", failed=failed)
-            hist = {m: np.concatenate([laps[(t, m, int(cap), s)].records["n_evals"]
-                                       for s in c["seeds"]]) for m in c["methods"]}
-            plot_eval_histogram(hist, out / f"evals_hist_{t}_cap{cap}.png", int(cap),
-                                title=f"{t}: evaluations per solve, cap {cap}")
-    summary = {"runs": rows, "aggregate": aggregate(rows), "config": c,
-               "meta": run_metadata(c, seed=None)}
+        results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out, keys.get(m, key))
+                   for t, m, cap, s in tqdm(jobs, desc="episodes", disable=not c.get("progress_bar", True))]
+    rows, episodes = [], {}
+    for job in results:
+        for row, ep, start in job:
+            rows.append(row)
+            m = ep.meta
+            episodes[(m["track"], m["method"], m["cap"], m["seed"], start)] = ep
+    problem.episode_figures(episodes, scenes, methods, caps, seeds, out)
+    summary = {"problem": problem.name, "runs": rows, "aggregate": problem.aggregate(rows),
+               "config": c, "meta": run_metadata(c, seed=None)}
     atomic_write(out / "summary.json",
                  lambda p: p.write_text(json.dumps(summary, indent=2, default=str)))
     for a in summary["aggregate"]:
-        log.info("%-13s %-9s cap %3d: %6.2f ms/step (policy %.3f), %5.1f evals, |xte| %.3f m, "
-                 "laps %d/%d, early stop %.1f%%", a["track"], a["method"], a["cap"],
-                 a["solve_time_ms_mean"], a["policy_time_ms_mean"], a["n_evals_mean"],
-                 a["xte_abs_mean"], a["laps_completed"], a["seeds"], 100 * a["early_stop_rate"])
+        log.info("%s", problem.log_line(a))
     return summary
 
 
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
-    import torch
-
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     torch.set_num_threads(int(cfg.get("threads", 1)))
-    evaluate_laps(cfg, cfg.output_dir)
+    evaluate(cfg, cfg.output_dir)
 
 
 if __name__ == "__main__":

@@ -27,12 +27,13 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.builders import (ConfigError, is_navigation, make_env, make_expert_solver,
-                                        make_scenes, make_solver, scene_names)
+from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.loggers import LOGGER_BACKENDS, log_metrics, make_logger
+from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.run_info import config_hash, run_metadata
+from torchrl_warmstart.warmstarts import WARMSTARTS
 
-__all__ = ["run_training", "validate_config", "main"]
+__all__ = ["run_training", "validate_config", "results_key", "main"]
 
 log = get_logger(__name__)
 STATE_FILE = "run_state.json"
@@ -40,11 +41,44 @@ STATE_FILE = "run_state.json"
 
 # top-level keys that do not change a run's results: a finished run whose other keys match
 # is not run again by resume=true
-_RUN_KEY_IGNORED = frozenset({"resume", "overwrite", "progress_bar", "logger", "threads"})
+_RUN_KEY_IGNORED = frozenset({"resume", "overwrite", "fork", "progress_bar", "logger", "threads"})
 
 
-def validate_config(c: dict) -> None:
-    """Fails fast, naming the key, on values that would only break an hour into the run."""
+def _flat(d: Any, prefix: str = "") -> dict:
+    if isinstance(d, dict):
+        out = {}
+        for k, v in d.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: d}
+
+
+def results_key(c: dict) -> tuple[str, dict]:
+    """The hash of a config's results-relevant part, and that part flattened (``a.b`` keys)."""
+    part = {k: v for k, v in c.items() if k not in _RUN_KEY_IGNORED}
+    return config_hash(part), _flat(part)
+
+
+def _int_at_least(c: dict, key: str, low: int) -> int:
+    node: Any = c
+    for part in key.split("."):
+        node = node[part]
+    try:
+        value = int(node)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{key}={node!r} must be an integer >= {low}") from err
+    if value < low or isinstance(node, bool):
+        raise ConfigError(f"{key}={node!r} must be an integer >= {low}")
+    return value
+
+
+def validate_config(c: dict) -> Problem:
+    """Fails fast, naming the key, on values that would only break an hour into the run.
+
+    Returns:
+        The run's :class:`~torchrl_warmstart.problems.Problem` (which validated the
+        ``env``, ``solver`` and ``expert`` groups and loaded every scene).
+    """
     ab = c["ablation"]
     for k in ("name", "bc", "rl", "lambda_", "extra_rl_time_from_collection"):
         if k not in ab:
@@ -56,47 +90,72 @@ def validate_config(c: dict) -> None:
     if c["logger"].get("backend") not in LOGGER_BACKENDS:
         raise ConfigError(f"logger.backend={c['logger'].get('backend')!r}; choose one of "
                           f"{LOGGER_BACKENDS}")
-    make_solver(c["solver"], c["env"])
-    make_expert_solver(c["solver"], c["env"], c["expert"])
-    make_scenes(scene_names(c["env"], "train") + scene_names(c["env"], "test"), c["env"])
-    for k in ("num_pairs", "shard_size", "n_workers"):
-        if int(c["data"][k]) < 1:
-            raise ConfigError(f"data.{k}={c['data'][k]} must be >= 1")
+    problem = make_problem(c["env"], c["solver"], c["expert"])
+    problem.load_scenes(problem.scene_names("train") + problem.scene_names("test"))
+    for k in ("data.num_pairs", "data.shard_size", "data.n_workers", "collector.frames_per_batch",
+              "collector.total_frames", "collector.max_episode_steps", "collector.checkpoint_every",
+              "buffer.batch_size", "buffer.capacity", "bc.epochs", "bc.batch_size"):
+        _int_at_least(c, k, 1)
     if float(c["loss"]["dagger_threshold"]) < 0:
-        raise ConfigError("loss.dagger_threshold must be >= 0 (m of accumulated |xte|; "
-                          "navigation: the guess plan's obstacle + border cost)")
+        raise ConfigError(f"loss.dagger_threshold must be >= 0 ({problem.quality_unit})")
+    # the evaluation after training: every scene, method and budget must exist before the work
+    from torchrl_warmstart.evaluate import validate_evaluation
+
+    ev = c["eval"]
+    for k in ("tracks", "zero_shot_tracks", "baselines"):
+        if isinstance(ev.get(k), str):
+            raise ConfigError(f"eval.{k}={ev[k]!r} must be a list, e.g. eval.{k}=[{ev[k]}]")
+    for b in ev.get("baselines") or []:
+        if b not in WARMSTARTS or b == "learned":
+            raise ConfigError(f"eval.baselines: unknown baseline {b!r}; choose from "
+                              f"{[w for w in WARMSTARTS if w != 'learned']}")
+    try:
+        validate_evaluation({"tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
+                             "methods": list(ev.get("baselines") or []) or ["zeros"],
+                             "caps": ev["caps"], "seeds": ev["seeds"],
+                             "max_steps": ev.get("max_steps")}, problem)
+    except ConfigError as err:
+        raise ConfigError(f"eval: {err}") from err
+    return problem
 
 
 def _load_state(run_dir: Path) -> dict:
     p = run_dir / STATE_FILE
-    return json.loads(p.read_text()) if p.is_file() else {}
+    if not p.is_file():
+        return {}
+    try:
+        return json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ConfigError(f"{p} is unreadable ({type(err).__name__}: {err}); the run directory "
+                          "is damaged: pass overwrite=true to start over, or delete the file "
+                          "to redo every phase") from err
 
 
 def _save_state(run_dir: Path, state: dict) -> None:
     atomic_write(run_dir / STATE_FILE, lambda p: p.write_text(json.dumps(state, indent=2)))
 
 
-def _data_dir(c: dict) -> Path:
+def _data_dir(c: dict, problem: Problem) -> Path:
+    from torchrl_warmstart.learning.expert import DATA_FORMAT_VERSION
+
     key = {"env": c["env"], "solver": c["solver"], "expert": c["expert"],
-           "tracks": scene_names(c["env"], "train"), "num_pairs": c["data"]["num_pairs"],
-           "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"]}
+           "tracks": problem.scene_names("train"), "num_pairs": c["data"]["num_pairs"],
+           "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"],
+           "format": DATA_FORMAT_VERSION}
     return Path(c["data"]["dir"]) / f"{c['exp_name']}_{config_hash(key)}"
 
 
-def _collect(c: dict, run_dir: Path, state: dict) -> tuple[Path, float]:
+def _collect(c: dict, problem: Problem, run_dir: Path, state: dict) -> tuple[Path, float]:
     """Expert data; returns its directory and the wall time its collection took."""
     from torchrl_warmstart.learning.expert import collect_expert_data
 
-    data_dir = _data_dir(c)
+    data_dir = _data_dir(c, problem)
     timing = data_dir / "collection_time.json"
     n_total = math.ceil(int(c["data"]["num_pairs"]) / int(c["data"]["shard_size"]))
     n_before = len(list(data_dir.glob("shard_*.pt"))) if data_dir.is_dir() else 0
     t0 = time.time()
-    expert_cap = c["expert"].get("max_evals")
-    collect_expert_data(c["env"], c["solver"], scene_names(c["env"], "train"),
+    collect_expert_data(problem, problem.scene_names("train"),
                         num_pairs=int(c["data"]["num_pairs"]), out_dir=data_dir,
-                        expert_max_evals=None if expert_cap is None else int(expert_cap),
-                        expert_cfg=c["expert"],
                         seed=int(c["data"]["seed"]), n_workers=int(c["data"]["n_workers"]),
                         shard_size=int(c["data"]["shard_size"]),
                         progress_bar=bool(c["progress_bar"]))
@@ -120,12 +179,12 @@ def _collect(c: dict, run_dir: Path, state: dict) -> tuple[Path, float]:
     return data_dir, float(rec["collection_time_s"])
 
 
-def _fit_normalizer_without_expert(c: dict, policy, seed: int, steps: int = 500) -> None:
+def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: int = 500) -> None:
     """``no_bc``: observation statistics from the fast MPC with zero guesses (no labels)."""
     from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
 
-    env = make_env(c["env"], c["solver"], make_scenes(scene_names(c["env"], "train"), c["env"]),
-                   seed=seed, random_start=True)
+    env = problem.make_env(problem.load_scenes(problem.scene_names("train")), seed=seed,
+                           random_start=True)
     obs = []
     with torch.no_grad():
         while sum(len(o) for o in obs) < steps:
@@ -137,7 +196,7 @@ def _fit_normalizer_without_expert(c: dict, policy, seed: int, steps: int = 500)
 
 def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     """Runs (or resumes) one training run in ``run_dir``; returns the final summary."""
-    from torchrl_warmstart.evaluate import evaluate_laps
+    from torchrl_warmstart.evaluate import evaluate
     from torchrl_warmstart.learning.bc import train_bc
     from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
     from torchrl_warmstart.learning.expert import load_expert_data
@@ -147,21 +206,42 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     c: dict[str, Any] = (OmegaConf.to_container(cfg, resolve=True)
                          if isinstance(cfg, DictConfig) else dict(cfg))
     run_dir = Path(run_dir)
-    validate_config(c)
+    problem = validate_config(c)
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
         raise ConfigError(f"run directory {run_dir} already holds a run ({STATE_FILE}); pass "
                           "resume=true to continue it or overwrite=true to start over")
+    run_key, flat = results_key(c)
+    if state and c.get("resume") and not c.get("overwrite"):
+        old_flat = state.get("run_config")
+        if state.get("run_key") not in (None, run_key):
+            if old_flat is None:
+                differ = ["(the saved config predates this check)"]
+            else:
+                differ = sorted(k for k in set(flat) | set(old_flat) if flat.get(k) != old_flat.get(k))
+            if not c.get("fork"):
+                raise ConfigError(
+                    f"resume=true in {run_dir}, but the results-relevant config differs from the "
+                    f"one the run was made with: {differ}. Resuming would relabel its results. "
+                    "Restore those values, pass fork=true to start a new run (in "
+                    f"{run_dir}-fork-<hash>) with the new config, or overwrite=true to discard it")
+            fork_dir = run_dir.parent / f"{run_dir.name}-fork-{run_key[:8]}"
+            log.info("config changed (%s): forking into a new run %s", ", ".join(differ), fork_dir)
+            forked = dict(c, fork=False, resume=bool((fork_dir / STATE_FILE).is_file()))
+            forked["_forked_from"] = str(run_dir)
+            return run_training(forked, fork_dir)
     if c.get("overwrite") and not c.get("resume"):
         state = {}
-        for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt"):
+        for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt", "summary.json"):
             (run_dir / stale).unlink(missing_ok=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     seed = int(c["seed"])
-    meta = run_metadata(c, seed=seed)
-    run_key = config_hash({k: v for k, v in c.items() if k not in _RUN_KEY_IGNORED})
-    if c.get("resume") and state.get("eval_done") and state.get("run_key") == run_key \
-            and (run_dir / "summary.json").is_file():
+    meta = run_metadata({k: v for k, v in c.items() if k != "_forked_from"}, seed=seed)
+    if c.get("_forked_from"):
+        meta["forked_from"] = c["_forked_from"]
+    state.update(run_key=run_key, run_config=flat)
+    _save_state(run_dir, state)
+    if c.get("resume") and state.get("eval_done") and (run_dir / "summary.json").is_file():
         log.info("run already finished with this config: %s (summary.json kept)", run_dir)
         return json.loads((run_dir / "summary.json").read_text())
     atomic_write(run_dir / "config.yaml", lambda p: p.write_text(OmegaConf.to_yaml(c)))
@@ -180,8 +260,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     timings = dict(state.get("timings", {}))
 
     # ---- Phase 1: expert data and behaviour cloning
-    env_probe = make_env(c["env"], c["solver"],
-                         make_scenes(scene_names(c["env"], "train")[:1], c["env"]))
+    env_probe = problem.make_env(problem.load_scenes(problem.scene_names("train")[:1]))
     obs_dim = env_probe.observation_spec["observation"].shape[-1]
     horizon = env_probe.action_spec.shape[-2]
     high = env_probe.action_spec.space.high[0].clone()
@@ -189,7 +268,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     collection_time = 0.0
     if ab["bc"] or ab["extra_rl_time_from_collection"]:
         t0 = time.time()
-        data_dir, collection_time = _collect(c, run_dir, state)
+        data_dir, collection_time = _collect(c, problem, run_dir, state)
         timings["data_s"] = time.time() - t0
         log_fn({"time/data_collection_s": collection_time}, 0)
     bc_path = run_dir / "bc_policy.pt"
@@ -212,7 +291,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
             state.update(bc_done=True, bc_metrics=metrics, timings=timings)
             _save_state(run_dir, state)
     elif not state.get("normalizer_fitted"):
-        _fit_normalizer_without_expert(c, policy, seed)
+        _fit_normalizer_without_expert(problem, policy, seed)
 
     # ---- Phase 2: DDPG + gated DAgger
     policy.train()
@@ -234,7 +313,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
         save_checkpoint(run_dir / "policy.pt", policy, extra={"phase": "bc",
                                                                "config_hash": meta["config_hash"]})
 
-    # ---- Evaluation on the training and zero-shot tracks
+    # ---- Evaluation on the training and zero-shot scenes
     ev = c["eval"]
     baselines = list(ev.get("baselines") or []) if ab.get("eval_baselines", ab["name"] == "full") else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
@@ -243,28 +322,16 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
                 "seeds": list(ev["seeds"]), "checkpoint": str(run_dir / "policy.pt"),
                 "max_steps": ev.get("max_steps"), "n_jobs": 1,
                 "progress_bar": bool(c["progress_bar"]), "save_records": True}
-    nav = is_navigation(c["env"])
-    evaluate_fn = evaluate_laps
-    if nav:  # episodes from every spawn of every map; caps are MPPI sample counts
-        from torchrl_warmstart.evaluate_nav import evaluate_navigation as evaluate_fn
     t0 = time.time()
-    summary = evaluate_fn(eval_cfg, run_dir / "eval")
+    summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
     timings["eval_s"] = time.time() - t0
     timings["total_s"] = timings.get("total_s", 0.0) + time.time() - t_run
     for a in summary["aggregate"]:
         split = "train" if a["track"] in ev["tracks"] else "zero_shot"
         prefix = f"eval/{split}/{a['track']}/{a['method']}/cap{a['cap']}"
-        if nav:
-            log_fn({f"{prefix}/solve_time_ms": a["solve_time_ms_mean"],
-                    f"{prefix}/goals": a["goal_reached"], f"{prefix}/hit_steps": a["hit_steps_mean"],
-                    f"{prefix}/steer_std": a["steer_std"],
-                    f"{prefix}/time_to_goal_s": a["time_to_goal_s_mean"] or math.nan}, 0)
-            continue
-        log_fn({f"{prefix}/n_evals": a["n_evals_mean"],
-                f"{prefix}/solve_time_ms": a["solve_time_ms_mean"],
-                f"{prefix}/xte": a["xte_abs_mean"], f"{prefix}/laps": a["laps_completed"]}, 0)
+        log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, 0)
     log_fn({f"time/{k}": v for k, v in timings.items()}, 0)
-    state.update(eval_done=True, timings=timings, run_key=run_key)
+    state.update(eval_done=True, timings=timings)
     _save_state(run_dir, state)
     result = {"run_dir": str(run_dir), "ablation": ab["name"], "seed": seed,
               "timings": timings, "meta": meta, "eval": summary["aggregate"],

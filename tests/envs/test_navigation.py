@@ -12,9 +12,8 @@ from omegaconf import OmegaConf
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_warmstart.builders import ConfigError
-from torchrl_warmstart.builders_nav import (make_maps, make_mppi_expert, make_mppi_solver,
-                                            make_nav_env, make_nav_plant)
+from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.problems.navigation import NavigationProblem
 from torchrl_warmstart.dynamics import BicycleParams
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.envs.navigation import (NAV_STATE_FEATURES, NavigationEnv,
@@ -26,6 +25,34 @@ from torchrl_warmstart.mpc.nav_costs import NavCostWeights, navigation_step_cost
 from torchrl_warmstart.mpc.nav_quality import mppi_plan_quality
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+# the navigation problem's builders, called the way the config groups are combined
+def _problem(env_cfg, solver_cfg=None, expert_cfg=None):
+    solver_cfg = solver_cfg if solver_cfg is not None else OmegaConf.load(CONF / "solver" / "mppi.yaml")
+    return NavigationProblem(env_cfg, solver_cfg, expert_cfg)
+
+
+def make_maps(names, env_cfg):
+    p = _problem(env_cfg)
+    return p.load_scenes(p.scene_names(names) if names in ("train", "test") else names)
+
+
+def make_mppi_solver(solver_cfg, env_cfg, **overrides):
+    return _problem(env_cfg, solver_cfg).make_solver(**overrides)
+
+
+def make_mppi_expert(solver_cfg, env_cfg, expert_cfg):
+    return _problem(env_cfg, solver_cfg, expert_cfg).make_expert()
+
+
+def make_nav_plant(env_cfg, maps, seed=None, solver_cfg=None, **overrides):
+    return _problem(env_cfg, solver_cfg).make_plant(maps, seed=seed, **overrides)
+
+
+def make_nav_env(env_cfg, solver_cfg, maps, seed=None, solver=None):
+    return _problem(env_cfg, solver_cfg).make_env(maps, seed=seed, solver=solver)
+
 P0 = BicycleParams(dt=0.1, noise_std=0.0)  # noise-free plant for hand-computed checks
 
 
@@ -305,7 +332,7 @@ def test_plan_quality_is_the_solves_plan_measure(train_maps):
     straight = mppi_plan_quality(solver, q, np.zeros((25, 2)))
     assert straight >= 100  # the plan drives into the wall
     res = solver.solve(q, np.zeros((25, 2)))
-    assert mppi_plan_quality(solver, q, res.solution) == pytest.approx(res.plan_xte, rel=1e-4,
+    assert mppi_plan_quality(solver, q, res.solution) == pytest.approx(res.quality, rel=1e-4,
                                                                        abs=1e-4)
     assert mppi_plan_quality(solver, q, np.full((25, 2), np.nan)) == straight  # NaN -> 0
 
@@ -328,7 +355,7 @@ def _episode(env_cfg, solver_cfg, nav_map, spawn, warm_start, seed=0):
     return {"steps": len(r), "goal": bool(nxt["goal_reached"][-1]),
             "hits": int(nxt["n_hits"][-1]), "steer_std": float(nxt["observation"][:, 1].std()),
             "solve_ms": float(nxt["mpc", "solve_time"].mean() * 1e3),
-            "plan_obs_border_median": float(nxt["mpc", "plan_xte"].median()),
+            "plan_obs_border_median": float(nxt["mpc", "quality"].median()),
             "wall_s": time.perf_counter() - t0}
 
 
@@ -351,7 +378,7 @@ def test_measure_zeros_vs_previous_warm_start(env_cfg, solver_cfg, train_maps, c
 
 
 def test_navigation_evaluation_summary(env_cfg, solver_cfg, tmp_path):
-    from torchrl_warmstart.evaluate_nav import evaluate_navigation
+    from torchrl_warmstart.evaluate import evaluate as evaluate_navigation
 
     cfg = {"env": OmegaConf.to_container(env_cfg), "solver": OmegaConf.to_container(solver_cfg),
            "tracks": ["straight_0"], "methods": ["zeros", "previous"], "caps": [32],

@@ -301,7 +301,7 @@ def test_ensure_expert_keys_fills_only_missing():
         assert td[prefix + ("expert", "valid")].shape == (3, 1)
         assert td[prefix + ("expert", "valid")].dtype == torch.bool
         assert not td[prefix + ("expert", "valid")].any()
-        assert td[prefix + ("expert", "guess_xte")].shape == (3, 1)
+        assert td[prefix + ("expert", "guess_quality")].shape == (3, 1)
     td.set(("expert", "valid"), torch.ones(3, 1, dtype=torch.bool))
     ensure_expert_keys(td, horizon=7)
     assert td["expert", "valid"].all()
@@ -340,7 +340,7 @@ def test_gate_specs(track):
     spec = env.observation_spec["expert"]
     assert spec["solution"].shape == (25, 2) and spec["solution"].dtype == torch.float32
     assert spec["valid"].dtype == torch.bool and spec["valid"].shape == (1,)
-    assert spec["guess_xte"].dtype == torch.float32
+    assert spec["guess_quality"].dtype == torch.float32
     assert spec["solve_time"].dtype == torch.float32
     assert env.action_spec.shape == (25, 2)  # the gate leaves the guess spec alone
     td = env.reset()
@@ -363,7 +363,7 @@ def test_threshold_zero_always_queries(track):
     assert nxt["valid"].all()
     assert gate.n_queries == gate.n_steps == 4
     assert (nxt["solve_time"] > 0).all()
-    assert (nxt["guess_xte"] > 0).all()
+    assert (nxt["guess_quality"] > 0).all()
     assert (nxt["solution"].abs().sum((-1, -2)) > 0).all()
     high = env.action_spec.space.high
     assert (nxt["solution"].abs() <= high + 1e-5).all()
@@ -379,7 +379,7 @@ def test_huge_threshold_never_queries(track):
     nxt = td["next", "expert"]
     assert not nxt["valid"].any()
     assert (nxt["solution"] == 0).all() and (nxt["solve_time"] == 0).all()
-    assert (nxt["guess_xte"] > 0).all()  # quality is measured even when not queried
+    assert (nxt["guess_quality"] > 0).all()  # quality is measured even when not queried
     assert gate.n_queries == 0 and gate.n_steps == 4
 
 
@@ -395,7 +395,7 @@ def test_gate_sees_the_guess_not_the_control(track):
         expected = gate.guess_quality(query, guess.numpy())
         td.set("action", guess)
         out = env.step(td)
-        return out["next", "expert", "guess_xte"].item(), expected, query
+        return out["next", "expert", "guess_quality"].item(), expected, query
 
     zeros = torch.zeros(25, 2)
     xte_zero, exp_zero, query = step_with(zeros)
@@ -409,11 +409,11 @@ def test_gate_sees_the_guess_not_the_control(track):
 def test_gate_threshold_splits_queries(track):
     env = _gated_env(track, threshold=0.0)
     td = env.rollout(3, break_when_any_done=False)
-    thr = float(td["next", "expert", "guess_xte"].median())
+    thr = float(td["next", "expert", "guess_quality"].median())
     env = _gated_env(track, threshold=thr)
     td = env.rollout(3, break_when_any_done=False)  # same seed: same random guesses
     nxt = td["next", "expert"]
-    assert torch.equal(nxt["valid"], nxt["guess_xte"] > thr)
+    assert torch.equal(nxt["valid"], nxt["guess_quality"] > thr)
     assert env.transform[-1].n_queries == int(nxt["valid"].sum())
 
 
@@ -436,7 +436,7 @@ def test_rollouts_through_gated_buffer_keep_keys(track):
     rb.extend(align_expert_labels(td2))
     assert len(rb) == 7
     s = rb.sample()
-    for key in [("expert", "solution"), ("expert", "valid"), ("expert", "guess_xte"),
+    for key in [("expert", "solution"), ("expert", "valid"), ("expert", "guess_quality"),
                 ("expert", "solve_time"), ("next", "expert", "solution"), ("mpc", "solution"),
                 "observation", "action", ("next", "reward")]:
         assert key in s.keys(True, True), key

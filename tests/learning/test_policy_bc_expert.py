@@ -144,8 +144,15 @@ def test_bc_drives_validation_loss_down(tmp_path):
 
 
 # ----------------------------------------------------------------------------- expert
-EXPERT = dict(track_names=["generated_0"], num_pairs=120, expert_max_evals=60, seed=3,
-              shard_size=40, progress_bar=False)
+EXPERT = dict(track_names=["generated_0"], num_pairs=120, seed=3, shard_size=40,
+              progress_bar=False)
+
+
+def _problem(cfgs, expert_max_evals=60):
+    from torchrl_warmstart.problems import make_problem
+
+    env_cfg, solver_cfg = cfgs
+    return make_problem(env_cfg, solver_cfg, {"max_evals": expert_max_evals, "early_stop": False})
 
 
 def _all_tensors(td: TensorDict) -> dict:
@@ -161,9 +168,8 @@ def _assert_same(a: TensorDict, b: TensorDict) -> None:
 
 @pytest.fixture(scope="module")
 def expert_dir(cfgs, tmp_path_factory):
-    env_cfg, solver_cfg = cfgs
     out = tmp_path_factory.mktemp("expert") / "data"
-    collect_expert_data(env_cfg, solver_cfg, out_dir=out, **EXPERT)
+    collect_expert_data(_problem(cfgs), out_dir=out, **EXPERT)
     return out
 
 
@@ -172,8 +178,8 @@ def test_expert_collection_layout_and_labels(expert_dir):
     manifest = json.loads((expert_dir / MANIFEST).read_text())
     assert manifest["complete"] and manifest["num_pairs"] == 120 and manifest["seed"] == 3
     assert [s["file"] for s in manifest["shards"]] == [shard_name(i) for i in range(3)]
-    assert manifest["config"]["solver"]["early_stop"] is False
-    assert manifest["config"]["solver"]["max_evals"] == 60
+    assert manifest["config"]["expert"] == {"max_evals": 60, "early_stop": False}
+    assert manifest["config"]["problem"] == "path_tracking"
     stats = manifest["expert_stats"]["generated_0"]
     assert stats["steps"] == 120 and stats["episodes"] >= 3
     data = load_expert_data(expert_dir)
@@ -197,24 +203,21 @@ def test_expert_collection_layout_and_labels(expert_dir):
 
 
 def test_expert_resume_reproduces_identical_data(expert_dir, cfgs, tmp_path):
-    env_cfg, solver_cfg = cfgs
     reference = load_expert_data(expert_dir)
     out = tmp_path / "resume"
     shutil.copytree(expert_dir, out)
     kept = {i: (out / shard_name(i)).stat().st_mtime_ns for i in range(2)}
     (out / shard_name(2)).unlink()  # as if interrupted during the last shard
-    collect_expert_data(env_cfg, solver_cfg, out_dir=out, **EXPERT)
+    collect_expert_data(_problem(cfgs), out_dir=out, **EXPERT)
     assert {i: (out / shard_name(i)).stat().st_mtime_ns for i in range(2)} == kept
     _assert_same(load_expert_data(out), reference)
     # a different setting in the same directory is refused
     with pytest.raises(ValueError, match="other settings"):
-        collect_expert_data(env_cfg, solver_cfg, out_dir=out, **{**EXPERT, "seed": 4})
+        collect_expert_data(_problem(cfgs), out_dir=out, **{**EXPERT, "seed": 4})
 
 
 def test_expert_two_workers_same_data(expert_dir, cfgs, tmp_path):
-    env_cfg, solver_cfg = cfgs
-    out = collect_expert_data(env_cfg, solver_cfg, out_dir=tmp_path / "w2", n_workers=2,
-                              **EXPERT)
+    out = collect_expert_data(_problem(cfgs), out_dir=tmp_path / "w2", n_workers=2, **EXPERT)
     _assert_same(load_expert_data(out), load_expert_data(expert_dir))
 
 

@@ -19,7 +19,7 @@ __all__ = ["MPCTransform", "REWARD_MODES", "MPC_KEYS"]
 
 REWARD_MODES = ("time", "evals", "plant")
 #: the entries written under ``"mpc"`` at every step
-MPC_KEYS = ("solution", "solve_time", "n_evals", "early_stop", "plan_xte", "cost")
+MPC_KEYS = ("solution", "solve_time", "n_evals", "early_stop", "quality", "cost")
 
 
 class MPCTransform(Transform):
@@ -28,7 +28,7 @@ class MPCTransform(Transform):
     At every step it reads the guess (``action``, ``H x 2``), runs ``solver`` warm-started
     from it on the base env's current problem (``base_env.mpc_query()``), writes the
     solve's outputs under ``"mpc"`` (``solution``, ``solve_time``, ``n_evals``,
-    ``early_stop``, ``plan_xte``, ``cost``), applies ``solution[0]`` to the base env, and
+    ``early_stop``, ``quality`` -- the problem's plan-quality measure --, ``cost``), applies ``solution[0]`` to the base env, and
     sets ``reward = -effort - |xte|`` with ``effort`` the solve time in seconds
     (``reward_mode="time"``, the paper's) or ``n_evals / max_evals``
     (``reward_mode="evals"``, deterministic, for reproducible runs). With
@@ -36,7 +36,9 @@ class MPCTransform(Transform):
     samples run in parallel, so the paper's reward there has no solve-time term).
 
     The solver knows nothing of TorchRL and this transform nothing of the solver's
-    algorithm: any :class:`~torchrl_warmstart.mpc.solver.Solver` fits.
+    algorithm: any :class:`~torchrl_warmstart.mpc.solver.Solver` fits. A solver that keeps
+    state across solves (a portfolio start remembering the previous solution) is told of
+    every new episode through its optional ``reset()``.
 
     Args:
         solver: the MPC solver.
@@ -98,7 +100,7 @@ class MPCTransform(Transform):
             solve_time=Unbounded(shape=(1,), dtype=torch.float32, device=device),
             n_evals=Unbounded(shape=(1,), dtype=torch.int64, device=device),
             early_stop=Binary(n=1, shape=(1,), dtype=torch.bool, device=device),
-            plan_xte=Unbounded(shape=(1,), dtype=torch.float32, device=device),
+            quality=Unbounded(shape=(1,), dtype=torch.float32, device=device),
             cost=Unbounded(shape=(1,), dtype=torch.float32, device=device),
             shape=(),
             device=device,
@@ -133,7 +135,7 @@ class MPCTransform(Transform):
         tensordict.set(("mpc", "solve_time"), torch.tensor([result.solve_time], device=dev))
         tensordict.set(("mpc", "n_evals"), torch.tensor([result.n_evals], device=dev))
         tensordict.set(("mpc", "early_stop"), torch.tensor([result.early_stop], device=dev))
-        tensordict.set(("mpc", "plan_xte"), torch.tensor([result.plan_xte], device=dev))
+        tensordict.set(("mpc", "quality"), torch.tensor([result.quality], device=dev))
         tensordict.set(("mpc", "cost"), torch.tensor([result.cost], device=dev))
         return tensordict
 
@@ -154,5 +156,8 @@ class MPCTransform(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
                ) -> TensorDictBase:
+        reset = getattr(self.solver, "reset", None)  # Solver protocol: optional episode reset
+        if reset is not None:
+            reset()
         tensordict_reset.set("mpc", self._mpc_spec(tensordict_reset.device).zero())
         return tensordict_reset

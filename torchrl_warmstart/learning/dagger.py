@@ -46,7 +46,7 @@ log = get_logger(__name__)
 
 #: the entries :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes under
 #: ``"expert"``, with their per-sample shapes (``H`` for ``"solution"``) and dtypes
-EXPERT_KEYS = ("solution", "valid", "guess_xte", "solve_time")
+EXPERT_KEYS = ("solution", "valid", "guess_quality", "solve_time")
 
 
 def _expert_zeros(batch_size: torch.Size, horizon: int, control_dim: int,
@@ -55,7 +55,7 @@ def _expert_zeros(batch_size: torch.Size, horizon: int, control_dim: int,
     return {
         "solution": torch.zeros(*b, horizon, control_dim, dtype=torch.float32, device=device),
         "valid": torch.zeros(*b, 1, dtype=torch.bool, device=device),
-        "guess_xte": torch.zeros(*b, 1, dtype=torch.float32, device=device),
+        "guess_quality": torch.zeros(*b, 1, dtype=torch.float32, device=device),
         "solve_time": torch.zeros(*b, 1, dtype=torch.float32, device=device),
     }
 
@@ -333,7 +333,7 @@ def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2
     """Adds the ``"expert"`` entries a gated replay buffer expects, where they are missing.
 
     Fills ``("expert", "solution")`` (zeros, ``batch + (H, 2)``), ``("expert", "valid")``
-    (``False``, ``batch + (1,)``), ``("expert", "guess_xte")`` and ``("expert",
+    (``False``, ``batch + (1,)``), ``("expert", "guess_quality")`` and ``("expert",
     "solve_time")`` (zeros, ``batch + (1,)``) — everything
     :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes — at the root
     and, when ``td`` has a ``"next"`` entry, under ``"next"`` too, so that a rollout of an

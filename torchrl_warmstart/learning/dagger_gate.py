@@ -1,9 +1,12 @@
 """The DAgger gate: label the states where the policy's guess is poor with an expert solve.
 
 Paper, Alg. 2: at every step the guess is rolled through the MPC's noise-free model; if
-the plan's accumulated ``|xte|`` exceeds a threshold, a strong solver (COBYLA without
-early stop, a high evaluation cap) is run from all zeros on the same problem and its
-solution becomes the imitation label of that state.
+the plan's quality (the problem's measure: accumulated ``|xte|`` for path tracking, the
+obstacle + border cost for navigation) exceeds a threshold, the expert (the problem's
+``make_expert()``) is run from all zeros on the same problem and its solution becomes
+the imitation label of that state. The gate asks the expert solver for the quality
+(:meth:`Solver.evaluate_plan <torchrl_warmstart.mpc.solver.Solver.evaluate_plan>`), so
+it works with any solver.
 """
 from __future__ import annotations
 
@@ -17,10 +20,8 @@ from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import Transform
 
 from torchrl_warmstart._logging import get_logger
-from torchrl_warmstart.mpc.cobyla import CobylaSolver, SolverDivergedError
-from torchrl_warmstart.mpc.mppi import MPPISolver
-from torchrl_warmstart.mpc.nav_quality import mppi_plan_quality
-from torchrl_warmstart.mpc.solver import SolveResult
+from torchrl_warmstart.mpc.cobyla import SolverDivergedError
+from torchrl_warmstart.mpc.solver import SolveResult, Solver
 
 __all__ = ["DAggerGate"]
 
@@ -37,16 +38,16 @@ class DAggerGate(Transform):
     before the MPC transform replaces it by the control (``2``); the other order is
     rejected when the specs are built.
 
-    At every step (``_inv_call``) the gate evaluates the guess's quality, the
-    accumulated ``|xte|`` of its plan rolled through the noise-free model (one cost
-    evaluation of ``expert_solver``'s cost on the base env's ``mpc_query()``); when that
-    exceeds ``threshold`` (or is not finite) it runs ``expert_solver`` from all zeros on
-    the same query and keeps its solution as the label. It then writes into ``"next"``
-    (``_step``):
+    At every step (``_inv_call``) the gate evaluates the guess's quality, one
+    ``expert_solver.evaluate_plan`` of the guess on the base env's ``mpc_query()`` (the
+    problem's quality measure, e.g. the accumulated ``|xte|`` of the plan rolled through
+    the noise-free model); when that exceeds ``threshold`` (or is not finite) it runs
+    ``expert_solver`` from all zeros on the same query and keeps its solution as the
+    label. It then writes into ``"next"`` (``_step``):
 
     - ``("expert", "solution")``: ``(H, 2)`` float32, the label (zeros when not queried);
     - ``("expert", "valid")``: ``(1,)`` bool, whether a label was queried;
-    - ``("expert", "guess_xte")``: ``(1,)`` float32, the guess's plan ``|xte|`` (m);
+    - ``("expert", "guess_quality")``: ``(1,)`` float32, the guess's plan quality;
     - ``("expert", "solve_time")``: ``(1,)`` float32, the expert's solve time (s, 0 when
       not queried).
 
@@ -55,12 +56,12 @@ class DAggerGate(Transform):
     :meth:`_reset` writes zeros at the root.
 
     Args:
-        expert_solver: the expert, a :class:`~torchrl_warmstart.mpc.CobylaSolver`
-            configured with ``early_stop=False`` and a high ``max_evals`` (e.g. 1000).
-        threshold: the quality (accumulated plan ``|xte|``, m) above which a label is
-            queried (strictly above); ``0`` queries at every step whose guess plan has
-            any error (not, e.g., for the all-zero guess of a car standing on the
-            centerline, whose plan error is exactly 0), ``math.inf`` never.
+        expert_solver: the expert (any :class:`~torchrl_warmstart.mpc.solver.Solver`, e.g.
+            the problem's ``make_expert()``: COBYLA with its stop rule off and a high cap).
+        threshold: the quality (in the problem's unit) above which a label is queried
+            (strictly above); ``0`` queries at every step whose guess plan has any error
+            (not, e.g., for the all-zero guess of a car standing on the centerline, whose
+            plan error is exactly 0), ``math.inf`` never.
         action_key: the guess entry.
         out_key: the entry under ``"next"`` the outputs are written to.
 
@@ -72,6 +73,7 @@ class DAggerGate(Transform):
     Examples:
         >>> from torchrl.envs import Compose, TransformedEnv
         >>> from torchrl_warmstart.envs import MPCTransform, PathTrackingEnv
+        >>> from torchrl_warmstart.mpc import CobylaSolver
         >>> from torchrl_warmstart.tracks import generate_track
         >>> gate = DAggerGate(CobylaSolver(max_evals=200, early_stop=False), threshold=1.0)
         >>> env = TransformedEnv(PathTrackingEnv(generate_track(0), seed=0),
@@ -81,19 +83,17 @@ class DAggerGate(Transform):
         (torch.Size([3, 25, 2]), 3)
     """
 
-    def __init__(self, expert_solver: CobylaSolver, threshold: float,
+    def __init__(self, expert_solver: Solver, threshold: float,
                  action_key: NestedKey = "action", out_key: NestedKey = "expert") -> None:
         threshold = float(threshold)
         if math.isnan(threshold):
-            raise ValueError("DAggerGate threshold must be a number (m of accumulated |xte|), "
-                             "got NaN")
-        need = ("u_scale", "horizon", "solve")
-        if not isinstance(expert_solver, MPPISolver):
-            need = ("cost_for",) + need
-        for attr in need:
+            raise ValueError("DAggerGate threshold must be a number (the problem's plan "
+                             "quality), got NaN")
+        for attr in ("u_scale", "horizon", "solve", "evaluate_plan"):
             if not hasattr(expert_solver, attr):
-                raise TypeError(f"DAggerGate needs a CobylaSolver-like or MPPISolver expert "
-                                f"with {attr!r}; got {type(expert_solver).__name__}")
+                raise TypeError(f"DAggerGate needs a Solver expert (solve, evaluate_plan, "
+                                f"horizon, u_scale); {type(expert_solver).__name__} has no "
+                                f"{attr!r}")
         if getattr(expert_solver, "early_stop", False):
             log.warning("the DAgger expert solver has early_stop=True: its labels stop at the "
                         "early-stop threshold; the paper's expert runs to its evaluation cap "
@@ -123,7 +123,7 @@ class DAggerGate(Transform):
             solution=Unbounded(shape=(self.horizon, self.control_dim), dtype=torch.float32,
                                device=device),
             valid=Binary(n=1, shape=(1,), dtype=torch.bool, device=device),
-            guess_xte=Unbounded(shape=(1,), dtype=torch.float32, device=device),
+            guess_quality=Unbounded(shape=(1,), dtype=torch.float32, device=device),
             solve_time=Unbounded(shape=(1,), dtype=torch.float32, device=device),
             shape=(),
             device=device,
@@ -157,23 +157,13 @@ class DAggerGate(Transform):
         return env
 
     def guess_quality(self, query, guess: np.ndarray) -> float:
-        """Accumulated ``|xte|`` of the plan of ``guess`` (``(H, 2)``, physical units), or
-        for an MPPI expert (navigation) the plan's unweighted obstacle + border cost
-        (:func:`~torchrl_warmstart.mpc.nav_quality.mppi_plan_quality`, 0 beyond every
-        margin, >= 100 per step in contact).
+        """The problem's quality of the plan of ``guess`` (``(H, m)``, physical units).
 
-        One cost evaluation on the expert's noise-free model; non-finite guess entries
-        count as 0 and out-of-bound ones are clipped, as the solvers do.
+        One ``expert_solver.evaluate_plan`` on the expert's noise-free model; non-finite
+        guess entries count as 0 and out-of-bound ones are clipped, as the solvers do.
         """
-        solver = self.expert_solver
-        if isinstance(solver, MPPISolver):
-            return mppi_plan_quality(solver, query, guess)
-        g = np.nan_to_num(np.asarray(guess, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-        z = np.ascontiguousarray((g.reshape(self.horizon, self.control_dim)
-                                  / solver.u_scale).ravel())
-        cq = solver.cost_for(query.track).query(query.state, query.last_control, query.segment)
-        _cost, acc = cq(z)
-        return float(acc)
+        _cost, quality = self.expert_solver.evaluate_plan(query, np.asarray(guess, dtype=np.float64))
+        return float(quality)
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         guess = tensordict.get(self.action_key)
@@ -182,12 +172,12 @@ class DAggerGate(Transform):
             raise ValueError(f"DAggerGate got an action of shape {tuple(guess.shape)}, expected "
                              f"the initial guess {want}; compose it after the MPCTransform")
         query = self._base_env().mpc_query()
-        xte = self.guess_quality(query, guess.detach().cpu().double().numpy())
+        quality = self.guess_quality(query, guess.detach().cpu().double().numpy())
         dev = guess.device
         out = self._expert_spec(dev).zero()
-        out.set("guess_xte", torch.tensor([xte], dtype=torch.float32, device=dev))
+        out.set("guess_quality", torch.tensor([quality], dtype=torch.float32, device=dev))
         self.n_steps += 1
-        if not xte <= self.threshold:  # worse than the threshold, or NaN
+        if not quality <= self.threshold:  # worse than the threshold, or NaN
             try:
                 result = self.expert_solver.solve(query, np.zeros(want))
             except SolverDivergedError as err:

@@ -1,41 +1,43 @@
-"""Expert data collection (Algorithm 1 of Li et al.): an uncapped MPC labels visited states.
+"""Expert data collection (Algorithm 1 of Li et al.): an expert MPC labels visited states.
 
-The expert is the MPC itself run long: the configured solver with early stopping off
-and a large evaluation cap (``expert_max_evals``), warm-started from all zeros. It
-drives the plant (random start points, restart on done) and every step yields one
-training pair: the observation the policy will see, and the expert's full ``(H, 2)``
-solution as the label for the warm start.
+The expert is the problem's own (``problem.make_expert()``: the MPC run long, its stop
+rule off, from all zeros; for MPPI a larger sample budget). It drives the problem's
+plant from random starts (``problem.expert_env``, restart on done) through the one
+episode runner, and every step yields one training pair: the observation the policy
+will see, and the expert's full ``(H, m)`` solution as the label for the warm start.
 
 Dataset layout (``out_dir``)::
 
-    manifest.json        config, seed, shard list, num_pairs, per-track expert statistics
+    manifest.json        config, seed, shard list, num_pairs, per-scene expert statistics
     shard_00000.pt       a TensorDict of shard_size pairs (torch.save), written atomically
     shard_00001.pt
     ...
 
 Per-pair entries of every shard (``N`` = pairs in the shard, ``H`` = horizon):
 
-- ``"observation"`` ``(N, 25)`` float32: the policy input at the step;
-- ``"state"`` ``(N, 4)`` float32: plant state ``(x, y, yaw, v)``;
-- ``"xte"`` ``(N, 1)`` float32: cross-track error (m);
-- ``("expert", "solution")`` ``(N, H, 2)`` float32: the label, the expert's solution
+- ``"observation"`` ``(N, obs)`` float32: the policy input at the step;
+- ``"state"`` ``(N, 4)`` float32: plant state;
+- the problem's extras (``problem.expert_entries``): path tracking ``"xte"`` (m) of the
+  state, navigation ``"hit"`` (the step ended in contact);
+- ``("expert", "solution")`` ``(N, H, m)`` float32: the label, the expert's solution
   (``("next", "mpc", "solution")`` of the step; its first row is the applied control);
 - ``("expert", "valid")`` ``(N, 1)`` bool: True (the label is usable);
-- ``("expert", "n_evals")`` ``(N, 1)`` int64 and ``("expert", "cost")`` ``(N, 1)`` float32;
+- ``("expert", "n_evals")`` ``(N, 1)`` int64, ``("expert", "cost")`` and
+  ``("expert", "quality")`` ``(N, 1)`` float32 (the plan quality, for stop-rule calibration);
 - ``("episode", "track")`` ``(N, 1)`` int64: index into ``manifest["config"]["tracks"]``;
 - ``("episode", "shard")``, ``("episode", "id")`` (episode index within the shard),
   ``("episode", "step")`` (step within the episode): ``(N, 1)`` int64;
-- ``("episode", "lap_completed" | "off_track" | "truncated")`` ``(N, 1)`` bool: how the
-  step ended its episode, if it did.
+- ``("episode", "success" | "failure" | "truncated")`` ``(N, 1)`` bool: how the step
+  ended its episode, if it did (a lap or the goal; off the track or a terminating hit).
 
 Reproducibility and resumption: shard ``i`` is collected by fresh envs seeded from
-``(seed, i, track)`` only, and episode ``k`` of shard ``i`` runs on track
-``(i + k) % len(tracks)`` (round robin, so every training track is covered once there
-are at least as many shards as tracks). A shard is therefore the same whoever collects
+``(seed, i, scene)`` only, and episode ``k`` of shard ``i`` runs on scene
+``(i + k) % len(scenes)`` (round robin, so every training scene is covered once there
+are at least as many shards as scenes). A shard is therefore the same whoever collects
 it, in whatever order; re-running with the same arguments after an interruption
 collects only the missing shards and ends with exactly the data of an uninterrupted
-run. Every shard begins a new episode (from rest, at a random point), so a dataset of
-many small shards holds more start-up transients than one of few large shards.
+run. Every shard begins a new episode (at a random start), so a dataset of many small
+shards holds more start-up transients than one of few large shards.
 """
 from __future__ import annotations
 
@@ -45,7 +47,7 @@ import math
 import os
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -53,13 +55,16 @@ from tensordict import TensorDict
 
 from torchrl_warmstart._logging import atomic_write, get_logger
 
-__all__ = ["collect_expert_data", "load_expert_data", "expert_solver_config", "shard_name",
+if TYPE_CHECKING:  # pragma: no cover
+    from torchrl_warmstart.problems import Problem
+
+__all__ = ["collect_expert_data", "load_expert_data", "shard_name",
            "MANIFEST", "DATA_FORMAT_VERSION"]
 
 log = get_logger(__name__)
 
 MANIFEST = "manifest.json"
-DATA_FORMAT_VERSION = 1
+DATA_FORMAT_VERSION = 2
 
 
 def shard_name(index: int) -> str:
@@ -72,39 +77,6 @@ def shard_name(index: int) -> str:
     return f"shard_{int(index):05d}.pt"
 
 
-def _to_dict(cfg: Any) -> dict:
-    try:
-        from omegaconf import DictConfig, OmegaConf
-
-        if isinstance(cfg, DictConfig):
-            return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
-    except ImportError:  # pragma: no cover - omegaconf is a dependency
-        pass
-    return json.loads(json.dumps(dict(cfg), default=str))
-
-
-def expert_solver_config(solver_cfg: Mapping, expert_max_evals: int | None,
-                         expert_cfg: Mapping | None = None) -> dict:
-    """The expert's solver config: ``solver_cfg`` with early stop off and the large cap,
-    or for MPPI (``solver.name == "mppi"``) with the ``expert`` group's samples and
-    iterations on top.
-
-    Examples:
-        >>> expert_solver_config({"max_evals": 100, "early_stop": True}, 500)
-        {'max_evals': 500, 'early_stop': False}
-        >>> expert_solver_config({"name": "mppi", "num_samples": 200}, None,
-        ...                      {"name": "mppi", "num_samples": 2000, "iterations": 10})
-        {'name': 'mppi', 'num_samples': 2000, 'iterations': 10}
-    """
-    s = _to_dict(solver_cfg)
-    if s.get("name") == "mppi":
-        s.update({k: v for k, v in _to_dict(expert_cfg or {}).items() if k != "name"})
-        return s
-    s["max_evals"] = int(expert_max_evals)
-    s["early_stop"] = False
-    return s
-
-
 def _shard_seed(seed: int, shard: int, track: int) -> int:
     return int(np.random.SeedSequence([int(seed), int(shard), int(track)]).generate_state(1)[0])
 
@@ -115,129 +87,97 @@ def _shard_sizes(num_pairs: int, shard_size: int) -> list[int]:
 
 
 # ---------------------------------------------------------------------------- collection
-def _collect_shard(config: dict, index: int, n_pairs: int, path: str,
+def _collect_shard(config: dict, problem: "Problem", index: int, n_pairs: int, path: str,
                    on_step: Callable[[], None] | None = None, in_worker: bool = False) -> dict:
-    """Collects shard ``index`` (``n_pairs`` pairs) and writes it atomically to ``path``."""
-    from torchrl.envs.utils import step_mdp
+    """Collects shard ``index`` (``n_pairs`` pairs) and writes it atomically to ``path``.
 
-    from torchrl_warmstart.builders import is_navigation, make_env, make_scenes, make_solver
+    The expert (``problem.make_expert``, seeded from ``(seed, shard)``: sampling solvers
+    draw from their own generator) drives the problem's expert env of each training scene
+    in turn through the episode runner, from all-zero guesses.
+    """
     from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
+    from torchrl_warmstart.runner import rollout_episode
 
     if in_worker:
         torch.set_num_threads(1)
-    env_cfg, solver_cfg, names = config["env"], config["solver"], config["tracks"]
-    nav = is_navigation(env_cfg)
-    tracks = make_scenes(names, env_cfg)
-    solver = make_solver(solver_cfg, env_cfg)
-    if hasattr(solver, "reseed"):  # MPPI: the shard's samples depend on (seed, shard) only
-        solver.reseed(_shard_seed(config["seed"], index, len(names)))
+    names, seed = config["tracks"], int(config["seed"])
+    solver = problem.make_expert(seed=_shard_seed(seed, index, len(names)))
     policy = ZerosWarmStart(solver.horizon)
     envs: dict[int, Any] = {}
 
     def env_for(k: int):
         if k not in envs:
-            envs[k] = make_env(env_cfg, solver_cfg, [tracks[k]],
-                               seed=_shard_seed(config["seed"], index, k), solver=solver,
-                               random_start=True)
+            envs[k] = problem.expert_env(k, _shard_seed(seed, index, k), solver, names)
         return envs[k]
 
-    rec: dict[str, list] = defaultdict(list)
+    parts = []
     episode = 0
-    track_k = index % len(tracks)
-    env = env_for(track_k)
-    step_in_ep = 0
-    with torch.no_grad():
-        td = env.reset()
-        for _ in range(n_pairs):
-            td = policy(td)
-            td = env.step(td)
-            nxt = td.get("next")
-            lap = bool(nxt.get("goal_reached" if nav else "lap_completed"))
-            terminated = bool(nxt.get("terminated"))
-            truncated = bool(nxt.get("truncated"))
-            rec["observation"].append(td.get("observation"))
-            rec["state"].append(td.get("state"))
-            rec["quality"].append(nxt.get("hit") if nav else td.get("xte"))
-            rec["solution"].append(nxt.get(("mpc", "solution")))
-            rec["n_evals"].append(nxt.get(("mpc", "n_evals")))
-            rec["cost"].append(nxt.get(("mpc", "cost")))
-            rec["track"].append(track_k)
-            rec["id"].append(episode)
-            rec["step"].append(step_in_ep)
-            rec["lap"].append(lap)
-            rec["off"].append(terminated and not lap)
-            rec["trunc"].append(truncated)
-            if on_step is not None:
-                on_step()
-            if bool(nxt.get("done")):
-                episode += 1
-                step_in_ep = 0
-                track_k = (index + episode) % len(tracks)
-                env = env_for(track_k)
-                td = env.reset()
-            else:
-                step_in_ep += 1
-                td = step_mdp(td)
-
-    def col(key, dtype):
-        return torch.tensor(rec[key], dtype=dtype).reshape(n_pairs, 1)
-
-    n = n_pairs
-    data = TensorDict(
-        {
-            "observation": torch.stack(rec["observation"]).float(),
-            "state": torch.stack(rec["state"]).float(),
-            # path tracking: the step's xte (m); navigation: whether the step hit
-            **({"hit": torch.stack(rec["quality"]).bool().reshape(n, 1)} if nav else
-               {"xte": torch.stack(rec["quality"]).float().reshape(n, 1)}),
+    track_k = index % len(names)
+    remaining = n_pairs
+    step_cb = (lambda _td: on_step()) if on_step is not None else None
+    while remaining > 0:
+        ro = rollout_episode(env_for(track_k), policy, max_steps=remaining, on_step=step_cb)
+        n = ro.batch_size[0]
+        nxt = ro.get("next")
+        success = nxt.get(problem.success_key).bool().reshape(n, 1)
+        terminated = nxt.get("terminated").bool().reshape(n, 1)
+        parts.append(TensorDict({
+            "observation": ro.get("observation").float(),
+            "state": ro.get("state").float(),
+            **problem.expert_entries(ro),
             "expert": {
-                "solution": torch.stack(rec["solution"]).float(),
+                "solution": nxt.get(("mpc", "solution")).float(),
                 "valid": torch.ones(n, 1, dtype=torch.bool),
-                "n_evals": torch.stack(rec["n_evals"]).long().reshape(n, 1),
-                "cost": torch.stack(rec["cost"]).float().reshape(n, 1),
+                "n_evals": nxt.get(("mpc", "n_evals")).long().reshape(n, 1),
+                "cost": nxt.get(("mpc", "cost")).float().reshape(n, 1),
+                "quality": nxt.get(("mpc", "quality")).float().reshape(n, 1),
             },
             "episode": {
-                "track": col("track", torch.int64),
+                "track": torch.full((n, 1), track_k, dtype=torch.int64),
                 "shard": torch.full((n, 1), int(index), dtype=torch.int64),
-                "id": col("id", torch.int64),
-                "step": col("step", torch.int64),
-                ("goal_reached" if nav else "lap_completed"): col("lap", torch.bool),
-                ("hit_terminated" if nav else "off_track"): col("off", torch.bool),
-                "truncated": col("trunc", torch.bool),
+                "id": torch.full((n, 1), episode, dtype=torch.int64),
+                "step": torch.arange(n, dtype=torch.int64).reshape(n, 1),
+                "success": success,
+                "failure": terminated & ~success,
+                "truncated": nxt.get("truncated").bool().reshape(n, 1),
             },
-        },
-        batch_size=[n],
-    )
+        }, batch_size=[n]))
+        remaining -= n
+        if bool(nxt.get("done")[-1]):
+            episode += 1
+            track_k = (index + episode) % len(names)
+    data = torch.cat(parts, 0)
     atomic_write(path, lambda tmp: torch.save(data, tmp))
     return _shard_stats(data, names)
 
 
 def _shard_stats(data: TensorDict, names: Sequence[str]) -> dict:
-    """Per-track episode statistics of one shard (JSON-able)."""
+    """Per-scene episode statistics of one shard (JSON-able).
+
+    Besides the episode counts, every problem-specific per-pair entry (``xte``, ``hit``,
+    ...) is summed as ``<entry>_abs_sum`` (its mean absolute value in the manifest).
+    """
     ep = data.get("episode")
-    nav = "goal_reached" in ep.keys()
-    k_done, k_off, k_q = (("goals_reached", "hit_terminated", "hit_steps") if nav else
-                          ("laps_completed", "off_track", "xte_abs_sum"))
     tr = ep.get("track").reshape(-1)
     ids = ep.get("id").reshape(-1)
-    lap = ep.get("goal_reached" if nav else "lap_completed").reshape(-1)
-    off = ep.get(k_off).reshape(-1)
+    succ = ep.get("success").reshape(-1)
+    fail = ep.get("failure").reshape(-1)
     trunc = ep.get("truncated").reshape(-1)
-    xte = data.get("hit").reshape(-1).double() if nav else data.get("xte").reshape(-1).abs()
+    extras = [k for k in data.keys() if k not in ("observation", "state", "expert", "episode")]
     evals = data.get(("expert", "n_evals")).reshape(-1).double()
     out: dict[str, dict] = {}
     for k in sorted(set(tr.tolist())):
         m = tr == k
-        ended = lap[m] | off[m] | trunc[m]
+        ended = succ[m] | fail[m] | trunc[m]
         episodes = len(set(ids[m].tolist()))
         out[names[k]] = {
             "steps": int(m.sum()),
             "episodes": episodes,
-            k_done: int(lap[m].sum()),
-            k_off: int(off[m].sum()),
+            "successes": int(succ[m].sum()),
+            "failures": int(fail[m].sum()),
             "truncated": int(trunc[m].sum()),
             "unfinished": episodes - int(ended.sum()),
-            k_q: float(xte[m].double().sum()),
+            **{f"{x}_abs_sum": float(data.get(x).reshape(-1)[m].double().abs().sum()) for x in extras},
             "n_evals_sum": float(evals[m].sum()),
         }
     return out
@@ -246,19 +186,17 @@ def _shard_stats(data: TensorDict, names: Sequence[str]) -> dict:
 def _aggregate_stats(per_shard: Sequence[Mapping[str, Mapping]]) -> dict:
     tot: dict[str, dict] = {}
     for stats in per_shard:
-        for name, s in stats.items():
+        for name, st in stats.items():
             t = tot.setdefault(name, defaultdict(float))
-            for key, v in s.items():
+            for key, v in st.items():
                 t[key] += v
     out = {}
     for name, t in sorted(tot.items()):
         steps = max(int(t["steps"]), 1)
-        out[name] = {k: int(v) for k, v in t.items()
-                     if k not in ("xte_abs_sum", "hit_steps", "n_evals_sum")}
-        if "xte_abs_sum" in t:
-            out[name]["xte_abs_mean"] = t["xte_abs_sum"] / steps
-        if "hit_steps" in t:
-            out[name]["hit_steps"] = int(t["hit_steps"])
+        out[name] = {k: int(v) for k, v in t.items() if not k.endswith("_sum")}
+        for k, v in t.items():
+            if k.endswith("_abs_sum"):
+                out[name][k[:-len("_abs_sum")] + "_abs_mean"] = v / steps
         out[name]["n_evals_mean"] = t["n_evals_sum"] / steps
     return out
 
@@ -298,73 +236,62 @@ def _write_manifest(out: Path, manifest: dict) -> None:
                                                                    default=str)))
 
 
-def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequence[str],
-                        num_pairs: int, out_dir: str | os.PathLike,
-                        expert_max_evals: int | None, seed: int, n_workers: int = 1,
-                        shard_size: int = 500, progress_bar: bool = True,
-                        expert_cfg: Mapping | None = None) -> Path:
+def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pairs: int,
+                        out_dir: str | os.PathLike, seed: int, n_workers: int = 1,
+                        shard_size: int = 500, progress_bar: bool = True) -> Path:
     """Collects ``num_pairs`` (observation, expert solution) pairs into sharded files.
 
     Re-running with the same arguments resumes: complete shards are kept, missing or
     unreadable ones are (re)collected, and the result equals an uninterrupted run's.
 
     Args:
-        env_cfg: the ``env`` config group (``random_start`` is forced on).
-        solver_cfg: the ``solver`` group; the expert uses it with ``early_stop=False`` and
-            ``max_evals=expert_max_evals``.
-        track_names: training tracks (round robin over episodes and shards).
+        problem: the :class:`~torchrl_warmstart.problems.Problem`; its expert
+            (``make_expert``) drives its expert env (``expert_env``: random starts).
+        track_names: training scenes (round robin over episodes and shards).
         num_pairs: total pairs to collect.
         out_dir: dataset directory (created).
-        expert_max_evals: the expert's evaluation cap (path tracking; ignored for MPPI).
         seed: non-negative base seed; shard ``i`` depends on ``(seed, i)`` only.
         n_workers: processes (joblib/loky) when > 1; each collects whole shards.
         shard_size: pairs per shard (the last shard may be smaller).
         progress_bar: tqdm bar over pairs (advanced per shard when ``n_workers > 1``).
-        expert_cfg: the ``expert`` group; for MPPI (navigation) its samples and iterations
-            define the expert (see :func:`expert_solver_config`).
 
     Returns:
         ``out_dir`` as a :class:`~pathlib.Path`.
 
     Raises:
         ValueError: on invalid arguments, or when ``out_dir`` already holds data collected
-            with different settings (env, solver, tracks, seed, shard size or cap).
+            with different settings (problem, env, solver, expert, scenes, seed, shard size).
 
     Examples:
-        >>> from omegaconf import OmegaConf  # doctest: +SKIP
-        >>> out = collect_expert_data(OmegaConf.load("conf/env/f1tenth.yaml"),
-        ...                           OmegaConf.load("conf/solver/cobyla.yaml"), ["generated_0"],
-        ...                           num_pairs=100, out_dir="/tmp/expert", expert_max_evals=60,
+        >>> from torchrl_warmstart.config import load_group  # doctest: +SKIP
+        >>> from torchrl_warmstart.problems import make_problem
+        >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
+        ...                  {"max_evals": 60})
+        >>> out = collect_expert_data(p, ["generated_0"], num_pairs=100, out_dir="/tmp/expert",
         ...                           seed=0, shard_size=50)  # doctest: +SKIP
         >>> len(load_expert_data(out))  # doctest: +SKIP
         100
     """
-    from torchrl_warmstart.builders import make_scenes, make_solver
     from torchrl_warmstart.run_info import config_hash, run_metadata
 
     if isinstance(track_names, str):
         track_names = [track_names]
     names = [str(n) for n in track_names]
     if not names:
-        raise ValueError("collect_expert_data needs at least one training track")
-    mppi = _to_dict(solver_cfg).get("name") == "mppi"
-    if int(num_pairs) < 1 or int(shard_size) < 1 or (not mppi and int(expert_max_evals) < 1):
-        raise ValueError(f"num_pairs, shard_size and expert_max_evals must be >= 1, got "
-                         f"{num_pairs}, {shard_size}, {expert_max_evals}")
+        raise ValueError(f"collect_expert_data needs at least one training {problem.scene_word}")
+    if int(num_pairs) < 1 or int(shard_size) < 1:
+        raise ValueError(f"num_pairs and shard_size must be >= 1, got {num_pairs}, {shard_size}")
     if int(seed) < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     num_pairs, shard_size, n_workers = int(num_pairs), int(shard_size), max(1, int(n_workers))
-    env_c = _to_dict(env_cfg)
-    env_c["random_start"] = True
-    solver_c = expert_solver_config(solver_cfg, expert_max_evals, expert_cfg)
-    config = {"format_version": DATA_FORMAT_VERSION, "env": env_c, "solver": solver_c,
+    config = {"format_version": DATA_FORMAT_VERSION, "problem": problem.name,
+              "env": problem.env_cfg, "solver": problem.solver_cfg, "expert": problem.expert_cfg,
               "tracks": names, "seed": int(seed), "shard_size": shard_size,
-              "expert_max_evals": None if mppi else int(expert_max_evals),
               "warm_start": "zeros"}
     config = json.loads(json.dumps(config, default=str))
-    # fail fast (in this process) on bad tracks or solver settings
-    make_scenes(names, env_c)
-    make_solver(solver_c, env_c)
+    # fail fast (in this process) on bad scenes or expert settings
+    problem.load_scenes(names)
+    problem.make_expert()
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -432,10 +359,9 @@ def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequ
         log.info("expert data in %s is complete (%d pairs, %d shards)", out, num_pairs, len(sizes))
         return out
     remaining = sum(sizes[i] for i in todo)
-    log.info("collecting %d expert pairs (%d shard(s) of %d, expert %s, tracks %s) into %s%s",
-             remaining, len(todo), shard_size,
-             f"{solver_c.get('num_samples')} x {solver_c.get('iterations')} samples" if mppi
-             else f"cap {expert_max_evals} evals", ", ".join(names), out,
+    log.info("collecting %d expert pairs (%d shard(s) of %d, expert %s, %ss %s) into %s%s",
+             remaining, len(todo), shard_size, problem.expert_cfg, problem.scene_word,
+             ", ".join(names), out,
              f" (resuming: {len(stats)} shard(s) present)" if stats else "")
     if len(sizes) < len(names):
         log.warning("only %d shard(s) for %d tracks: tracks %s get no episode; lower shard_size",
@@ -448,7 +374,7 @@ def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequ
     try:
         if n_workers == 1:
             for i in todo:
-                stats[i] = _collect_shard(config, i, sizes[i], str(out / shard_name(i)),
+                stats[i] = _collect_shard(config, problem, i, sizes[i], str(out / shard_name(i)),
                                           on_step=lambda: bar.update(1))
                 update()
         else:
@@ -456,7 +382,7 @@ def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequ
 
             results = Parallel(n_jobs=min(n_workers, len(todo)), backend="loky",
                                return_as="generator_unordered")(
-                delayed(_shard_job)(config, i, sizes[i], str(out / shard_name(i))) for i in todo)
+                delayed(_shard_job)(config, problem, i, sizes[i], str(out / shard_name(i))) for i in todo)
             for i, s in results:
                 stats[i] = s
                 bar.update(sizes[i])
@@ -464,21 +390,18 @@ def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequ
     finally:
         bar.close()
     update()
-    for name, s in manifest["expert_stats"].items():
-        if mppi:
-            log.info("expert on %-12s: %d steps, %d goals / %d episodes (%d unfinished), %d hit "
-                     "steps", name, s["steps"], s["goals_reached"], s["episodes"],
-                     s["unfinished"], s["hit_steps"])
-        else:
-            log.info("expert on %-12s: %d steps, %d laps / %d episodes (%d off track, %d "
-                     "unfinished), |xte| %.3f m", name, s["steps"], s["laps_completed"],
-                     s["episodes"], s["off_track"], s["unfinished"], s["xte_abs_mean"])
+    for name, st in manifest["expert_stats"].items():
+        log.info("expert on %-12s: %d steps, %d successes / %d episodes (%d failures, %d "
+                 "unfinished)%s", name, st["steps"], st["successes"], st["episodes"],
+                 st["failures"], st["unfinished"],
+                 "".join(f", {k} {v:.3f}" for k, v in st.items() if k.endswith("_abs_mean")))
     return out
 
 
-def _shard_job(config: dict, index: int, n_pairs: int, path: str) -> tuple[int, dict]:
+def _shard_job(config: dict, problem: "Problem", index: int, n_pairs: int, path: str
+               ) -> tuple[int, dict]:
     """A worker process's job: one whole shard; returns ``(index, stats)``."""
-    return index, _collect_shard(config, index, n_pairs, path, in_worker=True)
+    return index, _collect_shard(config, problem, index, n_pairs, path, in_worker=True)
 
 
 # ---------------------------------------------------------------------------- loading

@@ -23,8 +23,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
 from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.builders import (is_navigation, make_expert_solver, make_plant,
-                                        make_scenes, make_solver, scene_names)
+from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.learning.critic import make_critic
 from torchrl_warmstart.learning.dagger import (DAggerDDPGLoss, ensure_expert_keys,
@@ -42,17 +41,16 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> Transform
 
     With ``dagger=False`` the gate never queries (threshold = inf) but keeps the keys.
     """
-    env_cfg, solver_cfg = cfg["env"], cfg["solver"]
-    scenes = make_scenes(scene_names(env_cfg, "train"), env_cfg)
-    # MPPI samples from its own generator: seed the fast solver and the expert from the run
-    seeds = ({"seed": seed}, {"seed": seed + 1}) if is_navigation(env_cfg) else ({}, {})
-    solver = make_solver(solver_cfg, env_cfg, **seeds[0])
-    expert = make_expert_solver(solver_cfg, env_cfg, cfg["expert"], **seeds[1])
-    plant = make_plant(env_cfg, scenes, seed=seed, solver_cfg=solver_cfg, random_start=True,
-                       max_steps=int(cfg["collector"]["max_episode_steps"]))
+    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
+    scenes = problem.load_scenes(problem.scene_names("train"))
+    # sampling solvers draw from their own generator: seed the fast solver and the expert
+    solver = problem.make_solver(seed=seed)
+    expert = problem.make_expert(seed=seed + 1)
+    plant = problem.make_plant(scenes, seed=seed, solver=solver, random_start=True,
+                               max_steps=int(cfg["collector"]["max_episode_steps"]))
     threshold = float(cfg["loss"]["dagger_threshold"]) if dagger else math.inf
     return TransformedEnv(plant, Compose(
-        MPCTransform(solver, reward_mode=str(solver_cfg.get("reward_mode", "time"))),
+        MPCTransform(solver, reward_mode=problem.reward_mode()),
         DAggerGate(expert, threshold),
         InitTracker(),
         StepCounter(),
@@ -119,6 +117,7 @@ def finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: 
     torch.manual_seed(seed)
     dagger = float(lambda_) < 1.0
     env = make_finetune_env(cfg, seed=seed, dagger=dagger)
+    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
     obs_dim = env.observation_spec["observation"].shape[-1]
     horizon = env.action_spec.shape[-2]
     high = env.action_spec.space.high[0].clone()
@@ -219,10 +218,8 @@ def finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: 
             "train/reward": float(nxt["reward"].mean()),
             "train/n_evals": float(nxt["mpc", "n_evals"].float().mean()),
             "train/solve_time_ms": float(nxt["mpc", "solve_time"].mean() * 1e3),
-            **({"train/hit_rate": float(nxt["hit"].float().mean()),
-                "train/goals_reached": float(nxt["goal_reached"].float().sum())}
-               if "hit" in nxt.keys() else {"train/xte_abs": float(nxt["xte"].abs().mean())}),
-            "train/guess_xte": float(nxt["expert", "guess_xte"].mean()),
+            **{f"train/{k}": v for k, v in problem.step_metrics(nxt).items()},
+            "train/guess_quality": float(nxt["expert", "guess_quality"].mean()),
             "train/dagger_query_rate": float(valid.float().mean()),
             "train/exploration_sigma": float(exploration[-1].sigma),
             "train/actor_updates_on": float(frames > warmup),

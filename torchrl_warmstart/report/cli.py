@@ -23,8 +23,8 @@ from typing import Sequence
 
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.report.rows import collect_rows, run_splits
-from torchrl_warmstart.report.tables import (COBYLA_METRICS, NAV_METRICS, cobyla_table,
-                                             comparisons, markdown, nav_table)
+from torchrl_warmstart.problems import get_problem_class
+from torchrl_warmstart.report.tables import comparisons, markdown
 from torchrl_warmstart.run_info import run_metadata
 
 __all__ = ["main", "find_run_dirs", "build_report"]
@@ -83,30 +83,27 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
     result: dict = {"notes": notes, "tables": {}, "comparisons": {},
                     "report_meta": run_metadata({"runs": [str(d) for d in dirs]}),
                     "runs": _run_meta(dirs)}
-    for domain, title, table_fn, metrics, cmp_metrics, done in (
-            ("path_tracking", "COBYLA path tracking", cobyla_table, COBYLA_METRICS,
-             ("solve_time_ms_mean", "n_evals_mean", "xte_abs_mean"), "laps"),
-            ("navigation", "MPPI navigation", nav_table, NAV_METRICS,
-             ("steer_std", "steps", "hit_steps"), "goals")):
+    for domain in sorted({r["domain"] for r in rows}):
+        spec = get_problem_class(domain).report_spec()
         drows = [r for r in rows if r["domain"] == domain]
-        if not drows:
+        if spec is None:
+            notes.append(f"{domain}: the problem declares no report table")
             continue
+        title = spec.title
         train, test = run_splits(domain, [r["_config"] for r in drows])
-        split_names = ("train", "zero-shot") if domain == "path_tracking" else ("train", "test")
-        splits = tuple(zip(split_names, (train, test)))
+        splits = tuple(zip(spec.split_names, (train, test)))
         for cap in (caps or sorted({r["cap"] for r in drows})):
-            table = table_fn(drows, cap, train, test)
-            name = f"{'cobyla' if domain == 'path_tracking' else 'mppi'}_cap{cap}"
+            table = spec.table(drows, cap, train, test)
+            name = f"{spec.table_prefix}_cap{cap}"
             if not table:
                 notes.append(f"{title}, cap {cap}: no episodes")
                 continue
-            cols = ["split", "track", "method", done, "status", *metrics]
-            unit = "evaluation cap" if domain == "path_tracking" else "samples K"
-            md.write(f"\n## {title}, {unit} {cap}\n\n" + markdown(table, cols))
-            comps = comparisons(drows, cap, ours, splits, cmp_metrics)
+            cols = ["split", "track", "method", spec.done_column, "status", *spec.metrics]
+            md.write(f"\n## {title}, {spec.cap_word} {cap}\n\n" + markdown(table, cols))
+            comps = comparisons(drows, cap, ours, splits, spec.compare_metrics)
             if comps:
                 md.write(f"\nCompared with (ours = {ours}; ratio = ours / baseline, lower is "
-                         f"better; paired Wilcoxon over {'track x seed' if domain == 'path_tracking' else 'map x seed x spawn'}):\n\n")
+                         f"better; paired Wilcoxon over {spec.pair_word}):\n\n")
                 md.write(markdown(comps, ["split", "baseline", "metric", "n", "ours_mean",
                                           "baseline_mean", "ratio", "improvement", "p", "stars"]))
             else:

@@ -10,17 +10,18 @@ from torchrl_warmstart._logging import get_logger
 __all__ = ["collect_rows", "run_splits", "domain_of"]
 
 log = get_logger(__name__)
-_CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
-def domain_of(row: dict) -> str:
-    """``"navigation"`` for an MPPI episode row (it has a spawn), else ``"path_tracking"``.
+def domain_of(row: dict, config: dict | None = None) -> str:
+    """The problem an episode row belongs to: its ``problem`` entry, else its run's
+    ``env.name`` (rows written before rows carried it), else ``path_tracking``.
 
     Examples:
-        >>> domain_of({"spawn": 0}), domain_of({"lap_completed": True})
-        ('navigation', 'path_tracking')
+        >>> domain_of({"problem": "navigation"}), domain_of({}, {"env": {"name": "navigation"}})
+        ('navigation', 'navigation')
     """
-    return "navigation" if "spawn" in row else "path_tracking"
+    return str(row.get("problem") or ((config or {}).get("env") or {}).get("name")
+               or "path_tracking")
 
 
 def _load_yaml(path: Path) -> dict:
@@ -41,11 +42,19 @@ def run_splits(domain: str, configs: Iterable[dict] = ()) -> tuple[list[str], li
         tr, te = ev.get("tracks"), ev.get("zero_shot_tracks")
         if isinstance(tr, list) and isinstance(te, list):
             return [str(t) for t in tr], [str(t) for t in te]
-    if domain == "navigation":
-        env = _load_yaml(_CONF / "env" / "nav.yaml")
-        return list(env.get("train_maps", [])), list(env.get("test_maps", []))
-    env = _load_yaml(_CONF / "env" / "f1tenth.yaml")
-    return list(env.get("train_tracks", [])), list(env.get("test_tracks", []))
+    from torchrl_warmstart.config import conf_dir
+    from torchrl_warmstart.problems import get_problem_class
+
+    cls = get_problem_class(domain)
+    env = _load_yaml(conf_dir() / "env" / f"{cls.default_env_group}.yaml")
+    try:
+        from torchrl_warmstart.config import load_group
+
+        p = cls(env, load_group("solver", cls.default_solver_group))
+        return p.scene_names("train"), p.scene_names("test")
+    except Exception as err:  # noqa: BLE001 - a report must not fail on the defaults
+        log.warning("default splits of %s unavailable: %s", domain, err)
+        return [], []
 
 
 def collect_rows(run_dirs: Iterable[str | Path]) -> tuple[list[dict], list[str]]:
@@ -82,7 +91,7 @@ def collect_rows(run_dirs: Iterable[str | Path]) -> tuple[list[dict], list[str]]
             if r["method"] == "learned" and ablation:
                 r["method"] = ablation
             r["run_dir"] = str(d)
-            r["domain"] = domain_of(r)
+            r["domain"] = domain_of(r, cfg)
             r["exp"] = cfg.get("exp_name")
             r["_config"] = cfg
             rows.append(r)

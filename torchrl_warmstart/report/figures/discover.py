@@ -58,9 +58,12 @@ def _load_run(d: Path) -> _Run | None:
     except Exception as err:  # an invalid YAML file: report and skip the run
         log.warning("figures: %s unreadable (%s); skipped", cfg_file, err)
         return None
-    env = OmegaConf.select(cfg, "env.name", default=None)
-    if env not in ("path_tracking", "navigation"):
-        log.warning("figures: %s: env.name is %r, not path_tracking/navigation; skipped", d, env)
+    env = OmegaConf.select(cfg, "env.name", default=None) or "path_tracking"
+    from torchrl_warmstart.problems import available_problems
+
+    if env not in available_problems():
+        log.warning("figures: %s: env.name is %r, not a registered problem %s; skipped", d, env,
+                    available_problems())
         return None
     ablation, seed, exp = _run_label(d)
     return _Run(d, env, ablation, seed, exp or d.parent.parent.name, cfg)
@@ -170,6 +173,41 @@ def _tracking_figures(runs: list[_Run], out: Path, suffix: str, segment_track: s
     return written
 
 
+def _resolve(path: str):
+    module, _, fn = path.partition(":")
+    import importlib
+
+    return getattr(importlib.import_module(module), fn)
+
+
+def tracking_overview(runs: list[_Run], out: Path, opts: Mapping) -> list[Path]:
+    """The training / zero-shot track overview of the path-tracking runs."""
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.tracks.catalog import TRAIN_TRACKS, ZERO_SHOT_TRACKS
+
+    cfg = runs[0].cfg
+    tdir = opts.get("track_dir") or OmegaConf.select(cfg, "env.track_dir", default=None)
+    train = list(OmegaConf.select(cfg, "env.train_tracks", default=None) or TRAIN_TRACKS)
+    test = list(OmegaConf.select(cfg, "env.test_tracks", default=None) or ZERO_SHOT_TRACKS)
+    p = track_overview(train, test, out / "tracks_overview.png", track_dir=tdir)
+    return [] if p is None else [p]
+
+
+def tracking_figures(runs: list[_Run], out: Path, suffix: str, opts: Mapping) -> list[Path]:
+    """Segment paths and evaluations-per-solve histograms of path-tracking runs."""
+    from omegaconf import OmegaConf
+
+    tdir = opts.get("track_dir") or OmegaConf.select(runs[0].cfg, "env.track_dir", default=None)
+    return _tracking_figures(runs, out, suffix, opts["segment_track"], opts["segment_seed"],
+                             opts["half_size"], tdir)
+
+
+def navigation_figures(runs: list[_Run], out: Path, suffix: str, opts: Mapping) -> list[Path]:
+    """Map figures with every method's path, and the maps overview, of navigation runs."""
+    return _nav_figures(runs, out, suffix, opts["nav_spawn"], opts["nav_seed"])
+
+
 def _nav_figures(runs: list[_Run], out: Path, suffix: str, spawn: int, seed: int) -> list[Path]:
     from omegaconf import OmegaConf
 
@@ -255,29 +293,23 @@ def make_figures(run_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLi
         log.warning("figures: no usable run among %d director(ies); nothing written", len(run_dirs))
         return []
     written: list[Path] = []
-    tracking = [r for r in runs if r.env == "path_tracking"]
-    if tracking:
-        cfg = tracking[0].cfg
-        tdir = track_dir or OmegaConf.select(cfg, "env.track_dir", default=None)
-        from torchrl_warmstart.tracks.catalog import TRAIN_TRACKS, ZERO_SHOT_TRACKS
+    opts = {"segment_track": segment_track, "segment_seed": segment_seed, "half_size": half_size,
+            "nav_spawn": nav_spawn, "nav_seed": nav_seed, "track_dir": track_dir}
+    from torchrl_warmstart.problems import get_problem_class
 
-        train = list(OmegaConf.select(cfg, "env.train_tracks", default=None) or TRAIN_TRACKS)
-        test = list(OmegaConf.select(cfg, "env.test_tracks", default=None) or ZERO_SHOT_TRACKS)
-        p = track_overview(train, test, out / "tracks_overview.png", track_dir=tdir)
-        if p is not None:
-            written.append(p)
+    specs = {env: get_problem_class(env).report_spec() for env in {r.env for r in runs}}
+    for env, spec in sorted(specs.items()):
+        if spec is not None and spec.overview is not None:
+            written += _resolve(spec.overview)([r for r in runs if r.env == env], out, opts)
     by_exp: dict[tuple[str, str], list[_Run]] = defaultdict(list)
     for r in runs:
         by_exp[(r.env, r.exp)].append(r)
     multi = {env: len({e for v, e in by_exp if v == env}) > 1 for env, _ in by_exp}
     for (env, exp), group in by_exp.items():
         suffix = f"_{exp}" if multi[env] else ""
-        if env == "path_tracking":
-            tdir = track_dir or OmegaConf.select(group[0].cfg, "env.track_dir", default=None)
-            written += _tracking_figures(group, out, suffix, segment_track, segment_seed,
-                                         half_size, tdir)
-        else:
-            written += _nav_figures(group, out, suffix, nav_spawn, nav_seed)
+        spec = specs[env]
+        if spec is not None and spec.figures is not None:
+            written += _resolve(spec.figures)(group, out, suffix, opts)
         p = training_curves([r.path for r in group], out / f"training_curves_{exp}.png",
                             title=f"training curves: {exp}")
         if p is not None:

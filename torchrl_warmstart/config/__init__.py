@@ -1,0 +1,11 @@
+"""Config files and schemas: where ``conf/`` is, loading one group from anywhere.
+
+The Hydra entry points compose ``conf/`` themselves; library users load a single group
+with :func:`load_group`, which works from any working directory (the configs are
+resolved from the installed package, not the current directory).
+"""
+from __future__ import annotations
+
+from torchrl_warmstart.config.paths import conf_dir, load_group
+
+__all__ = ["conf_dir", "load_group"]

@@ -1,0 +1,333 @@
+"""The :class:`Problem` interface: everything that differs between MPC domains.
+
+A problem owns its scenes (tracks, maps, ...), its plant env, its solver and expert
+factories, the plan-quality measure its stop rule and DAgger gate compare with a
+threshold (through :meth:`Solver.evaluate_plan
+<torchrl_warmstart.mpc.solver.Solver.evaluate_plan>`), the per-step records and the
+summary of an episode, the extra entries of its expert data and its report tables. The
+rest of the library (the MPC transform, the episode runner, expert data, fine-tuning,
+evaluation, the report) only calls these methods, so a new domain is one module plus
+one registry entry (see :mod:`torchrl_warmstart.problems.registry` and the README's
+"Bring your own problem").
+
+A problem is built from plain config dicts (the ``env``, ``solver`` and ``expert``
+groups) and pickles cheaply, so its bound methods serve as env factories in worker
+processes.
+"""
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping, Sequence
+
+import numpy as np
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase, TransformedEnv
+
+from torchrl_warmstart.envs.mpc_transform import MPCTransform
+from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.mpc.solver import Solver
+
+__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys"]
+
+
+def to_dict(cfg: Any) -> dict:
+    """A plain (resolved) dict of a config group: DictConfig, dataclass or mapping.
+
+    Examples:
+        >>> to_dict({"a": 1})
+        {'a': 1}
+    """
+    if cfg is None:
+        return {}
+    try:
+        from omegaconf import DictConfig, OmegaConf
+
+        if isinstance(cfg, DictConfig):
+            return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+    except ImportError:  # pragma: no cover - omegaconf is a dependency
+        pass
+    if hasattr(cfg, "__dataclass_fields__"):
+        from dataclasses import asdict
+
+        return asdict(cfg)
+    return dict(cfg)
+
+
+def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
+    """Raises :class:`ConfigError` naming the unknown keys of ``cfg`` and the allowed ones."""
+    unknown = sorted(set(cfg) - set(allowed))
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in config group '{where}'; "
+                          f"allowed keys: {sorted(allowed)}")
+
+
+@dataclass
+class Episode:
+    """One finished episode: its per-step records and how it ended.
+
+    Attributes:
+        records: ``{field: array}`` for every field of the problem's ``record_fields``.
+        success: the episode reached its goal (a lap completed, the goal disc reached).
+        failure: it ended early for a failure (off the track, terminated on a hit).
+        truncated: it was cut by the runner's ``max_steps`` (a segment evaluation) before
+            the env ended it (an env time-out is neither a success nor a failure).
+        meta: what it was (scene, method, cap, seed, start).
+    """
+
+    records: dict[str, np.ndarray]
+    success: bool
+    failure: bool
+    truncated: bool
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return int(len(next(iter(self.records.values())))) if self.records else 0
+
+    @property
+    def completed(self) -> bool:
+        """Reached the goal, or drove its (cut) segment without failing."""
+        return self.success or (self.truncated and not self.failure)
+
+
+@dataclass(frozen=True)
+class ReportSpec:
+    """How the report shows a problem's episodes.
+
+    Attributes:
+        title: section title ("COBYLA path tracking").
+        table_prefix: file prefix of its tables (``<prefix>_cap<K>.csv``).
+        table: ``table(rows, cap, train, test) -> list[dict]``.
+        metrics: the table's metric columns.
+        compare_metrics: metrics of the paired comparisons.
+        done_column: the column counting successes ("laps", "goals").
+        cap_word: what a cap is ("evaluation cap", "samples K").
+        pair_word: what a Wilcoxon pair is ("track x seed").
+        split_names: names of the two splits.
+        figures: ``"module:function"`` of ``f(runs, out_dir, suffix, opts) -> [Path]``, the
+            figures of one experiment's runs (``None``: none).
+        overview: ``"module:function"`` of ``f(runs, out_dir, opts) -> [Path]``, figures of
+            all the problem's runs at once (``None``: none).
+    """
+
+    title: str
+    table_prefix: str
+    table: Callable[..., list[dict]]
+    metrics: tuple[str, ...]
+    compare_metrics: tuple[str, ...]
+    done_column: str
+    cap_word: str = "cap"
+    pair_word: str = "scene x seed"
+    split_names: tuple[str, str] = ("train", "test")
+    figures: str | None = None
+    overview: str | None = None
+
+
+class Problem(ABC):
+    """An MPC domain: scenes, plant, solver, expert, quality, records, report.
+
+    Subclasses set the class attributes and implement the abstract methods; everything
+    else has a generic default.
+
+    Class attributes:
+        name: the registry key, equal to the ``env`` group's ``name``.
+        default_env_group: its ``conf/env`` option (the report's default splits).
+        scene_word: what a scene is called in messages ("track", "map").
+        quality_unit: the unit of :attr:`SolveResult.quality
+            <torchrl_warmstart.mpc.solver.SolveResult.quality>` (docs and logs).
+        success_key / failure_key: the plant's outcome entries (``next`` of the last
+            step); ``failure_key=None``: a terminated episode that did not succeed failed.
+        record_fields: the per-step records of an episode (CSV columns).
+        records_dir: the evaluation's folder of per-episode records.
+        default_solver_group: the ``conf/solver`` option used when only scenes are needed.
+        default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
+
+    Args:
+        env: the ``env`` group (its ``name`` selects the problem).
+        solver: the ``solver`` group.
+        expert: the ``expert`` group (the expert of Algorithm 1 and the DAgger labeller).
+
+    Examples:
+        >>> from torchrl_warmstart.problems import make_problem
+        >>> from torchrl_warmstart.config import load_group
+        >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
+        ...                  load_group("expert", "cobyla"))
+        >>> p.name, p.make_solver(budget=50).max_evals
+        ('path_tracking', 50)
+    """
+
+    name: ClassVar[str] = ""
+    default_env_group: ClassVar[str] = ""
+    scene_word: ClassVar[str] = "scene"
+    quality_unit: ClassVar[str] = ""
+    success_key: ClassVar[str] = "success"
+    failure_key: ClassVar[str | None] = None
+    record_fields: ClassVar[tuple[str, ...]] = ()
+    records_dir: ClassVar[str] = "episodes"
+    default_solver_group: ClassVar[str] = ""
+    default_reward_mode: ClassVar[str] = "time"
+
+    def __init__(self, env: Mapping, solver: Mapping, expert: Mapping | None = None) -> None:
+        self.env_cfg = to_dict(env)
+        self.solver_cfg = to_dict(solver)
+        self.expert_cfg = to_dict(expert)
+        self._scene_cache: dict[str, Any] = {}
+        self.validate()
+
+    def __getstate__(self) -> dict:  # workers reload scenes (cheap) instead of unpickling them
+        state = dict(self.__dict__)
+        state["_scene_cache"] = {}
+        return state
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(env={self.env_cfg.get('name')!r}, solver={self.solver_cfg.get('name')!r})"
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        """Checks the config groups; raises :class:`ConfigError` naming the key and the fix.
+
+        The default builds one solver and the expert (their constructors validate).
+        """
+        self.make_solver()
+        if self.expert_cfg:
+            self.make_expert()
+
+    # ------------------------------------------------------------------ scenes
+    @abstractmethod
+    def scene_names(self, split: str) -> list[str]:
+        """The ``"train"`` or ``"test"`` scene names of the ``env`` group."""
+
+    @abstractmethod
+    def load_scene(self, name: str) -> Any:
+        """Loads one scene by name (raises :class:`ConfigError` naming it and the fix)."""
+
+    def load_scenes(self, names: Sequence[str] | str) -> list:
+        """Scenes by name (cached on this problem)."""
+        if isinstance(names, str):
+            names = [names]
+        out = []
+        for n in names:
+            n = str(n)
+            if n not in self._scene_cache:
+                self._scene_cache[n] = self.load_scene(n)
+            out.append(self._scene_cache[n])
+        return out
+
+    # ------------------------------------------------------------------ solvers and envs
+    @abstractmethod
+    def make_solver(self, budget: int | None = None, seed: int | None = None,
+                    **overrides: Any) -> Solver:
+        """The fast MPC solver; ``budget`` replaces its evaluation budget (the report's cap)."""
+
+    @abstractmethod
+    def make_expert(self, seed: int | None = None) -> Solver:
+        """The expert: data labels and DAgger labels alike (one rule for both)."""
+
+    @abstractmethod
+    def make_plant(self, scenes: Sequence[Any], seed: int | None = None,
+                   solver: Solver | None = None, **overrides: Any) -> EnvBase:
+        """The plant env (action = the control applied); ``overrides`` are env keys."""
+
+    def reward_mode(self) -> str:
+        """The MPC transform's reward mode (``solver.reward_mode`` or the problem's default)."""
+        return str(self.solver_cfg.get("reward_mode") or self.default_reward_mode)
+
+    def make_env(self, scenes: Sequence[Any], seed: int | None = None,
+                 solver: Solver | None = None, **plant_overrides: Any) -> TransformedEnv:
+        """The plant wrapped in the MPC transform: action = the solver's initial guess."""
+        solver = solver if solver is not None else self.make_solver(seed=seed)
+        plant = self.make_plant(scenes, seed=seed, solver=solver, **plant_overrides)
+        return TransformedEnv(plant, MPCTransform(solver, reward_mode=self.reward_mode()))
+
+    def expert_env(self, scene_index: int, seed: int, solver: Solver,
+                   scene_names: Sequence[str]) -> TransformedEnv:
+        """The env the expert drives for its data (random starts) on one training scene."""
+        scenes = self.load_scenes(list(scene_names))
+        return self.make_env([scenes[scene_index]], seed=seed, solver=solver, random_start=True)
+
+    # ------------------------------------------------------------------ episodes
+    def num_starts(self, scene: Any) -> int:
+        """Distinct evaluation starts of a scene (one lap from the start line; each spawn)."""
+        return 1
+
+    def begin_episode(self, env: TransformedEnv, seed: int, start: int = 0) -> None:
+        """Seeds everything an evaluation episode depends on and pins its start."""
+        env.set_seed(seed)
+
+    def episode_meta(self, start: int) -> dict:
+        """What names a start in rows and file names (``{}`` for a single start)."""
+        return {} if start == 0 else {"start": int(start)}
+
+    def episode_figures(self, episodes: Mapping[tuple, Episode], scenes: Mapping[str, Any],
+                        methods: Sequence[str], caps: Sequence[int], seeds: Sequence[int],
+                        out) -> list:
+        """Figures of an evaluation (``episodes`` keyed by (scene, method, cap, seed, start))."""
+        return []
+
+    def outcome(self, last_next: TensorDictBase) -> tuple[bool, bool, bool]:
+        """``(success, failure, truncated_by_env)`` from the ``next`` entries of the last step."""
+        success = bool(last_next.get(self.success_key))
+        terminated = bool(last_next.get("terminated"))
+        if self.failure_key is not None:
+            failure = bool(last_next.get(self.failure_key))
+        else:
+            failure = terminated and not success
+        return success, failure, bool(last_next.get("truncated"))
+
+    @abstractmethod
+    def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
+        """Per-step records (float64 arrays, one per ``record_fields`` entry) of a rollout."""
+
+    @abstractmethod
+    def summarize(self, episode: Episode) -> dict:
+        """One row of the evaluation summary (``episode.meta`` included)."""
+
+    def aggregate(self, rows: Sequence[dict]) -> list[dict]:
+        """Mean over seeds (and starts) per (scene, method, cap): counts are summed."""
+        groups: dict[tuple, list[dict]] = defaultdict(list)
+        for r in rows:
+            groups[(r["track"], r["method"], r["cap"])].append(r)
+        out = []
+        for (scene, method, cap), rs in sorted(groups.items()):
+            row: dict[str, Any] = {"track": scene, "method": method, "cap": cap, "episodes": len(rs)}
+            for k, v in rs[0].items():
+                if k in row or k in ("seed", "spawn", "start", "problem"):
+                    continue
+                vals = [r.get(k) for r in rs]
+                if all(isinstance(x, bool) for x in vals):
+                    row[k] = int(sum(vals))
+                elif all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals):
+                    row[k] = float(np.mean(vals))
+            out.append(row)
+        return out
+
+    def eval_metrics(self, aggregate_row: Mapping) -> dict[str, float]:
+        """What the training run logs of one aggregate row (``eval/...`` dashboard)."""
+        return {k: float(v) for k, v in aggregate_row.items()
+                if isinstance(v, (int, float)) and not isinstance(v, bool)
+                and k not in ("cap", "episodes") and math.isfinite(float(v))}
+
+    def log_line(self, aggregate_row: Mapping) -> str:
+        """One human-readable line of an aggregate row."""
+        a = aggregate_row
+        return (f"{a['track']:<13} {a['method']:<9} cap {a['cap']:>4}: "
+                f"{a.get('solve_time_ms_mean', float('nan')):6.2f} ms/step, "
+                f"{a.get('success', 0)}/{a['episodes']} successes")
+
+    def step_metrics(self, next_td: TensorDictBase) -> dict[str, float]:
+        """Training-dashboard metrics of a batch of steps (``next`` entries), e.g. mean |xte|."""
+        return {}
+
+    # ------------------------------------------------------------------ expert data
+    def expert_entries(self, rollout: TensorDictBase) -> dict[str, Any]:
+        """Extra per-pair entries of the expert data (``(N, 1)`` tensors), e.g. the step's xte."""
+        return {}
+
+    # ------------------------------------------------------------------ report
+    @classmethod
+    def report_spec(cls) -> ReportSpec | None:
+        """How the report tabulates this problem (``None``: the generic table)."""
+        return None
