@@ -102,7 +102,7 @@ def _their_command(ours, theirs, ctx, query, guess_t):
 
 def check_equal(ours, theirs, ctx, query, guess_t) -> dict:
     """Identical perturbations in, identical sample costs and update out (max differences)."""
-    state, local = ours.prepare(query)
+    context = ours.prepare(query)
     noise = ours.sample_noise()
     orig = theirs._sample_noise
     theirs._sample_noise = lambda shape: noise.clone()
@@ -110,7 +110,7 @@ def check_equal(ours, theirs, ctx, query, guess_t) -> dict:
         u_theirs = _their_command(ours, theirs, ctx, query, guess_t)
     finally:
         theirs._sample_noise = orig
-    u_ours, c_ours, _ = ours.iterate(state, guess_t, noise, local)
+    u_ours, c_ours, _ = ours.iterate(context, guess_t, noise)
     c_theirs = theirs.cost_total
     return {"cost_max_abs_diff": float((c_ours - c_theirs).abs().max()),
             "cost_max_rel_diff": float(((c_ours - c_theirs).abs()

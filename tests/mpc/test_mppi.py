@@ -10,7 +10,8 @@ import torch
 from torchrl_warmstart.dynamics import BicycleParams, bicycle_rollout_torch
 from torchrl_warmstart.maps import NavMap, get_map, polygon_sdf
 from torchrl_warmstart.mpc.cobyla import SolverDivergedError
-from torchrl_warmstart.mpc.mppi import MPPISolver, fast_bicycle_rollout, resolve_device
+from torchrl_warmstart.mpc.mppi import MPPISolver, resolve_device
+from torchrl_warmstart.mpc.nav_model import fast_bicycle_rollout
 from torchrl_warmstart.mpc.nav_costs import (NavCostWeights, local_map, navigation_cost,
                                              navigation_cost_terms, navigation_step_cost)
 from torchrl_warmstart.mpc.nav_problem import NavigationQuery
@@ -95,8 +96,7 @@ def test_cost_decreases_from_a_bad_guess(open_road):
     solver = MPPISolver(num_samples=200, iterations=3, seed=0)
     q = _query(open_road, x=2.5, yaw=math.pi / 2 - 0.2, v=6.0)  # heading for the right border
     guess = np.tile([-0.6, -3.0], (25, 1))  # hard right and braking: off the road, slow
-    state, local = solver.prepare(q)
-    guess_cost = float(solver.evaluate(state, torch.tensor(guess, dtype=torch.float32), local))
+    guess_cost = float(solver.evaluate(solver.prepare(q), torch.tensor(guess, dtype=torch.float32)))
     res = solver.solve(q, guess)
     assert guess_cost > 1000  # the guess leaves the road
     assert res.cost < 0.5 * guess_cost
@@ -138,10 +138,10 @@ def test_plan_avoids_an_obstacle_straight_ahead():
 
 def test_iterate_is_the_mppi_update(open_road):
     solver = MPPISolver(num_samples=40, temperature=2.0, seed=0)
-    state, local = solver.prepare(_query(open_road))
+    state, local = context = solver.prepare(_query(open_road))
     nominal = torch.full((25, 2), 0.1)
     noise = solver.sample_noise()
-    new, costs, samples = solver.iterate(state, nominal, noise, local)
+    new, costs, samples = solver.iterate(context, nominal, noise)
     u_max = torch.tensor(solver.u_scale, dtype=torch.float32)
     assert torch.equal(samples, torch.clamp(nominal + noise, -u_max, u_max))
     ref_costs = navigation_cost(bicycle_rollout_torch(state, samples), samples, local)

@@ -1,34 +1,37 @@
-"""Batched torch MPPI for the navigation domain, warm-started from an initial guess.
+"""Batched torch MPPI for any problem given as a model, warm-started from an initial guess.
 
 One iteration (Williams et al.'s MPPI with the guess as nominal sequence ``U``)::
 
-    eps_k ~ N(0, diag(sigma^2))                     k = 1..K, each (H, 2)
+    eps_k ~ N(0, diag(sigma^2))                     k = 1..K, each (H, m)
     V_k   = clip(U + eps_k, -u_max, u_max);  eps_k = V_k - U
     S_k   = cost(rollout(x0, V_k), V_k) [+ lambda sum_t U_t^T Sigma^-1 eps_k,t]
     w_k   = exp(-(S_k - min S) / lambda) / sum_j exp(-(S_j - min S) / lambda)
     U    <- U + sum_k w_k eps_k
 
+The problem is an :class:`MPPIModel`: ``prepare`` turns a query into a context (the
+initial state and whatever the cost needs, on the solver's device), ``rollout`` maps
+``K`` control sequences ``[K, H, m]`` to their states ``[K, H, n]`` at once, ``cost``
+scores them ``[K]``, ``quality`` is the problem's plan-quality measure. As in
+``pytorch_mppi``, a problem can also be given as plain functions
+(:class:`FunctionalMPPIModel`: batched ``dynamics``, ``running_cost``, optional
+``terminal_cost``). The navigation problem of Domain B is
+:class:`~torchrl_warmstart.mpc.nav_model.NavigationMPPIModel`.
+
 All ``K`` rollouts and their costs are evaluated at once (float32 by default, on CUDA
-when asked): the dynamics loop over the ``H`` steps touches only the speed (the
-clamped one); yaw and position are cumulative sums. The cost is
-:func:`~torchrl_warmstart.mpc.nav_costs.navigation_cost` on a
-:func:`~torchrl_warmstart.mpc.nav_costs.local_map` crop around the state.
+when asked); the model decides how its rollout avoids a Python loop over the horizon.
 """
 from __future__ import annotations
 
 import time
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
 
-from torchrl_warmstart.dynamics import BicycleParams
 from torchrl_warmstart.mpc.cobyla import SolverDivergedError
-from torchrl_warmstart.mpc.nav_costs import (NavCostWeights, local_map, navigation_cost,
-                                             navigation_cost_terms, prepare_map)
-from torchrl_warmstart.mpc.nav_problem import NavigationQuery
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, SymmetricBounds
 
-__all__ = ["MPPISolver", "fast_bicycle_rollout", "resolve_device"]
+__all__ = ["MPPIModel", "FunctionalMPPIModel", "MPPISolver", "resolve_device"]
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
@@ -45,115 +48,236 @@ def resolve_device(device: str | torch.device | None) -> torch.device:
     return torch.device(device)
 
 
-def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
-                         params: BicycleParams = BicycleParams()) -> torch.Tensor:
-    """Noise-free bicycle rollout ``state[4]``, ``controls[..., H, 2]`` -> ``[..., H, 4]``.
+class MPPIModel:
+    """The problem an :class:`MPPISolver` solves; subclass it and write ``rollout`` and ``cost``.
 
-    The same model as :func:`~torchrl_warmstart.dynamics.bicycle_rollout_torch` (equal
-    up to float round-off), with the position and yaw updates as cumulative sums: only
-    the clamped speed is stepped in a Python loop, and on CPU only when a speed would
-    leave ``[v_min, v_max]``. ``state`` is ``[4]`` or has the batch dims of ``controls``.
+    All tensors are batched over leading dims: ``controls[..., H, m]`` ->
+    ``states[..., H, n]`` -> ``cost[...]``. ``rollout`` and ``cost`` are the hot path
+    (called once per MPPI iteration on all ``K`` samples); the other methods run once
+    per solve.
 
     Examples:
-        >>> from torchrl_warmstart.dynamics import bicycle_rollout_torch
-        >>> u = torch.randn(8, 25, 2) * 0.3
-        >>> s0 = torch.tensor([1.0, 2.0, 0.3, 5.0])
-        >>> torch.allclose(fast_bicycle_rollout(s0, u), bicycle_rollout_torch(s0, u), atol=1e-4)
+        >>> class Integrator(MPPIModel):  # x' = u, drive x to 1
+        ...     def rollout(self, x0, u):
+        ...         return x0 + 0.1 * torch.cumsum(u, -2)
+        ...     def cost(self, x0, x, u):
+        ...         return ((x - 1.0) ** 2).sum((-2, -1))
+        >>> solver = MPPISolver(Integrator(), horizon=10, u_max=[1.0], noise_sigma=[0.5],
+        ...                     iterations=5, seed=0)
+        >>> res = solver.solve(np.zeros(1), np.zeros((10, 1)))
+        >>> res.cost < solver.evaluate_plan(np.zeros(1), np.zeros((10, 1)))[0]
         True
     """
-    dt = params.dt
-    steer = controls[..., 0]
-    dv = controls[..., 1] * dt
-    horizon = controls.shape[-2]
-    batch = controls.shape[:-2]
-    x0, y0, yaw0, v0 = (state[..., i, None] for i in range(4))
-    v = torch.cumsum(dv, -1).add_(v0)  # speed after each step, before the clamp
-    # the speed clamp is a sequential recursion; step it only when some speed leaves the
-    # bounds (the same result otherwise; on CUDA always, to avoid a host sync)
-    if controls.device.type != "cpu" or bool((v.amin() < params.v_min) | (v.amax() > params.v_max)):
-        vk = v0.expand(*batch, 1)
-        steps = []
-        for k in range(horizon):
-            vk = torch.clamp(vk + dv[..., k:k + 1], params.v_min, params.v_max)
-            steps.append(vk)
-        v = torch.cat(steps, -1)
-    v_prev = torch.cat([v0.expand(*batch, 1), v[..., :-1]], -1)
-    yaw = torch.cumsum(v_prev * torch.tan(steer), -1).mul_(dt / params.wheelbase).add_(yaw0)
-    yaw_prev = torch.cat([yaw0.expand(*batch, 1), yaw[..., :-1]], -1)
-    step = v_prev * dt
-    x = torch.cumsum(step * torch.cos(yaw_prev), -1).add_(x0)
-    y = torch.cumsum(step * torch.sin(yaw_prev), -1).add_(y0)
-    return torch.stack([x, y, yaw, v], -1)
+
+    def prepare(self, query: Any, horizon: int, device: torch.device, dtype: torch.dtype) -> Any:
+        """The context of one solve from ``query`` (default: ``query`` as a tensor, the state).
+
+        Raises:
+            SolverDivergedError: when the query cannot be solved (e.g. a non-finite state).
+        """
+        x0 = torch.as_tensor(np.asarray(query), device=device, dtype=dtype)
+        if not bool(torch.isfinite(x0).all()):
+            raise SolverDivergedError(f"the initial state {x0.tolist()} is non-finite; every "
+                                      "plan from it would have a non-finite cost")
+        return x0
+
+    def rollout(self, context: Any, controls: torch.Tensor) -> torch.Tensor:
+        """States ``[..., H, n]`` after each control of ``controls[..., H, m]``."""
+        raise NotImplementedError(f"{type(self).__name__} must define rollout(context, controls)")
+
+    def cost(self, context: Any, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+        """Total cost ``[...]`` of each trajectory."""
+        raise NotImplementedError(f"{type(self).__name__} must define cost(context, states, "
+                                  "controls)")
+
+    def quality(self, context: Any, states: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+        """The plan-quality measure ``[...]`` (lower is better; default: the cost)."""
+        return self.cost(context, states, controls)
+
+    def assess(self, context: Any, states: torch.Tensor, controls: torch.Tensor
+               ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """``(cost, quality, cost_terms)`` of a plan; ``cost_terms`` (named parts of the
+        cost, reported in ``SolveResult.info``) may be empty. Override to share work."""
+        return (self.cost(context, states, controls), self.quality(context, states, controls), {})
+
+    def describe(self, context: Any) -> dict:
+        """Extra ``SolveResult.info`` entries about the prepared context (default: none)."""
+        return {}
+
+
+class FunctionalMPPIModel(MPPIModel):
+    """An :class:`MPPIModel` from plain functions, in the spirit of ``pytorch_mppi.MPPI``.
+
+    Unlike ``pytorch_mppi``, the functions see the whole horizon at once (so that the
+    hot path needs no Python call per step); the context is the initial state.
+
+    Args:
+        dynamics: ``(x0[n], controls[..., H, m]) -> states[..., H, n]``.
+        running_cost: ``(states, controls) -> [..., H]`` (summed over the horizon) or ``[...]``.
+        terminal_cost: ``(states, controls) -> [...]``, added to the running cost.
+        prepare: ``query -> x0`` (array or tensor; default: the query itself).
+        quality: ``(states, controls) -> [...]`` (default: the cost).
+
+    Examples:
+        >>> model = FunctionalMPPIModel(lambda x0, u: x0 + torch.cumsum(u, -2),
+        ...                             lambda x, u: (x ** 2).sum(-1))
+        >>> x0 = model.prepare([1.0], 3, torch.device("cpu"), torch.float32)
+        >>> u = -torch.ones(3, 1)
+        >>> model.cost(x0, model.rollout(x0, u), u).item()  # 0^2 + 1^2 + 2^2
+        5.0
+    """
+
+    def __init__(self, dynamics: Callable, running_cost: Callable,
+                 terminal_cost: Callable | None = None, prepare: Callable | None = None,
+                 quality: Callable | None = None) -> None:
+        self.dynamics = dynamics
+        self.running_cost = running_cost
+        self.terminal_cost = terminal_cost
+        self._prepare = prepare
+        self._quality = quality
+
+    def prepare(self, query: Any, horizon: int, device: torch.device, dtype: torch.dtype) -> Any:
+        return super().prepare(query if self._prepare is None else self._prepare(query),
+                               horizon, device, dtype)
+
+    def rollout(self, context: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
+        return self.dynamics(context, controls)
+
+    def cost(self, context: torch.Tensor, states: torch.Tensor,
+             controls: torch.Tensor) -> torch.Tensor:
+        c = self.running_cost(states, controls)
+        if c.dim() == controls.dim() - 1:  # per step [..., H]
+            c = c.sum(-1)
+        if self.terminal_cost is not None:
+            c = c + self.terminal_cost(states, controls)
+        return c
+
+    def quality(self, context: torch.Tensor, states: torch.Tensor,
+                controls: torch.Tensor) -> torch.Tensor:
+        if self._quality is None:
+            return self.cost(context, states, controls)
+        return self._quality(states, controls)
 
 
 class MPPISolver(SymmetricBounds):
-    """Sampling-based navigation MPC (MPPI) whose nominal sequence is the initial guess.
+    """Sampling-based MPC (MPPI) of an :class:`MPPIModel` whose nominal sequence is the guess.
+
+    Attributes the solver does not have are looked up on its model (for the navigation
+    model: ``weights``, ``params``, ``v_ref``).
 
     Args:
+        model: the problem (an :class:`MPPIModel`); or give ``dynamics`` and
+            ``running_cost`` (and optionally ``terminal_cost``, ``prepare``, ``quality``)
+            for a :class:`FunctionalMPPIModel`. With neither, the navigation model is
+            built from ``steer_max``, ``throttle_max``, ``weights``, ``params``, ``v_ref``.
         horizon: number of control steps ``H``.
         num_samples: sampled trajectories ``K`` per iteration.
         iterations: MPPI updates per solve (each samples ``K`` new trajectories).
         temperature: ``lambda`` of the softmax weights (cost units).
-        noise_sigma: standard deviations of the (steer, throttle) perturbations.
-        steer_max: steering bound (rad).
-        throttle_max: acceleration bound (m/s^2).
-        weights: cost weights and margins (:class:`NavCostWeights` or a dict of its fields).
-        params: the MPC's internal (noise-free) vehicle model.
-        v_ref: reference speed (m/s).
+        noise_sigma: standard deviations of the ``m`` control perturbations.
+        u_max: symmetric control bounds ``[m]`` (required with a model).
         perturbation_cost: add the information-theoretic control cost
             ``lambda sum_t U_t^T Sigma^-1 eps_t`` to each sample's cost before weighting
-            (as ``pytorch_mppi`` does); off by default (the paper's objective only).
+            (as ``pytorch_mppi`` does); off by default (the problem's objective only).
         device: ``None`` (CPU), ``"auto"`` (CUDA when available) or a torch device.
         seed: seed of the solver's own ``torch.Generator`` (``None``: nondeterministic).
         dtype: compute dtype.
+        steer_max, throttle_max, weights, params, v_ref: the navigation model's settings
+            when no model is given (compatibility; see above).
 
     Examples:
         >>> from torchrl_warmstart.maps import generate_map
+        >>> from torchrl_warmstart.mpc.nav_problem import NavigationQuery
         >>> m = generate_map(0)
-        >>> solver = MPPISolver(num_samples=64, seed=0)
+        >>> solver = MPPISolver(num_samples=64, seed=0)  # the navigation model
         >>> q = NavigationQuery.from_map(m, m.spawn_states(v0=5.0)[0])
         >>> res = solver.solve(q, np.zeros((25, 2)))
         >>> res.solution.shape, res.n_evals
         ((25, 2), 64)
     """
 
-    def __init__(self, horizon: int = 25, num_samples: int = 200, iterations: int = 1,
-                 temperature: float = 1.0, noise_sigma: tuple[float, float] = (0.3, 1.5),
-                 steer_max: float = 0.6, throttle_max: float = 5.0,
-                 weights: NavCostWeights | dict = NavCostWeights(),
-                 params: BicycleParams = BicycleParams(), v_ref: float = 8.0,
-                 perturbation_cost: bool = False, device: str | torch.device | None = None,
-                 seed: int | None = None, dtype: torch.dtype = torch.float32) -> None:
+    def __init__(self, model: MPPIModel | None = None, *, dynamics: Callable | None = None,
+                 running_cost: Callable | None = None, terminal_cost: Callable | None = None,
+                 prepare: Callable | None = None, quality: Callable | None = None,
+                 horizon: int = 25, num_samples: int = 200, iterations: int = 1,
+                 temperature: float = 1.0, noise_sigma: Sequence[float] = (0.3, 1.5),
+                 u_max: Sequence[float] | None = None, perturbation_cost: bool = False,
+                 device: str | torch.device | None = None, seed: int | None = None,
+                 dtype: torch.dtype = torch.float32, steer_max: float | None = None,
+                 throttle_max: float | None = None, weights: Any = None, params: Any = None,
+                 v_ref: float | None = None) -> None:
         if num_samples < 1 or iterations < 1 or horizon < 1:
             raise ValueError(f"horizon, num_samples and iterations must be >= 1, got "
                              f"{horizon}, {num_samples}, {iterations}")
         if not temperature > 0:
             raise ValueError(f"temperature must be positive, got {temperature}")
-        if len(noise_sigma) != 2 or min(noise_sigma) <= 0:
-            raise ValueError(f"noise_sigma must be two positive stds (steer, throttle), got "
-                             f"{noise_sigma}")
-        if isinstance(weights, dict):
-            weights = NavCostWeights(**weights)
+        nav = dict(steer_max=steer_max, throttle_max=throttle_max, weights=weights,
+                   params=params, v_ref=v_ref)
+        if dynamics is not None or running_cost is not None:
+            if model is not None or dynamics is None or running_cost is None:
+                raise ValueError("give either a model or both dynamics and running_cost")
+            model = FunctionalMPPIModel(dynamics, running_cost, terminal_cost, prepare, quality)
+        if model is None:
+            model, u_max = self._navigation_model(u_max, **nav)
+        else:
+            given = sorted(k for k, v in nav.items() if v is not None)
+            if given:
+                raise ValueError(f"{given} configure the built-in navigation model; with a "
+                                 "model, set them on the model and pass u_max")
+            if u_max is None:
+                raise ValueError("u_max (the symmetric control bounds, one per control) is "
+                                 "required with a model")
+        self.model = model
+        self.u_scale = np.asarray(u_max, dtype=np.float64).reshape(-1)
+        m = self.u_scale.shape[0]
+        if np.any(self.u_scale <= 0):
+            raise ValueError(f"u_max must be positive, got {self.u_scale.tolist()}")
+        if len(noise_sigma) != m or min(noise_sigma) <= 0:
+            raise ValueError(f"noise_sigma must be {m} positive stds (one per control), got "
+                             f"{list(noise_sigma)}")
         self.horizon = int(horizon)
         self.num_samples = int(num_samples)
         self.iterations = int(iterations)
         self.max_evals = self.num_samples * self.iterations
         self.temperature = float(temperature)
-        self.weights = weights
-        self.params = params
-        self.v_ref = float(v_ref)
         self.perturbation_cost = bool(perturbation_cost)
         self.device = resolve_device(device)
         self.dtype = dtype
-        self.u_scale = np.array([steer_max, throttle_max], dtype=np.float64)
         kw = dict(device=self.device, dtype=dtype)
         self._u_max = torch.as_tensor(self.u_scale, **kw)
-        self._sigma = torch.as_tensor(noise_sigma, **kw)
+        self._sigma = torch.as_tensor(tuple(noise_sigma), **kw)
         self._sigma_inv2 = 1.0 / (self._sigma * self._sigma)
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
-        self._map_cache: tuple[int, dict] | None = None
+
+    @staticmethod
+    def _navigation_model(u_max, steer_max, throttle_max, weights, params, v_ref):
+        # Compatibility shim: MPPISolver(...) without a model is the navigation MPC, as
+        # before the solver was generic. It goes once problems/ builds the model.
+        from torchrl_warmstart.dynamics import BicycleParams
+        from torchrl_warmstart.mpc.nav_costs import NavCostWeights
+        from torchrl_warmstart.mpc.nav_model import NavigationMPPIModel
+
+        if u_max is not None and (steer_max is not None or throttle_max is not None):
+            raise ValueError("give u_max or steer_max/throttle_max, not both")
+        if u_max is None:
+            u_max = (0.6 if steer_max is None else steer_max,
+                     5.0 if throttle_max is None else throttle_max)
+        model = NavigationMPPIModel(NavCostWeights() if weights is None else weights,
+                                    BicycleParams() if params is None else params,
+                                    8.0 if v_ref is None else v_ref)
+        return model, u_max
+
+    def __getattr__(self, name: str) -> Any:
+        # only called when normal lookup fails: forward public names to the model
+        if name.startswith("_") or name == "model":
+            raise AttributeError(name)
+        try:
+            return getattr(self.__dict__["model"], name)
+        except (KeyError, AttributeError):
+            raise AttributeError(f"{type(self).__name__} (and its model) has no attribute "
+                                 f"{name!r}") from None
 
     def reseed(self, seed: int | None) -> None:
         """Restarts the solver's random stream (``None``: from OS entropy)."""
@@ -162,53 +286,36 @@ class MPPISolver(SymmetricBounds):
         else:
             self.generator.manual_seed(int(seed))
 
-    def _on_device(self, map_tensors: dict) -> dict:
-        cached = self._map_cache
-        if cached is not None and cached[0] is map_tensors:
-            return cached[1]
-        moved = prepare_map({k: (v.to(self.device, self.dtype) if v.is_floating_point()
-                                 else v.to(self.device)) if torch.is_tensor(v) else v
-                             for k, v in map_tensors.items()})
-        self._map_cache = (map_tensors, moved)
-        return moved
-
-    def prepare(self, query: NavigationQuery) -> tuple[torch.Tensor, dict]:
-        """The state tensor and the local map a solve from ``query`` works on.
+    def prepare(self, query: Any) -> Any:
+        """The model's context of a solve from ``query`` (for navigation: ``state, local``).
 
         Raises:
-            SolverDivergedError: if the state is not finite.
+            SolverDivergedError: if the model cannot prepare the query (non-finite state).
         """
-        if not np.all(np.isfinite(query.state)):
-            raise SolverDivergedError(
-                f"the vehicle state {query.state.tolist()} is non-finite; every plan from it "
-                "would have a non-finite cost (check the simulator / state estimate)")
-        state = torch.as_tensor(query.state, device=self.device, dtype=self.dtype)
-        reach = max(float(query.state[3]), self.params.v_max) * self.params.dt * self.horizon
-        return state, local_map(self._on_device(query.map_tensors), state, reach, self.weights)
+        return self.model.prepare(query, self.horizon, self.device, self.dtype)
 
     def sample_noise(self, horizon: int | None = None) -> torch.Tensor:
-        """``K`` unclipped perturbations ``[K, H, 2]`` from the solver's generator."""
+        """``K`` unclipped perturbations ``[K, H, m]`` from the solver's generator."""
         h = self.horizon if horizon is None else horizon
-        z = torch.randn(self.num_samples, h, 2, generator=self.generator, device=self.device,
-                        dtype=self.dtype)
+        z = torch.randn(self.num_samples, h, self._sigma.shape[0], generator=self.generator,
+                        device=self.device, dtype=self.dtype)
         return z * self._sigma
 
-    def evaluate(self, state: torch.Tensor, controls: torch.Tensor, local: dict) -> torch.Tensor:
-        """Costs ``[...]`` of control sequences ``[..., H, 2]`` from ``state``."""
-        states = fast_bicycle_rollout(state, controls, self.params)
-        return navigation_cost(states, controls, local, self.weights, self.v_ref)
+    def evaluate(self, context: Any, controls: torch.Tensor) -> torch.Tensor:
+        """Costs ``[...]`` of control sequences ``[..., H, m]`` from a prepared context."""
+        return self.model.cost(context, self.model.rollout(context, controls), controls)
 
-    def iterate(self, state: torch.Tensor, nominal: torch.Tensor, noise: torch.Tensor,
-                local: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """One MPPI update of ``nominal[H, 2]`` with the given perturbations ``noise[K, H, 2]``.
+    def iterate(self, context: Any, nominal: torch.Tensor, noise: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One MPPI update of ``nominal[H, m]`` with the given perturbations ``noise[K, H, m]``.
 
         Returns:
-            ``(new_nominal[H, 2], sample_costs[K], samples[K, H, 2])``; ``sample_costs``
+            ``(new_nominal[H, m], sample_costs[K], samples[K, H, m])``; ``sample_costs``
             include the perturbation cost when enabled and are ``inf`` where non-finite.
         """
         samples = torch.maximum(torch.minimum(nominal + noise, self._u_max), -self._u_max)
         eps = samples - nominal
-        costs = self.evaluate(state, samples, local)
+        costs = self.evaluate(context, samples)
         if self.perturbation_cost:
             costs = costs + self.temperature * (nominal * eps * self._sigma_inv2).sum((-2, -1))
         costs = torch.nan_to_num(costs, nan=float("inf"), posinf=float("inf"))
@@ -218,70 +325,72 @@ class MPPISolver(SymmetricBounds):
         new = nominal + (w @ eps.reshape(eps.shape[0], -1)).view_as(nominal)
         return new, costs, samples
 
+    def _plans(self, plans: np.ndarray) -> torch.Tensor:
+        g = np.nan_to_num(np.asarray(plans, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        g = np.clip(g.reshape(-1, self.horizon, self.u_scale.shape[0]), self.u_low, self.u_high)
+        return torch.as_tensor(g, device=self.device, dtype=self.dtype)
+
     @torch.no_grad()
-    def evaluate_plan(self, query: NavigationQuery, plan: np.ndarray) -> tuple[float, float]:
-        """``(cost, quality)`` of ``plan`` (``(H, 2)``, physical units): one rollout, no search.
+    def evaluate_plans(self, query: Any, plans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Costs and qualities ``(N,)`` of ``plans`` (``(N, H, m)``): one batched rollout.
 
-        ``quality`` is the plan's unweighted obstacle + border cost (as in :meth:`solve`).
-        Non-finite entries count as 0 and out-of-bound ones are clipped.
+        Non-finite entries count as 0 and out-of-bound ones are clipped (as in :meth:`solve`,
+        without its logged warning: judging a poor guess is what this is for).
         """
-        g = np.nan_to_num(np.asarray(plan, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-        g = np.clip(g.reshape(self.horizon, -1), self.u_low, self.u_high)
-        state, local = self.prepare(query)
-        u = torch.as_tensor(g, device=self.device, dtype=self.dtype)
-        states = fast_bicycle_rollout(state, u, self.params)
-        cost = navigation_cost(states, u, local, self.weights, self.v_ref)
-        terms = navigation_cost_terms(states, u, local, self.weights, self.v_ref)
-        quality = terms["obstacle"].sum() + terms["border"].sum()
-        return float(cost.cpu()), float(quality.cpu())
+        u = self._plans(plans)
+        ctx = self.prepare(query)
+        cost, quality, _ = self.model.assess(ctx, self.model.rollout(ctx, u), u)
+        out = torch.stack([cost, quality]).cpu().numpy().astype(np.float64)
+        return out[0], out[1]
 
-    def solve(self, query: NavigationQuery, initial_guess: np.ndarray) -> SolveResult:
-        """Runs ``iterations`` MPPI updates from ``initial_guess`` (``(H, 2)``, physical units).
+    def evaluate_plan(self, query: Any, plan: np.ndarray) -> tuple[float, float]:
+        """``(cost, quality)`` of ``plan`` (``(H, m)``, physical units): one rollout, no search.
 
-        The result's ``cost`` is that of the returned plan (the final nominal sequence,
-        rolled out once more), ``n_evals`` is ``num_samples * iterations``, ``status`` is
-        ``max_evals`` (the sample budget is always spent), and ``plan_xte`` is the plan's
-        unweighted accumulated obstacle + border cost (0 for a plan that keeps the
-        vehicle disc beyond every margin). ``info`` holds the weighted cost terms of the
-        plan, the best sampled trajectory's cost and the number of obstacles in reach.
+        ``quality`` is the model's plan-quality measure (for navigation the unweighted
+        obstacle + border cost), as in :meth:`solve`.
+        """
+        cost, quality = self.evaluate_plans(query, plan)
+        return float(cost[0]), float(quality[0])
+
+    @torch.no_grad()
+    def solve(self, query: Any, initial_guess: np.ndarray) -> SolveResult:
+        """Runs ``iterations`` MPPI updates from ``initial_guess`` (``(H, m)``, physical units).
+
+        The result's ``cost`` and ``quality`` are those of the returned plan (the final
+        nominal sequence, rolled out once more), ``n_evals`` is ``num_samples *
+        iterations``, ``status`` is ``max_evals`` (the sample budget is always spent).
+        ``info`` holds the model's weighted cost terms of the plan (``cost_terms``), the
+        best sampled trajectory's cost, the device and the model's ``describe`` entries
+        (for navigation ``num_obstacles_local``).
 
         Raises:
-            SolverDivergedError: if the state or every sampled trajectory's cost is
-                non-finite.
+            SolverDivergedError: if the model cannot prepare the query or every sampled
+                trajectory's cost is non-finite.
         """
         t0 = time.perf_counter()
         guess = self.sanitizer(initial_guess)
-        state, local = self.prepare(query)
+        ctx = self.prepare(query)
         nominal = torch.as_tensor(guess, device=self.device, dtype=self.dtype)
         best_sample = torch.full((), float("inf"), device=self.device, dtype=self.dtype)
         for _ in range(self.iterations):
-            nominal, costs, _ = self.iterate(state, nominal, self.sample_noise(), local)
+            nominal, costs, _ = self.iterate(ctx, nominal, self.sample_noise())
             best_sample = torch.minimum(best_sample, costs.min())
         nominal = torch.maximum(torch.minimum(nominal, self._u_max), -self._u_max)
-        states = fast_bicycle_rollout(state, nominal, self.params)
-        terms = navigation_cost_terms(states, nominal, local, self.weights, self.v_ref)
-        w = self.weights
-        parts = torch.stack([
-            w.throttle * terms["throttle"].sum(), w.steer * terms["steer"].sum(),
-            w.speed * terms["speed"].sum(), w.obstacle * terms["obstacle"].sum(),
-            w.border * terms["border"].sum(), w.goal * terms["goal"].sum(),
-            terms["obstacle"].sum(), terms["border"].sum(), best_sample])
+        cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal), nominal)
+        parts = torch.stack([cost, quality, best_sample, *terms.values()])
         parts_np = parts.cpu().numpy().astype(np.float64)  # one device sync
         solution = np.clip(nominal.cpu().numpy().astype(np.float64), -self.u_scale, self.u_scale)
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         elapsed = time.perf_counter() - t0
-        if not np.isfinite(parts_np[8]):
+        if not np.isfinite(parts_np[2]):
             raise SolverDivergedError(
-                f"every MPPI sample from state {query.state.tolist()} had a non-finite cost; the "
-                "vehicle state is invalid or the model diverged (check for NaN in the state)")
-        cost = float(parts_np[:6].sum())
-        status = SolveStatus.MAX_EVALS if np.isfinite(cost) else SolveStatus.FAILED
-        info = {"cost_terms": dict(zip(("throttle", "steer", "speed", "obstacle", "border", "goal"),
-                                       parts_np[:6].tolist())),
-                "best_sample_cost": float(parts_np[8]),
-                "num_obstacles_local": int(local["obstacles"].shape[0]),
+                f"every MPPI sample from the {type(query).__name__} had a non-finite cost; the "
+                "state is invalid or the model diverged (check for NaN in the state)")
+        status = SolveStatus.MAX_EVALS if np.isfinite(parts_np[0]) else SolveStatus.FAILED
+        info = {"cost_terms": dict(zip(terms, parts_np[3:].tolist())),
+                "best_sample_cost": float(parts_np[2]), **self.model.describe(ctx),
                 "device": str(self.device)}
-        return SolveResult(solution=solution, cost=cost, n_evals=self.max_evals,
+        return SolveResult(solution=solution, cost=float(parts_np[0]), n_evals=self.max_evals,
                            solve_time=elapsed, early_stop=False, status=status,
-                           quality=float(parts_np[6] + parts_np[7]), info=info)
+                           quality=float(parts_np[1]), info=info)

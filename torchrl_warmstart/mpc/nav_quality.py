@@ -4,44 +4,37 @@ The navigation counterpart of the accumulated ``|xte|`` the DAgger gate computes
 path tracking: the guess is rolled through the MPPI solver's noise-free model from the
 query's state and the unweighted obstacle and border terms of
 :func:`~torchrl_warmstart.mpc.nav_costs.navigation_cost_terms` are summed over the
-horizon, the same measure as :attr:`SolveResult.plan_xte
-<torchrl_warmstart.mpc.solver.SolveResult.plan_xte>` of an MPPI solve. It is 0 for a plan
+horizon, the same measure as :attr:`SolveResult.quality
+<torchrl_warmstart.mpc.solver.SolveResult.quality>` of an MPPI solve. It is 0 for a plan
 that keeps the vehicle disc beyond every margin, below 1 per step in the margin zones,
 and at least ``weights.collision`` (100) per step in contact.
 """
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from torchrl_warmstart.mpc.mppi import MPPISolver, fast_bicycle_rollout
-from torchrl_warmstart.mpc.nav_costs import navigation_cost_terms
 from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+from torchrl_warmstart.mpc.solver import Solver
 
 __all__ = ["mppi_plan_quality"]
 
 
-@torch.no_grad()
-def mppi_plan_quality(solver: MPPISolver, query: NavigationQuery, guess: np.ndarray) -> float:
+def mppi_plan_quality(solver: Solver, query: NavigationQuery, guess: np.ndarray) -> float:
     """Unweighted accumulated obstacle + border cost of the plan of ``guess`` (``(H, 2)``).
 
-    Non-finite guess entries count as 0 and out-of-bound ones are clipped, as the solver
-    does (without its logged warning: a poor guess is what this function is for).
+    A thin wrapper over ``solver.evaluate_plan(query, guess)[1]``: non-finite guess
+    entries count as 0 and out-of-bound ones are clipped, as the solver does (without
+    its logged warning: a poor guess is what this function is for).
 
     Raises:
         SolverDivergedError: if the query's state is not finite.
 
     Examples:
         >>> from torchrl_warmstart.maps import get_map
+        >>> from torchrl_warmstart.mpc.mppi import MPPISolver
         >>> m = get_map("straight_0")
         >>> q = NavigationQuery.from_map(m, m.spawn_states(v0=0.0)[0])
         >>> mppi_plan_quality(MPPISolver(), q, np.zeros((25, 2)))  # standing still, clear
         0.0
     """
-    g = np.nan_to_num(np.asarray(guess, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    g = np.clip(g.reshape(solver.horizon, -1), solver.u_low, solver.u_high)
-    state, local = solver.prepare(query)
-    u = torch.as_tensor(g, device=solver.device, dtype=solver.dtype)
-    states = fast_bicycle_rollout(state, u, solver.params)
-    terms = navigation_cost_terms(states, u, local, solver.weights, solver.v_ref)
-    return float((terms["obstacle"].sum() + terms["border"].sum()).cpu())
+    return solver.evaluate_plan(query, guess)[1]
