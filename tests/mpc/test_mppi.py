@@ -205,3 +205,98 @@ def test_cuda_matches_cpu(open_road):
     gpu = MPPISolver(num_samples=64, seed=0, device="cuda").solve(q, np.zeros((25, 2)))
     assert gpu.info["device"].startswith("cuda") and gpu.solution.shape == (25, 2)
     assert np.isfinite(gpu.cost)
+
+
+# ---------------------------------------------------------------- the generic solver
+DT = 0.1
+
+
+def _double_integrator(x0, u):
+    """``x0 = (p, v)``, ``u = a``: states ``[..., H, 2]`` after each step (no Python loop)."""
+    v = x0[1] + DT * torch.cumsum(u[..., 0], -1)
+    p = x0[0] + DT * torch.cumsum(v, -1)
+    return torch.stack([p, v], -1)
+
+
+def _to_target(states, u):
+    return (states[..., 0] - 1.0) ** 2 + 0.01 * u[..., 0] ** 2  # [..., H]
+
+
+def _at_rest(states, u):
+    return 10.0 * states[..., -1, 1] ** 2
+
+
+def test_generic_solver_solves_a_problem_without_navigation_code():
+    solver = MPPISolver(dynamics=_double_integrator, running_cost=_to_target,
+                        terminal_cost=_at_rest, horizon=30, num_samples=256, iterations=10,
+                        u_max=[2.0], noise_sigma=[1.0], temperature=0.5, seed=0)
+    x0 = np.array([0.0, 0.0])
+    zeros = np.zeros((30, 1))
+    c0, q0 = solver.evaluate_plan(x0, zeros)
+    assert c0 == pytest.approx(30.0) and q0 == c0  # quality defaults to the cost
+    res = solver.solve(x0, zeros)
+    assert res.solution.shape == (30, 1) and np.all(np.abs(res.solution) <= 2.0)
+    assert res.n_evals == 2560 and res.cost < 0.5 * c0
+    assert solver.evaluate_plan(x0, res.solution)[0] == pytest.approx(res.cost, rel=1e-5)
+    traj = _double_integrator(torch.tensor(x0), torch.tensor(res.solution))
+    assert abs(float(traj[-1, 0]) - 1.0) < 0.3  # it drives towards the target
+    assert res.info["cost_terms"] == {}
+
+
+def test_a_model_subclass_with_its_own_context_and_quality():
+    from torchrl_warmstart.mpc.mppi import MPPIModel
+
+    class Reach(MPPIModel):  # x' = u in 1-D, the target is part of the query
+        def prepare(self, query, horizon, device, dtype):
+            return {"x0": torch.tensor(query["x0"], device=device, dtype=dtype),
+                    "target": float(query["target"])}
+
+        def rollout(self, ctx, u):
+            return ctx["x0"] + DT * torch.cumsum(u, -2)
+
+        def cost(self, ctx, x, u):
+            return ((x[..., 0] - ctx["target"]) ** 2).sum(-1)
+
+        def quality(self, ctx, x, u):
+            return (x[..., -1, 0] - ctx["target"]).abs()
+
+        def describe(self, ctx):
+            return {"target": ctx["target"]}
+
+    solver = MPPISolver(Reach(), horizon=20, num_samples=128, iterations=5, u_max=[3.0],
+                        noise_sigma=[1.0], seed=0)
+    q = {"x0": [0.0], "target": -2.0}
+    before = solver.evaluate_plan(q, np.zeros((20, 1)))
+    assert before[1] == pytest.approx(2.0)
+    res = solver.solve(q, np.zeros((20, 1)))
+    assert res.cost < before[0] and res.quality < before[1] and res.info["target"] == -2.0
+
+
+def test_mppi_module_imports_nothing_navigation_specific():
+    import ast
+    import inspect
+
+    import torchrl_warmstart.mpc.mppi as mppi
+
+    tree = ast.parse(inspect.getsource(mppi))
+    top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+    names = [n.module for n in top if isinstance(n, ast.ImportFrom)] + \
+        [a.name for n in top if isinstance(n, ast.Import) for a in n.names]
+    assert not [n for n in names if any(w in n for w in ("nav", "maps", "dynamics"))], names
+
+
+def test_model_arguments_are_checked_and_attributes_forward_to_the_model():
+    kw = dict(dynamics=_double_integrator, running_cost=_to_target)
+    with pytest.raises(ValueError, match="u_max"):
+        MPPISolver(**kw, noise_sigma=[1.0])
+    with pytest.raises(ValueError, match="steer_max"):
+        MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0], steer_max=0.5)
+    with pytest.raises(ValueError, match="1 positive stds"):
+        MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0, 2.0])
+    with pytest.raises(ValueError, match="both dynamics and running_cost"):
+        MPPISolver(dynamics=_double_integrator, u_max=[1.0], noise_sigma=[1.0])
+    nav = MPPISolver(v_ref=6.0, steer_max=0.5)
+    assert nav.v_ref == 6.0 and nav.weights is nav.model.weights
+    assert nav.u_scale.tolist() == [0.5, 5.0]
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        nav.nope
