@@ -1,0 +1,105 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from torchrl_warmstart.maps import get_map
+from torchrl_warmstart.mpc.cobyla import CobylaSolver
+from torchrl_warmstart.mpc.mppi import MPPISolver
+from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
+from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.mpc.solver import Solver
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+class _Case:
+    """A solver factory, a query where zeros is a poor start, and an expert's plan."""
+
+    def __init__(self, make, query, expert):
+        self.make, self.query = make, query
+        self.good = expert.solve(query, np.zeros((25, 2))).solution
+        self.bad = np.tile(-make().u_scale * 0.9, (25, 1))  # hard right, braking
+
+
+@pytest.fixture(scope="module", params=["cobyla", "mppi"])
+def case(request, gen_track) -> _Case:
+    if request.param == "cobyla":
+        pose = gen_track.pose_at(5.0)
+        off = 0.4 * np.array([-math.sin(pose[2]), math.cos(pose[2])])  # 0.4 m left of the line
+        q = PathTrackingQuery(gen_track, np.r_[pose[:2] + off, pose[2] - 0.1, 8.0], np.zeros(2))
+        return _Case(lambda: CobylaSolver(max_evals=60, early_stop=False), q,
+                     CobylaSolver(max_evals=400, early_stop=False))
+    m = get_map("straight_0")
+    q = NavigationQuery.from_map(m, m.spawn_states(v0=2.0)[0])  # slow: zeros stays slow
+    return _Case(lambda: MPPISolver(num_samples=64, seed=0), q,
+                 MPPISolver(num_samples=400, iterations=10, seed=0))
+
+
+def test_it_is_a_solver_and_checks_its_candidates(case):
+    inner = case.make()
+    p = PortfolioSolver(inner)
+    assert isinstance(p, Solver) and p.candidates == PORTFOLIO_CANDIDATES
+    assert p.horizon == inner.horizon and p.max_evals == inner.max_evals + 3
+    assert np.array_equal(p.u_scale, inner.u_scale) and p.u_low is not None  # forwarded
+    for bad in ([], ["guess", "guess"], ["learned"]):
+        with pytest.raises(ValueError, match="portfolio candidates"):
+            PortfolioSolver(inner, bad)
+    assert with_portfolio(inner, None) is inner and with_portfolio(inner, []) is inner
+
+
+def test_it_picks_the_cheapest_candidate(case):
+    p = PortfolioSolver(case.make())
+    res = p.solve(case.query, case.bad)
+    # first solve of an episode: no previous solution yet
+    costs = res.info["portfolio_costs"]
+    assert set(costs) == {"guess", "zeros"} and res.info["portfolio_evals"] == 2
+    for name, plan in (("guess", case.bad), ("zeros", np.zeros((25, 2)))):
+        assert costs[name] == pytest.approx(p.evaluate_plan(case.query, plan)[0], rel=1e-6)
+    assert costs["guess"] > costs["zeros"] and res.info["portfolio_choice"] == "zeros"
+    # second solve: the previous solution shifted beats both the bad guess and zeros
+    res2 = p.solve(case.query, case.bad)
+    costs2 = res2.info["portfolio_costs"]
+    assert set(costs2) == {"guess", "previous", "zeros"}
+    assert res2.info["portfolio_choice"] == min(costs2, key=costs2.get) == "previous"
+    assert p.counts == {"guess": 0, "previous": 1, "zeros": 1}
+
+
+def test_a_best_guess_solves_like_the_plain_solver(case):
+    plain = case.make().solve(case.query, case.good)
+    p = PortfolioSolver(case.make())
+    res = p.solve(case.query, case.good)
+    assert res.info["portfolio_choice"] == "guess"
+    assert np.array_equal(res.solution, plain.solution) and res.cost == plain.cost
+    assert res.quality == plain.quality and res.status == plain.status
+    assert res.n_evals == plain.n_evals + 2  # guess and zeros evaluated once each
+    assert res.solve_time > 0 and res.n_evals <= p.max_evals
+    assert set(plain.info) <= set(res.info)
+
+
+def test_reset_drops_the_previous_solution(case):
+    p = PortfolioSolver(case.make())
+    p.solve(case.query, case.good)
+    assert [n for n, _ in p.candidate_plans(case.good)] == ["guess", "previous", "zeros"]
+    p.reset()
+    assert [n for n, _ in p.candidate_plans(case.good)] == ["guess", "zeros"]
+    assert p.solve(case.query, case.bad).info["portfolio_evals"] == 2
+
+
+def test_identical_candidates_are_evaluated_once(case):
+    p = PortfolioSolver(case.make())
+    res = p.solve(case.query, np.zeros((25, 2)))
+    assert res.info["portfolio_costs"].keys() == {"guess"} and res.info["portfolio_evals"] == 1
+    with pytest.raises(ValueError, match="expected \\(25, 2\\)"):
+        p.solve(case.query, np.zeros((10, 2)))
+
+
+def test_cobyla_early_stop_counts_the_candidates(gen_track):
+    # a stop rule every plan meets: COBYLA stops at its first evaluation (the chosen start)
+    solver = CobylaSolver(max_evals=60, early_stop=True, early_stop_xte=1e9)
+    q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(0.0), 8.0], np.zeros(2))
+    res = PortfolioSolver(solver).solve(q, np.full((25, 2), 0.1))
+    assert res.early_stop and res.n_evals == 2 + 1

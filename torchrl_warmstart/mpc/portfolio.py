@@ -1,0 +1,181 @@
+"""Portfolio warm start: evaluate a few candidate starts once each, solve from the best.
+
+MISO (Sharony et al., 2024) guards a learned initial guess this way: the candidates
+(the given guess, the previous solution shifted by one step, all zeros) are each
+evaluated once with the solver's own cost (``solver.evaluate_plan``) and the solve
+starts from the cheapest, so that a learned start is never worse than the classical
+ones at the start of the search. :class:`PortfolioSolver` wraps any
+:class:`~torchrl_warmstart.mpc.solver.Solver` (COBYLA and MPPI alike) and is one
+itself.
+
+Accounting, so that a portfolio is compared honestly with a plain solver:
+
+- ``n_evals`` is the inner solver's count plus one per candidate evaluated. For COBYLA
+  the chosen candidate is evaluated again as the optimizer's first point (that
+  evaluation really runs twice), so a solve that early-stops at once reports
+  ``n_candidates + 1``. For MPPI each candidate is one rollout, counted like a sample.
+- ``solve_time`` is the inner solve's time plus the wall time of the candidate
+  evaluations and the choice.
+- ``max_evals`` is the inner cap plus the number of candidates (the most a solve reports).
+
+Candidates whose plans are identical (e.g. the first step of an episode, where the
+guess of a zeros policy is the zeros plan) are evaluated once, under the first name.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.mpc.solver import SolveResult, Solver
+
+__all__ = ["PORTFOLIO_CANDIDATES", "PortfolioSolver", "with_portfolio"]
+
+log = get_logger(__name__)
+
+#: the candidate starts a portfolio can hold, in their default order (the first wins ties)
+PORTFOLIO_CANDIDATES = ("guess", "previous", "zeros")
+
+
+class PortfolioSolver:
+    """A :class:`~torchrl_warmstart.mpc.solver.Solver` that starts from the best of a few starts.
+
+    Each solve evaluates the candidate starts once (``solver.evaluate_plan``, or
+    ``solver.evaluate_plans`` in one batch when the solver has it, as
+    :class:`~torchrl_warmstart.mpc.mppi.MPPISolver` does), picks the lowest cost (ties:
+    the earlier candidate) and runs ``solver.solve`` from it. The wrapper keeps the last
+    solution for the ``"previous"`` candidate; :meth:`reset` forgets it (call it at the
+    start of every episode; until a first solve there is no previous candidate).
+    Attributes it does not have are looked up on the wrapped solver.
+
+    Args:
+        solver: the solver to wrap.
+        candidates: a non-empty subset of :data:`PORTFOLIO_CANDIDATES`, in tie-break order.
+
+    Examples:
+        >>> from torchrl_warmstart.mpc import CobylaSolver, PathTrackingQuery
+        >>> from torchrl_warmstart.tracks import generate_track
+        >>> track = generate_track(0)
+        >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
+        >>> solver = PortfolioSolver(CobylaSolver(max_evals=60))
+        >>> res = solver.solve(q, np.full((25, 2), 0.9))  # a poor guess: full lock
+        >>> res.info["portfolio_choice"], res.n_evals <= solver.max_evals
+        ('zeros', True)
+    """
+
+    def __init__(self, solver: Solver, candidates: Sequence[str] = PORTFOLIO_CANDIDATES) -> None:
+        candidates = tuple(candidates)
+        bad = [c for c in candidates if c not in PORTFOLIO_CANDIDATES]
+        if not candidates or bad or len(set(candidates)) != len(candidates):
+            raise ValueError(f"portfolio candidates must be distinct names from "
+                             f"{list(PORTFOLIO_CANDIDATES)}, at least one; got {list(candidates)}")
+        for attr in ("solve", "evaluate_plan", "horizon", "max_evals", "u_scale"):
+            if not hasattr(solver, attr):
+                raise TypeError(f"PortfolioSolver needs a solver with {attr!r} (the Solver "
+                                f"protocol and u_scale); got {type(solver).__name__}")
+        self.solver = solver
+        self.candidates = candidates
+        self.counts = {c: 0 for c in candidates}
+        self._previous: np.ndarray | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        # only called when normal lookup fails: forward public names to the wrapped solver
+        if name.startswith("_") or name == "solver":
+            raise AttributeError(name)
+        try:
+            return getattr(self.__dict__["solver"], name)
+        except (KeyError, AttributeError):
+            raise AttributeError(f"PortfolioSolver (and its solver) has no attribute "
+                                 f"{name!r}") from None
+
+    @property
+    def horizon(self) -> int:
+        return int(self.solver.horizon)
+
+    @property
+    def max_evals(self) -> int:
+        """The wrapped cap plus one evaluation per candidate."""
+        return int(self.solver.max_evals) + len(self.candidates)
+
+    @property
+    def u_scale(self) -> np.ndarray:
+        return self.solver.u_scale
+
+    def reset(self) -> None:
+        """Forgets the previous solution (and resets the wrapped solver when it can)."""
+        self._previous = None
+        inner = getattr(self.solver, "reset", None)
+        if callable(inner):
+            inner()
+
+    def evaluate_plan(self, query: Any, plan: np.ndarray) -> tuple[float, float]:
+        """The wrapped solver's ``(cost, quality)`` of ``plan``."""
+        return self.solver.evaluate_plan(query, plan)
+
+    def candidate_plans(self, initial_guess: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """The ``(name, plan)`` pairs a solve from ``initial_guess`` evaluates, duplicates dropped."""
+        shape = (self.horizon, np.asarray(self.u_scale).shape[0])
+        guess = np.asarray(initial_guess, dtype=np.float64)
+        if guess.size != shape[0] * shape[1]:
+            raise ValueError(f"initial guess has shape {guess.shape}, expected {shape} "
+                             "(horizon, controls)")
+        plans = {"guess": guess.reshape(shape), "zeros": np.zeros(shape)}
+        if self._previous is not None:
+            prev = self._previous
+            plans["previous"] = np.concatenate([prev[1:], prev[-1:]], axis=0)
+        out: list[tuple[str, np.ndarray]] = []
+        for name in self.candidates:
+            plan = plans.get(name)
+            if plan is not None and not any(np.array_equal(plan, p) for _, p in out):
+                out.append((name, plan))
+        return out
+
+    def _costs(self, query: Any, plans: list[np.ndarray]) -> np.ndarray:
+        batched = getattr(self.solver, "evaluate_plans", None)
+        if callable(batched):
+            costs = np.asarray(batched(query, np.stack(plans))[0], dtype=np.float64)
+        else:
+            costs = np.array([self.solver.evaluate_plan(query, p)[0] for p in plans])
+        return np.where(np.isfinite(costs), costs, np.inf)
+
+    def solve(self, query: Any, initial_guess: np.ndarray) -> SolveResult:
+        """Evaluates the candidates, solves from the cheapest and remembers the solution.
+
+        ``info`` gains ``portfolio_choice`` (the chosen candidate's name),
+        ``portfolio_costs`` (each evaluated candidate's cost) and ``portfolio_evals``.
+        """
+        t0 = time.perf_counter()
+        named = self.candidate_plans(initial_guess)
+        costs = self._costs(query, [p for _, p in named])
+        best = int(np.argmin(costs))  # the first of equal costs
+        choice, start = named[best]
+        t_choice = time.perf_counter() - t0
+        result = self.solver.solve(query, start)
+        self._previous = np.array(result.solution, dtype=np.float64, copy=True)
+        self.counts[choice] += 1
+        info = dict(result.info)
+        info.update(portfolio_choice=choice, portfolio_evals=len(named),
+                    portfolio_costs={n: float(c) for (n, _), c in zip(named, costs)})
+        return dataclasses.replace(result, n_evals=result.n_evals + len(named),
+                                   solve_time=result.solve_time + t_choice, info=info)
+
+
+def with_portfolio(solver: Solver, candidates: Sequence[str] | None) -> Solver:
+    """``solver`` wrapped in a :class:`PortfolioSolver`, or unchanged for ``None`` / ``[]``.
+
+    The config hook: ``solver.portfolio: [guess, previous, zeros]`` (or ``null``, the
+    default: no portfolio).
+
+    Examples:
+        >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> type(with_portfolio(CobylaSolver(), ["guess", "zeros"])).__name__
+        'PortfolioSolver'
+        >>> type(with_portfolio(CobylaSolver(), None)).__name__
+        'CobylaSolver'
+    """
+    if not candidates:
+        return solver
+    return PortfolioSolver(solver, candidates)
