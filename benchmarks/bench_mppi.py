@@ -14,6 +14,10 @@ sequence), in interleaved blocks so that a change of machine load hits both alik
 for a state next to obstacles and one on open road. Threads default to 1: at K = 200
 the tensors are small, and extra threads only add contention.
 
+The script also times the portfolio start (:class:`~torchrl_warmstart.mpc.portfolio.
+PortfolioSolver`: three candidate starts evaluated in one batched rollout before the
+solve) against the plain solve, interleaved the same way, and prints the ratio.
+
 Usage::
 
     pip install -c constraints.txt pytorch-mppi    # once (it does not touch torch)
@@ -138,6 +142,25 @@ def time_both(ours, theirs, ctx, query, guess, reps: int, block: int = 20) -> di
     return {"ours_ms": mo, "pytorch_mppi_ms": mt, "ratio": mo / mt, "n": len(t_ours)}
 
 
+def time_portfolio(ours, query, guess, reps: int, block: int = 20) -> dict:
+    """Median ms of a plain solve and of a portfolio solve (three candidates) from ``guess``."""
+    from torchrl_warmstart.mpc.portfolio import PortfolioSolver
+
+    portfolio = PortfolioSolver(ours)
+    for _ in range(10):  # warm-up; from the second solve on there is a previous solution
+        ours.solve(query, guess)
+        portfolio.solve(query, guess)
+    t_plain, t_port = [], []
+    while len(t_plain) < reps:
+        for solve, out in ((ours.solve, t_plain), (portfolio.solve, t_port)):
+            for _ in range(block):
+                t0 = time.perf_counter()
+                solve(query, guess)
+                out.append(time.perf_counter() - t0)
+    mp, mq = float(np.median(t_plain) * 1e3), float(np.median(t_port) * 1e3)
+    return {"plain_ms": mp, "portfolio_ms": mq, "ratio": mq / mp, "n": len(t_plain)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--map", default="straight_1")
@@ -171,7 +194,8 @@ def main(argv=None) -> int:
         same = eq["cost_max_rel_diff"] < 1e-4 and eq["update_max_abs_diff"] < 1e-4
         ok &= same
         tm = time_both(ours, theirs, ctx, q, guess, args.reps)
-        report["scenes"][name] = {"check": eq, "timing": tm,
+        tp = time_portfolio(ours, q, guess, args.reps)
+        report["scenes"][name] = {"check": eq, "timing": tm, "portfolio": tp,
                                   "local_obstacles": int(ours.prepare(q)[1]["obstacles"].shape[0])}
         print(f"\n== {name} ({report['scenes'][name]['local_obstacles']} obstacles in reach) ==")
         print(f"same costs on identical perturbations: {'yes' if same else 'NO'} "
@@ -181,6 +205,8 @@ def main(argv=None) -> int:
         print(f"ours          {tm['ours_ms']:7.3f} ms per command")
         print(f"pytorch_mppi  {tm['pytorch_mppi_ms']:7.3f} ms per command")
         print(f"ratio         {tm['ratio']:7.3f}  (target <= 0.333)")
+        print(f"portfolio     {tp['portfolio_ms']:7.3f} ms vs plain {tp['plain_ms']:.3f} ms "
+              f"(x{tp['ratio']:.2f}, three candidates)")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(report, f, indent=1)

@@ -1,4 +1,5 @@
-# Batched torch MPPI navigation MPC (Domain B, torchrl_warmstart.mpc.mppi.MPPISolver).
+# Batched torch MPPI navigation MPC (Domain B): torchrl_warmstart.mpc.mppi.MPPISolver on
+# the navigation model torchrl_warmstart.mpc.nav_model.NavigationMPPIModel.
 # The policy's guess is its nominal sequence; one solve = `iterations` MPPI updates of
 # `num_samples` sampled sequences each.
 name: mppi
