@@ -150,10 +150,10 @@ class NavigationMPPIModel(MPPIModel):
                ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         """Cost, quality and the weighted cost terms of ``states`` / ``controls``, in one pass."""
         t = navigation_cost_terms(states, controls, context.local, self.weights, self.v_ref)
-        w = self.weights
-        terms = {k: getattr(w, k) * t[k].sum(-1) for k in COST_TERMS}
+        sums = {k: t[k].sum(-1) for k in COST_TERMS}
+        terms = {k: getattr(self.weights, k) * v for k, v in sums.items()}
         cost = torch.stack(list(terms.values())).sum(0)
-        return cost, t["obstacle"].sum(-1) + t["border"].sum(-1), terms
+        return cost, sums["obstacle"] + sums["border"], terms
 
     def describe(self, context: NavigationContext) -> dict:
         return {"num_obstacles_local": int(context.local["obstacles"].shape[0])}
