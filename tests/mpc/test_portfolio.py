@@ -51,6 +51,19 @@ def test_it_is_a_solver_and_checks_its_candidates(case):
     assert with_portfolio(inner, None) is inner and with_portfolio(inner, []) is inner
 
 
+def test_the_config_hook_takes_a_hydra_list(case):
+    from omegaconf import OmegaConf
+
+    inner = case.make()
+    cfg = OmegaConf.create({"portfolio": ["previous", "guess"]})
+    p = with_portfolio(inner, cfg.portfolio)
+    assert isinstance(p, PortfolioSolver) and p.candidates == ("previous", "guess")
+    with pytest.raises(ValueError, match="solver.portfolio"):
+        with_portfolio(inner, "guess")
+    with pytest.raises(ValueError, match="solver.portfolio.*distinct names"):
+        with_portfolio(inner, ["guess", "learned"])
+
+
 def test_it_picks_the_cheapest_candidate(case):
     p = PortfolioSolver(case.make())
     res = p.solve(case.query, case.bad)

@@ -176,6 +176,12 @@ def with_portfolio(solver: Solver, candidates: Sequence[str] | None) -> Solver:
         >>> type(with_portfolio(CobylaSolver(), None)).__name__
         'CobylaSolver'
     """
-    if not candidates:
+    if candidates is None or (not isinstance(candidates, str) and len(candidates) == 0):
         return solver
-    return PortfolioSolver(solver, candidates)
+    if isinstance(candidates, str):
+        raise ValueError(f"solver.portfolio={candidates!r} must be a list of candidate names "
+                         f"from {list(PORTFOLIO_CANDIDATES)} (or null), e.g. [guess, previous, zeros]")
+    try:
+        return PortfolioSolver(solver, [str(c) for c in candidates])
+    except ValueError as err:
+        raise ValueError(f"solver.portfolio={list(candidates)}: {err}") from err
