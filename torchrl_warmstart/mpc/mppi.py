@@ -75,7 +75,8 @@ class MPPIModel:
         Raises:
             SolverDivergedError: when the query cannot be solved (e.g. a non-finite state).
         """
-        x0 = torch.as_tensor(np.asarray(query), device=device, dtype=dtype)
+        x0 = query if torch.is_tensor(query) else np.asarray(query, dtype=np.float64)
+        x0 = torch.as_tensor(x0, device=device, dtype=dtype)
         if not bool(torch.isfinite(x0).all()):
             raise SolverDivergedError(f"the initial state {x0.tolist()} is non-finite; every "
                                       "plan from it would have a non-finite cost")
