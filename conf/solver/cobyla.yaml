@@ -19,3 +19,4 @@ weights:
   steer_rate: 1.0
   throttle_rate: 0.001
 reward_mode: time          # time (paper: -solve time - xte) | evals (-n_evals/cap - xte, deterministic)
+portfolio: null            # [guess, previous, zeros]: start from the best of these (MISO)

@@ -27,4 +27,5 @@ weights:
   collision: 100.0
 device: auto               # CUDA when available, else CPU
 seed: null                 # the solver's own generator; null: the env seed (builders_nav)
+portfolio: null            # [guess, previous, zeros]: start from the best of these (MISO)
 reward_mode: plant         # the transform keeps the plant's reward (no solve-time term)

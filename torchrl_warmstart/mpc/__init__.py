@@ -1,9 +1,19 @@
-"""MPC solvers (COBYLA; MPPI later), their costs and the classical warm starts."""
+"""MPC solvers (generic COBYLA and MPPI), stop rules, portfolio starts, classical warm starts.
+
+The solvers know nothing of TorchRL nor of any domain: COBYLA minimizes an objective
+``z -> (cost, quality)``, MPPI samples an :class:`MPPIModel`; the problem-specific
+models (path-tracking cost, navigation model) live beside them until a problem builds them.
+"""
 from __future__ import annotations
 
 from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
                                           available_backends)
 from torchrl_warmstart.mpc.costs import CostWeights, PathTrackingCost, path_tracking_cost
+from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
+from torchrl_warmstart.mpc.nav_model import (NavigationContext, NavigationMPPIModel,
+                                             fast_bicycle_rollout)
+from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
@@ -13,9 +23,17 @@ __all__ = [
     "COBYLA_BACKENDS",
     "CobylaSolver",
     "CostWeights",
+    "FunctionalMPPIModel",
     "GuessSanitizer",
+    "MPPIModel",
+    "MPPISolver",
+    "NavigationContext",
+    "NavigationMPPIModel",
+    "NavigationQuery",
+    "PORTFOLIO_CANDIDATES",
     "PathTrackingCost",
     "PathTrackingQuery",
+    "PortfolioSolver",
     "PreviousSolutionWarmStart",
     "SolveResult",
     "SolveStatus",
@@ -23,6 +41,8 @@ __all__ = [
     "SolverDivergedError",
     "ZerosWarmStart",
     "available_backends",
+    "fast_bicycle_rollout",
     "path_tracking_cost",
     "shift_solution",
+    "with_portfolio",
 ]

@@ -23,6 +23,7 @@ from torchrl_warmstart.maps.io import MAP_SPLITS, MapFormatError, get_map, list_
 from torchrl_warmstart.maps.navmap import NavMap
 from torchrl_warmstart.mpc.mppi import MPPISolver
 from torchrl_warmstart.mpc.nav_costs import NavCostWeights
+from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
 from torchrl_warmstart.problems.path_tracking import bicycle_params
 
@@ -35,7 +36,7 @@ ENV_KEYS = ("name", "map_dir", "train_maps", "test_maps", "wheelbase", "dt", "v_
 _REWARD_KEYS = ("progress", "goal_bonus")
 SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature",
                "noise_sigma", "perturbation_cost", "weights", "v_ref", "device", "seed",
-               "reward_mode")
+               "reward_mode", "portfolio")
 #: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
 EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma")
 _WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
@@ -143,8 +144,9 @@ class NavigationProblem(Problem):
         if sigma is None or len(sigma) != 2:
             raise ConfigError(f"solver.noise_sigma={sigma!r} must be two stds [steer, throttle]")
         solver_seed = s.get("seed") if s.get("seed") is not None else seed
+        portfolio = s.pop("portfolio", None)
         try:
-            return MPPISolver(
+            return with_portfolio(MPPISolver(
                 horizon=int(s.get("horizon", 25)), num_samples=int(s.get("num_samples", 200)),
                 iterations=int(s.get("iterations", 1)),
                 temperature=float(s.get("temperature", 1.0)),
@@ -153,7 +155,8 @@ class NavigationProblem(Problem):
                 weights=nav_cost_weights(s, e), params=bicycle_params(e),
                 v_ref=float(s.get("v_ref", 8.0)),
                 perturbation_cost=bool(s.get("perturbation_cost", False)),
-                device=s.get("device"), seed=None if solver_seed is None else int(solver_seed))
+                device=s.get("device"), seed=None if solver_seed is None else int(solver_seed)),
+                portfolio)
         except KeyError as err:
             raise ConfigError(f"env.{err.args[0]} is missing (conf/env/nav.yaml)") from err
         except (ValueError, RuntimeError, TypeError) as err:
@@ -164,7 +167,9 @@ class NavigationProblem(Problem):
     def make_expert(self, seed: int | None = None) -> MPPISolver:
         """The ``solver`` group with the ``expert`` group's larger budget on top."""
         x = {k: v for k, v in self.expert_cfg.items() if k != "name"}
-        return self.make_solver(seed=seed, **x)
+        if seed is not None:
+            x["seed"] = seed  # the expert's stream is the caller's (a data shard, the gate)
+        return self.make_solver(portfolio=None, **x)
 
     def make_plant(self, scenes: Sequence[NavMap], seed: int | None = None,
                    solver: MPPISolver | None = None, **overrides: Any) -> NavigationEnv:

@@ -19,6 +19,7 @@ from torchrl_warmstart.envs.path_tracking import PathTrackingEnv
 from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
 from torchrl_warmstart.mpc.costs import CostWeights
+from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
 from torchrl_warmstart.tracks.registry import get_track
 from torchrl_warmstart.tracks.track import Track
@@ -29,7 +30,7 @@ ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt
             "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
             "lookahead_spacing", "random_start", "v0", "max_steps")
 SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "early_stop", "early_stop_xte",
-               "rhobeg", "rhoend", "v_ref", "weights", "reward_mode")
+               "rhobeg", "rhoend", "v_ref", "weights", "reward_mode", "portfolio")
 EXPERT_KEYS = ("max_evals", "early_stop")
 
 
@@ -123,13 +124,21 @@ class PathTrackingProblem(Problem):
 
     def make_solver(self, budget: int | None = None, seed: int | None = None,
                     **overrides: Any) -> CobylaSolver:
-        """The COBYLA MPC; ``budget`` is its evaluation cap (COBYLA is deterministic: no seed)."""
+        """The COBYLA MPC; ``budget`` is its evaluation cap (COBYLA is deterministic: no seed).
+
+        With ``solver.portfolio`` (e.g. ``[guess, previous, zeros]``) it is wrapped in a
+        :class:`~torchrl_warmstart.mpc.portfolio.PortfolioSolver` (never the expert).
+        """
         s = dict(self.solver_cfg)
         s.update(overrides)
         if budget is not None:
             s["max_evals"] = int(budget)
         check_keys(s, SOLVER_KEYS, "solver")
-        return self._solver(s)
+        portfolio = s.pop("portfolio", None)
+        try:
+            return with_portfolio(self._solver(s), portfolio)
+        except ValueError as err:
+            raise ConfigError(str(err)) from err
 
     def make_expert(self, seed: int | None = None) -> CobylaSolver:
         """The solver from zeros with the ``expert`` group's cap and stop rule (default off)."""
@@ -137,7 +146,7 @@ class PathTrackingProblem(Problem):
         if "max_evals" not in x:
             raise ConfigError("expert.max_evals is missing (conf/expert/cobyla.yaml)")
         return self.make_solver(max_evals=int(x["max_evals"]),
-                                early_stop=bool(x.get("early_stop", False)))
+                                early_stop=bool(x.get("early_stop", False)), portfolio=None)
 
     def make_plant(self, scenes: Sequence[Track], seed: int | None = None, solver=None,
                    **overrides: Any) -> PathTrackingEnv:
