@@ -1,5 +1,9 @@
 # python -m torchrl_warmstart.train +exp=f1_cobyla [key=value ...]
 # Phase 1 (expert data + behaviour cloning), Phase 2 (DDPG + gated DAgger), evaluation.
+# The generic groups (policy, loss, buffer, collector, bc, logger, eval, data) are
+# structured configs: their keys, types and defaults are the dataclasses of
+# torchrl_warmstart/config/schema.py (`--cfg job` prints the composed config); env, solver
+# and expert are the problem's groups (conf/env, conf/solver, conf/expert).
 defaults:
   - env: f1tenth
   - solver: cobyla          # the fast MPC the policy warm-starts (cap 100, early stop on)
@@ -12,6 +16,7 @@ defaults:
   - logger: csv
   - ablation: full
   - eval: default
+  - data: default
   - _self_
 
 exp_name: default
@@ -21,14 +26,6 @@ overwrite: false            # allow starting over in a non-empty run directory
 fork: false                 # with resume=true and a changed config: start a new run beside it
 device: cpu
 threads: 1                  # torch intra-op threads (1: parallel multirun jobs don't oversubscribe)
-# Expert data is shared by every run with the same env/expert/data settings (keyed by a hash),
-# so an ablation multirun collects it once. Writes are atomic and resumable.
-data:
-  num_pairs: 20000
-  shard_size: 500
-  n_workers: 2
-  seed: 0                   # data seed (independent of the run seed, so ablations share it)
-  dir: ${oc.env:HOME}/.cache/torchrl_warmstart/expert
 progress_bar: true
 
 hydra:

@@ -77,8 +77,8 @@ def test_rerun_needs_resume_and_resume_skips_done_phases(smoke_run):
 def test_resume_with_a_changed_config_is_refused_and_fork_starts_a_new_run(smoke_run):
     tmp, run_dir, _ = smoke_run
     config_before = (run_dir / "config.yaml").read_text()
-    changed = ("resume=true", "collector.total_frames=200", "ablation.lambda_=0.5")
-    with pytest.raises(ConfigError, match=r"\['ablation.lambda_', 'collector.total_frames'\]"):
+    changed = ("resume=true", "collector.total_frames=200", "loss.lambda_=0.5")
+    with pytest.raises(ConfigError, match=r"\['collector.total_frames', 'loss.lambda_'\]"):
         run_training(_cfg(tmp, *changed), run_dir)
     assert (run_dir / "config.yaml").read_text() == config_before  # nothing relabelled
     res = run_training(_cfg(tmp, *changed, "fork=true", "eval.zero_shot_tracks=[]",
@@ -100,12 +100,35 @@ def test_damaged_run_state_is_named(tmp_path):
 def test_wrong_config_key_fails_at_startup_naming_it(tmp_path):
     with pytest.raises(ConfigCompositionException, match="solver.max_evls"):
         _cfg(tmp_path, "solver.max_evls=10")
-    with pytest.raises(ConfigError, match="ablation.lambda_"):
-        run_training(_cfg(tmp_path, "ablation.lambda_=2.0"), tmp_path / "r")
+    with pytest.raises(ConfigError, match="loss.lambda_"):
+        run_training(_cfg(tmp_path, "loss.lambda_=2.0"), tmp_path / "r")
     with pytest.raises(ConfigError, match="backend 'fortran'"):
         run_training(_cfg(tmp_path, "solver.backend=fortran"), tmp_path / "r2")
     with pytest.raises(FileNotFoundError, match="'Monza'"):
         run_training(_cfg(tmp_path, "env.test_tracks=[Monza]"), tmp_path / "r3")
+
+
+@pytest.mark.parametrize("override, match", [
+    ("+bogus_key=1", "unknown config key 'bogus_key'"),
+    ("collector.frames_per_batch=0", "collector.frames_per_batch"),
+    ("buffer.batch_size=0", "buffer.batch_size"),
+    ("+collector.framez=5", "unknown config key 'collector.framez'"),
+    ("eval.zero_shot_tracks=[Monza]", "Monza"),
+    ("eval.baselines=[zeross]", "zeross"),
+    ("eval.caps=60", "must be a list"),
+    ("eval.caps=[0]", "eval.caps|caps="),
+    ("eval.seeds=[]", "seeds is empty"),
+    ("eval.max_steps=0", "max_steps"),
+    ("env.dt=0", "dt"),
+    ("solver.horizon=0", "horizon"),
+    ("env.train_tracks=generated_0", "must be a list"),
+    ("expert.gate_threshold=-1", "gate_threshold"),
+])
+def test_bad_settings_fail_before_any_work(tmp_path, override, match):
+    run = tmp_path / "run"
+    with pytest.raises((ConfigError, FileNotFoundError), match=match):
+        run_training(_cfg(tmp_path, override), run)
+    assert not (run / "run_state.json").exists() and not (tmp_path / "data").exists()
 
 
 def test_cli_smoke_experiment_runs(tmp_path):

@@ -27,6 +27,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.config import validate_structure
 from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.loggers import LOGGER_BACKENDS, log_metrics, make_logger
 from torchrl_warmstart.problems import Problem, make_problem
@@ -75,29 +76,20 @@ def _int_at_least(c: dict, key: str, low: int) -> int:
 def validate_config(c: dict) -> Problem:
     """Fails fast, naming the key, on values that would only break an hour into the run.
 
+    The generic groups are checked by their structured configs
+    (:func:`~torchrl_warmstart.config.validate_structure`: unknown keys, types, ranges).
+
     Returns:
         The run's :class:`~torchrl_warmstart.problems.Problem` (which validated the
         ``env``, ``solver`` and ``expert`` groups and loaded every scene).
     """
-    ab = c["ablation"]
-    for k in ("name", "bc", "rl", "lambda_", "extra_rl_time_from_collection"):
-        if k not in ab:
-            raise ConfigError(f"ablation.{k} is missing; use one of conf/ablation/*.yaml")
-    if not 0.0 <= float(ab["lambda_"]) <= 1.0:
-        raise ConfigError(f"ablation.lambda_={ab['lambda_']} must lie in [0, 1]")
-    if not ab["bc"] and not ab["rl"]:
-        raise ConfigError("ablation with bc=false and rl=false trains nothing")
-    if c["logger"].get("backend") not in LOGGER_BACKENDS:
-        raise ConfigError(f"logger.backend={c['logger'].get('backend')!r}; choose one of "
-                          f"{LOGGER_BACKENDS}")
     problem = make_problem(c["env"], c["solver"], c["expert"])
     problem.load_scenes(problem.scene_names("train") + problem.scene_names("test"))
     for k in ("data.num_pairs", "data.shard_size", "data.n_workers", "collector.frames_per_batch",
               "collector.total_frames", "collector.max_episode_steps", "collector.checkpoint_every",
               "buffer.batch_size", "buffer.capacity", "bc.epochs", "bc.batch_size"):
         _int_at_least(c, k, 1)
-    if float(c["loss"]["dagger_threshold"]) < 0:
-        raise ConfigError(f"loss.dagger_threshold must be >= 0 ({problem.quality_unit})")
+    problem.gate_threshold()
     # the evaluation after training: every scene, method and budget must exist before the work
     from torchrl_warmstart.evaluate import validate_evaluation
 
@@ -194,8 +186,14 @@ def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: i
     policy.module.normalizer.fit(torch.cat(obs)[:steps])
 
 
-def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
-    """Runs (or resumes) one training run in ``run_dir``; returns the final summary."""
+def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None) -> dict:
+    """Runs (or resumes) one training run in ``run_dir``; returns the final summary.
+
+    Args:
+        cfg: the composed train config (``conf/train.yaml`` + overrides).
+        run_dir: the run directory (resolved config, state, checkpoints, logs, results).
+        forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
+    """
     from torchrl_warmstart.evaluate import evaluate
     from torchrl_warmstart.learning.bc import train_bc
     from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
@@ -203,8 +201,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     from torchrl_warmstart.learning.finetune import finetune
     from torchrl_warmstart.learning.policy import make_policy
 
-    c: dict[str, Any] = (OmegaConf.to_container(cfg, resolve=True)
-                         if isinstance(cfg, DictConfig) else dict(cfg))
+    c: dict[str, Any] = validate_structure(cfg)
     run_dir = Path(run_dir)
     problem = validate_config(c)
     state = _load_state(run_dir)
@@ -228,17 +225,16 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
             fork_dir = run_dir.parent / f"{run_dir.name}-fork-{run_key[:8]}"
             log.info("config changed (%s): forking into a new run %s", ", ".join(differ), fork_dir)
             forked = dict(c, fork=False, resume=bool((fork_dir / STATE_FILE).is_file()))
-            forked["_forked_from"] = str(run_dir)
-            return run_training(forked, fork_dir)
+            return run_training(forked, fork_dir, forked_from=str(run_dir))
     if c.get("overwrite") and not c.get("resume"):
         state = {}
         for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt", "summary.json"):
             (run_dir / stale).unlink(missing_ok=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     seed = int(c["seed"])
-    meta = run_metadata({k: v for k, v in c.items() if k != "_forked_from"}, seed=seed)
-    if c.get("_forked_from"):
-        meta["forked_from"] = c["_forked_from"]
+    meta = run_metadata(c, seed=seed)
+    if forked_from:
+        meta["forked_from"] = forked_from
     state.update(run_key=run_key, run_config=flat)
     _save_state(run_dir, state)
     if c.get("resume") and state.get("eval_done") and (run_dir / "summary.json").is_file():
@@ -301,7 +297,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
         else:
             t0 = time.time()
             extra = collection_time if ab["extra_rl_time_from_collection"] else 0.0
-            ft = finetune(c, policy, run_dir, seed=seed, lambda_=float(ab["lambda_"]),
+            ft = finetune(c, policy, run_dir, seed=seed, lambda_=float(c["loss"]["lambda_"]),
                           extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
                           progress_bar=bool(c["progress_bar"]))
             timings["rl_s"] = time.time() - t0
@@ -315,7 +311,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
 
     # ---- Evaluation on the training and zero-shot scenes
     ev = c["eval"]
-    baselines = list(ev.get("baselines") or []) if ab.get("eval_baselines", ab["name"] == "full") else []
+    with_baselines = ab["eval_baselines"] if ab.get("eval_baselines") is not None else ab["name"] == "full"
+    baselines = list(ev.get("baselines") or []) if with_baselines else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
                 "tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
                 "methods": ["learned", *baselines], "caps": list(ev["caps"]),

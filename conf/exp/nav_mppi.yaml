@@ -19,13 +19,6 @@ expert:
 data:
   num_pairs: 4000          # ~5 min with 2 workers
   shard_size: 250
-loss:
-  # query the expert when the guess's plan has an unweighted obstacle + border cost above
-  # this (0 beyond every margin, < 1 per step inside a margin, >= 100 per step in
-  # contact). The 2000 x 10 expert's own plans on 30 closed-loop states: median 0.02,
-  # up to 1.7 without contact; a threshold between 2 and 100 thus queries the guesses
-  # whose plan touches an obstacle or border and not those the expert cannot improve.
-  dagger_threshold: 10.0
 collector:
   total_frames: 3000       # each frame: a K = 200 MPPI solve, plus an expert solve when gated
   critic_warmup_frames: 1000

@@ -25,8 +25,6 @@ bc:
 policy:
   hidden: [64, 64]
   critic_hidden: [64, 64]
-loss:
-  dagger_threshold: 10.0   # see exp/nav_mppi.yaml
 collector:
   frames_per_batch: 100
   total_frames: 200

@@ -7,3 +7,9 @@
 name: mppi
 num_samples: 2000
 iterations: 10
+# The DAgger gate queries this expert when the guess's plan has an unweighted obstacle +
+# border cost above this (0 beyond every margin, < 1 per step inside a margin, >= 100 per
+# step in contact). The 2000 x 10 expert's own plans on 30 closed-loop states: median 0.02,
+# up to 1.7 without contact; a threshold between 2 and 100 thus queries the guesses whose
+# plan touches an obstacle or border and not those the expert cannot improve.
+gate_threshold: 10.0

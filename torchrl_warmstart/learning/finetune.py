@@ -48,7 +48,7 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> Transform
     expert = problem.make_expert(seed=seed + 1)
     plant = problem.make_plant(scenes, seed=seed, solver=solver, random_start=True,
                                max_steps=int(cfg["collector"]["max_episode_steps"]))
-    threshold = float(cfg["loss"]["dagger_threshold"]) if dagger else math.inf
+    threshold = problem.gate_threshold() if dagger else math.inf
     return TransformedEnv(plant, Compose(
         MPCTransform(solver, reward_mode=problem.reward_mode()),
         DAggerGate(expert, threshold),
@@ -115,7 +115,7 @@ def finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: 
     run_dir.mkdir(parents=True, exist_ok=True)
     col = cfg["collector"]
     torch.manual_seed(seed)
-    dagger = float(lambda_) < 1.0
+    dagger = bool(cfg["loss"].get("dagger", True)) and float(lambda_) < 1.0
     env = make_finetune_env(cfg, seed=seed, dagger=dagger)
     problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
     obs_dim = env.observation_spec["observation"].shape[-1]

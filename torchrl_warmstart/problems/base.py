@@ -195,6 +195,17 @@ class Problem(ABC):
         if self.expert_cfg:
             self.make_expert()
 
+    def gate_threshold(self) -> float:
+        """The DAgger gate's threshold on a guess's plan quality (``expert.gate_threshold``,
+        in the problem's unit; ``inf``: never query)."""
+        value = self.expert_cfg.get("gate_threshold")
+        if value is None:
+            return math.inf
+        value = float(value)
+        if not value >= 0:
+            raise ConfigError(f"expert.gate_threshold={value} must be >= 0 ({self.quality_unit})")
+        return value
+
     # ------------------------------------------------------------------ scenes
     @abstractmethod
     def scene_names(self, split: str) -> list[str]:

@@ -38,7 +38,7 @@ SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature",
                "noise_sigma", "perturbation_cost", "weights", "v_ref", "device", "seed",
                "reward_mode", "portfolio")
 #: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
-EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma")
+EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
 _WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
 
 
@@ -166,7 +166,7 @@ class NavigationProblem(Problem):
 
     def make_expert(self, seed: int | None = None) -> MPPISolver:
         """The ``solver`` group with the ``expert`` group's larger budget on top."""
-        x = {k: v for k, v in self.expert_cfg.items() if k != "name"}
+        x = {k: v for k, v in self.expert_cfg.items() if k not in ("name", "gate_threshold")}
         if seed is not None:
             x["seed"] = seed  # the expert's stream is the caller's (a data shard, the gate)
         return self.make_solver(portfolio=None, **x)

@@ -31,7 +31,7 @@ ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt
             "lookahead_spacing", "random_start", "v0", "max_steps")
 SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "early_stop", "early_stop_xte",
                "rhobeg", "rhoend", "v_ref", "weights", "reward_mode", "portfolio")
-EXPERT_KEYS = ("max_evals", "early_stop")
+EXPERT_KEYS = ("max_evals", "early_stop", "gate_threshold")
 
 
 def bicycle_params(env: Mapping) -> BicycleParams:
@@ -43,11 +43,17 @@ def bicycle_params(env: Mapping) -> BicycleParams:
         0.02
     """
     try:
-        return BicycleParams(wheelbase=float(env["wheelbase"]), dt=float(env["dt"]),
-                             v_max=float(env["v_max"]), v_min=float(env["v_min"]),
-                             noise_std=float(env["noise_std"]))
+        p = BicycleParams(wheelbase=float(env["wheelbase"]), dt=float(env["dt"]),
+                          v_max=float(env["v_max"]), v_min=float(env["v_min"]),
+                          noise_std=float(env["noise_std"]))
     except KeyError as err:
         raise ConfigError(f"env.{err.args[0]} is missing (vehicle parameters)") from err
+    for key, ok in (("wheelbase", p.wheelbase > 0), ("dt", p.dt > 0), ("noise_std", p.noise_std >= 0),
+                    ("v_max", p.v_max > p.v_min >= 0)):
+        if not ok:
+            raise ConfigError(f"env.{key}={env[key]} is invalid: need wheelbase > 0, dt > 0, "
+                              "noise_std >= 0 and v_max > v_min >= 0")
+    return p
 
 
 class PathTrackingProblem(Problem):
@@ -104,6 +110,9 @@ class PathTrackingProblem(Problem):
     # ------------------------------------------------------------------ solvers and envs
     def _solver(self, s: dict) -> CobylaSolver:
         e = self.env_cfg
+        for key in ("horizon", "max_evals"):
+            if key in s and int(s[key]) < 1:
+                raise ConfigError(f"solver.{key}={s[key]} must be >= 1")
         weights = s.get("weights") or {}
         unknown = sorted(set(weights) - set(CostWeights.__dataclass_fields__))
         if unknown:

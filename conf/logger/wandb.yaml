@@ -1,3 +1,0 @@
-backend: wandb
-mode: offline               # online needs a login and network; `wandb sync` uploads later
-project: torchrl_warmstart
