@@ -130,3 +130,31 @@ def test_warmstart_group_selects_methods_and_requires_a_checkpoint(tmp_path):
         cfg = compose("evaluate", overrides=["warmstart=learned", f"output_dir={tmp_path}"])
     with pytest.raises(InterpolationToMissingValueError, match="warmstart.checkpoint"):
         evaluate_laps(cfg, tmp_path)
+
+
+def test_a_corrupt_checkpoint_fails_before_any_episode(tmp_path):
+    bad = tmp_path / "policy.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(Exception, match="policy.pt"):
+        evaluate(_cfg(methods=["zeros", "learned"], checkpoint=str(bad)), tmp_path / "out")
+    assert not (tmp_path / "out" / "laps").exists()  # no lap ran, nothing half-written
+
+
+def test_the_python_api_works_from_any_directory(tmp_path):
+    """README's example: configs resolve from the package, not the working directory."""
+    import subprocess
+    import sys
+
+    code = ("from torchrl.envs.utils import check_env_specs\n"
+            "from torchrl_warmstart.config import load_group\n"
+            "from torchrl_warmstart.problems import make_problem\n"
+            "from torchrl_warmstart.mpc import PreviousSolutionWarmStart\n"
+            "p = make_problem(load_group('env', 'f1tenth'), load_group('solver', 'cobyla'))\n"
+            "env = p.make_env(p.load_scenes(['generated_0']), seed=0)\n"
+            "check_env_specs(env)\n"
+            "r = env.rollout(5, PreviousSolutionWarmStart())\n"
+            "print(int(r['next', 'mpc', 'n_evals'].max()))\n")
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert 1 <= int(res.stdout.strip().splitlines()[-1]) <= 100

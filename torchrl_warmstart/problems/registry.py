@@ -16,7 +16,10 @@ from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.problems.base import Problem, to_dict
 
 __all__ = ["register_problem", "get_problem_class", "make_problem", "available_problems",
-           "problem_of_config"]
+           "problem_of_config", "DEFAULT_PROBLEM"]
+
+#: the problem of an ``env`` group without a ``name`` (configs older than the registry)
+DEFAULT_PROBLEM = "path_tracking"
 
 _REGISTRY: dict[str, str | type[Problem]] = {
     "path_tracking": "torchrl_warmstart.problems.path_tracking:PathTrackingProblem",
@@ -54,7 +57,7 @@ def get_problem_class(name: str) -> type[Problem]:
 
 def problem_of_config(env_cfg: Mapping) -> type[Problem]:
     """The problem class of an ``env`` group (its ``name``; ``path_tracking`` when unset)."""
-    return get_problem_class(to_dict(env_cfg).get("name") or "path_tracking")
+    return get_problem_class(to_dict(env_cfg).get("name") or DEFAULT_PROBLEM)
 
 
 def make_problem(env: Mapping, solver: Mapping, expert: Mapping | None = None) -> Problem:

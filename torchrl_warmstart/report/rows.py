@@ -14,14 +14,16 @@ log = get_logger(__name__)
 
 def domain_of(row: dict, config: dict | None = None) -> str:
     """The problem an episode row belongs to: its ``problem`` entry, else its run's
-    ``env.name`` (rows written before rows carried it), else ``path_tracking``.
+    ``env.name`` (rows written before rows carried it), else the registry's default.
 
     Examples:
         >>> domain_of({"problem": "navigation"}), domain_of({}, {"env": {"name": "navigation"}})
         ('navigation', 'navigation')
     """
+    from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM
+
     return str(row.get("problem") or ((config or {}).get("env") or {}).get("name")
-               or "path_tracking")
+               or DEFAULT_PROBLEM)
 
 
 def _load_yaml(path: Path) -> dict:

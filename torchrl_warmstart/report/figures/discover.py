@@ -58,9 +58,10 @@ def _load_run(d: Path) -> _Run | None:
     except Exception as err:  # an invalid YAML file: report and skip the run
         log.warning("figures: %s unreadable (%s); skipped", cfg_file, err)
         return None
-    env = OmegaConf.select(cfg, "env.name", default=None) or "path_tracking"
     from torchrl_warmstart.problems import available_problems
+    from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM
 
+    env = OmegaConf.select(cfg, "env.name", default=None) or DEFAULT_PROBLEM
     if env not in available_problems():
         log.warning("figures: %s: env.name is %r, not a registered problem %s; skipped", d, env,
                     available_problems())
