@@ -1,4 +1,9 @@
-"""COBYLA path-tracking MPC: swappable backends, early stop inside the objective.
+"""Derivative-free MPC: COBYLA (and kin) on any objective ``z -> (cost, quality)``.
+
+The solver sees an :class:`~torchrl_warmstart.mpc.objective.Objective` only (path
+tracking is :class:`~torchrl_warmstart.mpc.costs.PathTrackingObjective`); optionally it
+searches ``k`` move-blocking knots instead of every step
+(:mod:`~torchrl_warmstart.mpc.blocking`).
 
 Backends (``backend=`` / ``conf/solver/cobyla.yaml``):
 
@@ -6,12 +11,15 @@ Backends (``backend=`` / ``conf/solver/cobyla.yaml``):
   scipy <= 1.15), called directly. The fastest here (see ``benchmarks/bench_cobyla.py``).
 - ``"scipy"``: ``scipy.optimize.minimize(method="COBYLA")`` of whatever scipy is
   installed (scipy >= 1.16 ships the pure-Python PRIMA port, ~10x slower).
-- ``"nlopt"``: ``nlopt.LN_COBYLA`` when the optional ``nlopt`` package is installed.
+- ``"nlopt"``: ``nlopt.LN_COBYLA``; ``"nlopt_bobyqa"``, ``"nlopt_newuoa"``
+  (NEWUOA_BOUND), ``"nlopt_sbplx"``: other compiled derivative-free methods of the
+  optional ``nlopt`` package, with the box ``[-1, 1]`` as bounds
+  (``benchmarks/bench_warm.py`` compares them).
 
-Early stop (the plan's accumulated |xte| below a threshold) and the evaluation cap are
-enforced by raising from inside the objective, which every backend propagates; the
-solver keeps the best point it saw itself, so the result never depends on how a
-backend reports an interrupted run.
+The stop rule (:mod:`~torchrl_warmstart.mpc.stop`, checked at every evaluation, the first
+included) and the evaluation cap are enforced by raising from inside the objective, which
+every backend propagates; the solver keeps the best point it saw itself, so the result
+never depends on how a backend reports an interrupted run.
 """
 from __future__ import annotations
 
@@ -23,15 +31,15 @@ from typing import Callable
 
 import numpy as np
 
-from torchrl_warmstart.dynamics import BicycleParams
-from torchrl_warmstart.mpc.costs import CostWeights, PathTrackingCost
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.mpc.blocking import MoveBlocking
+from torchrl_warmstart.mpc.objective import Objective
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, SymmetricBounds
-from torchrl_warmstart.tracks.track import Track
+from torchrl_warmstart.mpc.stop import NoStop, QualityBelow, StopRule, make_stop_rule
 
 __all__ = ["CobylaSolver", "COBYLA_BACKENDS", "available_backends", "SolverDivergedError"]
 
-COBYLA_BACKENDS = ("scipy_fortran", "scipy", "nlopt")
+COBYLA_BACKENDS = ("scipy_fortran", "scipy", "nlopt", "nlopt_bobyqa", "nlopt_newuoa",
+                   "nlopt_sbplx")
 
 
 class SolverDivergedError(RuntimeError):
@@ -49,7 +57,7 @@ def available_backends() -> list[str]:
         out.append("scipy_fortran")
     out.append("scipy")
     if importlib.util.find_spec("nlopt") is not None:
-        out.append("nlopt")
+        out.extend(b for b in COBYLA_BACKENDS if b.startswith("nlopt"))
     return out
 
 
@@ -101,135 +109,164 @@ def _run_scipy(fun: Callable, x0: np.ndarray, rhobeg: float, rhoend: float, maxf
                  options={"maxiter": maxfun, "rhobeg": rhobeg})
 
 
-def _run_nlopt(fun: Callable, x0: np.ndarray, rhobeg: float, rhoend: float, maxfun: int) -> None:
-    import nlopt
+def _nlopt_runner(algorithm: str, bounded: bool) -> Callable:
+    def run(fun: Callable, x0: np.ndarray, rhobeg: float, rhoend: float, maxfun: int) -> None:
+        import nlopt
 
-    opt = nlopt.opt(nlopt.LN_COBYLA, x0.size)
-    opt.set_min_objective(lambda x, grad: fun(x))
-    opt.set_maxeval(maxfun)
-    opt.set_initial_step(rhobeg)
-    opt.set_xtol_abs(rhoend)
-    try:
-        opt.optimize(np.copy(x0))
-    except nlopt.ForcedStop as err:  # nlopt wraps exceptions raised in the objective
-        raise _Stop() from err
+        opt = nlopt.opt(getattr(nlopt, algorithm), x0.size)
+        opt.set_min_objective(lambda x, grad: fun(x))
+        opt.set_maxeval(maxfun)
+        if bounded:  # the kernels clip to [-1, 1]; bounds keep these methods inside the box
+            opt.set_lower_bounds(-np.ones(x0.size))
+            opt.set_upper_bounds(np.ones(x0.size))
+        opt.set_initial_step(rhobeg)
+        opt.set_xtol_abs(rhoend)
+        try:
+            opt.optimize(np.clip(x0, -1.0, 1.0) if bounded else np.copy(x0))
+        except nlopt.ForcedStop as err:  # nlopt wraps exceptions raised in the objective
+            raise _Stop() from err
+
+    return run
 
 
-_RUNNERS = {"scipy_fortran": _run_scipy_fortran, "scipy": _run_scipy, "nlopt": _run_nlopt}
+_RUNNERS = {"scipy_fortran": _run_scipy_fortran, "scipy": _run_scipy,
+            "nlopt": _nlopt_runner("LN_COBYLA", bounded=False),
+            "nlopt_bobyqa": _nlopt_runner("LN_BOBYQA", bounded=True),
+            "nlopt_newuoa": _nlopt_runner("LN_NEWUOA_BOUND", bounded=True),
+            "nlopt_sbplx": _nlopt_runner("LN_SBPLX", bounded=True)}
 
 
 class CobylaSolver(SymmetricBounds):
-    """Path-tracking MPC solved by COBYLA from a given initial guess.
+    """MPC solved by COBYLA (or another derivative-free backend) from an initial guess.
 
-    Decision variables are the ``H x 2`` controls normalized by their bounds; the cost
-    clips them to ``[-1, 1]`` (no explicit bound constraints).
+    Decision variables are the ``H x m`` controls normalized by their bounds (or, with
+    ``blocking=k``, ``k`` interpolation knots per control); the objective's kernel clips
+    them to ``[-1, 1]`` (no explicit bound constraints).
 
     Args:
-        horizon: number of control steps ``H``.
+        objective: the problem (:class:`~torchrl_warmstart.mpc.objective.Objective`).
+            ``None`` builds the path-tracking objective from the legacy keyword arguments
+            (``horizon``, ``steer_max``, ``throttle_max``, ``weights``, ``params``, ``v_ref``).
         max_evals: evaluation cap (the paper's 100 or 200).
-        early_stop: whether to stop as soon as a plan's accumulated |xte| is below
-            ``early_stop_xte`` (checked at every evaluation, the first included).
-        early_stop_xte: the threshold (m).
+        stop: the stop rule (:mod:`~torchrl_warmstart.mpc.stop`; a rule or its config
+            dict); ``None``: the legacy ``early_stop`` / ``early_stop_xte`` pair.
+        early_stop: ``False`` disables every stop rule (the expert); ``True`` with
+            ``stop=None`` is the paper's rule ``QualityBelow(early_stop_xte)``.
+        early_stop_xte: the paper rule's threshold (m), used only when ``stop`` is ``None``.
+        blocking: number of move-blocking knots ``k`` (``None``: every step is a variable,
+            the paper's formulation).
         backend: one of :data:`COBYLA_BACKENDS`.
-        rhobeg: initial trust-region radius in normalized units.
+        rhobeg: initial trust-region radius (initial step) in normalized units.
         rhoend: final trust-region radius.
-        steer_max: steering bound (rad).
-        throttle_max: acceleration bound (m/s^2).
-        weights: cost weights.
-        params: the MPC's internal (noise-free) vehicle model.
-        v_ref: reference speed (m/s).
+        horizon, steer_max, throttle_max, weights, params, v_ref: the path-tracking
+            objective's arguments when ``objective`` is ``None``.
 
     Examples:
+        >>> from torchrl_warmstart.mpc.problem import PathTrackingQuery
         >>> from torchrl_warmstart.tracks import generate_track
         >>> track = generate_track(0)
-        >>> solver = CobylaSolver(max_evals=100)
+        >>> solver = CobylaSolver(max_evals=100, blocking=5)
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
         >>> res = solver.solve(q, np.zeros((25, 2)))
         >>> res.solution.shape, res.n_evals <= 100
         ((25, 2), True)
     """
 
-    def __init__(self, horizon: int = 25, max_evals: int = 100, early_stop: bool = True,
-                 early_stop_xte: float = 0.1, backend: str = "scipy_fortran",
-                 rhobeg: float = 0.1, rhoend: float = 1e-4, steer_max: float = 1.2,
-                 throttle_max: float = 5.0, weights: CostWeights | dict = CostWeights(),
-                 params: BicycleParams = BicycleParams(), v_ref: float = 10.0) -> None:
+    def __init__(self, objective: Objective | None = None, max_evals: int = 100,
+                 stop: StopRule | dict | None = None, early_stop: bool = True,
+                 early_stop_xte: float = 0.1, blocking: int | None = None,
+                 backend: str = "scipy_fortran", rhobeg: float = 0.1, rhoend: float = 1e-4,
+                 horizon: int = 25, steer_max: float = 1.2, throttle_max: float = 5.0,
+                 weights=None, params=None, v_ref: float = 10.0) -> None:
         if backend not in _RUNNERS:
             raise ValueError(f"unknown COBYLA backend {backend!r}; choose one of {COBYLA_BACKENDS}")
         if backend not in available_backends():
             raise ImportError(
                 f"COBYLA backend {backend!r} is not available here (available: "
                 f"{available_backends()}); 'scipy_fortran' needs scipy<=1.15 (pinned in "
-                "constraints.txt), 'nlopt' needs `pip install nlopt`")
+                "constraints.txt), the nlopt backends need `pip install nlopt` (extra 'nlopt')")
         if max_evals < 1:
             raise ValueError(f"max_evals must be >= 1, got {max_evals}")
-        if isinstance(weights, dict):
-            weights = CostWeights(**weights)
-        self.horizon = int(horizon)
+        if objective is None:
+            # Legacy shim: builds the path-tracking objective from the old keyword
+            # arguments; it goes once the problems/ layer builds the objective.
+            from torchrl_warmstart.dynamics import BicycleParams
+            from torchrl_warmstart.mpc.costs import CostWeights, PathTrackingObjective
+
+            objective = PathTrackingObjective(
+                horizon=horizon, steer_max=steer_max, throttle_max=throttle_max,
+                weights=CostWeights() if weights is None else weights,
+                params=BicycleParams() if params is None else params, v_ref=v_ref)
+        self.objective = objective
+        self.horizon = int(objective.horizon)
+        self.control_dim = int(objective.control_dim)
+        self.u_scale = np.asarray(objective.u_scale, dtype=np.float64)
         self.max_evals = int(max_evals)
-        self.early_stop = bool(early_stop)
-        self.early_stop_xte = float(early_stop_xte)
+        if not early_stop:
+            self.stop: StopRule = NoStop()
+        elif stop is None:
+            self.stop = QualityBelow(float(early_stop_xte))
+        else:
+            self.stop = make_stop_rule(stop)
+        self.blocking = None if blocking is None else MoveBlocking(self.horizon, int(blocking),
+                                                                   self.control_dim)
         self.backend = backend
         self.rhobeg = float(rhobeg)
         self.rhoend = float(rhoend)
-        self.cost_kwargs = dict(horizon=self.horizon, steer_max=float(steer_max),
-                                throttle_max=float(throttle_max), weights=weights,
-                                params=params, v_ref=float(v_ref))
-        self.u_scale = np.array([steer_max, throttle_max], dtype=np.float64)
         self._run = _RUNNERS[backend]
-        self._costs: dict[int, PathTrackingCost] = {}
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
 
-    def cost_for(self, track: Track) -> PathTrackingCost:
-        """The (cached) cost object of ``track``."""
-        cost = self._costs.get(id(track))
-        if cost is None or cost.track is not track:
-            cost = PathTrackingCost(track, **self.cost_kwargs)
-            self._costs[id(track)] = cost
-        return cost
+    @property
+    def early_stop(self) -> bool:
+        """Whether a stop rule can end a solve before the cap."""
+        return not isinstance(self.stop, NoStop)
 
-    def evaluate_plan(self, query: PathTrackingQuery, plan: np.ndarray) -> tuple[float, float]:
-        """``(cost, accumulated |xte|)`` of ``plan`` (``(H, 2)``, physical units): one evaluation.
+    def cost_for(self, track):
+        """The (cached) path-tracking cost of ``track`` (path-tracking objectives only)."""
+        return self.objective.cost_for(track)
+
+    def evaluate_plan(self, query, plan: np.ndarray) -> tuple[float, float]:
+        """``(cost, quality)`` of ``plan`` (``(H, m)``, physical units): one evaluation.
 
         Non-finite entries count as 0 and out-of-bound ones are clipped (as in :meth:`solve`,
         without its logged warning: judging a poor guess is what this is for).
         """
         g = np.nan_to_num(np.asarray(plan, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-        z = np.ascontiguousarray((g.reshape(self.horizon, 2) / self.u_scale).ravel())
-        cq = self.cost_for(query.track).query(query.state, query.last_control, query.segment)
-        cost, acc = cq(z)
-        return float(cost), float(acc)
+        z = np.ascontiguousarray((g.reshape(self.horizon, self.control_dim) / self.u_scale).ravel())
+        kernel, args = self.objective.bind(query)
+        cost, quality = kernel(z, *args)
+        return float(cost), float(quality)
 
-    def solve(self, query: PathTrackingQuery, initial_guess: np.ndarray) -> SolveResult:
-        """Runs COBYLA from ``initial_guess`` (``(H, 2)``, physical units).
+    def solve(self, query, initial_guess: np.ndarray) -> SolveResult:
+        """Runs the backend from ``initial_guess`` (``(H, m)``, physical units).
 
         Raises:
             SolverDivergedError: if every evaluated plan had a non-finite cost.
         """
         t0 = time.perf_counter()
         guess = self.sanitizer(initial_guess)
-        cost = self.cost_for(query.track)
-        cq = cost.query(query.state, query.last_control, query.segment)
+        kernel, args = self.objective.bind(query)
         z0 = (guess / self.u_scale).ravel()
+        if self.blocking is not None:
+            kernel, args = self.blocking.bind(kernel, args)
+            z0 = self.blocking.project(z0)
         best_z = z0.copy()
         n_evals = 0
         best = np.inf
-        best_acc = np.inf
+        best_q = np.inf
         stopped = False
         cap = self.max_evals
-        early = self.early_stop
-        thr = self.early_stop_xte
-        kernel, args = cq.kernel_args()
+        rule = None if isinstance(self.stop, NoStop) else self.stop
 
         def fun(z):
-            nonlocal n_evals, best, best_acc, stopped
-            c, acc = kernel(z, *args)
+            nonlocal n_evals, best, best_q, stopped
+            c, q = kernel(z, *args)
             n_evals += 1
             if c < best:
                 best = c
-                best_acc = acc
+                best_q = q
                 best_z[:] = z
-            if early and acc < thr:
+            if rule is not None and rule(c, q, n_evals):
                 stopped = True
                 raise _Stop()
             if n_evals >= cap:
@@ -241,16 +278,16 @@ class CobylaSolver(SymmetricBounds):
             self._run(fun, z0, self.rhobeg, self.rhoend, cap)
         except _Stop:
             status = SolveStatus.EARLY_STOP if stopped else SolveStatus.MAX_EVALS
-        state = {"n": n_evals, "best": best, "best_acc": best_acc}
-        if not np.isfinite(state["best"]):
+        if not np.isfinite(best):
             raise SolverDivergedError(
-                f"every plan evaluated from state {np.asarray(query.state).tolist()} had a non-finite "
-                "cost; the vehicle state is invalid or the model diverged (check for NaN in "
-                "the state or an unbounded control)")
-        if status == SolveStatus.CONVERGED and state["n"] >= cap:
+                f"every plan evaluated from state {np.asarray(getattr(query, 'state', query)).tolist()} "
+                "had a non-finite cost; the state is invalid or the model diverged (check for "
+                "NaN in the state or an unbounded control)")
+        if status == SolveStatus.CONVERGED and n_evals >= cap:
             status = SolveStatus.MAX_EVALS
-        solution = np.clip(best_z, -1.0, 1.0).reshape(self.horizon, 2) * self.u_scale
-        return SolveResult(solution=solution, cost=float(state["best"]), n_evals=state["n"],
+        plan = best_z if self.blocking is None else self.blocking.expand(best_z)
+        solution = np.clip(plan, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale
+        return SolveResult(solution=solution, cost=float(best), n_evals=n_evals,
                            solve_time=time.perf_counter() - t0,
                            early_stop=status == SolveStatus.EARLY_STOP, status=status,
-                           quality=float(state["best_acc"]))
+                           quality=float(best_q))

@@ -17,7 +17,7 @@ from torchrl_warmstart.tracks.geometry import track_errors_window
 from torchrl_warmstart.tracks.track import Track
 
 __all__ = ["CostWeights", "path_tracking_cost", "path_tracking_cost_reference", "PathTrackingCost",
-           "CostQuery", "CTX_SIZE"]
+           "PathTrackingObjective", "CostQuery", "CTX_SIZE"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +179,61 @@ class CostQuery:
     def __call__(self, z: np.ndarray) -> tuple[float, float]:
         kernel, args = self.kernel_args()
         return kernel(z, *args)
+
+
+class PathTrackingObjective:
+    """The path-tracking MPC problem as a solver objective (see :class:`~torchrl_warmstart.mpc.objective.Objective`).
+
+    Binds a :class:`~torchrl_warmstart.mpc.problem.PathTrackingQuery` (track, state, last
+    control, segment) to :func:`path_tracking_cost`; one :class:`PathTrackingCost` is
+    cached per track. The quality is the plan's accumulated |xte| (m).
+
+    Args:
+        horizon: number of control steps ``H``.
+        steer_max: steering bound (rad).
+        throttle_max: acceleration bound (m/s^2).
+        weights: cost weights (a :class:`CostWeights` or a dict of its fields).
+        params: the MPC's internal (noise-free) vehicle model.
+        v_ref: reference speed (m/s).
+
+    Examples:
+        >>> from torchrl_warmstart.mpc.problem import PathTrackingQuery
+        >>> from torchrl_warmstart.tracks import generate_track
+        >>> track = generate_track(0)
+        >>> obj = PathTrackingObjective()
+        >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
+        >>> kernel, args = obj.bind(q)
+        >>> cost, acc_xte = kernel(np.zeros(50), *args)
+        >>> bool(cost > 0 and acc_xte >= 0)
+        True
+    """
+
+    control_dim = 2
+
+    def __init__(self, horizon: int = 25, steer_max: float = 1.2, throttle_max: float = 5.0,
+                 weights: CostWeights | dict = CostWeights(),
+                 params: BicycleParams = BicycleParams(), v_ref: float = 10.0) -> None:
+        if isinstance(weights, dict):
+            weights = CostWeights(**weights)
+        self.horizon = int(horizon)
+        self.u_scale = np.array([steer_max, throttle_max], dtype=np.float64)
+        self.cost_kwargs = dict(horizon=self.horizon, steer_max=float(steer_max),
+                                throttle_max=float(throttle_max), weights=weights,
+                                params=params, v_ref=float(v_ref))
+        self._costs: dict[int, PathTrackingCost] = {}
+
+    def cost_for(self, track: Track) -> PathTrackingCost:
+        """The (cached) cost object of ``track``."""
+        cost = self._costs.get(id(track))
+        if cost is None or cost.track is not track:
+            cost = PathTrackingCost(track, **self.cost_kwargs)
+            self._costs[id(track)] = cost
+        return cost
+
+    def bind(self, query) -> tuple:
+        """``(kernel, args)`` of ``query``: ``kernel(z, *args) -> (cost, accumulated |xte|)``."""
+        cq = self.cost_for(query.track).query(query.state, query.last_control, query.segment)
+        return cq.kernel_args()
 
 
 def path_tracking_cost_reference(controls: np.ndarray, state: np.ndarray, last_control: np.ndarray,

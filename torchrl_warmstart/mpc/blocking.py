@@ -1,0 +1,114 @@
+"""Linear move blocking: ``k`` control knots over the horizon, interpolated to every step.
+
+COBYLA (and BOBYQA, NEWUOA) spend their first ``n + 1`` (``2n + 1``) evaluations on the
+initial interpolation set whatever the start, and their per-iteration linear algebra grows
+with ``n``. With the ``H x m`` plan written as ``U = B Y`` (``B``: the ``(H, k)`` linear
+interpolation basis of ``k`` evenly spaced knots, ``Y``: ``(k, m)`` knot values) the solver
+searches ``n = k m`` variables instead of ``H m``: a near-answer start is then cheap.
+
+An initial guess is projected onto the knots by least squares (exact for a plan that is
+already piecewise linear on the knots); the solution is expanded back.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numba
+import numpy as np
+
+__all__ = ["MoveBlocking", "interpolation_basis", "blocked_kernel"]
+
+
+def interpolation_basis(horizon: int, knots: int) -> np.ndarray:
+    """``(horizon, knots)`` linear interpolation weights of ``knots`` evenly spaced knots.
+
+    Knot ``i`` sits at step ``i (H - 1) / (k - 1)``; one knot is a constant plan.
+
+    Examples:
+        >>> interpolation_basis(5, 3).tolist()
+        [[1.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]]
+    """
+    if not 1 <= knots <= horizon:
+        raise ValueError(f"blocking needs 1 <= knots <= horizon ({horizon}), got {knots}")
+    if knots == 1:
+        return np.ones((horizon, 1))
+    pos = np.linspace(0.0, knots - 1.0, horizon)  # step h in knot coordinates
+    basis = np.zeros((horizon, knots))
+    lo = np.minimum(np.floor(pos).astype(int), knots - 2)
+    frac = pos - lo
+    basis[np.arange(horizon), lo] = 1.0 - frac
+    basis[np.arange(horizon), lo + 1] = frac
+    return basis
+
+
+_BLOCKED: dict[Callable, Callable] = {}
+
+
+def blocked_kernel(kernel: Callable) -> Callable:
+    """A compiled ``blocked(y, basis, zbuf, *args)``: expands the knots, then ``kernel(zbuf, *args)``.
+
+    ``y`` holds ``k x m`` knot values (knot-major), ``zbuf`` is the preallocated ``H x m``
+    plan it writes (no allocation per call). One compiled function per ``kernel`` (cached).
+    """
+    fn = _BLOCKED.get(kernel)
+    if fn is None:
+        @numba.njit
+        def blocked(y, basis, zbuf, *args):
+            horizon, k = basis.shape
+            m = zbuf.shape[0] // horizon
+            for h in range(horizon):
+                for j in range(m):
+                    acc = 0.0
+                    for i in range(k):
+                        acc += basis[h, i] * y[i * m + j]
+                    zbuf[h * m + j] = acc
+            return kernel(zbuf, *args)
+
+        fn = _BLOCKED[kernel] = blocked
+    return fn
+
+
+class MoveBlocking:
+    """Maps an ``(H, m)`` plan to ``k`` knots and back (normalized units).
+
+    Args:
+        horizon: ``H``.
+        knots: ``k``.
+        control_dim: ``m``.
+
+    Examples:
+        >>> mb = MoveBlocking(25, 3, 2)
+        >>> y = np.array([[0.1, 1.0], [0.3, 0.0], [-0.2, -0.5]])
+        >>> plan = mb.expand(y.ravel())
+        >>> plan.shape, bool(np.allclose(mb.project(plan), y.ravel()))
+        ((25, 2), True)
+    """
+
+    def __init__(self, horizon: int, knots: int, control_dim: int) -> None:
+        self.horizon = int(horizon)
+        self.knots = int(knots)
+        self.control_dim = int(control_dim)
+        self.basis = np.ascontiguousarray(interpolation_basis(self.horizon, self.knots))
+        self._pinv = np.linalg.pinv(self.basis)
+
+    @property
+    def n_vars(self) -> int:
+        """Number of decision variables ``k m``."""
+        return self.knots * self.control_dim
+
+    def project(self, plan: np.ndarray) -> np.ndarray:
+        """Least-squares knots ``(k m,)`` of the ``(H, m)`` plan."""
+        return (self._pinv @ np.asarray(plan, dtype=np.float64).reshape(
+            self.horizon, self.control_dim)).ravel()
+
+    def expand(self, y: np.ndarray) -> np.ndarray:
+        """The ``(H, m)`` plan of the knots ``y`` (``(k m,)``)."""
+        return self.basis @ np.asarray(y, dtype=np.float64).reshape(self.knots, self.control_dim)
+
+    def bind(self, kernel: Callable, args: tuple) -> tuple[Callable, tuple]:
+        """``(kernel', args')`` evaluating ``kernel`` on the expansion of the knots.
+
+        Allocates the plan buffer once here; each call of ``kernel'`` allocates nothing.
+        """
+        zbuf = np.zeros(self.horizon * self.control_dim)
+        return blocked_kernel(kernel), (self.basis, zbuf, *args)
