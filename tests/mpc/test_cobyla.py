@@ -2,11 +2,12 @@ from __future__ import annotations
 
 import logging
 
+import numba
 import numpy as np
 import pytest
 
-from torchrl_warmstart.mpc import (CobylaSolver, PathTrackingQuery, SolverDivergedError,
-                                   SolveStatus, available_backends)
+from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, PathTrackingQuery,
+                                   SolverDivergedError, SolveStatus, available_backends)
 
 
 def _query(track, s=20.0, dy=0.0, dyaw=0.0, v=8.0):
@@ -104,3 +105,46 @@ def test_no_stderr_noise_from_early_stop(zandvoort, capfd):
     for _ in range(3):
         solver.solve(q, np.zeros((25, 2)))
     assert "capi_return" not in capfd.readouterr().err
+
+
+@numba.njit
+def _quadratic(z, target):
+    c = 0.0
+    q = 0.0
+    for i in range(z.shape[0]):
+        d = min(max(z[i], -1.0), 1.0) - target[i]
+        c += d * d
+        q = max(q, abs(d))
+    return c, q
+
+
+class _Quadratic:
+    """A track-free objective: ``|clip(z) - target|^2``; quality is the largest deviation."""
+
+    horizon = 6
+    control_dim = 2
+    u_scale = np.array([2.0, 0.5])
+
+    def bind(self, query):
+        return _quadratic, (np.asarray(query, dtype=np.float64),)
+
+
+@pytest.mark.parametrize("blocking", [None, 6])
+@pytest.mark.parametrize("backend", [b for b in ("scipy_fortran", "nlopt", "nlopt_bobyqa")
+                                     if b in available_backends()])
+def test_generic_objective_without_a_track(backend, blocking):
+    target = np.random.default_rng(1).uniform(-0.8, 0.8, 12)
+    solver = CobylaSolver(objective=_Quadratic(), max_evals=400, stop=NoStop(), backend=backend,
+                          blocking=blocking, rhoend=1e-6)
+    res = solver.solve(target, np.zeros((6, 2)))
+    assert res.solution.shape == (6, 2)
+    np.testing.assert_allclose(res.solution / solver.u_scale, target.reshape(6, 2), atol=1e-3)
+    assert res.quality == pytest.approx(np.abs(res.solution / solver.u_scale - target.reshape(6, 2)).max())
+    assert solver.evaluate_plan(target, res.solution) == pytest.approx((res.cost, res.quality))
+
+
+def test_generic_objective_stops_at_a_cost_target():
+    target = np.full(12, 0.5)
+    solver = CobylaSolver(objective=_Quadratic(), max_evals=400, stop=CostBelow(1e-3))
+    res = solver.solve(target, np.zeros((6, 2)))
+    assert res.early_stop and res.cost <= 1e-3 and res.n_evals < 400

@@ -1,0 +1,102 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, PathTrackingQuery,
+                                   QualityAndCost, QualityBelow, SolveStatus, make_stop_rule)
+from torchrl_warmstart.mpc.stop import stop_rule_config
+from torchrl_warmstart.tracks import Track
+
+STOP_DIR = Path(__file__).resolve().parents[2] / "conf" / "solver" / "stop"
+
+
+def stadium(straight: float = 60.0, radius: float = 12.0, step: float = 0.5) -> Track:
+    """Two straights joined by half circles, counter-clockwise, starting on a straight."""
+    xs = np.arange(0.0, straight, step)
+    arc = np.arange(0.0, np.pi, step / radius)
+    pts = [np.c_[xs, np.zeros_like(xs)],
+           np.c_[straight + radius * np.sin(arc), radius - radius * np.cos(arc)],
+           np.c_[straight - xs, np.full_like(xs, 2 * radius)],
+           np.c_[-radius * np.sin(arc), radius + radius * np.cos(arc)]]
+    xy = np.concatenate(pts)
+    return Track("stadium", xy, np.full(len(xy), 1.5), np.full(len(xy), 1.5))
+
+
+@pytest.fixture(scope="module")
+def straight_track() -> Track:
+    return stadium()
+
+
+def _at_rest(track: Track) -> PathTrackingQuery:
+    return PathTrackingQuery(track, np.r_[track.pose_at(5.0), 0.0], np.zeros(2))
+
+
+def _rule(name: str):
+    return make_stop_rule(yaml.safe_load((STOP_DIR / f"{name}.yaml").read_text()))
+
+
+def test_rules_compare_with_their_thresholds():
+    assert not NoStop()(0.0, 0.0, 1)
+    assert QualityBelow(0.1)(1e9, 0.099, 1) and not QualityBelow(0.1)(0.0, 0.1, 1)
+    assert CostBelow(2.0)(2.0, 1e9, 1) and not CostBelow(2.0)(2.01, 0.0, 1)
+    r = QualityAndCost(quality_max=0.3, cost_max=1.0)
+    assert r(1.0, 0.29, 1) and not r(1.01, 0.0, 1) and not r(0.0, 0.3, 1)
+
+
+@pytest.mark.parametrize("name", ["paper", "quality", "cost", "default"])
+def test_config_files_build_rules_that_round_trip(name):
+    rule = _rule(name)
+    assert make_stop_rule(stop_rule_config(rule)) == rule
+
+
+def test_bad_configs_name_the_problem():
+    with pytest.raises(ValueError, match="choose one of"):
+        make_stop_rule({"rule": "xte_below", "threshold": 0.1})
+    with pytest.raises(ValueError, match=r"missing: \['f_target'\]"):
+        make_stop_rule({"rule": "cost_below"})
+    with pytest.raises(ValueError, match=r"unknown: \['thresh'\]"):
+        make_stop_rule({"rule": "quality_below", "threshold": 0.1, "thresh": 1})
+
+
+def test_standing_plan_passes_the_paper_rule_but_not_the_default(straight_track):
+    solver = CobylaSolver(max_evals=100)
+    q = _at_rest(straight_track)
+    cost, quality = solver.evaluate_plan(q, np.zeros((25, 2)))
+    assert quality < 1e-9  # standing still on the centerline: no cross-track error at all
+    assert _rule("paper")(cost, quality, 1)
+    assert not _rule("default")(cost, quality, 1)
+    # and the default rule does not stop the solver there: it searches on and drives off
+    res = CobylaSolver(max_evals=100, stop=_rule("default")).solve(q, np.zeros((25, 2)))
+    assert res.n_evals > 1 and res.solution[:, 1].mean() > 0
+    paper = CobylaSolver(max_evals=100, stop=_rule("paper")).solve(q, np.zeros((25, 2)))
+    assert paper.n_evals == 1 and paper.early_stop
+
+
+@pytest.mark.parametrize("kind", ["quality", "cost", "both"])
+@pytest.mark.parametrize("blocking", [None, 4])
+def test_a_guess_that_meets_the_target_costs_one_evaluation(gen_track, kind, blocking):
+    q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(12.0), 8.0], np.zeros(2))
+    guess = np.tile([0.02, 0.5], (25, 1))
+    # the guess in the solver's own variables (knots, when blocking) is what is evaluated first
+    probe = CobylaSolver(max_evals=1, early_stop=False, blocking=blocking).solve(q, guess)
+    cost, quality = probe.cost, probe.quality
+    rule = {"quality": QualityBelow(quality * 1.001), "cost": CostBelow(cost),
+            "both": QualityAndCost(quality * 1.001, cost)}[kind]
+    res = CobylaSolver(max_evals=100, stop=rule, blocking=blocking).solve(q, guess)
+    assert res.n_evals == 1 and res.status == SolveStatus.EARLY_STOP
+    strict = {"quality": QualityBelow(quality * 0.999), "cost": CostBelow(cost * 0.999),
+              "both": QualityAndCost(quality * 0.999, cost)}[kind]
+    assert CobylaSolver(max_evals=100, stop=strict, blocking=blocking).solve(q, guess).n_evals > 1
+
+
+def test_legacy_flags_map_onto_rules():
+    assert CobylaSolver(early_stop=True, early_stop_xte=0.2).stop == QualityBelow(0.2)
+    assert CobylaSolver(early_stop=False).stop == NoStop()
+    assert not CobylaSolver(early_stop=False).early_stop
+    # early_stop=False (the expert) wins over a configured rule
+    assert CobylaSolver(early_stop=False, stop={"rule": "cost_below", "f_target": 1.0}).stop == NoStop()
+    assert CobylaSolver(stop={"rule": "cost_below", "f_target": 1.0}).stop == CostBelow(1.0)
