@@ -50,11 +50,15 @@ def configs(quick: bool) -> dict[str, dict]:
         out[f"k=5 scipy_fortran rhobeg={rb}"] = dict(blocking=5, rhobeg=rb)
     if quick:
         return out
+    # nlopt: COBYLA on 25 x 2 takes ~6x scipy's time and NEWUOA_BOUND on k = 5 ~1000x
+    # (one probe, Sochi), so they are left out of the grid; BOBYQA needs 2n + 1 = 101
+    # evaluations to start on 25 x 2, more than the cap.
     have = set(available_backends())
-    for be in ("nlopt", "nlopt_bobyqa", "nlopt_newuoa", "nlopt_sbplx"):
+    grid = {"nlopt": (5,), "nlopt_bobyqa": (3, 5, 8), "nlopt_sbplx": (None, 5)}
+    for be, knots in grid.items():
         if be not in have:
             continue
-        for k in (None, 3, 5, 8) if be == "nlopt_bobyqa" else (None, 5):
+        for k in knots:
             out[f"{'25x2' if k is None else f'k={k}'} {be}"] = dict(backend=be, blocking=k)
     return out
 
@@ -105,7 +109,8 @@ def main(argv=None) -> int:
     cfgs = configs(args.quick)
     stop = make_stop_rule(json.loads(args.stop)) if args.stop else None
     solvers = {n: CobylaSolver(max_evals=args.cap, stop=NoStop(), **kw) for n, kw in cfgs.items()}
-    stoppers = {n: CobylaSolver(max_evals=args.cap, stop=stop, **kw) for n, kw in cfgs.items()}
+    stoppers = {n: CobylaSolver(max_evals=args.cap, stop=stop, **kw) for n, kw in cfgs.items()
+                if "rhobeg" not in kw and "backend" not in kw}  # formulations only
     if args.baseline:
         Old = load_baseline(Path(args.baseline))
         solvers["before: main 25x2 scipy_fortran"] = Old(max_evals=args.cap, early_stop=False)
@@ -115,7 +120,9 @@ def main(argv=None) -> int:
     for tab, pool in ((res, solvers), (res_stop, stoppers)):  # warm-up: JIT of every kernel
         for sv in pool.values():
             sv.solve(problems[0][0], problems[0][1]["zeros"])
-    for q, guesses, ref_cost in problems:
+    for i, (q, guesses, ref_cost) in enumerate(problems):
+        if i % 10 == 0:
+            print(f"state {i}/{len(problems)} ({time.perf_counter() - t_start:.0f} s)", flush=True)
         for tab, pool in ((res, solvers), (res_stop, stoppers)):
             for n, sv in pool.items():
                 for s in starts:
