@@ -75,7 +75,8 @@ def main(argv=None) -> int:
             for r, rule in rules.items():
                 solver = CobylaSolver(max_evals=args.cap, stop=rule, blocking=k or None)
                 for s in args.starts:
-                    rows.setdefault((k, r, s), {})[name] = run_lap(track, solver, s)
+                    d = rows.setdefault((k, r, s), {})[name] = run_lap(track, solver, s)
+                    print(f"  {name} k={k} {r} {s}: {d}", flush=True)
         print(f"{name} done ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(f"\n== closed loop, cap {args.cap}, laps from rest, seed 0: lap (or share driven) | "
           "mean |xte| m | evals/step | ms/step | rule fired ==")
