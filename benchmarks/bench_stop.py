@@ -10,7 +10,7 @@ ratios, not absolute times.
 Usage::
 
     python benchmarks/bench_stop.py
-    python benchmarks/bench_stop.py --rules paper default --blocking 5 --tracks Zandvoort
+    python benchmarks/bench_stop.py --rules paper cost --blocking 5 --tracks Zandvoort
 """
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--tracks", nargs="+", default=["Zandvoort", "Sochi", "Hockenheim"])
-    ap.add_argument("--rules", nargs="+", default=["paper", "quality", "cost", "default"])
+    ap.add_argument("--rules", nargs="+", default=["paper", "quality", "cost", "quality_and_cost"])
     ap.add_argument("--starts", nargs="+", default=["previous", "zeros"])
     ap.add_argument("--blocking", type=int, nargs="+", default=[0], help="0: no blocking")
     ap.add_argument("--cap", type=int, default=100)

@@ -11,7 +11,14 @@ from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, PathTracking
 from torchrl_warmstart.mpc.stop import stop_rule_config
 from torchrl_warmstart.tracks import Track
 
-STOP_DIR = Path(__file__).resolve().parents[2] / "conf" / "solver" / "stop"
+CONF = Path(__file__).resolve().parents[2] / "conf" / "solver"
+STOP_DIR = CONF / "stop"
+
+
+def _default_rule_name() -> str:
+    """The stop rule ``conf/solver/cobyla.yaml`` selects in its defaults list."""
+    defaults = yaml.safe_load((CONF / "cobyla.yaml").read_text())["defaults"]
+    return next(d["stop"] for d in defaults if isinstance(d, dict) and "stop" in d)
 
 
 def stadium(straight: float = 60.0, radius: float = 12.0, step: float = 0.5) -> Track:
@@ -36,6 +43,8 @@ def _at_rest(track: Track) -> PathTrackingQuery:
 
 
 def _rule(name: str):
+    if name == "default":
+        name = _default_rule_name()
     return make_stop_rule(yaml.safe_load((STOP_DIR / f"{name}.yaml").read_text()))
 
 
@@ -47,7 +56,7 @@ def test_rules_compare_with_their_thresholds():
     assert r(1.0, 0.29, 1) and not r(1.01, 0.0, 1) and not r(0.0, 0.3, 1)
 
 
-@pytest.mark.parametrize("name", ["paper", "quality", "cost", "default"])
+@pytest.mark.parametrize("name", sorted(p.stem for p in STOP_DIR.glob("*.yaml")))
 def test_config_files_build_rules_that_round_trip(name):
     rule = _rule(name)
     assert make_stop_rule(stop_rule_config(rule)) == rule
@@ -100,3 +109,20 @@ def test_legacy_flags_map_onto_rules():
     # early_stop=False (the expert) wins over a configured rule
     assert CobylaSolver(early_stop=False, stop={"rule": "cost_below", "f_target": 1.0}).stop == NoStop()
     assert CobylaSolver(stop={"rule": "cost_below", "f_target": 1.0}).stop == CostBelow(1.0)
+
+
+def test_calibration_reads_thresholds_off_expert_plans(gen_track):
+    from torchrl_warmstart.mpc.calibration import (calibrate_stop, closed_loop_queries,
+                                                   expert_plan_stats)
+
+    driver = CobylaSolver(max_evals=30, blocking=3)
+    queries, guesses = closed_loop_queries(gen_track, driver, n_states=8, max_steps=40)
+    assert len(queries) == 8 and all(g.shape == (25, 2) for g in guesses)
+    assert queries[0].state[3] == 0.0 and queries[-1].state[3] > 0.0  # from rest, then driving
+    stats = expert_plan_stats(queries, CobylaSolver(max_evals=60, early_stop=False, blocking=3))
+    cal = calibrate_stop(stats, quality_quantile=0.5, cost_quantile=0.75)
+    assert cal["quality_max"] == pytest.approx(np.median(stats[:, 1]))
+    assert cal["pass_cost"] == pytest.approx(np.mean(stats[:, 0] <= cal["cost_max"]))
+    assert 0.5 <= cal["pass_cost"] <= 1.0 and cal["n"] == 8
+    with pytest.raises(ValueError, match="no finite"):
+        calibrate_stop(np.full((3, 2), np.nan))
