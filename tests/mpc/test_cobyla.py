@@ -148,3 +148,14 @@ def test_generic_objective_stops_at_a_cost_target():
     solver = CobylaSolver(objective=_Quadratic(), max_evals=400, stop=CostBelow(1e-3))
     res = solver.solve(target, np.zeros((6, 2)))
     assert res.early_stop and res.cost <= 1e-3 and res.n_evals < 400
+
+
+@pytest.mark.parametrize("backend", [b for b in available_backends() if b.startswith("nlopt")])
+def test_nlopt_backends_stop_at_the_cap_on_blocked_plans(gen_track, backend):
+    q = _query(gen_track, dy=0.3)
+    c0 = CobylaSolver(max_evals=1, early_stop=False).solve(q, np.zeros((25, 2))).cost
+    for cap in (30, 90):
+        res = CobylaSolver(max_evals=cap, stop=NoStop(), backend=backend, blocking=5).solve(
+            q, np.zeros((25, 2)))
+        assert res.n_evals == cap and res.status == SolveStatus.MAX_EVALS
+        assert res.cost < c0

@@ -115,7 +115,7 @@ def _nlopt_runner(algorithm: str, bounded: bool) -> Callable:
 
         opt = nlopt.opt(getattr(nlopt, algorithm), x0.size)
         opt.set_min_objective(lambda x, grad: fun(x))
-        opt.set_maxeval(maxfun)
+        opt.set_maxeval(maxfun + 1)  # the objective raises at the cap first
         if bounded:  # the kernels clip to [-1, 1]; bounds keep these methods inside the box
             opt.set_lower_bounds(-np.ones(x0.size))
             opt.set_upper_bounds(np.ones(x0.size))
@@ -125,6 +125,10 @@ def _nlopt_runner(algorithm: str, bounded: bool) -> Callable:
             opt.optimize(np.clip(x0, -1.0, 1.0) if bounded else np.copy(x0))
         except nlopt.ForcedStop as err:  # nlopt wraps exceptions raised in the objective
             raise _Stop() from err
+        except SystemError as err:  # ... or, when it was about to return anyway, SWIG does
+            if isinstance(err.__cause__ or err.__context__, _Stop):
+                raise _Stop() from err
+            raise
 
     return run
 
