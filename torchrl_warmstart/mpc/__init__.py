@@ -14,35 +14,50 @@ from torchrl_warmstart.mpc.nav_model import (NavigationContext, NavigationMPPIMo
                                              fast_bicycle_rollout)
 from torchrl_warmstart.mpc.nav_problem import NavigationQuery
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
+from torchrl_warmstart.mpc.blocking import MoveBlocking
+from torchrl_warmstart.mpc.costs import (CostWeights, PathTrackingCost, PathTrackingObjective,
+                                         path_tracking_cost)
+from torchrl_warmstart.mpc.objective import Objective
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
+from torchrl_warmstart.mpc.stop import (CostBelow, NoStop, QualityAndCost, QualityBelow, StopRule,
+                                        make_stop_rule)
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
                                              shift_solution)
 
 __all__ = [
     "COBYLA_BACKENDS",
+    "PORTFOLIO_CANDIDATES",
+    "available_backends",
+    "fast_bicycle_rollout",
+    "make_stop_rule",
+    "path_tracking_cost",
+    "shift_solution",
+    "with_portfolio",
     "CobylaSolver",
+    "CostBelow",
     "CostWeights",
     "FunctionalMPPIModel",
     "GuessSanitizer",
     "MPPIModel",
     "MPPISolver",
+    "MoveBlocking",
     "NavigationContext",
     "NavigationMPPIModel",
     "NavigationQuery",
-    "PORTFOLIO_CANDIDATES",
+    "NoStop",
+    "Objective",
     "PathTrackingCost",
+    "PathTrackingObjective",
     "PathTrackingQuery",
     "PortfolioSolver",
     "PreviousSolutionWarmStart",
+    "QualityAndCost",
+    "QualityBelow",
     "SolveResult",
     "SolveStatus",
     "Solver",
     "SolverDivergedError",
+    "StopRule",
     "ZerosWarmStart",
-    "available_backends",
-    "fast_bicycle_rollout",
-    "path_tracking_cost",
-    "shift_solution",
-    "with_portfolio",
 ]
