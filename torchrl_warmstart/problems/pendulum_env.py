@@ -143,8 +143,8 @@ class PendulumEnv(EnvBase):
         else:
             self._state = np.zeros(2)
         self._last_u = 0.0
-        self._held = 0
         self._steps = 0
+        self._held = int(self._upright())
         out = self._observe()
         out.update(self.full_done_spec.zero())
         return out
@@ -157,6 +157,7 @@ class PendulumEnv(EnvBase):
             self._state[1] += self._rng.normal(0.0, self.noise_std)
         self._last_u = u
         self._steps += 1
+        self._held = self._held + 1 if self._upright() else 0
         out = self._observe()
         w = self.cost_weights
         e = float(upright_error(self._state[0]))
@@ -170,11 +171,13 @@ class PendulumEnv(EnvBase):
         out.set("done", torch.tensor([success or truncated], dtype=torch.bool, device=dev))
         return out
 
+    def _upright(self) -> bool:
+        return abs(float(upright_error(self._state[0]))) < self.upright_tol
+
     def _observe(self) -> TensorDict:
         theta, omega = self._state
         e = float(upright_error(theta))
         upright = abs(e) < self.upright_tol
-        self._held = self._held + 1 if upright else 0
         dev = self.device
         f32 = torch.float32
         return TensorDict({
