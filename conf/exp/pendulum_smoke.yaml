@@ -21,7 +21,10 @@ policy:
   hidden: [64, 64]
   critic_hidden: [64, 64]
 loss:
-  dagger_threshold: 1.0    # rad of mean plan angle error to the upright
+  # rad of mean plan angle error to the upright. The expert's own plans on the training
+  # pendulums (the 400 pairs of this experiment): 25th percentile 0.08 rad (held upright),
+  # median 1.33 rad (any plan of the swing is far from upright on average).
+  dagger_threshold: 1.0
 collector:
   frames_per_batch: 100
   total_frames: 200

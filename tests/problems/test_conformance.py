@@ -9,7 +9,7 @@ experiment).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +46,6 @@ class ProblemCase:
     scene: str
     smoke_exp: str
     smoke_slow: bool = False
-    marks: tuple = field(default=())
 
 
 CASES: dict[str, ProblemCase] = {
