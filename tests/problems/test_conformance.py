@@ -113,6 +113,7 @@ class TestProblemConformance:
         nxt = env.step(td).get("next")
         sol = nxt.get(("mpc", "solution"))
         assert sol.shape == spec.shape == torch.Size([horizon, m])
+        assert env.observation_spec["mpc", "solution"].shape == spec.shape
         low, high = spec.space.low, spec.space.high
         tol = 1e-5 * (high - low).abs().clamp_min(1.0)
         assert bool(((sol >= low - tol) & (sol <= high + tol)).all())
