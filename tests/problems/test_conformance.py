@@ -177,7 +177,8 @@ class TestProblemConformance:
         assert data["expert", "solution"].shape == (6, horizon, m)
         assert bool(data["expert", "valid"].all())
         assert torch.isfinite(data["expert", "quality"]).all()
-        assert data["observation"].shape[-1] == _env(problem, c).observation_spec["observation"].shape[-1]
+        obs_spec = _env(problem, c).observation_spec["observation"]
+        assert data["observation"].shape[-1] == obs_spec.shape[-1]
 
 
 def _smoke_params():

@@ -12,7 +12,6 @@ episode starts hanging down at rest and succeeds once the pendulum is held uprig
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -37,10 +36,6 @@ SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature", "n
 #: what the ``expert`` group may change on the ``solver`` group
 EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma")
 _WEIGHT_KEYS = tuple(PendulumCostWeights.__dataclass_fields__)
-_SUMMED = ("swung_up",)
-_MEANS = ("steps", "angle_error_mean", "final_angle_error", "torque_std", "return",
-          "solve_time_ms_mean", "solver_time_ms_mean", "policy_time_ms_mean", "n_evals_mean",
-          "plan_angle_error_mean")
 
 
 class PendulumProblem(Problem):
@@ -200,17 +195,16 @@ class PendulumProblem(Problem):
                 "plan_angle_error_mean": float(r["plan_angle_error"].mean())}
 
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
-        groups: dict[tuple, list[dict]] = defaultdict(list)
-        for r in rows:
-            groups[(r["track"], r["method"], r["cap"])].append(r)
-        out = []
-        for (scene, method, cap), rs in sorted(groups.items()):
-            times = [r["time_to_upright_s"] for r in rs if r["swung_up"]]
-            out.append({"track": scene, "method": method, "cap": cap, "episodes": len(rs),
-                        **{k: int(sum(bool(r[k]) for r in rs)) for k in _SUMMED},
-                        "success_rate": float(np.mean([bool(r["swung_up"]) for r in rs])),
-                        "time_to_upright_s_mean": float(np.mean(times)) if times else None,
-                        **{k: float(np.mean([r[k] for r in rs])) for k in _MEANS}})
+        """The generic aggregate (successes summed, numbers averaged), with the success rate
+        and the mean time to upright over the episodes that got there."""
+        out = super().aggregate(rows)
+        for a in out:
+            key = (a["track"], a["method"], a["cap"])
+            times = [r["time_to_upright_s"] for r in rows
+                     if (r["track"], r["method"], r["cap"]) == key and r["swung_up"]]
+            a.pop("time_to_upright_s", None)  # averaged only when every episode got there
+            a["success_rate"] = a["swung_up"] / a["episodes"]
+            a["time_to_upright_s_mean"] = float(np.mean(times)) if times else None
         return out
 
     def eval_metrics(self, a: Mapping) -> dict[str, float]:
@@ -222,7 +216,8 @@ class PendulumProblem(Problem):
         t = a["time_to_upright_s_mean"]
         return (f"{a['track']:<8} {a['method']:<9} K {a['cap']:4d}: upright {a['swung_up']}/"
                 f"{a['episodes']}, {float('nan') if t is None else t:.2f} s to upright, mean "
-                f"|angle error| {a['angle_error_mean']:.3f} rad, {a['solve_time_ms_mean']:.2f} ms/step")
+                f"|angle error| {a['angle_error_mean']:.3f} rad, "
+                f"{a['solve_time_ms_mean']:.2f} ms/step")
 
     def step_metrics(self, next_td: TensorDictBase) -> dict[str, float]:
         return {"angle_error": float(next_td.get("angle_error").abs().mean()),

@@ -40,8 +40,9 @@ class PendulumEnv(EnvBase):
     Entries: ``"observation"`` ``(4,)`` = ``[cos theta, sin theta, theta_dot, last
     torque]``, ``"state"`` ``(2,)`` = ``(theta, theta_dot)`` (``theta = 0`` hanging down,
     ``pi`` upright), ``"angle_error"`` ``(1,)`` (rad, signed, to the upright),
-    ``"upright"`` (within ``upright_tol`` this step), ``"swung_up"``; reward ``-(angle e^2 + velocity theta_dot^2 +
-    torque u^2)`` of the step, the MPC's running cost with ``cost_weights``.
+    ``"upright"`` (within ``upright_tol`` this step), ``"swung_up"``; reward ``-(angle e^2
+    + velocity theta_dot^2 + torque u^2)`` of the step, the MPC's running cost with
+    ``cost_weights``.
 
     Args:
         scenes: the pendulum variants (one drawn per episode).
@@ -79,7 +80,8 @@ class PendulumEnv(EnvBase):
             raise ValueError("PendulumEnv needs at least one scene (PendulumParams)")
         dts = {p.dt for p in self.scenes}
         if len(dts) > 1:
-            raise ValueError(f"the scenes of one PendulumEnv share one control period, got dt {dts}")
+            raise ValueError(f"the scenes of one PendulumEnv share one control period, got "
+                             f"dt {sorted(dts)}")
         if not torque_max > 0 or not upright_tol > 0 or hold_steps < 1 or max_steps < 1:
             raise ValueError(f"torque_max and upright_tol must be > 0, hold_steps and max_steps "
                              f">= 1; got {torque_max}, {upright_tol}, {hold_steps}, {max_steps}")
