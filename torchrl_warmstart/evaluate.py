@@ -145,7 +145,8 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
 
         policy = NumpyWarmStart(learned)  # same outputs, ~5x less inference time
     else:
-        policy = make_warmstart(method, solver.horizon, policy=learned)
+        policy = make_warmstart(method, solver.horizon, policy=learned,
+                                control_dim=env.action_spec.shape[-1])
     results = []
     for start in range(problem.num_starts(scene)):
         stem = episode_stem(problem, method, cap, seed, start)

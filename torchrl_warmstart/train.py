@@ -180,7 +180,7 @@ def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: i
     obs = []
     with torch.no_grad():
         while sum(len(o) for o in obs) < steps:
-            r = env.rollout(steps, ZerosWarmStart(env.action_spec.shape[-2]),
+            r = env.rollout(steps, ZerosWarmStart(*env.action_spec.shape[-2:]),
                             break_when_any_done=True)
             obs.append(r["observation"])
     policy.module.normalizer.fit(torch.cat(obs)[:steps])

@@ -15,8 +15,8 @@ __all__ = ["WARMSTARTS", "make_warmstart", "load_learned"]
 WARMSTARTS = ("zeros", "previous", "learned")
 
 
-def make_warmstart(name: str, horizon: int = 25, policy: TensorDictModuleBase | None = None
-                   ) -> TensorDictModuleBase:
+def make_warmstart(name: str, horizon: int = 25, policy: TensorDictModuleBase | None = None,
+                   control_dim: int = 2) -> TensorDictModuleBase:
     """A warm-start policy by name: ``zeros``, ``previous`` or ``learned`` (needs ``policy``).
 
     Examples:
@@ -24,7 +24,7 @@ def make_warmstart(name: str, horizon: int = 25, policy: TensorDictModuleBase | 
         25
     """
     if name == "zeros":
-        return ZerosWarmStart(horizon)
+        return ZerosWarmStart(horizon, control_dim)
     if name == "previous":
         return PreviousSolutionWarmStart()
     if name == "learned":

@@ -10,6 +10,10 @@ exp_name: pendulum_smoke
 expert:
   num_samples: 500
   iterations: 3
+  # the DAgger gate's threshold, rad of mean plan angle error to the upright. The expert's
+  # own plans on the training pendulums (the 400 pairs of this experiment): 25th percentile
+  # 0.08 rad (held upright), median 1.33 rad (any plan of the swing is far from upright).
+  gate_threshold: 1.0
 data:
   num_pairs: 400
   shard_size: 100
@@ -20,11 +24,6 @@ bc:
 policy:
   hidden: [64, 64]
   critic_hidden: [64, 64]
-loss:
-  # rad of mean plan angle error to the upright. The expert's own plans on the training
-  # pendulums (the 400 pairs of this experiment): 25th percentile 0.08 rad (held upright),
-  # median 1.33 rad (any plan of the swing is far from upright on average).
-  dagger_threshold: 1.0
 collector:
   frames_per_batch: 100
   total_frames: 200

@@ -7,6 +7,7 @@ collector works on it unchanged.
 """
 from __future__ import annotations
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
@@ -81,6 +82,11 @@ class MPCTransform(Transform):
     def horizon(self) -> int:
         return int(self.solver.horizon)
 
+    @property
+    def control_dim(self) -> int:
+        """Controls per step ``m`` (the length of the solver's bounds)."""
+        return int(np.asarray(self.solver.u_scale).reshape(-1).shape[0])
+
     def transform_input_spec(self, input_spec: Composite) -> Composite:
         input_spec = input_spec.clone()
         control = input_spec["full_action_spec", self.action_key]
@@ -96,7 +102,7 @@ class MPCTransform(Transform):
     def _mpc_spec(self, device) -> Composite:
         h = self.horizon
         return Composite(
-            solution=Unbounded(shape=(h, 2), dtype=torch.float32, device=device),
+            solution=Unbounded(shape=(h, self.control_dim), dtype=torch.float32, device=device),
             solve_time=Unbounded(shape=(1,), dtype=torch.float32, device=device),
             n_evals=Unbounded(shape=(1,), dtype=torch.int64, device=device),
             early_stop=Binary(n=1, shape=(1,), dtype=torch.bool, device=device),

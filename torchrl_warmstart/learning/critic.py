@@ -39,7 +39,7 @@ class GuessCritic(nn.Module):
         self.register_buffer("obs_std", torch.ones(obs_dim) if obs_std is None
                              else obs_std.detach().clone().float().clamp_min(1e-6))
         self.register_buffer("action_high", torch.as_tensor(action_high, dtype=torch.float32))
-        self.net = MLP(in_features=obs_dim + 2 * horizon, out_features=1,
+        self.net = MLP(in_features=obs_dim + horizon * self.action_high.numel(), out_features=1,
                        num_cells=list(hidden), activation_class=nn.ReLU)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

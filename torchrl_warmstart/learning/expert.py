@@ -102,7 +102,7 @@ def _collect_shard(config: dict, problem: "Problem", index: int, n_pairs: int, p
         torch.set_num_threads(1)
     names, seed = config["tracks"], int(config["seed"])
     solver = problem.make_expert(seed=_shard_seed(seed, index, len(names)))
-    policy = ZerosWarmStart(solver.horizon)
+    policy = ZerosWarmStart(solver.horizon, control_dim=len(solver.u_scale))
     envs: dict[int, Any] = {}
 
     def env_for(k: int):

@@ -61,7 +61,7 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> Transform
 def make_exploration(policy: TensorDictModule, env: TransformedEnv, collector_cfg: Mapping,
                      annealing_frames: int) -> TensorDictSequential:
     """Policy + Gaussian noise on the guess, ``sigma`` in units of each control's bound."""
-    high = env.action_spec.space.high[0].tolist()  # (2,): steer, throttle bounds
+    high = env.action_spec.space.high[0].tolist()  # (m,): one bound per control
     noise = AdditiveGaussianModule(
         spec=env.action_spec, sigma_init=float(collector_cfg["exploration_sigma_init"]),
         sigma_end=float(collector_cfg["exploration_sigma_end"]),
@@ -180,7 +180,7 @@ def finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: 
     for data in collector:
         t_sampled = time.time() - sample_time
         exploration[-1].step(data.numel())
-        data = ensure_expert_keys(data.reshape(-1), horizon)
+        data = ensure_expert_keys(data.reshape(-1), horizon, env.action_spec.shape[-1])
         rb.extend(data)
         frames += data.numel()
         bar.update(data.numel())

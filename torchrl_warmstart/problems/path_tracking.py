@@ -18,7 +18,7 @@ from torchrl_warmstart.dynamics import BicycleParams
 from torchrl_warmstart.envs.path_tracking import PathTrackingEnv
 from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
-from torchrl_warmstart.mpc.costs import CostWeights
+from torchrl_warmstart.mpc.costs import CostWeights, PathTrackingObjective
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
 from torchrl_warmstart.tracks.registry import get_track
@@ -29,8 +29,8 @@ __all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "bic
 ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt", "v_max",
             "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
             "lookahead_spacing", "random_start", "v0", "max_steps")
-SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "early_stop", "early_stop_xte",
-               "rhobeg", "rhoend", "v_ref", "weights", "reward_mode", "portfolio")
+SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "early_stop", "early_stop_xte",
+               "blocking", "rhobeg", "rhoend", "v_ref", "weights", "reward_mode", "portfolio")
 EXPERT_KEYS = ("max_evals", "early_stop", "gate_threshold")
 
 
@@ -119,13 +119,17 @@ class PathTrackingProblem(Problem):
             raise ConfigError(f"unknown key(s) {unknown} in solver.weights; allowed: "
                               f"{sorted(CostWeights.__dataclass_fields__)}")
         try:
+            objective = PathTrackingObjective(
+                horizon=int(s["horizon"]), steer_max=float(e["steer_max"]),
+                throttle_max=float(e["throttle_max"]), weights=CostWeights(**weights),
+                params=bicycle_params(e), v_ref=float(s["v_ref"]))
+            blocking = s.get("blocking")
             return CobylaSolver(
-                horizon=int(s["horizon"]), max_evals=int(s["max_evals"]),
-                early_stop=bool(s["early_stop"]), early_stop_xte=float(s["early_stop_xte"]),
-                backend=str(s["backend"]), rhobeg=float(s["rhobeg"]), rhoend=float(s["rhoend"]),
-                steer_max=float(e["steer_max"]), throttle_max=float(e["throttle_max"]),
-                weights=CostWeights(**weights), params=bicycle_params(e),
-                v_ref=float(s["v_ref"]))
+                objective, max_evals=int(s["max_evals"]), stop=s.get("stop"),
+                early_stop=bool(s.get("early_stop", True)),
+                early_stop_xte=float(s.get("early_stop_xte", 0.1)),
+                blocking=None if blocking is None else int(blocking),
+                backend=str(s["backend"]), rhobeg=float(s["rhobeg"]), rhoend=float(s["rhoend"]))
         except KeyError as err:
             raise ConfigError(f"solver.{err.args[0]} is missing (conf/solver/cobyla.yaml)") from err
         except (ValueError, ImportError) as err:
@@ -150,7 +154,9 @@ class PathTrackingProblem(Problem):
             raise ConfigError(str(err)) from err
 
     def make_expert(self, seed: int | None = None) -> CobylaSolver:
-        """The solver from zeros with the ``expert`` group's cap and stop rule (default off)."""
+        """The solver from zeros with the ``expert`` group's cap; its stop rule off unless
+        ``expert.early_stop`` (then the ``solver`` group's rule). Same formulation (move
+        blocking) as the fast solver, so that its labels are plans the MPC can represent."""
         x = self.expert_cfg
         if "max_evals" not in x:
             raise ConfigError("expert.max_evals is missing (conf/expert/cobyla.yaml)")

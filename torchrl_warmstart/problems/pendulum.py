@@ -19,7 +19,7 @@ from tensordict import TensorDictBase
 
 from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.mpc.mppi import MPPISolver
-from torchrl_warmstart.problems.base import Episode, Problem, check_keys
+from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
 from torchrl_warmstart.problems.pendulum_env import PendulumEnv
 from torchrl_warmstart.problems.pendulum_model import (PendulumCostWeights, PendulumMPPIModel,
                                                        PendulumParams)
@@ -34,7 +34,7 @@ SCENE_KEYS = ("mass", "length", "damping")
 SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature", "noise_sigma",
                "perturbation_cost", "weights", "device", "seed", "reward_mode")
 #: what the ``expert`` group may change on the ``solver`` group
-EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma")
+EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
 _WEIGHT_KEYS = tuple(PendulumCostWeights.__dataclass_fields__)
 
 
@@ -135,7 +135,7 @@ class PendulumProblem(Problem):
     def make_expert(self, seed: int | None = None) -> MPPISolver:
         """The ``solver`` group with the ``expert`` group's larger budget on top."""
         return self.make_solver(seed=seed, **{k: v for k, v in self.expert_cfg.items()
-                                              if k != "name"})
+                                              if k not in ("name", "gate_threshold")})
 
     def make_plant(self, scenes: Sequence[PendulumParams], seed: int | None = None,
                    solver: MPPISolver | None = None, **overrides: Any) -> PendulumEnv:
@@ -228,3 +228,13 @@ class PendulumProblem(Problem):
     def expert_entries(self, rollout: TensorDictBase) -> dict[str, Any]:
         n = rollout.batch_size[0]
         return {"angle_error": rollout.get("angle_error").float().reshape(n, 1)}
+
+    @classmethod
+    def report_spec(cls) -> ReportSpec:
+        from torchrl_warmstart.report.tables import episode_table
+
+        metrics = ("steps", "angle_error_mean", "torque_std", "solve_time_ms_mean", "n_evals_mean")
+        return ReportSpec(title="MPPI pendulum swing-up", table_prefix="pendulum",
+                          table=episode_table(metrics, "swung_up", "upright"), metrics=metrics,
+                          compare_metrics=("steps", "angle_error_mean", "solve_time_ms_mean"),
+                          done_column="upright", cap_word="samples K", pair_word="scene x seed")

@@ -10,7 +10,7 @@ import numpy as np
 from torchrl_warmstart.stats import paired_wilcoxon, relative_improvement
 
 __all__ = ["METHOD_ORDER", "COBYLA_METRICS", "NAV_METRICS", "cobyla_table", "nav_table",
-           "compare", "comparisons", "markdown"]
+           "episode_table", "compare", "comparisons", "markdown"]
 
 METHOD_ORDER = ("zeros", "previous", "no_bc", "no_rl", "no_dagger", "full")
 # solve time = solver + policy inference (both parts shown), evaluations, tracking error
@@ -53,6 +53,25 @@ def _table(rows: list[dict], cap: int, splits: Sequence[tuple[str, Sequence[str]
                 row["status"] = "ok" if done == len(rs) else f"Failed ({len(rs) - done}/{len(rs)})"
                 out.append(row)
     return out
+
+
+def episode_table(metrics: Sequence[str], done_key: str, done_name: str,
+                  split_names: tuple[str, str] = ("train", "test")):
+    """A report table for any problem (what a :class:`~torchrl_warmstart.problems.ReportSpec`
+    takes): ``table(rows, cap, train, test)`` with one row per (split, scene, method), mean
+    +- std of ``metrics``, successes ``done_key`` counted as ``done_name`` and ``Failed (k/n)``.
+
+    Examples:
+        >>> t = episode_table(("steps",), "swung_up", "upright")
+        >>> t([{"track": "long", "method": "zeros", "cap": 64, "swung_up": True, "steps": 9}],
+        ...   64, [], ["long"])[0]["upright"]
+        '1/1'
+    """
+    def table(rows: list[dict], cap: int, train: Sequence[str], test: Sequence[str]) -> list[dict]:
+        return _table(rows, cap, ((split_names[0], train), (split_names[1], test)), metrics,
+                      done_key, done_name)
+
+    return table
 
 
 def cobyla_table(rows: list[dict], cap: int, train_tracks: Sequence[str],
