@@ -10,6 +10,7 @@ meet (from rest its ``(v - v_ref)^2`` term alone costs ``25 * w_speed * v_ref^2`
 Usage::
 
     python -m torchrl_warmstart.mpc.calibration --out calibration.json
+    python -m torchrl_warmstart.mpc.calibration --blocking 5   # the blocked formulation
     python -m torchrl_warmstart.mpc.calibration --tracks Zandvoort Sochi --states 50
 """
 from __future__ import annotations
@@ -114,12 +115,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--expert-cap", type=int, default=400)
     ap.add_argument("--quality-quantile", type=float, default=0.5)
     ap.add_argument("--cost-quantile", type=float, default=0.5)
+    ap.add_argument("--blocking", type=int, default=None,
+                    help="move-blocking knots of the driver and the expert (default: 25 x 2)")
+    ap.add_argument("--backend", default="scipy_fortran", help="the expert's backend")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    driver = CobylaSolver(max_evals=100)  # the paper's MPC, previous-solution start
-    expert = CobylaSolver(max_evals=args.expert_cap, early_stop=False)
+    # the paper's MPC (cap 100, its stop rule), previous-solution start
+    driver = CobylaSolver(max_evals=100, blocking=args.blocking)
+    expert = CobylaSolver(max_evals=args.expert_cap, early_stop=False, blocking=args.blocking,
+                          backend=args.backend)
     rows = []
     for name in args.tracks:
         track = get_track(name, args.track_dir)
@@ -132,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stats = np.concatenate(rows)
     cal = calibrate_stop(stats, args.quality_quantile, args.cost_quantile)
     cal.update(tracks=list(args.tracks), states_per_track=args.states, expert_cap=args.expert_cap,
-               seed=args.seed)
+               blocking=args.blocking, backend=args.backend, seed=args.seed)
     print("cost quantiles:", {q: round(float(np.quantile(stats[:, 0], q)), 4)
                               for q in (0.25, 0.5, 0.75, 0.9)})
     print("quality quantiles:", {q: round(float(np.quantile(stats[:, 1], q)), 4)
