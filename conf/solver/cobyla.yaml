@@ -1,11 +1,26 @@
 # COBYLA path-tracking MPC (Domain A).
+defaults:
+  - stop: cost             # conf/solver/stop/{cost,paper,quality,quality_and_cost}.yaml: solver/stop=paper
+  - _self_
+
 name: cobyla
-backend: scipy_fortran     # scipy_fortran | scipy | nlopt (see benchmarks/bench_cobyla.py)
+backend: scipy_fortran     # scipy_fortran | scipy | nlopt | nlopt_bobyqa | nlopt_newuoa | nlopt_sbplx
+                           # (benchmarks/bench_cobyla.py, benchmarks/bench_warm.py)
 horizon: 25
 max_evals: 100             # the paper's caps: 100 and 200
+# Move blocking: k control knots over the 25 steps, linearly interpolated (null: the
+# paper's 25 x 2 variables). Measured on the training tracks (benchmarks/bench_warm.py,
+# bench_stop.py, cap 100): k = 5 solves in 0.07x the time of 25 x 2 and reaches a lower
+# cost (median 1.24-1.34x a cap-1000 reference vs 1.88-2.23x, zeros / previous starts);
+# in closed loop it completes 3/3 training laps (25 x 2: not Hockenheim's hairpin) with
+# mean |xte| 0.025-0.029 m (25 x 2: 0.036 m on Zandvoort); k = 3 tracks worse (0.036-0.042 m).
+blocking: 5
+# Legacy switch: false disables the stop rule (the expert); the rule itself is solver.stop
+# (defaults list above). early_stop_xte is read only by code that predates solver.stop.
 early_stop: true
 early_stop_xte: 0.1        # m, accumulated |xte| over the plan
-rhobeg: 0.1                # initial trust radius, in units of the control bounds
+rhobeg: 0.1                # initial trust radius, in units of the control bounds (0.02-0.3 move
+                           # k = 5 costs by < 0.2x, with no consistent direction: bench_warm.py)
 rhoend: 1.0e-4
 v_ref: 10.0                # m/s
 # Per-step weights of xte^2, heading_error^2, (v - v_ref)^2, dsteer^2, dthrottle^2.
