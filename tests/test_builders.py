@@ -3,11 +3,12 @@ from __future__ import annotations
 import pytest
 from omegaconf import OmegaConf
 
+from torchrl_warmstart.config import load_group
 from torchrl_warmstart.builders import ConfigError, make_env, make_solver, make_warmstart
 from torchrl_warmstart.tracks import generate_track
 
 ENV = OmegaConf.load("conf/env/f1tenth.yaml")
-SOLVER = OmegaConf.load("conf/solver/cobyla.yaml")
+SOLVER = load_group("solver", "cobyla")
 
 
 def test_unknown_keys_are_named():

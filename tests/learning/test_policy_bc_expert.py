@@ -10,6 +10,7 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
+from torchrl_warmstart.config import load_group
 from torchrl_warmstart.learning.bc import normalized_mse, split_indices, train_bc
 from torchrl_warmstart.learning.checkpoint import load_checkpoint, load_policy, save_checkpoint
 from torchrl_warmstart.learning.expert import (MANIFEST, collect_expert_data, load_expert_data,
@@ -24,7 +25,7 @@ H, OBS = 25, 25
 @pytest.fixture(scope="module")
 def cfgs():
     return (OmegaConf.load(REPO / "conf" / "env" / "f1tenth.yaml"),
-            OmegaConf.load(REPO / "conf" / "solver" / "cobyla.yaml"))
+            load_group("solver", "cobyla"))
 
 
 def _policy(hidden=(64, 64), seed=0):
