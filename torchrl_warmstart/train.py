@@ -141,7 +141,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     from torchrl_warmstart.learning.bc import train_bc
     from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
     from torchrl_warmstart.learning.expert import load_expert_data
-    from torchrl_warmstart.learning.finetune import finetune
+    from torchrl_warmstart.finetune_builders import run_finetune
     from torchrl_warmstart.learning.policy import make_policy
 
     c: dict[str, Any] = (OmegaConf.to_container(cfg, resolve=True)
@@ -222,9 +222,9 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
         else:
             t0 = time.time()
             extra = collection_time if ab["extra_rl_time_from_collection"] else 0.0
-            ft = finetune(c, policy, run_dir, seed=seed, lambda_=float(ab["lambda_"]),
-                          extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
-                          progress_bar=bool(c["progress_bar"]))
+            ft = run_finetune(c, policy, run_dir, seed=seed, lambda_=float(ab["lambda_"]),
+                              extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
+                              progress_bar=bool(c["progress_bar"]))
             timings["rl_s"] = time.time() - t0
             state.update(rl_done=True, rl_metrics=ft, timings=timings)
             save_checkpoint(run_dir / "policy.pt", policy,

@@ -1,252 +1,407 @@
 """Phase 2 (the paper's Algorithm 2): DDPG fine-tuning of the warm start with gated DAgger.
 
-Built from TorchRL pieces: :class:`~torchrl.collectors.Collector` drives the MPC env
-(the transform's action is the guess), :class:`~torchrl.modules.AdditiveGaussianModule`
-explores around the policy's guess, :class:`DAggerDDPGLoss` (a
-:class:`~torchrl.objectives.DDPGLoss`) adds the imitation term on gated expert labels,
-:class:`~torchrl.objectives.SoftUpdate` tracks the target networks. The loop reads like
-TorchRL's ``sota-implementations/ddpg``.
+The loop takes built TorchRL objects and reads like TorchRL's
+``sota-implementations/ddpg``: a :class:`~torchrl.collectors.Collector` drives the MPC env
+(the transform's action is the guess) with the exploration policy (the actor followed by
+an :class:`~torchrl.modules.AdditiveGaussianModule`), every batch goes into the replay
+buffer, and ``utd_ratio`` gradient updates per collected frame train the
+:class:`~torchrl_warmstart.learning.dagger.DAggerDDPGLoss` (a
+:class:`~torchrl.objectives.DDPGLoss` with the imitation term on gated expert labels),
+followed by a :class:`~torchrl.objectives.SoftUpdate` of the target networks.
+
+Nothing here reads a config: :mod:`torchrl_warmstart.finetune_builders` turns one into
+the objects and the :class:`FinetuneSettings`.
+
+With ``num_workers > 1`` the env steps (one MPC solve each, plus the DAgger expert's
+solves) run in TorchRL's own worker processes (``Collector(num_collectors=N,
+sync=True)``); the env is then built in each worker by ``env_factory``, which must be
+picklable (a module-level function with plain-data arguments, e.g. a
+:func:`functools.partial`). DAgger statistics are counted from the collected data
+(``("next", "expert", "valid")``), never from the gate objects, which live in the workers.
+
+Resume. Every ``checkpoint_every`` updates (and at the end) the whole state is written to
+``run_dir/finetune_state.pt`` (see :mod:`~torchrl_warmstart.learning.finetune_state`). With
+``num_workers=1`` a resumed run is bit-for-bit the uninterrupted one (same final weights):
+the env is restored mid-episode from its snapshot, with every RNG. With workers, the
+resumed collector starts fresh trajectories from new seeds (TorchRL's own collector resume
+semantics); the learner state and the cumulative metrics still continue exactly.
 """
 from __future__ import annotations
 
-import math
+import pickle
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Sequence
 
 import torch
-from tensordict import TensorDict
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
 from torchrl.collectors import Collector
-from torchrl.envs import Compose, InitTracker, RewardSum, StepCounter, TransformedEnv
-from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import SoftUpdate, ValueEstimators
+from torchrl.data import ReplayBuffer
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.objectives import LossModule, SoftUpdate
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.builders import (is_navigation, make_expert_solver, make_plant,
-                                        make_scenes, make_solver, scene_names)
-from torchrl_warmstart.envs.mpc_transform import MPCTransform
-from torchrl_warmstart.learning.critic import make_critic
-from torchrl_warmstart.learning.dagger import (DAggerDDPGLoss, ensure_expert_keys,
-                                               make_gated_replay_buffer)
-from torchrl_warmstart.learning.dagger_gate import DAggerGate
+from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.learning.dagger import ensure_expert_keys
+from torchrl_warmstart.learning.finetune_state import (buffer_state, load_buffer_state,
+                                                       load_finetune_state, rng_state,
+                                                       save_finetune_state, set_rng_state)
 
-__all__ = ["make_finetune_env", "make_exploration", "make_loss", "finetune"]
+__all__ = ["FinetuneSettings", "FinetuneOptimizers", "make_finetune_collector", "finetune",
+           "step_metrics", "STATE_FILE"]
 
 log = get_logger(__name__)
 
-
-def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> TransformedEnv:
-    """The training env: random-start segments of the training tracks, the fast MPC as the
-    transform, and the DAgger gate querying the expert when a guess is poor.
-
-    With ``dagger=False`` the gate never queries (threshold = inf) but keeps the keys.
-    """
-    env_cfg, solver_cfg = cfg["env"], cfg["solver"]
-    scenes = make_scenes(scene_names(env_cfg, "train"), env_cfg)
-    # MPPI samples from its own generator: seed the fast solver and the expert from the run
-    seeds = ({"seed": seed}, {"seed": seed + 1}) if is_navigation(env_cfg) else ({}, {})
-    solver = make_solver(solver_cfg, env_cfg, **seeds[0])
-    expert = make_expert_solver(solver_cfg, env_cfg, cfg["expert"], **seeds[1])
-    plant = make_plant(env_cfg, scenes, seed=seed, solver_cfg=solver_cfg, random_start=True,
-                       max_steps=int(cfg["collector"]["max_episode_steps"]))
-    threshold = float(cfg["loss"]["dagger_threshold"]) if dagger else math.inf
-    return TransformedEnv(plant, Compose(
-        MPCTransform(solver, reward_mode=str(solver_cfg.get("reward_mode", "time"))),
-        DAggerGate(expert, threshold),
-        InitTracker(),
-        StepCounter(),
-        RewardSum(),
-    ))
+#: the resume point inside ``run_dir``
+STATE_FILE = "finetune_state.pt"
+#: seeds of a (re)started collector: ``seed + _SEED_STRIDE * (batches done + 1)``
+_SEED_STRIDE = 1000
 
 
-def make_exploration(policy: TensorDictModule, env: TransformedEnv, collector_cfg: Mapping,
-                     annealing_frames: int) -> TensorDictSequential:
-    """Policy + Gaussian noise on the guess, ``sigma`` in units of each control's bound."""
-    high = env.action_spec.space.high[0].tolist()  # (2,): steer, throttle bounds
-    noise = AdditiveGaussianModule(
-        spec=env.action_spec, sigma_init=float(collector_cfg["exploration_sigma_init"]),
-        sigma_end=float(collector_cfg["exploration_sigma_end"]),
-        annealing_num_steps=max(int(annealing_frames), 1), mean=0.0, std=high)
-    return TensorDictSequential(policy, noise)
+@dataclass
+class FinetuneSettings:
+    """Plain settings of the fine-tuning loop (no objects, no config).
 
-
-def make_loss(cfg: Mapping, policy: TensorDictModule, critic: TensorDictModule,
-              lambda_: float, action_high: torch.Tensor) -> tuple[DAggerDDPGLoss, SoftUpdate]:
-    """DDPG + DAgger loss (labels read from ``next``, where the gate writes them) and its
-    target-network updater."""
-    loss = DAggerDDPGLoss(policy, critic, lambda_=float(lambda_), action_scale=action_high,
-                          normalize_q=bool(cfg["loss"].get("normalize_q", True)),
-                          loss_function=str(cfg["loss"]["loss_function"]), delay_actor=True,
-                          delay_value=True)
-    # the label of the guess action[t] is written by the gate at step t, i.e. in "next"
-    loss.set_keys(expert_action=("next", "expert", "solution"),
-                  expert_valid=("next", "expert", "valid"))
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=float(cfg["loss"]["gamma"]))
-    return loss, SoftUpdate(loss, tau=float(cfg["loss"]["tau"]))
-
-
-def _rng_state() -> dict:
-    return {"torch": torch.get_rng_state()}
-
-
-def finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: int,
-             lambda_: float, extra_time_s: float = 0.0, resume: bool = True,
-             log_fn: Callable[[dict, int], None] | None = None,
-             progress_bar: bool = True) -> dict:
-    """Fine-tunes ``policy`` in place; checkpoints every ``collector.checkpoint_every`` updates.
-
-    Args:
-        cfg: the resolved train config (groups env, solver, expert, loss, buffer, collector).
-        policy: the actor (from BC, or freshly initialized for ``no_bc``).
-        run_dir: where ``finetune_state.pt`` (resume point) is written.
-        seed: seeds torch, the env and the collector.
-        lambda_: weight of the DDPG actor loss (1: no imitation, the gate stays off).
+    Attributes:
+        total_frames: env steps to collect (each one a real MPC solve).
+        frames_per_batch: env steps per collector batch (over all workers).
+        utd_ratio: gradient updates per collected frame.
+        critic_warmup_frames: until this many frames were collected only the critic is
+            trained (an untrained critic's gradient would wreck the BC actor).
+        init_random_frames: frames collected with random guesses first.
+        checkpoint_every: updates between two resume points.
         extra_time_s: wall time to keep training after ``total_frames`` (the ``no_bc``
             ablation gets the expert data-collection time).
+        seed: seeds the collector's envs.
+        num_workers: collector processes; ``1`` collects in this process.
+        progress_bar: a tqdm bar over collected frames.
+
+    Examples:
+        >>> FinetuneSettings(total_frames=300, frames_per_batch=100).updates_per_batch
+        50
+    """
+
+    total_frames: int
+    frames_per_batch: int
+    utd_ratio: float = 0.5
+    critic_warmup_frames: int = 0
+    init_random_frames: int = 0
+    checkpoint_every: int = 500
+    extra_time_s: float = 0.0
+    seed: int = 0
+    num_workers: int = 1
+    progress_bar: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("total_frames", "frames_per_batch", "checkpoint_every", "num_workers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"FinetuneSettings.{name}={value!r} must be an integer >= 1")
+        if self.frames_per_batch % self.num_workers:
+            raise ValueError(f"frames_per_batch={self.frames_per_batch} must be a multiple of "
+                             f"num_workers={self.num_workers} (each worker collects an equal "
+                             "share of a batch)")
+        if not self.utd_ratio > 0:
+            raise ValueError(f"FinetuneSettings.utd_ratio={self.utd_ratio} must be > 0")
+        for name in ("critic_warmup_frames", "init_random_frames", "extra_time_s"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"FinetuneSettings.{name}={getattr(self, name)} must be >= 0")
+
+    @property
+    def updates_per_batch(self) -> int:
+        """Gradient updates after each collected batch (at least one)."""
+        return max(int(round(self.frames_per_batch * float(self.utd_ratio))), 1)
+
+
+@dataclass
+class FinetuneOptimizers:
+    """The actor's and the critic's optimizers (as in ``sota-implementations/ddpg``)."""
+
+    actor: torch.optim.Optimizer
+    critic: torch.optim.Optimizer
+
+
+def make_finetune_collector(env: EnvBase | Callable[[], EnvBase], policy: TensorDictModuleBase,
+                            frames_per_batch: int, num_workers: int = 1,
+                            init_random_frames: int = 0):
+    """The fine-tuning collector: TorchRL's :class:`~torchrl.collectors.Collector`.
+
+    ``num_workers=1`` collects in this process (``env`` may be an env or a factory);
+    ``num_workers=N > 1`` starts ``N`` synchronous worker processes
+    (``Collector([env_factory] * N, num_collectors=N, sync=True)``), each building its
+    env with the (picklable) factory and collecting ``frames_per_batch / N`` steps of
+    every batch. The collector is endless (``total_frames=-1``): the loop stops it.
+
+    Examples:
+        >>> from torchrl.envs import GymEnv  # doctest: +SKIP
+        >>> c = make_finetune_collector(lambda: GymEnv("Pendulum-v1"), None, 10)  # doctest: +SKIP
+    """
+    common = dict(frames_per_batch=int(frames_per_batch), total_frames=-1,
+                  init_random_frames=int(init_random_frames))
+    if int(num_workers) == 1:
+        return Collector(env, policy, **common)
+    if isinstance(env, EnvBase):
+        raise TypeError("a multi-process collector (num_workers > 1) needs a picklable env "
+                        "factory (a module-level function, e.g. a functools.partial), not a "
+                        "built env")
+    n = int(num_workers)
+    return Collector([env] * n, policy, num_collectors=n, sync=True, **common)
+
+
+def _noise_modules(exploration: nn.Module) -> list[nn.Module]:
+    """The annealed exploration modules (``AdditiveGaussianModule`` and the like)."""
+    return [m for m in exploration.modules()
+            if m is not exploration and callable(getattr(m, "step", None))
+            and hasattr(m, "sigma")]
+
+
+def _mean(values: Sequence[float]) -> float:
+    return sum(values) / len(values) if values else float("nan")
+
+
+def step_metrics(batch: TensorDictBase) -> dict[str, float]:
+    """Per-batch env metrics from domain-neutral keys of a collected batch.
+
+    ``train/reward``, ``train/n_evals`` (``("mpc", "n_evals")``), ``train/solve_time_ms``,
+    ``train/plan_quality`` (``("mpc", "quality")``, or the older ``("mpc", "plan_xte")``),
+    ``train/guess_quality`` (the gate's ``("expert", "guess_quality")`` or the older
+    ``guess_xte``) and ``train/dagger_query_rate`` (``("next", "expert", "valid")``); an
+    entry is left out when its key is absent.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> td = TensorDict({("next", "reward"): torch.ones(4, 1),
+        ...                  ("next", "expert", "valid"): torch.tensor([[1], [0], [0], [0]]).bool()},
+        ...                 [4])
+        >>> step_metrics(td)
+        {'train/reward': 1.0, 'train/dagger_query_rate': 0.25}
+    """
+    nxt = batch["next"]
+    out: dict[str, float] = {}
+
+    def first(*keys):
+        for k in keys:
+            v = nxt.get(k, default=None)
+            if v is not None:
+                return v
+        return None
+
+    reward = first("reward")
+    if reward is not None:
+        out["train/reward"] = float(reward.float().mean())
+    n_evals = first(("mpc", "n_evals"))
+    if n_evals is not None:
+        out["train/n_evals"] = float(n_evals.float().mean())
+    solve_time = first(("mpc", "solve_time"))
+    if solve_time is not None:
+        out["train/solve_time_ms"] = float(solve_time.float().mean() * 1e3)
+    quality = first(("mpc", "quality"), ("mpc", "plan_xte"))
+    if quality is not None:
+        out["train/plan_quality"] = float(quality.float().mean())
+    guess_q = first(("expert", "guess_quality"), ("expert", "guess_xte"))
+    if guess_q is not None:
+        out["train/guess_quality"] = float(guess_q.float().mean())
+    valid = first(("expert", "valid"))
+    if valid is not None:
+        out["train/dagger_query_rate"] = float(valid.float().mean())
+    return out
+
+
+def _snapshot_env(collector) -> bytes | None:
+    """A pickled snapshot of a single-process collector's env and carrier (None if the
+    collector runs workers or its env cannot be pickled)."""
+    if not isinstance(collector, Collector) or not hasattr(collector, "_carrier"):
+        return None
+    env = collector.env
+    for t in env.transform.modules() if isinstance(env, TransformedEnv) else ():
+        if callable(getattr(t, "empty_cache", None)):
+            t.empty_cache()  # the cached parent env is rebuilt on demand
+    # the env's weak reference to its collector (register_collector) cannot be pickled
+    link = env.__dict__.pop("_collector", None)
+    try:
+        return pickle.dumps({"env": env, "carrier": collector._carrier.clone()})
+    except (pickle.PicklingError, TypeError, AttributeError) as err:
+        log.warning("the fine-tuning env cannot be pickled (%s): a resume will start fresh "
+                    "trajectories instead of continuing this one exactly", err)
+        return None
+    finally:
+        if link is not None:
+            env.__dict__["_collector"] = link
+
+
+def _restore_env(collector, snapshot: bytes) -> None:
+    """Puts a snapshot back into a freshly built single-process collector: its env (which
+    the collector reset on construction) is replaced by the saved one, and the carrier
+    (the observation the next step starts from) by the saved carrier."""
+    snap = pickle.loads(snapshot)
+    env = snap["env"]
+    env.register_collector(collector)
+    collector.env = env
+    collector._carrier = snap["carrier"]
+
+
+def finetune(env: EnvBase | Callable[[], EnvBase], exploration: TensorDictModuleBase,
+             loss: LossModule, target_updater: SoftUpdate, optimizers: FinetuneOptimizers,
+             replay_buffer: ReplayBuffer, settings: FinetuneSettings, run_dir: str | Path,
+             *, resume: bool = True, log_fn: Callable[[dict, int], None] | None = None,
+             ) -> dict[str, Any]:
+    """Fine-tunes the actor of ``loss`` (and so ``exploration``'s policy) in place.
+
+    Args:
+        env: the training env (the MPC transform and the DAgger gate inside, which
+            writes ``("next", "expert", ...)``) or a factory building it; a picklable
+            factory when ``settings.num_workers > 1`` (each worker builds its own).
+        exploration: the collection policy, the actor followed by the noise module(s)
+            (their ``step(frames)`` anneals ``sigma``).
+        loss: a :class:`~torchrl_warmstart.learning.dagger.DAggerDDPGLoss` (or any DDPG-like
+            loss writing ``loss_value``, ``loss_actor`` and optionally ``loss_imitation``)
+            with its value estimator made.
+        target_updater: the target-network updater of ``loss``.
+        optimizers: the actor's and the critic's optimizers.
+        replay_buffer: an empty buffer (its layout is fixed by the first batch).
+        settings: the loop's plain settings.
+        run_dir: where ``finetune_state.pt`` (the resume point) is written.
         resume: continue from ``run_dir/finetune_state.pt`` when it exists.
-        log_fn: ``log_fn(metrics, step)`` with ``train/...`` and ``time/...`` metrics.
-        progress_bar: tqdm bar over collected frames.
+        log_fn: ``log_fn(metrics, frames)`` with ``train/...`` and ``time/...`` metrics.
 
     Returns:
-        Final metrics (frames, updates, DAgger query rate, wall times).
+        Final metrics: ``frames``, ``updates``, ``dagger_queries``, ``dagger_query_rate``,
+        ``wall_s`` (all cumulative over resumes) and the last batch's ``train/...``.
+
+    Raises:
+        FinetuneStateError: the resume point is truncated or corrupt (names the file and
+            the fix).
+
+    Examples:
+        >>> from torchrl_warmstart import finetune_builders as fb  # doctest: +SKIP
+        >>> parts = fb.make_finetune_parts(cfg, policy, seed=0, lambda_=0.02)  # doctest: +SKIP
+        >>> finetune(**parts, run_dir="runs/x")  # doctest: +SKIP
     """
     from tqdm.auto import tqdm
 
+    s = settings
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    col = cfg["collector"]
-    torch.manual_seed(seed)
-    dagger = float(lambda_) < 1.0
-    env = make_finetune_env(cfg, seed=seed, dagger=dagger)
-    obs_dim = env.observation_spec["observation"].shape[-1]
-    horizon = env.action_spec.shape[-2]
-    high = env.action_spec.space.high[0].clone()
-    norm = policy.module.normalizer
-    critic = make_critic(obs_dim, horizon, high, hidden=tuple(cfg["policy"]["critic_hidden"]),
-                         obs_mean=norm.mean, obs_std=norm.std)
-    total_frames = int(col["total_frames"])
-    exploration = make_exploration(policy, env, col, annealing_frames=total_frames)
-    loss, updater = make_loss(cfg, policy, critic, lambda_, high)
-    actor_params = list(loss.actor_network_params.flatten_keys().values())
-    critic_params = list(loss.value_network_params.flatten_keys().values())
-    opt_actor = torch.optim.Adam(actor_params, lr=float(cfg["loss"]["actor_lr"]))
-    opt_critic = torch.optim.Adam(critic_params, lr=float(cfg["loss"]["critic_lr"]))
-    buf_cfg = cfg["buffer"]
-    rb = make_gated_replay_buffer(int(buf_cfg["capacity"]), int(buf_cfg["batch_size"]),
-                                  scratch_dir=buf_cfg.get("scratch_dir"))
-
-    state_path = run_dir / "finetune_state.pt"
-    rb_path = run_dir / "finetune_buffer"
-    frames = updates = 0
-    wall_done = 0.0
-    if resume and state_path.is_file():
-        st = torch.load(state_path, weights_only=False)
+    state_path = run_dir / STATE_FILE
+    noise = _noise_modules(exploration)
+    counters = {"frames": 0, "updates": 0, "queries": 0, "steps": 0, "wall_s": 0.0,
+                "last_ckpt": 0}
+    st = load_finetune_state(state_path) if resume and state_path.is_file() else None
+    if st is not None:
         loss.load_state_dict(st["loss"])
-        opt_actor.load_state_dict(st["opt_actor"])
-        opt_critic.load_state_dict(st["opt_critic"])
-        exploration[-1].load_state_dict(st["exploration"])
-        frames, updates, wall_done = st["frames"], st["updates"], st["wall_s"]
-        torch.set_rng_state(st["rng"]["torch"])
-        if rb_path.is_dir():
-            rb.loads(str(rb_path))
-        log.info("resumed fine-tuning at %d frames / %d updates", frames, updates)
+        optimizers.actor.load_state_dict(st["opt_actor"])
+        optimizers.critic.load_state_dict(st["opt_critic"])
+        for m, sd in zip(noise, st["noise"]):
+            m.load_state_dict(sd)
+        load_buffer_state(replay_buffer, st["buffer"])
+        counters.update(st["counters"])
+        log.info("resumed fine-tuning at %d frames / %d updates (%s)", counters["frames"],
+                 counters["updates"], state_path)
+
+    fpb = s.frames_per_batch
+    if s.num_workers == 1 and not isinstance(env, EnvBase):
+        env = env()
+    collector = make_finetune_collector(env, exploration, fpb, s.num_workers,
+                                        s.init_random_frames)
+    if st is not None and st.get("env_snapshot") is not None and s.num_workers == 1:
+        _restore_env(collector, st["env_snapshot"])
+        collector.load_state_dict(st["collector"], strict=False)
+    else:  # a fresh start, or fresh trajectories from new seeds after a resume
+        collector.set_seed(s.seed + _SEED_STRIDE * (counters["frames"] // fpb + 1))
+    if st is not None:
+        set_rng_state(st["rng"])  # last: building the collector may draw random numbers
+
+    t_start = time.time()
 
     def save_state() -> None:
-        if len(rb):
-            rb.dumps(str(rb_path))
-        st = {"loss": loss.state_dict(), "opt_actor": opt_actor.state_dict(),
-              "opt_critic": opt_critic.state_dict(), "exploration": exploration[-1].state_dict(),
-              "frames": frames, "updates": updates, "wall_s": wall_done + (time.time() - t_start),
-              "rng": _rng_state()}
-        atomic_write(state_path, lambda p: torch.save(st, p))
+        counters["wall_s"] = wall_before + time.time() - t_start
+        state = {"loss": loss.state_dict(), "opt_actor": optimizers.actor.state_dict(),
+                 "opt_critic": optimizers.critic.state_dict(),
+                 "noise": [m.state_dict() for m in noise],
+                 "buffer": buffer_state(replay_buffer),
+                 "collector": {k: v for k, v in collector.state_dict().items()
+                               if k in ("frames", "iter")} if s.num_workers == 1 else None,
+                 "env_snapshot": _snapshot_env(collector) if s.num_workers == 1 else None,
+                 "counters": dict(counters), "settings": asdict(s), "rng": rng_state()}
+        n = save_finetune_state(state_path, state)
+        log.debug("fine-tuning resume point %s: %.1f MB", state_path, n / 1e6)
 
-    fpb = int(col["frames_per_batch"])
-    num_updates = max(int(round(fpb * float(col["utd_ratio"]))), 1)
-    ckpt_every = int(col["checkpoint_every"])
-    # An untrained critic's gradient would wreck the BC policy in the first updates:
-    # train the critic alone until it has seen critic_warmup_frames transitions.
-    warmup = int(col.get("critic_warmup_frames", 0))
-    collector = Collector(env, exploration, frames_per_batch=fpb, total_frames=-1,
-                          init_random_frames=int(col.get("init_random_frames", 0)))
-    collector.set_seed(seed + 1000 * (frames // fpb + 1))
-    bar = tqdm(total=total_frames, initial=min(frames, total_frames), desc="fine-tune",
-               unit="frame", disable=not progress_bar, mininterval=1.0)
-    t_start = time.time()
+    wall_before = float(counters["wall_s"])
+    bar = tqdm(total=s.total_frames, initial=min(counters["frames"], s.total_frames),
+               desc="fine-tune", unit="frame", disable=not s.progress_bar, mininterval=1.0)
     t_frames_done = None  # wall time when total_frames was reached
-    n_queries = n_steps = 0
     metrics: dict[str, Any] = {}
-    last_ckpt = updates
+    done = counters["frames"] >= s.total_frames and s.extra_time_s <= 0
     sample_time = time.time()
-    for data in collector:
+    for data in ([] if done else collector):
         t_sampled = time.time() - sample_time
-        exploration[-1].step(data.numel())
-        data = ensure_expert_keys(data.reshape(-1), horizon)
-        rb.extend(data)
-        frames += data.numel()
-        bar.update(data.numel())
-        valid = data["next", "expert", "valid"]
-        n_queries += int(valid.sum())
-        n_steps += data.numel()
+        n = data.numel()
+        for m in noise:
+            m.step(n)
+        data = ensure_expert_keys(data.reshape(-1), data["action"].shape[-2],
+                                  data["action"].shape[-1])
+        replay_buffer.extend(data)
+        counters["frames"] += n
+        counters["steps"] += n
+        valid = data.get(("next", "expert", "valid"), default=None)
+        if valid is not None:
+            counters["queries"] += int(valid.sum())
+        bar.update(n)
+
         t_train = time.time()
-        a_losses, i_losses, q_losses, i_frac = [], [], [], []
-        for _ in range(num_updates):
-            sample = rb.sample()
+        actor_on = counters["frames"] > s.critic_warmup_frames
+        logs: dict[str, list[float]] = {"loss_value": [], "loss_actor": [], "loss_imitation": [],
+                                        "imitation_fraction": []}
+        for _ in range(s.updates_per_batch):
+            sample = replay_buffer.sample()
             out = loss(sample)
-            actor_on = frames > warmup
             total = out["loss_value"]
             if actor_on:
-                total = total + out["loss_actor"] + out["loss_imitation"]
-            opt_actor.zero_grad()
-            opt_critic.zero_grad()
+                total = total + out["loss_actor"] + out.get("loss_imitation", 0.0)
+            optimizers.actor.zero_grad()
+            optimizers.critic.zero_grad()
             total.backward()
-            opt_critic.step()
+            optimizers.critic.step()
             if actor_on:
-                opt_actor.step()
-            updater.step()
-            updates += 1
-            q_losses.append(out["loss_value"].item())
-            a_losses.append(out["loss_actor"].item())
-            i_losses.append(out["loss_imitation"].item())
-            i_frac.append(float(out["imitation_fraction"]))
+                optimizers.actor.step()
+            target_updater.step()
+            counters["updates"] += 1
+            for k in logs:
+                if k in out.keys():
+                    logs[k].append(float(out[k].detach()))
+        if s.num_workers > 1:
+            collector.update_policy_weights_()
         t_train = time.time() - t_train
-        nxt = data["next"]
-        metrics = {
-            "train/loss_value": sum(q_losses) / len(q_losses),
-            "train/loss_actor": sum(a_losses) / len(a_losses),
-            "train/loss_imitation": sum(i_losses) / len(i_losses),
-            "train/imitation_fraction": sum(i_frac) / len(i_frac),
-            "train/reward": float(nxt["reward"].mean()),
-            "train/n_evals": float(nxt["mpc", "n_evals"].float().mean()),
-            "train/solve_time_ms": float(nxt["mpc", "solve_time"].mean() * 1e3),
-            **({"train/hit_rate": float(nxt["hit"].float().mean()),
-                "train/goals_reached": float(nxt["goal_reached"].float().sum())}
-               if "hit" in nxt.keys() else {"train/xte_abs": float(nxt["xte"].abs().mean())}),
-            "train/guess_xte": float(nxt["expert", "guess_xte"].mean()),
-            "train/dagger_query_rate": float(valid.float().mean()),
-            "train/exploration_sigma": float(exploration[-1].sigma),
-            "train/actor_updates_on": float(frames > warmup),
-            "train/frames": frames,
-            "time/sampling_s": t_sampled,
-            "time/training_s": t_train,
-        }
+
+        metrics = {**{f"train/{k}": _mean(v) for k, v in logs.items() if v},
+                   **step_metrics(data),
+                   "train/exploration_sigma": float(noise[-1].sigma) if noise else 0.0,
+                   "train/actor_updates_on": float(actor_on),
+                   "train/frames": counters["frames"],
+                   "train/dagger_queries": counters["queries"],
+                   "time/sampling_s": t_sampled, "time/training_s": t_train}
         if log_fn is not None:
-            log_fn(metrics, frames)
-        bar.set_postfix(evals=f"{metrics['train/n_evals']:.1f}",
-                        dagger=f"{metrics['train/dagger_query_rate']:.2f}")
-        if updates - last_ckpt >= ckpt_every:
+            log_fn(metrics, counters["frames"])
+        bar.set_postfix(evals=f"{metrics.get('train/n_evals', float('nan')):.1f}",
+                        dagger=f"{metrics.get('train/dagger_query_rate', 0.0):.2f}")
+        finished = False
+        if counters["frames"] >= s.total_frames:
+            t_frames_done = t_frames_done or time.time()
+            finished = time.time() - t_frames_done >= s.extra_time_s
+        if counters["updates"] - counters["last_ckpt"] >= s.checkpoint_every and not finished:
+            counters["last_ckpt"] = counters["updates"]
             save_state()
-            last_ckpt = updates
-        if frames >= total_frames:
-            if t_frames_done is None:
-                t_frames_done = time.time()
-            if time.time() - t_frames_done >= extra_time_s:
-                break
+        if finished:
+            break
         sample_time = time.time()
-    collector.shutdown()
     bar.close()
+    counters["last_ckpt"] = counters["updates"]
     save_state()
-    return {"frames": frames, "updates": updates,
-            "dagger_queries": n_queries, "dagger_query_rate": n_queries / max(n_steps, 1),
-            "wall_s": wall_done + time.time() - t_start, **{k: v for k, v in metrics.items()
-                                                             if k.startswith("train/")}}
+    collector.shutdown()
+    return {"frames": counters["frames"], "updates": counters["updates"],
+            "dagger_queries": counters["queries"],
+            "dagger_query_rate": counters["queries"] / max(counters["steps"], 1),
+            "wall_s": counters["wall_s"],
+            **{k: v for k, v in metrics.items() if k.startswith("train/")}}

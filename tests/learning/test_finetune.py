@@ -1,0 +1,112 @@
+"""Fine-tuning: built objects in, exact resume, bounded and verified resume points, workers."""
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from torchrl_warmstart import finetune_builders as fb
+from torchrl_warmstart.learning.finetune import STATE_FILE, FinetuneSettings, finetune
+from torchrl_warmstart.learning.finetune_state import FinetuneStateError, load_finetune_state
+from torchrl_warmstart.learning.policy import make_policy
+
+CONF = str(Path(__file__).resolve().parents[2] / "conf")
+
+
+def _cfg(**collector) -> dict:
+    """The smoke experiment shrunk to a few seconds: 40 frames in batches of 10."""
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("train", overrides=["+exp=smoke", "progress_bar=false", "data.dir=/tmp"])
+    c = OmegaConf.to_container(cfg, resolve=True)
+    c["solver"]["max_evals"] = 10
+    c["expert"]["max_evals"] = 20
+    c["policy"].update(hidden=[16, 16], critic_hidden=[16, 16])
+    c["buffer"].update(batch_size=8)
+    c["collector"].update({"frames_per_batch": 10, "total_frames": 40, "utd_ratio": 0.5,
+                           "checkpoint_every": 5, "critic_warmup_frames": 10,
+                           "max_episode_steps": 15, **collector})
+    return c
+
+
+def _policy(seed: int = 0):
+    torch.manual_seed(seed)
+    return make_policy(25, 25, torch.tensor([0.4189, 5.0]), hidden=(16, 16))
+
+
+def _weights(policy) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in policy.parameters()]
+
+
+class _Killed(RuntimeError):
+    pass
+
+
+def _run(cfg, run_dir, policy, kill_after_frames: int | None = None, resume: bool = True):
+    def log_fn(metrics, step):
+        if kill_after_frames is not None and step > kill_after_frames:
+            raise _Killed  # the process dies before this batch's resume point is written
+
+    return fb.run_finetune(cfg, policy, run_dir, seed=0, lambda_=0.5, resume=resume,
+                           log_fn=log_fn, progress_bar=False)
+
+
+def test_resumed_fine_tuning_equals_an_uninterrupted_run_bit_for_bit(tmp_path):
+    cfg = _cfg()
+    ref_policy = _policy()
+    ref = _run(cfg, tmp_path / "ref", ref_policy)
+
+    policy = _policy()
+    with pytest.raises(_Killed):
+        _run(cfg, tmp_path / "cut", policy, kill_after_frames=20)
+    st = load_finetune_state(tmp_path / "cut" / STATE_FILE)
+    assert st["counters"]["frames"] == 20  # the resume point of the second batch
+    resumed_policy = _policy(seed=123)  # a fresh process: the weights come from the file
+    out = _run(cfg, tmp_path / "cut", resumed_policy)
+
+    assert out["frames"] == ref["frames"] == 40
+    assert out["updates"] == ref["updates"]
+    assert out["dagger_queries"] == ref["dagger_queries"]  # cumulative across the resume
+    for a, b in zip(_weights(ref_policy), _weights(resumed_policy)):
+        assert torch.equal(a, b)
+
+
+def test_resume_point_holds_only_the_filled_part_of_the_buffer(tmp_path):
+    cfg = _cfg()
+    cfg["buffer"]["capacity"] = 100_000
+    _run(cfg, tmp_path, _policy())
+    st = load_finetune_state(tmp_path / STATE_FILE)
+    assert st["buffer"]["len"] == 40 and st["buffer"]["data"].batch_size[0] == 40
+    size = (tmp_path / STATE_FILE).stat().st_size
+    cfg["buffer"]["capacity"] = 50
+    _run(cfg, tmp_path / "small", _policy())
+    # same data, capacity 2000x smaller: the file size does not depend on the capacity
+    assert abs((tmp_path / "small" / STATE_FILE).stat().st_size - size) < 0.05 * size
+
+
+def test_truncated_or_tampered_resume_point_names_the_file_and_the_fix(tmp_path):
+    cfg = _cfg(total_frames=10)
+    _run(cfg, tmp_path, _policy())
+    path = tmp_path / STATE_FILE
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(FinetuneStateError, match="resume=false") as err:
+        _run(cfg, tmp_path, _policy())
+    assert str(path) in str(err.value)
+    tampered = bytearray(data)
+    mid = len(tampered) // 2
+    tampered[mid:mid + 64] = bytes(64)
+    path.write_bytes(bytes(tampered))
+    with pytest.raises(FinetuneStateError, match=str(path)):
+        load_finetune_state(path)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="frames_per_batch"):
+        FinetuneSettings(total_frames=10, frames_per_batch=0)
+    with pytest.raises(ValueError, match="multiple of num_workers"):
+        FinetuneSettings(total_frames=10, frames_per_batch=5, num_workers=2)
