@@ -110,3 +110,30 @@ def test_settings_are_validated():
         FinetuneSettings(total_frames=10, frames_per_batch=0)
     with pytest.raises(ValueError, match="multiple of num_workers"):
         FinetuneSettings(total_frames=10, frames_per_batch=5, num_workers=2)
+
+
+# two worker processes take ~1 min to start on 2 shared cores: the 2-worker case is slow
+@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])
+def test_collector_workers_give_valid_batches_and_a_resumable_checkpoint(tmp_path, workers):
+    cfg = _cfg(num_workers=workers, total_frames=20)
+    logged = []
+    out = fb.run_finetune(cfg, _policy(), tmp_path, seed=0, lambda_=0.5, resume=False,
+                          log_fn=lambda m, step: logged.append((step, m)), progress_bar=False)
+    assert out["frames"] == 20 and [s for s, _ in logged] == [10, 20]
+    st = load_finetune_state(tmp_path / STATE_FILE)
+    data = st["buffer"]["data"]
+    assert st["buffer"]["len"] == 20 and data.batch_size == (20,)
+    assert data["action"].shape == (20, 25, 2) and data["next", "observation"].shape == (20, 25)
+    valid = data["next", "expert", "valid"]
+    assert valid.dtype == torch.bool and int(valid.sum()) == out["dagger_queries"]
+    assert torch.isfinite(data["next", "reward"]).all()
+    # the workers' env steps are real: solver evaluations were counted
+    assert (data["next", "mpc", "n_evals"] > 0).all()
+
+    cfg["collector"]["total_frames"] = 30
+    policy = _policy(seed=7)
+    more = fb.run_finetune(cfg, policy, tmp_path, seed=0, lambda_=0.5, resume=True,
+                           progress_bar=False)
+    assert more["frames"] == 30 and more["updates"] == 15
+    assert more["dagger_queries"] >= out["dagger_queries"]  # cumulative
+    assert load_finetune_state(tmp_path / STATE_FILE)["buffer"]["len"] == 30
