@@ -44,11 +44,11 @@ class DiskFullError(OSError):
 
 
 #: free space kept in reserve beyond a write's own size (file-system metadata, logs)
-_SPACE_MARGIN = 1 << 20
+_SPACE_MARGIN = 64 << 10
 
 
 def check_free_space(path: str | os.PathLike, nbytes: int) -> None:
-    """Raises :class:`DiskFullError` unless ``path``'s file system has ``nbytes`` (+1 MiB) free.
+    """Raises :class:`DiskFullError` unless ``path``'s file system has ``nbytes`` (+64 KiB) free.
 
     Args:
         path: the file about to be written (its parent directory must exist).
@@ -66,6 +66,13 @@ def check_free_space(path: str | os.PathLike, nbytes: int) -> None:
                             f"bytes (+{_SPACE_MARGIN} in reserve), {free} are free on its file "
                             "system; free some space (e.g. delete old runs) or point the run "
                             "elsewhere", str(path))
+
+
+def _nearly_full(path: Path) -> bool:
+    try:
+        return shutil.disk_usage(path.parent).free < _SPACE_MARGIN
+    except OSError:
+        return False
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None],
@@ -106,10 +113,12 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None],
         # mkstemp makes the file private (0600); give it the usual umask mode
         os.chmod(tmp_path, 0o666 & ~_UMASK)
         os.replace(tmp_path, path)
-    except OSError as err:
-        if err.errno in (errno.ENOSPC, errno.EDQUOT) and not isinstance(err, DiskFullError):
+    except Exception as err:
+        # ENOSPC, or a writer that reports it its own way (torch.save: "iostream error")
+        full = isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
+        if not isinstance(err, DiskFullError) and (full or _nearly_full(path)):
             need = "" if nbytes is None else f" ({int(nbytes)} bytes)"
-            raise DiskFullError(err.errno, f"the disk filled up while writing {path}{need}; "
+            raise DiskFullError(errno.ENOSPC, f"the disk filled up while writing {path}{need}; "
                                 "free some space and retry (the previous file, if any, is "
                                 "intact)", str(path)) from err
         raise

@@ -6,16 +6,21 @@ A checkpoint is one ``torch.save`` file holding a plain dict::
      "architecture": {"obs_dim": 25, "horizon": 25, "action_high": [1.2, 5.0],
                       "hidden": [256, 256]},
      "state_dict": {...},   # the MLP's weights and the observation normalizer's buffers
+     "sha256": "...",       # checksum of the state dict (names, dtypes, shapes, bytes)
      "extra": {...}}        # free-form (epoch, losses, configs)
 
 It is written atomically (a crash never leaves a truncated file) and read with
 ``torch.load(weights_only=True)``, so ``extra`` may only hold plain Python values
 (numbers, strings, lists, dicts, None) and tensors; numpy values are converted on save.
+The checksum is verified on load: a file whose weights were overwritten is refused
+(checkpoints written before the checksum existed load with a debug note).
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -26,7 +31,7 @@ from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.learning.policy import WarmStartMLP, make_policy
 
 __all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "TRAIN_HINT", "save_checkpoint",
-           "load_checkpoint", "load_policy"]
+           "load_checkpoint", "load_policy", "state_dict_sha256"]
 
 log = get_logger(__name__)
 
@@ -57,6 +62,24 @@ def _plain(value: Any) -> Any:
     except ImportError:  # pragma: no cover - numpy is a dependency
         pass
     return str(value)
+
+
+def state_dict_sha256(state_dict: Mapping[str, torch.Tensor]) -> str:
+    """sha256 of a state dict: every entry's name, dtype, shape and bytes, in key order.
+
+    Examples:
+        >>> a = {"w": torch.ones(2)}
+        >>> state_dict_sha256(a) == state_dict_sha256({"w": torch.ones(2)})
+        True
+        >>> state_dict_sha256(a) == state_dict_sha256({"w": torch.tensor([1.0, 1.5])})
+        False
+    """
+    h = hashlib.sha256()
+    for key in sorted(state_dict):
+        t = state_dict[key]
+        h.update(f"{key}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
 
 
 def _mlp_of(policy: TensorDictModule | WarmStartMLP) -> WarmStartMLP:
@@ -90,11 +113,13 @@ def save_checkpoint(path: str | os.PathLike, policy: TensorDictModule | WarmStar
         3
     """
     net = _mlp_of(policy)
+    state_dict = {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}
     payload = {
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
         "architecture": net.architecture(),
-        "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
+        "state_dict": state_dict,
+        "sha256": state_dict_sha256(state_dict),
         "extra": _plain(dict(extra or {})),
     }
     out = atomic_write(path, lambda tmp: torch.save(payload, tmp))
@@ -126,7 +151,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError,
-            AttributeError, TypeError, KeyError) as err:
+            zipfile.BadZipFile, AttributeError, TypeError, KeyError) as err:
         raise ValueError(f"policy checkpoint {path} is corrupt or not a torch checkpoint "
                          f"({type(err).__name__}: {err}); re-create it with `{TRAIN_HINT}`"
                          ) from err
@@ -142,6 +167,14 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
                          f"(found {sorted(arch) if isinstance(arch, dict) else arch!r})")
     if not isinstance(ckpt.get("state_dict"), dict):
         raise ValueError(f"policy checkpoint {path} has no state_dict")
+    want = ckpt.get("sha256")
+    if want is None:
+        log.debug("policy checkpoint %s has no checksum (written by an older version)", path)
+    elif not all(isinstance(v, torch.Tensor) for v in ckpt["state_dict"].values()) \
+            or state_dict_sha256(ckpt["state_dict"]) != want:
+        raise ValueError(f"policy checkpoint {path} fails its sha256 check: its weights were "
+                         f"modified or damaged after it was written; re-create it with "
+                         f"`{TRAIN_HINT}` (or copy an intact one)")
     ckpt.setdefault("extra", {})
     return ckpt
 
