@@ -301,10 +301,13 @@ def test_ensure_expert_keys_fills_only_missing():
         assert td[prefix + ("expert", "valid")].shape == (3, 1)
         assert td[prefix + ("expert", "valid")].dtype == torch.bool
         assert not td[prefix + ("expert", "valid")].any()
-        assert td[prefix + ("expert", "guess_xte")].shape == (3, 1)
+        assert td[prefix + ("expert", "guess_quality")].shape == (3, 1)
     td.set(("expert", "valid"), torch.ones(3, 1, dtype=torch.bool))
     ensure_expert_keys(td, horizon=7)
     assert td["expert", "valid"].all()
+    # the quality's former name counts as present: no second quality entry is added
+    old = TensorDict({("expert", "guess_xte"): torch.ones(3, 1)}, [3])
+    assert ("expert", "guess_quality") not in ensure_expert_keys(old, 7).keys(True)
 
 
 def test_gated_buffer_roundtrip(tmp_path):
@@ -432,11 +435,14 @@ def test_rollouts_through_gated_buffer_keep_keys(track):
     # an ungated rollout, filled with empty labels, fits the same layout
     plain = TransformedEnv(PathTrackingEnv(track, seed=1, v0=5.0),
                            MPCTransform(CobylaSolver(max_evals=20), reward_mode="evals"))
-    td2 = ensure_expert_keys(plain.rollout(3, break_when_any_done=False), horizon=25)
+    # the gate's quality entry: "guess_quality" (formerly "guess_xte")
+    quality = next(k for k in ("guess_quality", "guess_xte") if ("expert", k) in td.keys(True))
+    td2 = ensure_expert_keys(plain.rollout(3, break_when_any_done=False), horizon=25,
+                             quality_key=quality)
     rb.extend(align_expert_labels(td2))
     assert len(rb) == 7
     s = rb.sample()
-    for key in [("expert", "solution"), ("expert", "valid"), ("expert", "guess_xte"),
+    for key in [("expert", "solution"), ("expert", "valid"), ("expert", quality),
                 ("expert", "solve_time"), ("next", "expert", "solution"), ("mpc", "solution"),
                 "observation", "action", ("next", "reward")]:
         assert key in s.keys(True, True), key

@@ -37,6 +37,7 @@ from torchrl_warmstart._logging import get_logger
 __all__ = [
     "DAggerDDPGLoss",
     "EXPERT_KEYS",
+    "GUESS_QUALITY_KEY",
     "align_expert_labels",
     "ensure_expert_keys",
     "make_gated_replay_buffer",
@@ -44,18 +45,22 @@ __all__ = [
 
 log = get_logger(__name__)
 
+#: the gate's measure of a guess's plan quality, in the problem's own unit
+GUESS_QUALITY_KEY = "guess_quality"
+#: its name before the domain-neutral rename (path tracking's accumulated ``|xte|``)
+_LEGACY_QUALITY_KEY = "guess_xte"
 #: the entries :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes under
 #: ``"expert"``, with their per-sample shapes (``H`` for ``"solution"``) and dtypes
-EXPERT_KEYS = ("solution", "valid", "guess_xte", "solve_time")
+EXPERT_KEYS = ("solution", "valid", GUESS_QUALITY_KEY, "solve_time")
 
 
 def _expert_zeros(batch_size: torch.Size, horizon: int, control_dim: int,
-                  device: torch.device | None) -> dict[str, torch.Tensor]:
+                  device: torch.device | None, quality_key: str) -> dict[str, torch.Tensor]:
     b = tuple(batch_size)
     return {
         "solution": torch.zeros(*b, horizon, control_dim, dtype=torch.float32, device=device),
         "valid": torch.zeros(*b, 1, dtype=torch.bool, device=device),
-        "guess_xte": torch.zeros(*b, 1, dtype=torch.float32, device=device),
+        quality_key: torch.zeros(*b, 1, dtype=torch.float32, device=device),
         "solve_time": torch.zeros(*b, 1, dtype=torch.float32, device=device),
     }
 
@@ -328,21 +333,23 @@ class DAggerDDPGLoss(DDPGLoss):
         return mse, fraction
 
 
-def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2
-                       ) -> TensorDictBase:
+def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2,
+                       quality_key: str = GUESS_QUALITY_KEY) -> TensorDictBase:
     """Adds the ``"expert"`` entries a gated replay buffer expects, where they are missing.
 
     Fills ``("expert", "solution")`` (zeros, ``batch + (H, 2)``), ``("expert", "valid")``
-    (``False``, ``batch + (1,)``), ``("expert", "guess_xte")`` and ``("expert",
+    (``False``, ``batch + (1,)``), ``("expert", quality_key)`` and ``("expert",
     "solve_time")`` (zeros, ``batch + (1,)``) — everything
     :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes — at the root
     and, when ``td`` has a ``"next"`` entry, under ``"next"`` too, so that a rollout of an
-    ungated env has the layout of a gated one. Existing entries are left alone.
+    ungated env has the layout of a gated one. Existing entries are left alone; a
+    ``("expert", "guess_xte")`` entry (the quality's former name) counts as the quality.
 
     Args:
         td: any tensordict (modified in place).
         horizon: ``H``.
         control_dim: controls per step.
+        quality_key: the name of the gate's guess-quality entry (``"guess_quality"``).
 
     Returns:
         ``td``.
@@ -357,9 +364,12 @@ def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2
         prefixes.append(("next",))
     for prefix in prefixes:
         sub = td.get(prefix) if prefix else td
-        zeros = _expert_zeros(sub.batch_size, horizon, control_dim, sub.device)
+        zeros = _expert_zeros(sub.batch_size, horizon, control_dim, sub.device, quality_key)
         for name, value in zeros.items():
             key = prefix + ("expert", name)
+            if name == quality_key and td.get(prefix + ("expert", _LEGACY_QUALITY_KEY),
+                                              default=None) is not None:
+                continue
             if td.get(key, default=None) is None:
                 td.set(key, value)
     return td
