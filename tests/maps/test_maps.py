@@ -283,6 +283,17 @@ def test_cli_list_and_show(capsys, tmp_path):
     assert maps_cli(["show", "nope"]) == 1
 
 
+def test_cli_show_accepts_a_map_file_path(capsys, tmp_path):
+    path = save_map(get_map("curved_2"), tmp_path / "mine.json")
+    assert maps_cli(["show", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "curved road" in out and str(path) in out
+    assert maps_cli(["show", str(tmp_path / "missing.json")]) == 1
+    assert "does not exist" in capsys.readouterr().err
+    assert maps_cli(["show", "bogus/curved_2"]) == 1
+    assert "not a map split" in capsys.readouterr().err
+
+
 def test_plot_map_with_paths(tmp_path):
     drive = np.c_[np.zeros(5), np.arange(5.0)]
     p = plot_map(_demo_map(), tmp_path / "d.png", paths={"drive": drive})

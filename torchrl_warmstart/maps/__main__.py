@@ -21,7 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     ls = sub.add_parser("list", help="list the shipped maps")
     ls.add_argument("--split", choices=("train", "test"), default=None)
     sh = sub.add_parser("show", help="summarize one map (and optionally draw it)")
-    sh.add_argument("name", help="map name, e.g. straight_0 or test/curved_103")
+    sh.add_argument("name", help="map name, e.g. straight_0 or test/curved_103, or the path "
+                    "of a map file (.json)")
     sh.add_argument("--png", default=None, help="write a picture of the map to this file")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")

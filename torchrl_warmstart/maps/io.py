@@ -349,17 +349,26 @@ def list_maps(split: str | None = None, root: str | os.PathLike | None = None) -
 
 
 def get_map(name: str, split: str | None = None, root: str | os.PathLike | None = None) -> NavMap:
-    """Loads a shipped map by name (``"straight_0"``, or ``"test/curved_103"``).
+    """Loads a shipped map by name (``"straight_0"``, or ``"test/curved_103"``), or a map
+    file by its path (a name ending in ``.json``, e.g. ``"/data/maps/my_map.json"``).
 
     Raises:
         MapNotFoundError: listing the searched files and the maps that exist.
+        MapFormatError: a map file given by path is missing or malformed.
 
     Examples:
         >>> get_map("straight_0").kind
         'straight'
     """
+    if name.endswith(".json"):
+        return load_map(Path(name).expanduser())
     if "/" in name and split is None:
         split, name = name.split("/", 1)
+        if split not in MAP_SPLITS:
+            raise MapNotFoundError(
+                f"map {name!r}: {split!r} is not a map split ({', '.join(MAP_SPLITS)}); name a "
+                "shipped map as 'straight_0' or 'test/curved_103', or a map file by its path "
+                "ending in .json")
     searched = []
     for d in _split_dirs(split, root):
         cand = d / f"{name}.json"
