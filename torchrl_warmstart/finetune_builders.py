@@ -141,10 +141,12 @@ def make_replay_buffer(buffer_cfg: Mapping) -> ReplayBuffer:
 def make_collector(collector_cfg: Mapping, env: EnvBase | Callable[[], EnvBase],
                    policy: TensorDictModule):
     """The collector from the ``collector`` group (``frames_per_batch``, ``num_workers``,
-    ``init_random_frames``); ``env`` must be a picklable factory for several workers."""
+    ``sync``, ``init_random_frames``); ``env`` must be a picklable factory for several
+    workers."""
     return make_finetune_collector(env, policy, int(collector_cfg["frames_per_batch"]),
                                    int(collector_cfg.get("num_workers", 1)),
-                                   int(collector_cfg.get("init_random_frames", 0)))
+                                   int(collector_cfg.get("init_random_frames", 0)),
+                                   bool(collector_cfg.get("sync", True)))
 
 
 def make_finetune_settings(collector_cfg: Mapping, seed: int, extra_time_s: float = 0.0,
@@ -157,7 +159,7 @@ def make_finetune_settings(collector_cfg: Mapping, seed: int, extra_time_s: floa
         init_random_frames=int(c.get("init_random_frames", 0)),
         checkpoint_every=int(c["checkpoint_every"]), extra_time_s=float(extra_time_s),
         seed=int(seed), num_workers=int(c.get("num_workers", 1)),
-        progress_bar=bool(progress_bar))
+        sync=bool(c.get("sync", True)), progress_bar=bool(progress_bar))
 
 
 def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambda_: float,

@@ -113,9 +113,12 @@ def test_settings_are_validated():
 
 
 # two worker processes take ~1 min to start on 2 shared cores: the 2-worker case is slow
-@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])
-def test_collector_workers_give_valid_batches_and_a_resumable_checkpoint(tmp_path, workers):
-    cfg = _cfg(num_workers=workers, total_frames=20)
+@pytest.mark.parametrize("workers, sync", [(1, True),
+                                           pytest.param(2, True, marks=pytest.mark.slow),
+                                           pytest.param(2, False, marks=pytest.mark.slow)])
+def test_collector_workers_give_valid_batches_and_a_resumable_checkpoint(tmp_path, workers,
+                                                                          sync):
+    cfg = _cfg(num_workers=workers, sync=sync, total_frames=20)
     logged = []
     out = fb.run_finetune(cfg, _policy(), tmp_path, seed=0, lambda_=0.5, resume=False,
                           log_fn=lambda m, step: logged.append((step, m)), progress_bar=False)

@@ -76,6 +76,10 @@ class FinetuneSettings:
             ablation gets the expert data-collection time).
         seed: seeds the collector's envs.
         num_workers: collector processes; ``1`` collects in this process.
+        sync: with workers, ``True`` gathers every batch from all of them (each collects
+            ``frames_per_batch / num_workers`` steps, then waits for the updates);
+            ``False`` lets them collect while the learner updates, and each batch is one
+            worker's ``frames_per_batch`` steps (TorchRL's ``MultiAsyncCollector``).
         progress_bar: a tqdm bar over collected frames.
 
     Examples:
@@ -92,6 +96,7 @@ class FinetuneSettings:
     extra_time_s: float = 0.0
     seed: int = 0
     num_workers: int = 1
+    sync: bool = True
     progress_bar: bool = True
 
     def __post_init__(self) -> None:
@@ -99,7 +104,7 @@ class FinetuneSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f"FinetuneSettings.{name}={value!r} must be an integer >= 1")
-        if self.frames_per_batch % self.num_workers:
+        if self.sync and self.frames_per_batch % self.num_workers:
             raise ValueError(f"frames_per_batch={self.frames_per_batch} must be a multiple of "
                              f"num_workers={self.num_workers} (each worker collects an equal "
                              "share of a batch)")
@@ -125,14 +130,15 @@ class FinetuneOptimizers:
 
 def make_finetune_collector(env: EnvBase | Callable[[], EnvBase], policy: TensorDictModuleBase,
                             frames_per_batch: int, num_workers: int = 1,
-                            init_random_frames: int = 0):
+                            init_random_frames: int = 0, sync: bool = True):
     """The fine-tuning collector: TorchRL's :class:`~torchrl.collectors.Collector`.
 
     ``num_workers=1`` collects in this process (``env`` may be an env or a factory);
-    ``num_workers=N > 1`` starts ``N`` synchronous worker processes
-    (``Collector([env_factory] * N, num_collectors=N, sync=True)``), each building its
-    env with the (picklable) factory and collecting ``frames_per_batch / N`` steps of
-    every batch. The collector is endless (``total_frames=-1``): the loop stops it.
+    ``num_workers=N > 1`` starts ``N`` worker processes
+    (``Collector([env_factory] * N, num_collectors=N, sync=sync)``), each building its
+    env with the (picklable) factory: synchronous workers collect ``frames_per_batch / N``
+    steps of every batch, asynchronous ones ``frames_per_batch`` each, while the learner
+    trains. The collector is endless (``total_frames=-1``): the loop stops it.
 
     Examples:
         >>> from torchrl.envs import GymEnv  # doctest: +SKIP
@@ -147,7 +153,7 @@ def make_finetune_collector(env: EnvBase | Callable[[], EnvBase], policy: Tensor
                         "factory (a module-level function, e.g. a functools.partial), not a "
                         "built env")
     n = int(num_workers)
-    return Collector([env] * n, policy, num_collectors=n, sync=True, **common)
+    return Collector([env] * n, policy, num_collectors=n, sync=bool(sync), **common)
 
 
 def _noise_modules(exploration: nn.Module) -> list[nn.Module]:
@@ -304,7 +310,7 @@ def finetune(env: EnvBase | Callable[[], EnvBase], exploration: TensorDictModule
     if s.num_workers == 1 and not isinstance(env, EnvBase):
         env = env()
     collector = make_finetune_collector(env, exploration, fpb, s.num_workers,
-                                        s.init_random_frames)
+                                        s.init_random_frames, s.sync)
     if st is not None and st.get("env_snapshot") is not None and s.num_workers == 1:
         _restore_env(collector, st["env_snapshot"])
         collector.load_state_dict(st["collector"], strict=False)
