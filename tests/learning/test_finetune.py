@@ -16,15 +16,19 @@ from torchrl_warmstart.learning.policy import make_policy
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
 
-def _cfg(**collector) -> dict:
-    """The smoke experiment shrunk to a few seconds: 40 frames in batches of 10."""
+def _cfg(exp: str = "smoke", **collector) -> dict:
+    """A smoke experiment shrunk to a few seconds: 40 frames in batches of 10."""
     from omegaconf import OmegaConf
 
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        cfg = compose("train", overrides=["+exp=smoke", "progress_bar=false", "data.dir=/tmp"])
+        cfg = compose("train", overrides=[f"+exp={exp}", "progress_bar=false", "data.dir=/tmp"])
     c = OmegaConf.to_container(cfg, resolve=True)
-    c["solver"]["max_evals"] = 10
-    c["expert"]["max_evals"] = 20
+    if exp == "nav_smoke":  # MPPI: the expert's generator and sampling are exercised
+        c["expert"]["num_samples"] = 64
+        c["loss"]["dagger_threshold"] = 0.0
+    else:
+        c["solver"]["max_evals"] = 10
+        c["expert"]["max_evals"] = 20
     c["policy"].update(hidden=[16, 16], critic_hidden=[16, 16])
     c["buffer"].update(batch_size=8)
     c["collector"].update({"frames_per_batch": 10, "total_frames": 40, "utd_ratio": 0.5,
@@ -33,9 +37,15 @@ def _cfg(**collector) -> dict:
     return c
 
 
-def _policy(seed: int = 0):
+def _policy(seed: int = 0, cfg: dict | None = None):
+    """A fresh actor sized for ``cfg``'s env (the path-tracking smoke env by default)."""
+    obs_dim, high = 25, torch.tensor([0.4189, 5.0])
+    if cfg is not None:
+        env = fb.make_finetune_env(cfg, seed=0)
+        obs_dim = env.observation_spec["observation"].shape[-1]
+        high = env.action_spec.space.high[0].clone()
     torch.manual_seed(seed)
-    return make_policy(25, 25, torch.tensor([0.4189, 5.0]), hidden=(16, 16))
+    return make_policy(obs_dim, 25, high, hidden=(16, 16))
 
 
 def _weights(policy) -> list[torch.Tensor]:
@@ -55,17 +65,19 @@ def _run(cfg, run_dir, policy, kill_after_frames: int | None = None, resume: boo
                            log_fn=log_fn, progress_bar=False)
 
 
-def test_resumed_fine_tuning_equals_an_uninterrupted_run_bit_for_bit(tmp_path):
-    cfg = _cfg()
-    ref_policy = _policy()
+@pytest.mark.parametrize("exp", ["smoke", "nav_smoke"])
+def test_resumed_fine_tuning_equals_an_uninterrupted_run_bit_for_bit(tmp_path, exp):
+    cfg = _cfg(exp)
+    ref_policy = _policy(cfg=cfg)
     ref = _run(cfg, tmp_path / "ref", ref_policy)
+    assert ref["dagger_queries"] > 0  # the expert (and its RNG) is part of the run
 
-    policy = _policy()
+    policy = _policy(cfg=cfg)
     with pytest.raises(_Killed):
         _run(cfg, tmp_path / "cut", policy, kill_after_frames=20)
     st = load_finetune_state(tmp_path / "cut" / STATE_FILE)
     assert st["counters"]["frames"] == 20  # the resume point of the second batch
-    resumed_policy = _policy(seed=123)  # a fresh process: the weights come from the file
+    resumed_policy = _policy(seed=123, cfg=cfg)  # a fresh start: the weights come from the file
     out = _run(cfg, tmp_path / "cut", resumed_policy)
 
     assert out["frames"] == ref["frames"] == 40
