@@ -79,7 +79,8 @@ def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True
 
     Examples:
         >>> import pickle  # doctest: +SKIP
-        >>> f = make_env_factory(cfg, seed=0); env = pickle.loads(pickle.dumps(f))()  # doctest: +SKIP
+        >>> f = make_env_factory(cfg, seed=0)  # doctest: +SKIP
+        >>> env = pickle.loads(pickle.dumps(f))()  # doctest: +SKIP
     """
     return functools.partial(make_finetune_env, _plain(cfg), seed=int(seed), dagger=bool(dagger))
 
@@ -185,7 +186,8 @@ def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambd
     if settings.num_workers > 1:  # every worker builds its own env
         env.close()
     return {"env": env if settings.num_workers == 1 else factory, "exploration": exploration,
-            "loss": loss, "target_updater": updater, "optimizers": make_optimizers(cfg["loss"], loss),
+            "loss": loss, "target_updater": updater,
+            "optimizers": make_optimizers(cfg["loss"], loss),
             "replay_buffer": make_replay_buffer(cfg["buffer"]), "settings": settings}
 
 

@@ -75,7 +75,8 @@ class ResumableCSVLogger(CSVLogger):
         ...     lg = ResumableCSVLogger("demo", log_dir=d)
         ...     for s in steps:
         ...         lg.log_scalar("train/x", float(s), step=s)
-        >>> [r.split(",")[0] for r in (pathlib.Path(d) / "demo/scalars/train/x.csv").read_text().split()]
+        >>> rows = (pathlib.Path(d) / "demo/scalars/train/x.csv").read_text().split()
+        >>> [r.split(",")[0] for r in rows]
         ['0', '1', '2', '3', '4']
     """
 

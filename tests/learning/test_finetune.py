@@ -1,7 +1,6 @@
 """Fine-tuning: built objects in, exact resume, bounded and verified resume points, workers."""
 from __future__ import annotations
 
-import copy
 from pathlib import Path
 
 import pytest

@@ -178,9 +178,9 @@ def step_metrics(batch: TensorDictBase) -> dict[str, float]:
 
     Examples:
         >>> from tensordict import TensorDict
+        >>> valid = torch.tensor([[True], [False], [False], [False]])
         >>> td = TensorDict({("next", "reward"): torch.ones(4, 1),
-        ...                  ("next", "expert", "valid"): torch.tensor([[1], [0], [0], [0]]).bool()},
-        ...                 [4])
+        ...                  ("next", "expert", "valid"): valid}, [4])
         >>> step_metrics(td)
         {'train/reward': 1.0, 'train/dagger_query_rate': 0.25}
     """
