@@ -152,8 +152,24 @@ def make_collector(collector_cfg: Mapping, env: EnvBase | Callable[[], EnvBase],
 
 def make_finetune_settings(collector_cfg: Mapping, seed: int, extra_time_s: float = 0.0,
                            progress_bar: bool = True) -> FinetuneSettings:
-    """The loop's :class:`FinetuneSettings` from the ``collector`` group."""
+    """The loop's :class:`FinetuneSettings` from the ``collector`` group.
+
+    Cheap and side-effect free: call it at start-up to validate the group.
+
+    Raises:
+        ValueError: a bad value, named by its ``collector.`` key.
+    """
     c = collector_cfg
+    try:
+        return _settings(c, seed, extra_time_s, progress_bar)
+    except ValueError as err:
+        raise ValueError(str(err).replace("FinetuneSettings.", "collector.")) from None
+    except KeyError as err:
+        raise ValueError(f"collector.{err.args[0]} is missing") from None
+
+
+def _settings(c: Mapping, seed: int, extra_time_s: float, progress_bar: bool
+              ) -> FinetuneSettings:
     return FinetuneSettings(
         total_frames=int(c["total_frames"]), frames_per_batch=int(c["frames_per_batch"]),
         utd_ratio=float(c["utd_ratio"]), critic_warmup_frames=int(c.get("critic_warmup_frames", 0)),

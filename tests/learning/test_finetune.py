@@ -151,3 +151,10 @@ def test_collector_workers_give_valid_batches_and_a_resumable_checkpoint(tmp_pat
     assert more["frames"] == 30 and more["updates"] == 15
     assert more["dagger_queries"] >= out["dagger_queries"]  # cumulative
     assert load_finetune_state(tmp_path / STATE_FILE)["buffer"]["len"] == 30
+
+
+def test_collector_settings_errors_name_the_config_key():
+    with pytest.raises(ValueError, match=r"collector.frames_per_batch=0"):
+        fb.make_finetune_settings({**_cfg()["collector"], "frames_per_batch": 0}, seed=0)
+    with pytest.raises(ValueError, match=r"collector.total_frames is missing"):
+        fb.make_finetune_settings({"frames_per_batch": 10}, seed=0)
