@@ -101,3 +101,20 @@ def test_a_real_full_file_system_gives_a_clear_error_and_no_partial_file(full_fs
     (full_fs / "ballast").unlink()
     save_finetune_state(full_fs / "finetune_state.pt", small)
     assert torch.equal(load_finetune_state(full_fs / "finetune_state.pt")["x"], small["x"])
+
+
+def test_a_memory_mapped_buffer_checks_the_disk_before_creating_its_files(tmp_path, monkeypatch):
+    from tensordict import TensorDict
+
+    from torchrl_warmstart.learning.dagger import make_gated_replay_buffer
+
+    rb = make_gated_replay_buffer(10_000, 4, scratch_dir=tmp_path / "rb")
+    monkeypatch.setattr(_logging.shutil, "disk_usage", lambda p: _Usage(10 ** 9, 10 ** 9, 10 ** 5))
+    # 10 000 x (100 float32 + the buffer's int64 index)
+    with pytest.raises(DiskFullError, match=r"needs 40\d{5} bytes"):
+        rb.extend(TensorDict({"x": torch.zeros(3, 100)}, [3]))
+    assert not any((tmp_path / "rb").iterdir())  # no memory-mapped file was created
+    monkeypatch.undo()
+    rb = make_gated_replay_buffer(10_000, 4, scratch_dir=tmp_path / "rb")
+    rb.extend(TensorDict({"x": torch.zeros(3, 100)}, [3]))
+    assert len(rb) == 3

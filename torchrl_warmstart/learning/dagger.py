@@ -32,7 +32,7 @@ from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayB
 from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.objectives import DDPGLoss
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart._logging import check_free_space, get_logger
 
 __all__ = [
     "DAggerDDPGLoss",
@@ -402,6 +402,18 @@ def align_expert_labels(td: TensorDictBase) -> TensorDictBase:
     return td
 
 
+class _SpaceCheckedMemmapStorage(LazyMemmapStorage):
+    """A :class:`~torchrl.data.LazyMemmapStorage` that checks, when its files are created
+    (the first ``extend``), that the disk can hold them at full capacity: memory-mapped
+    files are sparse, and a page written on a full disk kills the process with SIGBUS."""
+
+    def _init(self, data):
+        if isinstance(data, TensorDictBase) and self.scratch_dir is not None:
+            need = int(data.bytes()) * int(self.max_size)
+            check_free_space(Path(self.scratch_dir) / "replay_buffer", need)
+        return super()._init(data)
+
+
 def make_gated_replay_buffer(capacity: int, batch_size: int,
                              scratch_dir: str | Path | None = None,
                              prefetch: int | None = None) -> TensorDictReplayBuffer:
@@ -423,7 +435,9 @@ def make_gated_replay_buffer(capacity: int, batch_size: int,
     Args:
         capacity: the number of transitions kept.
         batch_size: the default ``sample()`` size.
-        scratch_dir: memory-map the storage into this folder (``None``: in memory).
+        scratch_dir: memory-map the storage into this folder (``None``: in memory); the
+            free space for the full capacity is checked when the files are created (a
+            :class:`~torchrl_warmstart._logging.DiskFullError` instead of a SIGBUS later).
         prefetch: number of batches sampled ahead in a background thread.
 
     Returns:
@@ -440,7 +454,7 @@ def make_gated_replay_buffer(capacity: int, batch_size: int,
         raise ValueError(f"capacity and batch_size must be >= 1, got {capacity}, {batch_size}")
     if scratch_dir is not None:
         Path(scratch_dir).mkdir(parents=True, exist_ok=True)
-        storage = LazyMemmapStorage(int(capacity), scratch_dir=str(scratch_dir))
+        storage = _SpaceCheckedMemmapStorage(int(capacity), scratch_dir=str(scratch_dir))
     else:
         storage = LazyTensorStorage(int(capacity))
     log.debug("gated replay buffer: capacity %d, batch %d, storage %s", capacity, batch_size,
