@@ -40,6 +40,10 @@ __all__ = ["make_finetune_env", "make_env_factory", "make_exploration", "make_fi
            "make_loss", "make_optimizers", "make_replay_buffer", "make_collector",
            "make_finetune_settings", "make_finetune_parts", "run_finetune"]
 
+#: worker ``i`` builds its env (its solvers' generators) from ``seed + i * stride``; the
+#: collector then reseeds every worker's plant
+_WORKER_SEED_STRIDE = 100_003
+
 
 def _plain(cfg: Mapping) -> dict:
     if isinstance(cfg, DictConfig):
@@ -199,9 +203,12 @@ def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambd
                                    annealing_frames=settings.total_frames)
     loss, updater = make_loss(cfg["loss"], policy, critic, lambda_,
                               env.action_spec.space.high[0].clone())
-    if settings.num_workers > 1:  # every worker builds its own env
-        env.close()
-    return {"env": env if settings.num_workers == 1 else factory, "exploration": exploration,
+    if settings.num_workers > 1:
+        env.close()  # every worker builds its own env; its solvers get their own seeds
+        env = [factory] + [make_env_factory(cfg, seed=seed + _WORKER_SEED_STRIDE * i,
+                                            dagger=dagger)
+                           for i in range(1, settings.num_workers)]
+    return {"env": env, "exploration": exploration,
             "loss": loss, "target_updater": updater,
             "optimizers": make_optimizers(cfg["loss"], loss),
             "replay_buffer": make_replay_buffer(cfg["buffer"]), "settings": settings}

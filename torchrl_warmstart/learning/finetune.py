@@ -128,7 +128,8 @@ class FinetuneOptimizers:
     critic: torch.optim.Optimizer
 
 
-def make_finetune_collector(env: EnvBase | Callable[[], EnvBase], policy: TensorDictModuleBase,
+def make_finetune_collector(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBase]],
+                            policy: TensorDictModuleBase,
                             frames_per_batch: int, num_workers: int = 1,
                             init_random_frames: int = 0, sync: bool = True):
     """The fine-tuning collector: TorchRL's :class:`~torchrl.collectors.Collector`.
@@ -136,7 +137,8 @@ def make_finetune_collector(env: EnvBase | Callable[[], EnvBase], policy: Tensor
     ``num_workers=1`` collects in this process (``env`` may be an env or a factory);
     ``num_workers=N > 1`` starts ``N`` worker processes
     (``Collector([env_factory] * N, num_collectors=N, sync=sync)``), each building its
-    env with the (picklable) factory: synchronous workers collect ``frames_per_batch / N``
+    env with the (picklable) factory, or with its own of a list of ``N`` factories (e.g.
+    seeding each worker's solvers differently): synchronous workers collect ``frames_per_batch / N``
     steps of every batch, asynchronous ones ``frames_per_batch`` each, while the learner
     trains. The collector is endless (``total_frames=-1``): the loop stops it.
 
@@ -148,12 +150,16 @@ def make_finetune_collector(env: EnvBase | Callable[[], EnvBase], policy: Tensor
                   init_random_frames=int(init_random_frames))
     if int(num_workers) == 1:
         return Collector(env, policy, **common)
-    if isinstance(env, EnvBase):
+    n = int(num_workers)
+    if isinstance(env, EnvBase) or (isinstance(env, Sequence) and any(
+            isinstance(e, EnvBase) for e in env)):
         raise TypeError("a multi-process collector (num_workers > 1) needs a picklable env "
                         "factory (a module-level function, e.g. a functools.partial), not a "
                         "built env")
-    n = int(num_workers)
-    return Collector([env] * n, policy, num_collectors=n, sync=bool(sync), **common)
+    factories = list(env) if isinstance(env, Sequence) else [env] * n
+    if len(factories) != n:
+        raise ValueError(f"{len(factories)} env factories for num_workers={n}")
+    return Collector(factories, policy, num_collectors=n, sync=bool(sync), **common)
 
 
 def _noise_modules(exploration: nn.Module) -> list[nn.Module]:
@@ -248,7 +254,8 @@ def _restore_env(collector, snapshot: bytes) -> None:
     collector._carrier = snap["carrier"]
 
 
-def finetune(env: EnvBase | Callable[[], EnvBase], exploration: TensorDictModuleBase,
+def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBase]],
+             exploration: TensorDictModuleBase,
              loss: LossModule, target_updater: SoftUpdate, optimizers: FinetuneOptimizers,
              replay_buffer: ReplayBuffer, settings: FinetuneSettings, run_dir: str | Path,
              *, resume: bool = True, log_fn: Callable[[dict, int], None] | None = None,
@@ -257,8 +264,9 @@ def finetune(env: EnvBase | Callable[[], EnvBase], exploration: TensorDictModule
 
     Args:
         env: the training env (the MPC transform and the DAgger gate inside, which
-            writes ``("next", "expert", ...)``) or a factory building it; a picklable
-            factory when ``settings.num_workers > 1`` (each worker builds its own).
+            writes ``("next", "expert", ...)``) or a factory building it; with
+            ``settings.num_workers > 1`` a picklable factory, or one per worker (each
+            worker builds its own env).
         exploration: the collection policy, the actor followed by the noise module(s)
             (their ``step(frames)`` anneals ``sigma``).
         loss: a :class:`~torchrl_warmstart.learning.dagger.DAggerDDPGLoss` (or any DDPG-like
@@ -308,7 +316,7 @@ def finetune(env: EnvBase | Callable[[], EnvBase], exploration: TensorDictModule
 
     fpb = s.frames_per_batch
     if s.num_workers == 1 and not isinstance(env, EnvBase):
-        env = env()
+        env = env[0]() if isinstance(env, Sequence) else env()
     collector = make_finetune_collector(env, exploration, fpb, s.num_workers,
                                         s.init_random_frames, s.sync)
     if st is not None and st.get("env_snapshot") is not None and s.num_workers == 1:
