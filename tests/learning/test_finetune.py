@@ -158,3 +158,20 @@ def test_collector_settings_errors_name_the_config_key():
         fb.make_finetune_settings({**_cfg()["collector"], "frames_per_batch": 0}, seed=0)
     with pytest.raises(ValueError, match=r"collector.total_frames is missing"):
         fb.make_finetune_settings({"frames_per_batch": 10}, seed=0)
+
+
+def test_step_metrics_read_domain_neutral_keys_with_the_old_names_as_fallback():
+    from tensordict import TensorDict
+
+    from torchrl_warmstart.learning.finetune import step_metrics
+
+    old = TensorDict({("next", "mpc", "plan_xte"): torch.full((2, 1), 3.0),
+                      ("next", "expert", "guess_xte"): torch.full((2, 1), 4.0),
+                      ("next", "mpc", "n_evals"): torch.tensor([[2], [4]])}, [2])
+    assert step_metrics(old) == {"train/n_evals": 3.0, "train/plan_quality": 3.0,
+                                 "train/guess_quality": 4.0}
+    new = old.clone()
+    new["next", "mpc", "quality"] = torch.full((2, 1), 1.0)
+    new["next", "expert", "guess_quality"] = torch.full((2, 1), 2.0)
+    m = step_metrics(new)
+    assert m["train/plan_quality"] == 1.0 and m["train/guess_quality"] == 2.0
