@@ -138,10 +138,10 @@ def _fit_normalizer_without_expert(c: dict, policy, seed: int, steps: int = 500)
 def run_training(cfg: DictConfig | dict, run_dir: str | Path) -> dict:
     """Runs (or resumes) one training run in ``run_dir``; returns the final summary."""
     from torchrl_warmstart.evaluate import evaluate_laps
+    from torchrl_warmstart.finetune_builders import run_finetune
     from torchrl_warmstart.learning.bc import train_bc
     from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
     from torchrl_warmstart.learning.expert import load_expert_data
-    from torchrl_warmstart.finetune_builders import run_finetune
     from torchrl_warmstart.learning.policy import make_policy
 
     c: dict[str, Any] = (OmegaConf.to_container(cfg, resolve=True)
