@@ -195,15 +195,23 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
     """
     from torchrl_warmstart.evaluate import evaluate
+    from torchrl_warmstart.finetune_builders import run_finetune
     from torchrl_warmstart.learning.bc import train_bc
     from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
     from torchrl_warmstart.learning.expert import load_expert_data
-    from torchrl_warmstart.learning.finetune import finetune
     from torchrl_warmstart.learning.policy import make_policy
 
     c: dict[str, Any] = validate_structure(cfg)
     run_dir = Path(run_dir)
     problem = validate_config(c)
+    from torchrl_warmstart.finetune_builders import make_finetune_settings
+    from torchrl_warmstart.run_lock import acquire_run_lock
+
+    try:
+        make_finetune_settings(c["collector"], int(c["seed"]))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+    acquire_run_lock(run_dir)  # a second process on this run directory is refused
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
         raise ConfigError(f"run directory {run_dir} already holds a run ({STATE_FILE}); pass "
@@ -230,6 +238,9 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         state = {}
         for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt", "summary.json"):
             (run_dir / stale).unlink(missing_ok=True)
+        import shutil
+
+        shutil.rmtree(run_dir / "finetune_buffer", ignore_errors=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     seed = int(c["seed"])
     meta = run_metadata(c, seed=seed)
@@ -247,7 +258,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     torch.set_num_threads(int(c.get("threads", 1)))
     ab = c["ablation"]
     logger = make_logger(c["logger"], run_dir / "logs", f"{c['exp_name']}_{ab['name']}_s{seed}",
-                         config=c)
+                         config=c, fresh=bool(c.get("overwrite")) and not c.get("resume"))
 
     def log_fn(metrics: dict, step: int) -> None:
         log_metrics(logger, metrics, step)
@@ -297,9 +308,9 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         else:
             t0 = time.time()
             extra = collection_time if ab["extra_rl_time_from_collection"] else 0.0
-            ft = finetune(c, policy, run_dir, seed=seed, lambda_=float(c["loss"]["lambda_"]),
-                          extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
-                          progress_bar=bool(c["progress_bar"]))
+            ft = run_finetune(c, policy, run_dir, seed=seed, lambda_=float(c["loss"]["lambda_"]),
+                              extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
+                              progress_bar=bool(c["progress_bar"]))
             timings["rl_s"] = time.time() - t0
             state.update(rl_done=True, rl_metrics=ft, timings=timings)
             save_checkpoint(run_dir / "policy.pt", policy,

@@ -115,6 +115,8 @@ class CollectorConfig:
     checkpoint_every: int = 500
     #: collector processes (TorchRL's multi-process collector when > 1)
     num_workers: int = 1
+    #: with several workers: synchronous batches (False: workers collect while the learner updates)
+    sync: bool = True
 
 
 @dataclass

@@ -13,11 +13,15 @@ from torchrl_warmstart.learning.dagger import (DAggerDDPGLoss, align_expert_labe
 from torchrl_warmstart.learning.dagger_gate import DAggerGate
 from torchrl_warmstart.learning.expert import collect_expert_data, load_expert_data
 from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
+from torchrl_warmstart.learning.finetune import (FinetuneOptimizers, FinetuneSettings, finetune,
+                                                 step_metrics)
 from torchrl_warmstart.learning.policy import ObservationNormalizer, WarmStartMLP, make_policy
 
 __all__ = [
     "DAggerDDPGLoss",
     "DAggerGate",
+    "FinetuneOptimizers",
+    "FinetuneSettings",
     "GuessCritic",
     "NumpyWarmStart",
     "ObservationNormalizer",
@@ -25,6 +29,7 @@ __all__ = [
     "align_expert_labels",
     "collect_expert_data",
     "ensure_expert_keys",
+    "finetune",
     "load_checkpoint",
     "load_expert_data",
     "load_policy",
@@ -32,5 +37,6 @@ __all__ = [
     "make_gated_replay_buffer",
     "make_policy",
     "save_checkpoint",
+    "step_metrics",
     "train_bc",
 ]

@@ -32,11 +32,12 @@ from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayB
 from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.objectives import DDPGLoss
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart._logging import check_free_space, get_logger
 
 __all__ = [
     "DAggerDDPGLoss",
     "EXPERT_KEYS",
+    "GUESS_QUALITY_KEY",
     "align_expert_labels",
     "ensure_expert_keys",
     "make_gated_replay_buffer",
@@ -44,18 +45,22 @@ __all__ = [
 
 log = get_logger(__name__)
 
+#: the gate's measure of a guess's plan quality, in the problem's own unit
+GUESS_QUALITY_KEY = "guess_quality"
+#: its name before the domain-neutral rename (path tracking's accumulated ``|xte|``)
+_LEGACY_QUALITY_KEY = "guess_xte"
 #: the entries :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes under
 #: ``"expert"``, with their per-sample shapes (``H`` for ``"solution"``) and dtypes
-EXPERT_KEYS = ("solution", "valid", "guess_quality", "solve_time")
+EXPERT_KEYS = ("solution", "valid", GUESS_QUALITY_KEY, "solve_time")
 
 
 def _expert_zeros(batch_size: torch.Size, horizon: int, control_dim: int,
-                  device: torch.device | None) -> dict[str, torch.Tensor]:
+                  device: torch.device | None, quality_key: str) -> dict[str, torch.Tensor]:
     b = tuple(batch_size)
     return {
         "solution": torch.zeros(*b, horizon, control_dim, dtype=torch.float32, device=device),
         "valid": torch.zeros(*b, 1, dtype=torch.bool, device=device),
-        "guess_quality": torch.zeros(*b, 1, dtype=torch.float32, device=device),
+        quality_key: torch.zeros(*b, 1, dtype=torch.float32, device=device),
         "solve_time": torch.zeros(*b, 1, dtype=torch.float32, device=device),
     }
 
@@ -328,21 +333,23 @@ class DAggerDDPGLoss(DDPGLoss):
         return mse, fraction
 
 
-def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2
-                       ) -> TensorDictBase:
+def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2,
+                       quality_key: str = GUESS_QUALITY_KEY) -> TensorDictBase:
     """Adds the ``"expert"`` entries a gated replay buffer expects, where they are missing.
 
     Fills ``("expert", "solution")`` (zeros, ``batch + (H, 2)``), ``("expert", "valid")``
-    (``False``, ``batch + (1,)``), ``("expert", "guess_quality")`` and ``("expert",
+    (``False``, ``batch + (1,)``), ``("expert", quality_key)`` and ``("expert",
     "solve_time")`` (zeros, ``batch + (1,)``) — everything
     :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes — at the root
     and, when ``td`` has a ``"next"`` entry, under ``"next"`` too, so that a rollout of an
-    ungated env has the layout of a gated one. Existing entries are left alone.
+    ungated env has the layout of a gated one. Existing entries are left alone; a
+    ``("expert", "guess_xte")`` entry (the quality's former name) counts as the quality.
 
     Args:
         td: any tensordict (modified in place).
         horizon: ``H``.
         control_dim: controls per step.
+        quality_key: the name of the gate's guess-quality entry (``"guess_quality"``).
 
     Returns:
         ``td``.
@@ -357,9 +364,12 @@ def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2
         prefixes.append(("next",))
     for prefix in prefixes:
         sub = td.get(prefix) if prefix else td
-        zeros = _expert_zeros(sub.batch_size, horizon, control_dim, sub.device)
+        zeros = _expert_zeros(sub.batch_size, horizon, control_dim, sub.device, quality_key)
         for name, value in zeros.items():
             key = prefix + ("expert", name)
+            if name == quality_key and td.get(prefix + ("expert", _LEGACY_QUALITY_KEY),
+                                              default=None) is not None:
+                continue
             if td.get(key, default=None) is None:
                 td.set(key, value)
     return td
@@ -392,6 +402,18 @@ def align_expert_labels(td: TensorDictBase) -> TensorDictBase:
     return td
 
 
+class _SpaceCheckedMemmapStorage(LazyMemmapStorage):
+    """A :class:`~torchrl.data.LazyMemmapStorage` that checks, when its files are created
+    (the first ``extend``), that the disk can hold them at full capacity: memory-mapped
+    files are sparse, and a page written on a full disk kills the process with SIGBUS."""
+
+    def _init(self, data):
+        if isinstance(data, TensorDictBase) and self.scratch_dir is not None:
+            need = int(data.bytes()) * int(self.max_size)
+            check_free_space(Path(self.scratch_dir) / "replay_buffer", need)
+        return super()._init(data)
+
+
 def make_gated_replay_buffer(capacity: int, batch_size: int,
                              scratch_dir: str | Path | None = None,
                              prefetch: int | None = None) -> TensorDictReplayBuffer:
@@ -413,7 +435,9 @@ def make_gated_replay_buffer(capacity: int, batch_size: int,
     Args:
         capacity: the number of transitions kept.
         batch_size: the default ``sample()`` size.
-        scratch_dir: memory-map the storage into this folder (``None``: in memory).
+        scratch_dir: memory-map the storage into this folder (``None``: in memory); the
+            free space for the full capacity is checked when the files are created (a
+            :class:`~torchrl_warmstart._logging.DiskFullError` instead of a SIGBUS later).
         prefetch: number of batches sampled ahead in a background thread.
 
     Returns:
@@ -430,7 +454,7 @@ def make_gated_replay_buffer(capacity: int, batch_size: int,
         raise ValueError(f"capacity and batch_size must be >= 1, got {capacity}, {batch_size}")
     if scratch_dir is not None:
         Path(scratch_dir).mkdir(parents=True, exist_ok=True)
-        storage = LazyMemmapStorage(int(capacity), scratch_dir=str(scratch_dir))
+        storage = _SpaceCheckedMemmapStorage(int(capacity), scratch_dir=str(scratch_dir))
     else:
         storage = LazyTensorStorage(int(capacity))
     log.debug("gated replay buffer: capacity %d, batch %d, storage %s", capacity, batch_size,
