@@ -8,7 +8,10 @@ solution as the label for the warm start.
 
 Dataset layout (``out_dir``)::
 
-    manifest.json        config, seed, shard list, num_pairs, per-track expert statistics
+    manifest.json        config, seed, shard list, num_pairs, per-track expert statistics;
+                         written once, when the collection completes
+    collection.json      while a collection is unfinished: its settings (checked on resume)
+    .collect.lock        flock'ed by the one process collecting into the directory
     shard_00000.pt       a TensorDict of shard_size pairs (torch.save), written atomically
     shard_00001.pt
     ...
@@ -34,7 +37,8 @@ Reproducibility and resumption: shard ``i`` is collected by fresh envs seeded fr
 are at least as many shards as tracks). A shard is therefore the same whoever collects
 it, in whatever order; re-running with the same arguments after an interruption
 collects only the missing shards and ends with exactly the data of an uninterrupted
-run. Every shard begins a new episode (from rest, at a random point), so a dataset of
+run, whichever executor (local processes, Ray, SLURM) ran the shards. Every shard
+begins a new episode (from rest, at a random point), so a dataset of
 many small shards holds more start-up transients than one of few large shards.
 """
 from __future__ import annotations
@@ -43,6 +47,7 @@ import importlib.util
 import json
 import math
 import os
+import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -52,13 +57,18 @@ import torch
 from tensordict import TensorDict
 
 from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.executors import TaskExecutor, check_executor, make_executor
+from torchrl_warmstart.locking import DirectoryLock
 
 __all__ = ["collect_expert_data", "load_expert_data", "expert_solver_config", "shard_name",
-           "MANIFEST", "DATA_FORMAT_VERSION"]
+           "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
 
 log = get_logger(__name__)
 
 MANIFEST = "manifest.json"
+#: settings of a collection that has not finished (replaced by the manifest when it does)
+COLLECTION = "collection.json"
+LOCK_FILE = ".collect.lock"
 DATA_FORMAT_VERSION = 1
 
 
@@ -293,95 +303,55 @@ def _pair_bar(total: int, initial: int, enabled: bool):
     return _NoBar()
 
 
-def _write_manifest(out: Path, manifest: dict) -> None:
-    atomic_write(out / MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=2,
-                                                                   default=str)))
+def _write_json(path: Path, obj: dict) -> None:
+    atomic_write(path, lambda p: p.write_text(json.dumps(obj, indent=2, default=str)))
 
 
-def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequence[str],
-                        num_pairs: int, out_dir: str | os.PathLike,
-                        expert_max_evals: int | None, seed: int, n_workers: int = 1,
-                        shard_size: int = 500, progress_bar: bool = True,
-                        expert_cfg: Mapping | None = None) -> Path:
-    """Collects ``num_pairs`` (observation, expert solution) pairs into sharded files.
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is unreadable ({type(err).__name__}: {err}); delete "
+                         f"{path.parent} or choose another out_dir") from err
 
-    Re-running with the same arguments resumes: complete shards are kept, missing or
-    unreadable ones are (re)collected, and the result equals an uninterrupted run's.
 
-    Args:
-        env_cfg: the ``env`` config group (``random_start`` is forced on).
-        solver_cfg: the ``solver`` group; the expert uses it with ``early_stop=False`` and
-            ``max_evals=expert_max_evals``.
-        track_names: training tracks (round robin over episodes and shards).
-        num_pairs: total pairs to collect.
-        out_dir: dataset directory (created).
-        expert_max_evals: the expert's evaluation cap (path tracking; ignored for MPPI).
-        seed: non-negative base seed; shard ``i`` depends on ``(seed, i)`` only.
-        n_workers: processes (joblib/loky) when > 1; each collects whole shards.
-        shard_size: pairs per shard (the last shard may be smaller).
-        progress_bar: tqdm bar over pairs (advanced per shard when ``n_workers > 1``).
-        expert_cfg: the ``expert`` group; for MPPI (navigation) its samples and iterations
-            define the expert (see :func:`expert_solver_config`).
-
-    Returns:
-        ``out_dir`` as a :class:`~pathlib.Path`.
-
-    Raises:
-        ValueError: on invalid arguments, or when ``out_dir`` already holds data collected
-            with different settings (env, solver, tracks, seed, shard size or cap).
-
-    Examples:
-        >>> from omegaconf import OmegaConf  # doctest: +SKIP
-        >>> out = collect_expert_data(OmegaConf.load("conf/env/f1tenth.yaml"),
-        ...                           OmegaConf.load("conf/solver/cobyla.yaml"), ["generated_0"],
-        ...                           num_pairs=100, out_dir="/tmp/expert", expert_max_evals=60,
-        ...                           seed=0, shard_size=50)  # doctest: +SKIP
-        >>> len(load_expert_data(out))  # doctest: +SKIP
-        100
-    """
-    from torchrl_warmstart.builders import make_scenes, make_solver
-    from torchrl_warmstart.run_info import config_hash, run_metadata
-
-    if isinstance(track_names, str):
-        track_names = [track_names]
-    names = [str(n) for n in track_names]
-    if not names:
-        raise ValueError("collect_expert_data needs at least one training track")
-    mppi = _to_dict(solver_cfg).get("name") == "mppi"
-    if int(num_pairs) < 1 or int(shard_size) < 1 or (not mppi and int(expert_max_evals) < 1):
-        raise ValueError(f"num_pairs, shard_size and expert_max_evals must be >= 1, got "
-                         f"{num_pairs}, {shard_size}, {expert_max_evals}")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
-    num_pairs, shard_size, n_workers = int(num_pairs), int(shard_size), max(1, int(n_workers))
-    env_c = _to_dict(env_cfg)
-    env_c["random_start"] = True
-    solver_c = expert_solver_config(solver_cfg, expert_max_evals, expert_cfg)
-    config = {"format_version": DATA_FORMAT_VERSION, "env": env_c, "solver": solver_c,
-              "tracks": names, "seed": int(seed), "shard_size": shard_size,
-              "expert_max_evals": None if mppi else int(expert_max_evals),
-              "warm_start": "zeros"}
-    config = json.loads(json.dumps(config, default=str))
-    # fail fast (in this process) on bad tracks or solver settings
-    make_scenes(names, env_c)
-    make_solver(solver_c, env_c)
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    mpath = out / MANIFEST
-    if mpath.is_file():
-        try:
-            old = json.loads(mpath.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise ValueError(f"{mpath} is unreadable ({err}); delete {out} or choose another "
-                             "out_dir") from err
-        if old.get("config") != config:
-            diff = sorted(k for k in set(config) | set(old.get("config", {}))
-                          if config.get(k) != old.get("config", {}).get(k))
+def _check_settings(out: Path, config: dict) -> None:
+    """Refuses a directory whose manifest (or unfinished collection) has other settings."""
+    for name in (MANIFEST, COLLECTION):
+        path = out / name
+        if not path.is_file():
+            continue
+        old = _read_json(path).get("config", {})
+        if old != config:
+            diff = sorted(k for k in set(config) | set(old) if config.get(k) != old.get(k))
             raise ValueError(f"{out} holds expert data collected with other settings (differing: "
                              f"{diff}); use another out_dir or delete this one to start over")
 
-    sizes = _shard_sizes(num_pairs, shard_size)
+
+def _is_complete(out: Path, config: dict, num_pairs: int, sizes: Sequence[int]) -> bool:
+    """Whether ``out`` already holds this exact dataset (read only: no file is written)."""
+    if not (out / MANIFEST).is_file():
+        return False
+    _check_settings(out, config)
+    manifest = _read_json(out / MANIFEST)
+    if not manifest.get("complete") or manifest.get("num_pairs") != num_pairs:
+        return False
+    if [s.get("file") for s in manifest.get("shards", [])] != [shard_name(i)
+                                                              for i in range(len(sizes))]:
+        return False
+    for i, size in enumerate(sizes):
+        f = out / shard_name(i)
+        try:
+            if not f.is_file() or _read_shard(f).batch_size[0] != size:
+                return False
+        except ValueError:
+            return False
+    return True
+
+
+def _scan_shards(out: Path, sizes: Sequence[int], names: Sequence[str]
+                 ) -> tuple[dict[int, dict], list[int]]:
+    """Statistics of the readable shards present, and the indices still to collect."""
     stats: dict[int, dict] = {}
     todo: list[int] = []
     for i, size in enumerate(sizes):
@@ -404,66 +374,147 @@ def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequ
     extra = sorted(p.name for p in out.glob("shard_*.pt")
                    if p.name not in {shard_name(i) for i in range(len(sizes))})
     if extra:
-        log.info("ignoring %d shard file(s) beyond num_pairs=%d in %s", len(extra), num_pairs, out)
+        log.info("ignoring %d shard file(s) beyond the %d expected in %s", len(extra), len(sizes),
+                 out)
+    return stats, todo
 
-    manifest = {
-        "config": config,
-        "config_hash": config_hash(config),
-        "seed": int(seed),
-        "num_pairs": num_pairs,
-        "num_shards": len(sizes),
-        "shards": [],
-        "complete": False,
-        "expert_stats": {},
-        "meta": run_metadata(config, seed=int(seed)),
-    }
 
-    def update() -> None:
-        done = sorted(stats)
-        manifest["shards"] = [{"file": shard_name(i), "index": i, "num_pairs": sizes[i],
-                               "stats": stats[i]} for i in done]
-        manifest["collected_pairs"] = int(sum(sizes[i] for i in done))
-        manifest["complete"] = len(done) == len(sizes)
-        manifest["expert_stats"] = _aggregate_stats([stats[i] for i in done])
-        _write_manifest(out, manifest)
+def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequence[str],
+                        num_pairs: int, out_dir: str | os.PathLike,
+                        expert_max_evals: int | None, seed: int, n_workers: int = 1,
+                        shard_size: int = 500, progress_bar: bool = True,
+                        expert_cfg: Mapping | None = None,
+                        executor: str | TaskExecutor = "local",
+                        executor_options: Mapping[str, Any] | None = None,
+                        lock_timeout_s: float | None = None) -> Path:
+    """Collects ``num_pairs`` (observation, expert solution) pairs into sharded files.
 
-    update()
-    if not todo:
+    Re-running with the same arguments resumes: complete shards are kept, missing or
+    unreadable ones are (re)collected, and the result equals an uninterrupted run's. A
+    complete dataset is only read (it may live on a read-only disk). One collection at a
+    time writes into ``out_dir`` (a lock file): a second one waits for the first (then
+    finds the data complete), or refuses after ``lock_timeout_s``. ``manifest.json`` is
+    written once, atomically, when the last shard is in; until then ``collection.json``
+    records the settings, so that a resume with other settings is refused.
+
+    Args:
+        env_cfg: the ``env`` config group (``random_start`` is forced on).
+        solver_cfg: the ``solver`` group; the expert uses it with ``early_stop=False`` and
+            ``max_evals=expert_max_evals``.
+        track_names: training tracks (round robin over episodes and shards).
+        num_pairs: total pairs to collect.
+        out_dir: dataset directory (created).
+        expert_max_evals: the expert's evaluation cap (path tracking; ignored for MPPI).
+        seed: non-negative base seed; shard ``i`` depends on ``(seed, i)`` only.
+        n_workers: parallel workers; each collects whole shards. With ``executor="local"``
+            and ``n_workers=1`` the shards are collected in this process.
+        shard_size: pairs per shard (the last shard may be smaller).
+        progress_bar: tqdm bar over pairs (advanced per shard with workers).
+        expert_cfg: the ``expert`` group; for MPPI (navigation) its samples and iterations
+            define the expert (see :func:`expert_solver_config`).
+        executor: where the shards run: ``"local"`` (loky processes that die with this
+            one), ``"ray"``, ``"submitit"`` (see :mod:`torchrl_warmstart.executors`), or a
+            built :class:`~torchrl_warmstart.executors.TaskExecutor` (left open).
+            The shards' bytes do not depend on it.
+        executor_options: :func:`~torchrl_warmstart.executors.make_executor` keywords
+            (``ray_address``, ``submitit``); submitit's job files default to
+            ``out_dir/submitit``.
+        lock_timeout_s: how long to wait for another collection into ``out_dir`` (None:
+            as long as it takes; 0: refuse at once).
+
+    Returns:
+        ``out_dir`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        ValueError: on invalid arguments, or when ``out_dir`` already holds data collected
+            with different settings (env, solver, tracks, seed, shard size or cap).
+        PermissionError: ``out_dir`` is read-only and does not hold the complete dataset.
+        DirectoryLockedError: another collection holds ``out_dir`` past ``lock_timeout_s``.
+
+    Examples:
+        >>> from omegaconf import OmegaConf  # doctest: +SKIP
+        >>> out = collect_expert_data(OmegaConf.load("conf/env/f1tenth.yaml"),
+        ...                           OmegaConf.load("conf/solver/cobyla.yaml"), ["generated_0"],
+        ...                           num_pairs=100, out_dir="/tmp/expert", expert_max_evals=60,
+        ...                           seed=0, shard_size=50, n_workers=2)  # doctest: +SKIP
+        >>> len(load_expert_data(out))  # doctest: +SKIP
+        100
+    """
+    from torchrl_warmstart.builders import make_scenes, make_solver
+    from torchrl_warmstart.run_info import config_hash, run_metadata
+
+    if isinstance(track_names, str):
+        track_names = [track_names]
+    names = [str(n) for n in track_names]
+    if not names:
+        raise ValueError("collect_expert_data needs at least one training track")
+    mppi = _to_dict(solver_cfg).get("name") == "mppi"
+    if int(num_pairs) < 1 or int(shard_size) < 1 or (not mppi and int(expert_max_evals) < 1):
+        raise ValueError(f"num_pairs, shard_size and expert_max_evals must be >= 1, got "
+                         f"{num_pairs}, {shard_size}, {expert_max_evals}")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    num_pairs, shard_size, n_workers = int(num_pairs), int(shard_size), max(1, int(n_workers))
+    if isinstance(executor, str):
+        check_executor(executor)
+    env_c = _to_dict(env_cfg)
+    env_c["random_start"] = True
+    solver_c = expert_solver_config(solver_cfg, expert_max_evals, expert_cfg)
+    config = {"format_version": DATA_FORMAT_VERSION, "env": env_c, "solver": solver_c,
+              "tracks": names, "seed": int(seed), "shard_size": shard_size,
+              "expert_max_evals": None if mppi else int(expert_max_evals),
+              "warm_start": "zeros"}
+    config = json.loads(json.dumps(config, default=str))
+    # fail fast (in this process) on bad tracks or solver settings
+    make_scenes(names, env_c)
+    make_solver(solver_c, env_c)
+
+    out = Path(out_dir)
+    sizes = _shard_sizes(num_pairs, shard_size)
+    if _is_complete(out, config, num_pairs, sizes):
         log.info("expert data in %s is complete (%d pairs, %d shards)", out, num_pairs, len(sizes))
         return out
-    remaining = sum(sizes[i] for i in todo)
-    log.info("collecting %d expert pairs (%d shard(s) of %d, expert %s, tracks %s) into %s%s",
-             remaining, len(todo), shard_size,
-             f"{solver_c.get('num_samples')} x {solver_c.get('iterations')} samples" if mppi
-             else f"cap {expert_max_evals} evals", ", ".join(names), out,
-             f" (resuming: {len(stats)} shard(s) present)" if stats else "")
-    if len(sizes) < len(names):
-        log.warning("only %d shard(s) for %d tracks: tracks %s get no episode; lower shard_size",
-                    len(sizes), len(names), names[len(sizes):])
-
-    if n_workers > 1 and importlib.util.find_spec("joblib") is None:
-        log.warning("joblib is not installed; collecting with 1 process (pip install joblib)")
-        n_workers = 1
-    bar = _pair_bar(num_pairs, num_pairs - remaining, progress_bar)
     try:
-        if n_workers == 1:
-            for i in todo:
-                stats[i] = _collect_shard(config, i, sizes[i], str(out / shard_name(i)),
-                                          on_step=lambda: bar.update(1))
-                update()
-        else:
-            from joblib import Parallel, delayed
-
-            results = Parallel(n_jobs=min(n_workers, len(todo)), backend="loky",
-                               return_as="generator_unordered")(
-                delayed(_shard_job)(config, i, sizes[i], str(out / shard_name(i))) for i in todo)
-            for i, s in results:
-                stats[i] = s
-                bar.update(sizes[i])
-                update()
+        out.mkdir(parents=True, exist_ok=True)
+        lock = DirectoryLock(out, LOCK_FILE, what="expert data collection",
+                             timeout_s=lock_timeout_s).acquire()
+    except PermissionError as err:
+        raise PermissionError(f"{out} is not writable and does not hold the complete expert data "
+                              f"for these settings ({err.strerror}); make it writable, or "
+                              "collect into another out_dir") from err
+    try:
+        if _is_complete(out, config, num_pairs, sizes):  # finished while we waited
+            log.info("expert data in %s was completed by another process", out)
+            return out
+        _check_settings(out, config)
+        for tmp in [*out.glob(".shard_*.tmp"), *out.glob(f".{MANIFEST}.*.tmp")]:
+            tmp.unlink(missing_ok=True)  # left by a killed writer (we hold the lock)
+        stats, todo = _scan_shards(out, sizes, names)
+        if not (out / COLLECTION).is_file():
+            _write_json(out / COLLECTION, {"config": config, "config_hash": config_hash(config),
+                                           "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                        time.gmtime())})
+        if todo:
+            _dispatch(config, out, sizes, todo, stats, names, n_workers, executor,
+                      executor_options, progress_bar, mppi, expert_max_evals)
+        done = sorted(stats)
+        manifest = {
+            "config": config,
+            "config_hash": config_hash(config),
+            "seed": int(seed),
+            "num_pairs": num_pairs,
+            "num_shards": len(sizes),
+            "shards": [{"file": shard_name(i), "index": i, "num_pairs": sizes[i],
+                        "stats": stats[i]} for i in done],
+            "collected_pairs": int(sum(sizes[i] for i in done)),
+            "complete": len(done) == len(sizes),
+            "expert_stats": _aggregate_stats([stats[i] for i in done]),
+            "meta": run_metadata(config, seed=int(seed)),
+        }
+        _write_json(out / MANIFEST, manifest)
+        (out / COLLECTION).unlink(missing_ok=True)
     finally:
-        bar.close()
-    update()
+        lock.release()
     for name, s in manifest["expert_stats"].items():
         if mppi:
             log.info("expert on %-12s: %d steps, %d goals / %d episodes (%d unfinished), %d hit "
@@ -476,8 +527,45 @@ def collect_expert_data(env_cfg: Mapping, solver_cfg: Mapping, track_names: Sequ
     return out
 
 
+def _dispatch(config: dict, out: Path, sizes: Sequence[int], todo: Sequence[int],
+              stats: dict[int, dict], names: Sequence[str], n_workers: int,
+              executor: str | TaskExecutor, executor_options: Mapping[str, Any] | None,
+              progress_bar: bool, mppi: bool, expert_max_evals: int | None) -> None:
+    """Collects the shards ``todo`` (in this process or on the executor) into ``stats``."""
+    remaining = sum(sizes[i] for i in todo)
+    where = (executor.name if isinstance(executor, TaskExecutor) else executor)
+    log.info("collecting %d expert pairs (%d shard(s) of %d, expert %s, tracks %s) into %s on "
+             "%s with %d worker(s)%s", remaining, len(todo), config["shard_size"],
+             f"{config['solver'].get('num_samples')} x {config['solver'].get('iterations')} "
+             "samples" if mppi else f"cap {expert_max_evals} evals", ", ".join(names), out,
+             where, n_workers, f" (resuming: {len(stats)} shard(s) present)" if stats else "")
+    if len(sizes) < len(names):
+        log.warning("only %d shard(s) for %d tracks: tracks %s get no episode; lower shard_size",
+                    len(sizes), len(names), names[len(sizes):])
+    bar = _pair_bar(sum(sizes), sum(sizes) - remaining, progress_bar)
+    try:
+        if executor == "local" and n_workers == 1:
+            for i in todo:
+                stats[i] = _collect_shard(config, i, sizes[i], str(out / shard_name(i)),
+                                          on_step=lambda: bar.update(1))
+            return
+        jobs = [(config, i, sizes[i], str(out / shard_name(i))) for i in todo]
+        if isinstance(executor, TaskExecutor):
+            for i, s in executor.map_unordered(_shard_job, jobs):
+                stats[i] = s
+                bar.update(sizes[i])
+            return
+        with make_executor(executor, min(n_workers, len(todo)), **dict(executor_options or {}),
+                           default_folder=out / "submitit") as ex:
+            for i, s in ex.map_unordered(_shard_job, jobs):
+                stats[i] = s
+                bar.update(sizes[i])
+    finally:
+        bar.close()
+
+
 def _shard_job(config: dict, index: int, n_pairs: int, path: str) -> tuple[int, dict]:
-    """A worker process's job: one whole shard; returns ``(index, stats)``."""
+    """A worker's job: one whole shard; returns ``(index, stats)``."""
     return index, _collect_shard(config, index, n_pairs, path, in_worker=True)
 
 
@@ -501,6 +589,11 @@ def load_expert_data(out_dir: str | os.PathLike) -> TensorDict:
         raise FileNotFoundError(f"no expert data directory {out}; {hint}")
     mpath = out / MANIFEST
     if not mpath.is_file():
+        if (out / COLLECTION).is_file():
+            present = len(list(out.glob("shard_*.pt")))
+            raise FileNotFoundError(f"the expert data collection into {out} has not finished "
+                                    f"({present} shard file(s) so far, no {MANIFEST} yet); re-run "
+                                    "collect_expert_data with the same arguments to finish it")
         raise FileNotFoundError(f"{out} has no {MANIFEST} (not an expert dataset, or its "
                                 f"collection never started); {hint}")
     try:
