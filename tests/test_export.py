@@ -1,0 +1,112 @@
+"""ONNX / TorchScript export of the warm-start policy: round trips for both domains, the
+command line and its check, and a clear error when the ONNX packages are missing."""
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from torchrl_warmstart import export as export_mod
+from torchrl_warmstart.envs.navigation import navigation_observation_size
+from torchrl_warmstart.export import (ExportedWarmStart, check_export, export_policy,
+                                      load_exported, main)
+from torchrl_warmstart.learning.checkpoint import save_checkpoint
+from torchrl_warmstart.learning.policy import make_policy
+
+HAVE_ONNX = all(importlib.util.find_spec(m) is not None
+                for m in ("onnx", "onnxscript", "onnxruntime"))
+FORMATS = ["torchscript", pytest.param("onnx", marks=pytest.mark.skipif(
+    not HAVE_ONNX, reason="pip install -e .[export]"))]
+# (observation size, control bounds) of each domain: path tracking 5 + 2 x 10 lookahead
+# points, navigation 8 + 16 beams (conf/env/f1tenth.yaml, conf/env/nav.yaml)
+DOMAINS = {"path_tracking": (25, (1.2, 5.0)),
+           "navigation": (navigation_observation_size(16), (0.6, 5.0))}
+
+
+def _policy(domain: str, seed: int = 0):
+    obs_dim, high = DOMAINS[domain]
+    torch.manual_seed(seed)
+    policy = make_policy(obs_dim, 25, torch.tensor(high), hidden=(64, 64))
+    # a fitted normalizer, so that folding it into the graph is actually exercised
+    policy.module.normalizer.fit(torch.randn(500, obs_dim) * torch.linspace(0.1, 8.0, obs_dim)
+                                 + torch.linspace(-3.0, 3.0, obs_dim))
+    return policy.eval()
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+@pytest.mark.parametrize("domain", sorted(DOMAINS))
+def test_export_round_trip_matches_the_torch_policy(domain, fmt, tmp_path):
+    policy = _policy(domain)
+    ckpt = save_checkpoint(tmp_path / "policy.pt", policy)
+    out = export_policy(ckpt, tmp_path / f"policy.{fmt}", fmt)
+    assert check_export(out, policy, fmt) <= 1e-5
+    obs_dim, high = DOMAINS[domain]
+    run = load_exported(out, fmt)
+    guess = run(np.full((3, obs_dim), 1e6, dtype=np.float32))  # far outside: clipped, bounded
+    assert guess.shape == (3, 25, 2) and np.isfinite(guess).all()
+    assert (np.abs(guess) <= np.asarray(high, dtype=np.float32) + 1e-6).all()
+    # a different policy is caught by the check
+    assert check_export(out, _policy(domain, seed=1), fmt) > 1e-3
+
+
+@pytest.mark.skipif(not HAVE_ONNX, reason="pip install -e .[export]")
+def test_onnx_file_names_its_input_output_and_layout(tmp_path):
+    import onnx
+    import onnxruntime as ort
+
+    out = export_policy(_policy("navigation"), tmp_path / "nav.onnx", "onnx")
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    (inp,), (outp,) = sess.get_inputs(), sess.get_outputs()
+    assert inp.name == "observation" and inp.type == "tensor(float)" and inp.shape[1] == 24
+    assert outp.name == "action" and outp.shape[1:] == [25, 2]
+    meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
+    assert meta["obs_dim"] == "24" and meta["horizon"] == "25"
+    assert meta["controls"] == "steer,throttle" and meta["action_high"] == "0.600000024,5"
+
+
+def test_torchscript_file_carries_its_metadata(tmp_path):
+    out = export_policy(_policy("path_tracking"), tmp_path / "p.ts", "torchscript")
+    extra = {"meta.json": ""}
+    torch.jit.load(str(out), _extra_files=extra)
+    assert json.loads(extra["meta.json"])["output_shape"] == "batch,25,2"
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_cli_exports_checks_and_fails_on_mismatch(fmt, tmp_path, monkeypatch, capsys):
+    ckpt = save_checkpoint(tmp_path / "policy.pt", _policy("path_tracking"))
+    out = tmp_path / f"p.{fmt}"
+    assert main([str(ckpt), "--format", fmt, "--out", str(out), "--check"]) == 0
+    text = capsys.readouterr().out
+    assert "(batch, 25)" in text and "(batch, 25, 2)" in text and "ok" in text
+
+    class Off(ExportedWarmStart):  # an exporter bug: the graph drifts from the policy
+        def forward(self, observation: torch.Tensor) -> torch.Tensor:
+            x = ((observation - self.mean) / self.std).clamp(-self.clip, self.clip)
+            y = torch.tanh(self.mlp(x)).reshape(-1, self.horizon, self.control_dim)
+            return y * self.action_high + 1e-3
+
+    monkeypatch.setattr(export_mod, "ExportedWarmStart", Off)
+    assert main([str(ckpt), "--format", fmt, "--out", str(tmp_path / f"bad.{fmt}"),
+                 "--check"]) == 1
+    assert "MISMATCH" in capsys.readouterr().out
+
+
+def test_missing_onnx_packages_name_the_extra(tmp_path, monkeypatch, capsys):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(export_mod.importlib.util, "find_spec",
+                        lambda name, *a: None if name.startswith("onnx") else real(name, *a))
+    with pytest.raises(ImportError, match=r"pip install -e \.\[export\].*torchscript"):
+        export_policy(_policy("path_tracking"), tmp_path / "p.onnx", "onnx")
+    assert not (tmp_path / "p.onnx").exists()
+    ckpt = save_checkpoint(tmp_path / "policy.pt", _policy("path_tracking"))
+    assert main([str(ckpt), "--format", "onnx", "--out", str(tmp_path / "p.onnx")]) == 2
+    assert ".[export]" in capsys.readouterr().err
+
+
+def test_cli_missing_checkpoint_says_how_to_train(tmp_path, capsys):
+    assert main([str(tmp_path / "nope.pt"), "--format", "torchscript", "--out",
+                 str(tmp_path / "x.ts")]) == 2
+    assert "torchrl_warmstart.train" in capsys.readouterr().err
