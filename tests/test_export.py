@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -70,7 +71,9 @@ def test_onnx_file_names_its_input_output_and_layout(tmp_path):
 def test_torchscript_file_carries_its_metadata(tmp_path):
     out = export_policy(_policy("path_tracking"), tmp_path / "p.ts", "torchscript")
     extra = {"meta.json": ""}
-    torch.jit.load(str(out), _extra_files=extra)
+    with warnings.catch_warnings():  # torch marks torch.jit deprecated
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.jit.load(str(out), _extra_files=extra)
     assert json.loads(extra["meta.json"])["output_shape"] == "batch,25,2"
 
 

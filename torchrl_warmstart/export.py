@@ -173,8 +173,8 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
     if fmt == "torchscript":
         with _quiet_jit():
             scripted = torch.jit.script(module)
-        atomic_write(out, lambda p: torch.jit.save(scripted, str(p),
-                                                   _extra_files={"meta.json": json.dumps(meta)}))
+            atomic_write(out, lambda p: torch.jit.save(
+                scripted, str(p), _extra_files={"meta.json": json.dumps(meta)}))
     else:
         import onnx
 
