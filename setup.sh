@@ -11,7 +11,7 @@ fi
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
 # torch first, exactly pinned: an unpinned torch would pull a multi-GB CUDA build.
 .venv/bin/python -m pip install -q -c constraints.txt torch
-.venv/bin/python -m pip install -q -c constraints.txt -e ".[loggers,test,nlopt,bench]"
+.venv/bin/python -m pip install -q -c constraints.txt -e ".[loggers,test,nlopt,bench,ray,slurm,export]"
 # Tracks: fetch from the pinned upstream commit (checksums verified); offline machines
 # with the reference copy beside the checkout install from it instead (same checksums).
 if ! .venv/bin/python -m torchrl_warmstart.tracks download >/dev/null 2>&1; then

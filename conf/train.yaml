@@ -28,6 +28,18 @@ data:
   n_workers: 2
   seed: 0                   # data seed (independent of the run seed, so ablations share it)
   dir: ${oc.env:HOME}/.cache/torchrl_warmstart/expert
+  # where the shards run (the bytes are the same on each; README "Scale out and deploy"):
+  executor: local           # local (loky processes) | ray (pip install -e .[ray]) | submitit (.[slurm])
+  ray_address: null         # ray: a running cluster ("auto", "ray://head:10001"); null: a local one
+  slurm:                    # submitit: AutoExecutor settings (n_workers = jobs running at once)
+    cluster: null           # null: SLURM when sbatch is found, else local processes; slurm | local | debug
+    folder: null            # job files and logs; null: <data dir>/submitit
+    timeout_min: 120
+    cpus_per_task: 1
+    mem_gb: 4
+    partition: null
+    additional_parameters: {}
+  lock_timeout_s: null      # wait for another collection into the same dir (null: wait; 0: refuse)
 progress_bar: true
 
 hydra:
