@@ -17,6 +17,15 @@ data_job_ablation: no_rl   # per domain, this ablation's seed-0 job runs first, 
 report: true
 dry_run: false             # print the jobs and stop
 extra_overrides: []        # appended to every job, e.g. [logger=wandb]
+launcher: local            # local: subprocesses here | submitit_local | submitit_slurm: one
+                           # submitit job per run (pip install -e .[slurm]), n_jobs at once
+submitit:                  # AutoExecutor settings for launcher=submitit_*
+  folder: null             # job files and logs; null: <out_dir>/submitit
+  timeout_min: 720
+  cpus_per_task: 2         # the data job collects with data.n_workers=2 workers
+  mem_gb: 8
+  partition: null
+  additional_parameters: {}
 
 hydra:
   run:

@@ -1,6 +1,7 @@
 """The one-command reproduction: job planning, running, resuming and reporting."""
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
@@ -73,3 +74,25 @@ def test_reproduce_runs_reports_resumes_and_records_failures(tmp_path):
     assert rec3["jobs"][0]["status"] == "failed" and rec3["jobs"][0]["returncode"] != 0
     assert "max_evls" in Path(rec3["jobs"][0]["log_file"]).read_text()
     assert any("no evaluation summary" in n for n in rec3["report_notes"])
+
+
+@pytest.mark.skipif(importlib.util.find_spec("submitit") is None, reason="pip install -e .[slurm]")
+def test_reproduce_hands_its_jobs_to_submitit(tmp_path):
+    out = tmp_path / "sub"
+    # a job that fails at start-up (a wrong key): quick, and its failure must come back
+    c = _cfg(f"out_dir={out}", "domains=[smoke]", "ablations=[no_rl]", "seeds=[0,1]",
+             "n_jobs=2", "launcher=submitit_local", "report=false")
+    c["progress_bar"], c["extra_overrides"] = False, ["solver.max_evls=10"]
+    rec = reproduce(c)
+    assert [j["status"] for j in rec["jobs"]] == ["failed", "failed"]
+    assert all(j["returncode"] not in (None, 0) and j["wall_s"] > 0 for j in rec["jobs"])
+    assert "max_evls" in Path(rec["jobs"][0]["log_file"]).read_text()
+    assert len(list((out / "submitit").rglob("*_log.out"))) == 2  # one submitit job per run
+    on_disk = json.loads((out / "reproduce.json").read_text())
+    assert [j["status"] for j in on_disk["jobs"]] == ["failed", "failed"]
+
+
+def test_unknown_launcher_names_the_choices(tmp_path):
+    c = _cfg(f"out_dir={tmp_path}", "launcher=kubernetes", "dry_run=true")
+    with pytest.raises(ConfigError, match="launcher='kubernetes'.*submitit_slurm"):
+        reproduce(c)

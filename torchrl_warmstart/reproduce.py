@@ -13,6 +13,8 @@ Example:
     python -m torchrl_warmstart.reproduce                 # default budget, <= 2 h on 2 cores
     python -m torchrl_warmstart.reproduce budget=full     # the paper's scale
     python -m torchrl_warmstart.reproduce dry_run=true    # list the jobs
+    python -m torchrl_warmstart.reproduce launcher=submitit_slurm submitit.partition=cpu
+                                                          # each job a SLURM job (.[slurm])
 """
 from __future__ import annotations
 
@@ -31,9 +33,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.builders import ConfigError
+from torchrl_warmstart.executors import TaskExecutor, make_executor
 from torchrl_warmstart.run_info import config_hash, run_metadata
 
-__all__ = ["Job", "plan_jobs", "run_jobs", "reproduce", "main"]
+__all__ = ["Job", "LAUNCHERS", "plan_jobs", "run_jobs", "make_launcher", "reproduce", "main"]
 
 log = get_logger(__name__)
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -113,9 +116,12 @@ def _run_one(job: Job, log_dir: Path) -> Job:
 
 
 def run_jobs(jobs: list[Job], n_jobs: int, out_dir: Path, record: dict,
-             progress_bar: bool = True) -> list[Job]:
+             progress_bar: bool = True, executor: TaskExecutor | None = None) -> list[Job]:
     """Runs ``jobs``: the ``first`` ones one by one, then the rest ``n_jobs`` at a time;
-    rewrites ``reproduce.json`` after each. A failed job is recorded and the rest go on."""
+    rewrites ``reproduce.json`` after each. A failed job is recorded and the rest go on.
+
+    With an ``executor`` (e.g. submitit on SLURM, see :mod:`torchrl_warmstart.executors`)
+    each job runs as one of its tasks instead of a subprocess of this process."""
     from tqdm.auto import tqdm
 
     log_dir = out_dir / "logs"
@@ -135,6 +141,21 @@ def run_jobs(jobs: list[Job], n_jobs: int, out_dir: Path, record: dict,
         save()
 
     save()
+    if executor is not None:
+        index = {j.name: i for i, j in enumerate(jobs)}
+
+        def handed_back(job: Job) -> None:  # the task ran on a copy of the job
+            jobs[index[job.name]] = job
+            finished(job)
+
+        for job in [j for j in jobs if j.first]:
+            for done in executor.map_unordered(_run_one, [(job, log_dir)]):
+                handed_back(done)
+        for done in executor.map_unordered(_run_one, [(j, log_dir) for j in jobs
+                                                      if not j.first]):
+            handed_back(done)
+        bar.close()
+        return jobs
     for job in [j for j in jobs if j.first]:
         finished(_run_one(job, log_dir))
     rest = [j for j in jobs if not j.first]
@@ -145,11 +166,35 @@ def run_jobs(jobs: list[Job], n_jobs: int, out_dir: Path, record: dict,
     return jobs
 
 
+#: ``launcher`` values and the submitit cluster each one hands the jobs to
+LAUNCHERS = {"local": None, "submitit_local": "local", "submitit_slurm": "slurm"}
+
+
+def make_launcher(c: dict[str, Any]) -> TaskExecutor | None:
+    """The executor of ``launcher`` (None: subprocesses of this process).
+
+    Examples:
+        >>> make_launcher({"launcher": "local"}) is None
+        True
+    """
+    name = c.get("launcher", "local")
+    if name not in LAUNCHERS:
+        raise ConfigError(f"launcher={name!r}; choose one of {sorted(LAUNCHERS)}")
+    if LAUNCHERS[name] is None:
+        return None
+    opts = dict(c.get("submitit") or {})
+    opts["cluster"] = LAUNCHERS[name]
+    return make_executor("submitit", max(1, int(c["n_jobs"])), submitit=opts,
+                         default_folder=Path(c["out_dir"]) / "submitit")
+
+
 def reproduce(cfg: DictConfig | dict) -> dict:
     """Plans, runs and reports a reproduction; returns the ``reproduce.json`` record."""
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     out_dir = Path(c["out_dir"])
     jobs = plan_jobs(c)
+    if c.get("launcher", "local") not in LAUNCHERS:
+        raise ConfigError(f"launcher={c.get('launcher')!r}; choose one of {sorted(LAUNCHERS)}")
     if c.get("dry_run"):
         for j in jobs:
             log.info("%s%s", "[first] " if j.first else "", " ".join(j.command()[1:]))
@@ -158,7 +203,13 @@ def reproduce(cfg: DictConfig | dict) -> dict:
     record = {"config": c, "config_hash": config_hash(c), "meta": run_metadata(c),
               "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     t0 = time.time()
-    run_jobs(jobs, int(c["n_jobs"]), out_dir, record, progress_bar=bool(c.get("progress_bar", True)))
+    launcher = make_launcher(c)
+    try:
+        run_jobs(jobs, int(c["n_jobs"]), out_dir, record,
+                 progress_bar=bool(c.get("progress_bar", True)), executor=launcher)
+    finally:
+        if launcher is not None:
+            launcher.close()
     record["jobs_wall_s"] = time.time() - t0
     failed = [j.name for j in jobs if j.status != "done"]
     if failed:
