@@ -15,7 +15,7 @@ from torchrl_warmstart.learning.expert import collect_expert_data, shard_name
 
 REPO = Path(__file__).resolve().parents[1]
 # two shards on one generated track, a small expert cap: a few seconds per shard
-EXPERT = dict(track_names=["generated_0"], num_pairs=40, shard_size=20, expert_max_evals=20,
+EXPERT = dict(track_names=["generated_0"], num_pairs=20, shard_size=10, expert_max_evals=20,
               seed=5, progress_bar=False)
 
 

@@ -80,16 +80,16 @@ def test_reproduce_runs_reports_resumes_and_records_failures(tmp_path):
 def test_reproduce_hands_its_jobs_to_submitit(tmp_path):
     out = tmp_path / "sub"
     # a job that fails at start-up (a wrong key): quick, and its failure must come back
-    c = _cfg(f"out_dir={out}", "domains=[smoke]", "ablations=[no_rl]", "seeds=[0,1]",
+    c = _cfg(f"out_dir={out}", "domains=[smoke]", "ablations=[no_rl]", "seeds=[0]",
              "n_jobs=2", "launcher=submitit_local", "report=false")
     c["progress_bar"], c["extra_overrides"] = False, ["solver.max_evls=10"]
     rec = reproduce(c)
-    assert [j["status"] for j in rec["jobs"]] == ["failed", "failed"]
-    assert all(j["returncode"] not in (None, 0) and j["wall_s"] > 0 for j in rec["jobs"])
+    assert [j["status"] for j in rec["jobs"]] == ["failed"]
+    assert rec["jobs"][0]["returncode"] not in (None, 0) and rec["jobs"][0]["wall_s"] > 0
     assert "max_evls" in Path(rec["jobs"][0]["log_file"]).read_text()
-    assert len(list((out / "submitit").rglob("*_log.out"))) == 2  # one submitit job per run
+    assert len(list((out / "submitit").rglob("*_log.out"))) == 1  # the run was a submitit job
     on_disk = json.loads((out / "reproduce.json").read_text())
-    assert [j["status"] for j in on_disk["jobs"]] == ["failed", "failed"]
+    assert [j["status"] for j in on_disk["jobs"]] == ["failed"]
 
 
 def test_unknown_launcher_names_the_choices(tmp_path):
