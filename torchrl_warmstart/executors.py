@@ -15,8 +15,8 @@ independent arguments, and the bytes they write do not depend on where they run.
 - ``"submitit"`` (:class:`SubmititExecutor`): one job per item through
   ``submitit.AutoExecutor``: SLURM (an array job, at most ``n_workers`` running at once)
   when ``sbatch`` is available, else local processes; ``cluster="debug"`` runs the jobs
-  in this process. SLURM jobs outlive this process by design (a rerun keeps what they
-  wrote). ``pip install -e .[slurm]``.
+  in this process. Its jobs (SLURM or local) outlive this process by design (a rerun
+  keeps what they wrote). ``pip install -e .[slurm]``.
 
 Every executor is a context manager; leaving it releases its workers.
 
