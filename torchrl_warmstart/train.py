@@ -43,6 +43,9 @@ STATE_FILE = "run_state.json"
 # top-level keys that do not change a run's results: a finished run whose other keys match
 # is not run again by resume=true
 _RUN_KEY_IGNORED = frozenset({"resume", "overwrite", "fork", "progress_bar", "logger", "threads"})
+#: nested keys that do not change results either: where and how fast the data is collected
+_NESTED_IGNORED = ("data.n_workers", "data.executor", "data.ray_address", "data.slurm",
+                   "data.lock_timeout_s")
 
 
 def _flat(d: Any, prefix: str = "") -> dict:
@@ -57,7 +60,9 @@ def _flat(d: Any, prefix: str = "") -> dict:
 def results_key(c: dict) -> tuple[str, dict]:
     """The hash of a config's results-relevant part, and that part flattened (``a.b`` keys)."""
     part = {k: v for k, v in c.items() if k not in _RUN_KEY_IGNORED}
-    return config_hash(part), _flat(part)
+    flat = {k: v for k, v in _flat(part).items()
+            if not any(k == n or k.startswith(n + ".") for n in _NESTED_IGNORED)}
+    return config_hash(flat), flat
 
 
 def _int_at_least(c: dict, key: str, low: int) -> int:
@@ -90,6 +95,12 @@ def validate_config(c: dict) -> Problem:
               "buffer.batch_size", "buffer.capacity", "bc.epochs", "bc.batch_size"):
         _int_at_least(c, k, 1)
     problem.gate_threshold()
+    from torchrl_warmstart.executors import check_executor
+
+    try:
+        check_executor(str(c["data"]["executor"]))
+    except (ValueError, ImportError) as err:
+        raise ConfigError(f"data.executor: {err}") from err
     # the evaluation after training: every scene, method and budget must exist before the work
     from torchrl_warmstart.evaluate import validate_evaluation
 
@@ -146,9 +157,13 @@ def _collect(c: dict, problem: Problem, run_dir: Path, state: dict) -> tuple[Pat
     n_total = math.ceil(int(c["data"]["num_pairs"]) / int(c["data"]["shard_size"]))
     n_before = len(list(data_dir.glob("shard_*.pt"))) if data_dir.is_dir() else 0
     t0 = time.time()
+    d = c["data"]
     collect_expert_data(problem, problem.scene_names("train"),
-                        num_pairs=int(c["data"]["num_pairs"]), out_dir=data_dir,
-                        seed=int(c["data"]["seed"]), n_workers=int(c["data"]["n_workers"]),
+                        num_pairs=int(d["num_pairs"]), out_dir=data_dir,
+                        seed=int(d["seed"]), n_workers=int(d["n_workers"]),
+                        executor=str(d["executor"]),
+                        executor_options={"ray_address": d["ray_address"], "submitit": d["slurm"]},
+                        lock_timeout_s=d["lock_timeout_s"],
                         shard_size=int(c["data"]["shard_size"]),
                         progress_bar=bool(c["progress_bar"]))
     spent = time.time() - t0

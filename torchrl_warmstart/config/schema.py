@@ -29,9 +29,26 @@ LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
 
 
 @dataclass
+class SlurmConfig:
+    """submitit's AutoExecutor settings for ``data.executor=submitit`` (``n_workers`` = jobs
+    running at once)."""
+
+    #: null: SLURM when sbatch is found, else local processes; slurm | local | debug
+    cluster: Optional[str] = None
+    #: job files and logs; null: <data dir>/submitit
+    folder: Optional[str] = None
+    timeout_min: int = 120
+    cpus_per_task: int = 1
+    mem_gb: float = 4
+    partition: Optional[str] = None
+    additional_parameters: dict = field(default_factory=dict)
+
+
+@dataclass
 class DataConfig:
     """Expert data (Algorithm 1), shared by every run with the same data settings (keyed by
-    a hash) so that an ablation multirun collects it once; writes are atomic and resumable."""
+    a hash) so that an ablation multirun collects it once; writes are atomic and resumable.
+    Where the shards run does not change their bytes (README "Scale out and deploy")."""
 
     num_pairs: int = 20000
     shard_size: int = 500
@@ -39,6 +56,13 @@ class DataConfig:
     #: the data seed (independent of the run seed, so ablations share the data)
     seed: int = 0
     dir: str = "${oc.env:HOME}/.cache/torchrl_warmstart/expert"
+    #: local (loky processes) | ray (pip install -e .[ray]) | submitit (.[slurm])
+    executor: str = "local"
+    #: ray: a running cluster ("auto", "ray://head:10001"); null: a local one
+    ray_address: Optional[str] = None
+    slurm: SlurmConfig = field(default_factory=SlurmConfig)
+    #: wait for another collection into the same dir (null: wait; 0: refuse)
+    lock_timeout_s: Optional[float] = None
 
 
 @dataclass
