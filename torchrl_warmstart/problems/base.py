@@ -290,7 +290,38 @@ class Problem(ABC):
 
     @abstractmethod
     def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
-        """Per-step records (float64 arrays, one per ``record_fields`` entry) of a rollout."""
+        """Per-step records (float64 arrays, one per ``record_fields`` entry) of a rollout.
+
+        :meth:`solver_records` gives the generic columns (step, evaluations, times, quality).
+        """
+
+    @staticmethod
+    def column(td: TensorDictBase, key, n: int) -> np.ndarray:
+        """``td[key]`` of a ``[n]`` rollout as a flat float64 array."""
+        return td.get(key).reshape(n).double().numpy()
+
+    @classmethod
+    def solver_records(cls, rollout: TensorDictBase, quality_field: str = "quality"
+                       ) -> dict[str, np.ndarray]:
+        """The columns every problem records: ``step``, ``n_evals``, ``solve_time``,
+        ``policy_time`` and the plan quality (under ``quality_field``)."""
+        nxt = rollout.get("next")
+        n = rollout.batch_size[0]
+        return {"step": np.arange(n, dtype=np.float64),
+                "n_evals": cls.column(nxt, ("mpc", "n_evals"), n),
+                "solve_time": cls.column(nxt, ("mpc", "solve_time"), n),
+                "policy_time": cls.column(rollout, "policy_time", n),
+                quality_field: cls.column(nxt, ("mpc", "quality"), n)}
+
+    @staticmethod
+    def timing_summary(records: Mapping[str, np.ndarray]) -> dict[str, float]:
+        """Mean ms per step of solve + inference (what is reported), of each part, and the
+        mean evaluations per solve."""
+        total = records["solve_time"] + records["policy_time"]
+        return {"solve_time_ms_mean": float(total.mean() * 1e3),
+                "solver_time_ms_mean": float(records["solve_time"].mean() * 1e3),
+                "policy_time_ms_mean": float(records["policy_time"].mean() * 1e3),
+                "n_evals_mean": float(records["n_evals"].mean())}
 
     @abstractmethod
     def summarize(self, episode: Episode) -> dict:

@@ -218,20 +218,12 @@ class NavigationProblem(Problem):
         n = rollout.batch_size[0]
         s = nxt.get("state").double().numpy()
         u = nxt.get(("mpc", "solution"))[:, 0].double().numpy()
-
-        def col(td, key):
-            return td.get(key).reshape(n).double().numpy()
-
-        return {
-            "step": np.arange(n, dtype=np.float64),
-            "x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
-            "steer": u[:, 0], "throttle": u[:, 1], "hit": col(nxt, "hit"),
-            "n_hits": col(nxt, "n_hits"),
-            "goal_distance": nxt.get("observation")[:, 5].double().numpy(),
-            "reward": col(nxt, "reward"), "n_evals": col(nxt, ("mpc", "n_evals")),
-            "solve_time": col(nxt, ("mpc", "solve_time")), "policy_time": col(rollout, "policy_time"),
-            "plan_obstacle_border": col(nxt, ("mpc", "quality")),
-        }
+        return {**self.solver_records(rollout, "plan_obstacle_border"),
+                "x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
+                "steer": u[:, 0], "throttle": u[:, 1], "hit": self.column(nxt, "hit", n),
+                "n_hits": self.column(nxt, "n_hits", n),
+                "goal_distance": nxt.get("observation")[:, 5].double().numpy(),
+                "reward": self.column(nxt, "reward", n)}
 
     def episode_meta(self, start: int) -> dict:
         return {"spawn": int(start)}
@@ -239,17 +231,13 @@ class NavigationProblem(Problem):
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
         hit = r["hit"] > 0.5
-        total = r["solve_time"] + r["policy_time"]
         dt = float(self.env_cfg["dt"])
         return {**episode.meta, "steps": episode.steps, "goal_reached": episode.success,
                 "time_to_goal_s": float(episode.steps * dt) if episode.success else None,
                 "hit_steps": int(hit.sum()),
                 "hit_events": int((hit & ~np.r_[False, hit[:-1]]).sum()),
                 "steer_std": float(r["steer"].std()), "return": float(r["reward"].sum()),
-                "solve_time_ms_mean": float(total.mean() * 1e3),
-                "solver_time_ms_mean": float(r["solve_time"].mean() * 1e3),
-                "policy_time_ms_mean": float(r["policy_time"].mean() * 1e3),
-                "n_evals_mean": float(r["n_evals"].mean()),
+                **self.timing_summary(r),
                 "plan_obstacle_border_mean": float(r["plan_obstacle_border"].mean())}
 
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:

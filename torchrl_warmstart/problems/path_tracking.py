@@ -184,19 +184,11 @@ class PathTrackingProblem(Problem):
         n = rollout.batch_size[0]
         s = nxt.get("state").double().numpy()
         u = nxt.get(("mpc", "solution"))[:, 0].double().numpy()
-
-        def col(td, key):
-            return td.get(key).reshape(n).double().numpy()
-
-        return {
-            "step": np.arange(n, dtype=np.float64),
-            "x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
-            "xte": col(nxt, "xte"), "steer": u[:, 0], "throttle": u[:, 1],
-            "n_evals": col(nxt, ("mpc", "n_evals")), "solve_time": col(nxt, ("mpc", "solve_time")),
-            "policy_time": col(rollout, "policy_time"),
-            "early_stop": col(nxt, ("mpc", "early_stop")), "plan_xte": col(nxt, ("mpc", "quality")),
-            "progress": col(nxt, "progress"),
-        }
+        return {**self.solver_records(rollout, "plan_xte"),
+                "x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
+                "xte": self.column(nxt, "xte", n), "steer": u[:, 0], "throttle": u[:, 1],
+                "early_stop": self.column(nxt, ("mpc", "early_stop"), n),
+                "progress": self.column(nxt, "progress", n)}
 
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
@@ -208,11 +200,8 @@ class PathTrackingProblem(Problem):
             "off_track": episode.failure,
             "completed": episode.completed,
             "progress": float(r["progress"][-1]) if episode.steps else 0.0,
-            "solve_time_ms_mean": float(total.mean() * 1e3),
+            **self.timing_summary(r),
             "solve_time_ms_std": float(total.std() * 1e3),
-            "solver_time_ms_mean": float(r["solve_time"].mean() * 1e3),
-            "policy_time_ms_mean": float(r["policy_time"].mean() * 1e3),
-            "n_evals_mean": float(r["n_evals"].mean()),
             "n_evals_std": float(r["n_evals"].std()),
             "xte_abs_mean": float(np.abs(r["xte"]).mean()),
             "xte_abs_std": float(np.abs(r["xte"]).std()),

@@ -166,32 +166,22 @@ class PendulumProblem(Problem):
     def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
-
-        def col(td, key):
-            return td.get(key).reshape(n).double().numpy()
-
         s = nxt.get("state").double().numpy()
-        return {"step": np.arange(n, dtype=np.float64), "theta": s[:, 0], "theta_dot": s[:, 1],
-                "angle_error": col(nxt, "angle_error"),
+        return {**self.solver_records(rollout, "plan_angle_error"),
+                "theta": s[:, 0], "theta_dot": s[:, 1],
+                "angle_error": self.column(nxt, "angle_error", n),
                 "torque": nxt.get(("mpc", "solution"))[:, 0, 0].double().numpy(),
-                "reward": col(nxt, "reward"), "n_evals": col(nxt, ("mpc", "n_evals")),
-                "solve_time": col(nxt, ("mpc", "solve_time")),
-                "policy_time": col(rollout, "policy_time"),
-                "plan_angle_error": col(nxt, ("mpc", "quality"))}
+                "reward": self.column(nxt, "reward", n)}
 
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
-        total = r["solve_time"] + r["policy_time"]
         dt = float(self.env_cfg.get("dt", 0.05))
         return {**episode.meta, "steps": episode.steps, "swung_up": episode.success,
                 "time_to_upright_s": float(episode.steps * dt) if episode.success else None,
                 "angle_error_mean": float(np.abs(r["angle_error"]).mean()),
                 "final_angle_error": float(abs(r["angle_error"][-1])),
                 "torque_std": float(r["torque"].std()), "return": float(r["reward"].sum()),
-                "solve_time_ms_mean": float(total.mean() * 1e3),
-                "solver_time_ms_mean": float(r["solve_time"].mean() * 1e3),
-                "policy_time_ms_mean": float(r["policy_time"].mean() * 1e3),
-                "n_evals_mean": float(r["n_evals"].mean()),
+                **self.timing_summary(r),
                 "plan_angle_error_mean": float(r["plan_angle_error"].mean())}
 
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
