@@ -151,7 +151,12 @@ class Track:
         idx = np.arange(n)
         ahead = (idx + half_window) % n
         behind = (idx - half_window) % n
-        dh = (self.seg_heading[ahead] - self.seg_heading[behind] + np.pi) % (2 * np.pi) - np.pi
+        # sum of the per-vertex turns (each wrapped), so that a hairpin turning more than
+        # pi within the window is not wrapped back to a gentle bend
+        turn = (np.roll(self.seg_heading, -1) - self.seg_heading + np.pi) % (2 * np.pi) - np.pi
+        cum = np.concatenate([[0.0], np.cumsum(np.concatenate([turn, turn]))])
+        lo = (idx - half_window) % n  # turns between segments behind .. ahead, doubled loop
+        dh = cum[lo + 2 * half_window] - cum[lo]
         ds = (self.s_start[ahead] - self.s_start[behind]) % self.length
         with np.errstate(divide="ignore"):
             return np.where(np.abs(dh) > 1e-12, ds / np.abs(dh), np.inf)

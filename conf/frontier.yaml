@@ -1,0 +1,50 @@
+# python -m torchrl_warmstart.frontier [key=value ...]
+# The effort-quality frontier of each warm start: closed-loop laps at a ladder of caps,
+# and an open-loop anytime profile on fixed states from the zero-shot tracks.
+# With a trained policy: warmstart=all warmstart.checkpoint=PATH/TO/policy.pt
+defaults:
+  - env: f1tenth
+  - solver: cobyla
+  - warmstart: classical       # classical | all (needs warmstart.checkpoint) | ...
+  - _self_
+
+methods: ${warmstart.methods}
+checkpoint: ${warmstart.checkpoint}
+fast_inference: true           # run a learned policy through its numpy twin
+seed: 0                        # plant noise of the laps (and torch)
+
+# (a) closed loop: full laps from rest of every method at every cap, on these tracks
+tracks: [Nuerburgring, BrandsHatch, Melbourne]
+caps: [1, 5, 10, 25, 50, 100, 200]
+max_steps: null                # hard stop per lap (null: the env's own truncation)
+
+# the headline: the smallest cap at which `candidate` matches `baseline` at
+# `reference_cap` (laps no fewer, mean |xte| no larger), as a ratio of ms per step
+candidate: learned
+baseline: previous
+reference_cap: 100
+
+# (b) open loop: best cost after k evaluations / a reference cost, on fixed states
+anytime:
+  tracks: ${env.test_tracks}   # states are drawn from these (zero-shot) tracks
+  states_per_track: 20
+  drive_steps: 1500            # a previous-solution MPC drives this far from rest ...
+  sample_cap: 100              # ... at this cap, and the states are drawn from its steps
+  skip: 50                     # after the launch from rest
+  seed: 0                      # which steps are drawn
+  evals: [1, 2, 5, 10, 25, 51, 75, 100, 150, 200]   # 51 = COBYLA's initial simplex (2H + 1)
+  reference_cap: 1000          # the expert: this many evaluations from zeros, no early stop
+  taus: [0.1, 0.5]             # data-profile tolerances: best <= (1 + tau) reference
+
+threads: 1                     # torch threads for the policy (a small MLP: 1 is fastest)
+progress_bar: true
+output_dir: ${hydra:runtime.output_dir}
+
+hydra:
+  run:
+    dir: outputs/frontier/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/frontier/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

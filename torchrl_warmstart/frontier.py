@@ -1,0 +1,335 @@
+"""``python -m torchrl_warmstart.frontier``: the effort-quality frontier of each warm start.
+
+Two measurements, one per question:
+
+- **Closed loop** (does a start buy the same laps for less time?): full laps of every
+  warm start at a ladder of evaluation caps (default 1, 5, 10, 25, 50, 100, 200) on
+  ``tracks``; per (method, cap), the mean time per step (solver + policy inference),
+  the mean |xte|, the laps completed and the evaluations per solve.
+- **Open loop anytime profile** (how fast does a start approach the answer?): a fixed,
+  seeded set of states sampled from a previous-solution MPC drive of each
+  ``anytime.tracks`` track (zero-shot by default); for every state and start, the best
+  cost after ``k`` evaluations (``k`` in ``anytime.evals``) divided by a reference cost,
+  in the style of More and Wild's data profiles. The reference is the best of a long
+  expert solve (``anytime.reference_cap`` evaluations from zeros, no early stop) and of
+  every start's best within the largest ``k``, so a ratio is never below 1.
+
+The best cost after ``k`` evaluations is the cost a solve capped at ``k`` returns with
+early stop off (COBYLA is deterministic), so the profile needs only the public
+``Solver.solve``; a per-evaluation callback in the solver would make it one solve per
+(state, start) instead of one per ladder rung.
+
+The headline: the **speed-up at equal quality**, the time per step of ``baseline`` at
+``reference_cap`` divided by that of ``candidate`` at the smallest cap whose laps and
+mean |xte| are no worse (``learned`` vs ``previous`` at cap 100 by default).
+
+Writes into ``output_dir``: ``frontier.json`` (both tables, the headline, the config,
+versions and seed), ``frontier_closed_loop.csv``, ``frontier_anytime.csv`` and
+``frontier.png``.
+
+Examples:
+    >>> rows = [{"method": "previous", "cap": 100, "solve_time_ms_mean": 3.0,
+    ...          "xte_abs_mean": 0.03, "laps_completed": 2},
+    ...         {"method": "learned", "cap": 10, "solve_time_ms_mean": 0.5,
+    ...          "xte_abs_mean": 0.05, "laps_completed": 2},
+    ...         {"method": "learned", "cap": 25, "solve_time_ms_mean": 0.75,
+    ...          "xte_abs_mean": 0.03, "laps_completed": 2}]
+    >>> speedup_at_equal_quality(rows, "previous", "learned", 100)["speedup"]
+    4.0
+"""
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import step_mdp
+
+from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.builders import (ConfigError, make_env, make_solver, make_tracks,
+                                        make_warmstart)
+from torchrl_warmstart.evaluation import run_lap, summarize_lap
+from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.run_info import run_metadata
+
+__all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
+           "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]
+
+log = get_logger(__name__)
+
+#: columns of ``frontier_closed_loop.csv`` (one row per method and cap, over tracks)
+CLOSED_LOOP_FIELDS = ("method", "cap", "tracks", "laps_completed", "solve_time_ms_mean",
+                      "policy_time_ms_mean", "n_evals_mean", "n_evals_max", "xte_abs_mean",
+                      "progress_mean")
+#: columns of ``frontier_anytime.csv`` (one row per method and evaluation budget)
+ANYTIME_FIELDS = ("method", "evals", "states", "ratio_median", "ratio_q25", "ratio_q75",
+                  "n_evals_max")
+
+
+# ----------------------------------------------------------------------------- policies
+def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
+    """One warm-start module per method (the learned one loaded once)."""
+    horizon = int(c["solver"]["horizon"])
+    learned = None
+    if "learned" in c["methods"]:
+        if not c.get("checkpoint"):
+            raise ConfigError("methods contains 'learned' but checkpoint is null; pass "
+                              "checkpoint=PATH/TO/policy.pt (or warmstart=classical)")
+        from torchrl_warmstart.learning.checkpoint import load_policy
+
+        learned = load_policy(c["checkpoint"])
+        if c.get("fast_inference", True):
+            from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
+
+            learned = NumpyWarmStart(learned)
+    return {m: make_warmstart(m, horizon, policy=learned) for m in c["methods"]}
+
+
+# ----------------------------------------------------------------------------- closed loop
+def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
+                       bar=None) -> tuple[list[dict], list[dict]]:
+    """Full laps of every (track, method, cap); returns ``(per_lap_rows, per_method_cap_rows)``.
+
+    Args:
+        c: the resolved ``frontier`` config (``env``, ``solver``, ``tracks``, ``caps``,
+            ``seed``, ``max_steps``).
+        policies: warm starts by method name.
+        bar: an optional tqdm bar advanced once per lap.
+    """
+    env_cfg, solver_cfg = c["env"], c["solver"]
+    tracks = make_tracks(list(c["tracks"]), env_cfg)
+    seed = int(c["seed"])
+    laps = []
+    for track in tracks:
+        for method, policy in policies.items():
+            for cap in c["caps"]:
+                solver = make_solver(solver_cfg, env_cfg, max_evals=int(cap))
+                env = make_env(env_cfg, solver_cfg, [track], seed=seed, solver=solver)
+                lap = run_lap(env, policy, seed=seed, max_steps=c.get("max_steps"),
+                              progress_bar=False)
+                lap.meta = {"track": track.name, "method": method, "cap": int(cap), "seed": seed}
+                row = summarize_lap(lap)
+                row["n_evals_max"] = int(lap.records["n_evals"].max())
+                laps.append(row)
+                if bar is not None:
+                    bar.update(1)
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in laps:
+        groups[(r["method"], r["cap"])].append(r)
+    table = []
+    for (method, cap), rs in groups.items():
+        table.append({
+            "method": method, "cap": int(cap), "tracks": len(rs),
+            "laps_completed": int(sum(r["lap_completed"] for r in rs)),
+            "solve_time_ms_mean": float(np.mean([r["solve_time_ms_mean"] for r in rs])),
+            "policy_time_ms_mean": float(np.mean([r["policy_time_ms_mean"] for r in rs])),
+            "n_evals_mean": float(np.mean([r["n_evals_mean"] for r in rs])),
+            "n_evals_max": int(max(r["n_evals_max"] for r in rs)),
+            "xte_abs_mean": float(np.mean([r["xte_abs_mean"] for r in rs])),
+            "progress_mean": float(np.mean([r["progress"] for r in rs])),
+        })
+    order = {m: i for i, m in enumerate(policies)}
+    table.sort(key=lambda r: (order[r["method"]], r["cap"]))
+    return laps, table
+
+
+def speedup_at_equal_quality(table: Sequence[Mapping], baseline: str, candidate: str,
+                             reference_cap: int) -> dict[str, Any]:
+    """The smallest cap at which ``candidate`` matches ``baseline`` at ``reference_cap``.
+
+    "Matches" means at least as many laps completed and a mean |xte| no larger. The
+    speed-up is the ratio of the mean times per step (inference included).
+
+    Returns:
+        ``{"baseline", "candidate", "reference_cap", "baseline_ms", "cap", "candidate_ms",
+        "speedup"}``; ``cap``, ``candidate_ms`` and ``speedup`` are ``None`` when no cap
+        of the ladder matches (or a method is missing).
+    """
+    out: dict[str, Any] = {"baseline": baseline, "candidate": candidate,
+                           "reference_cap": int(reference_cap), "baseline_ms": None,
+                           "cap": None, "candidate_ms": None, "speedup": None}
+    base = [r for r in table if r["method"] == baseline and int(r["cap"]) == int(reference_cap)]
+    if not base:
+        return out
+    b = base[0]
+    out["baseline_ms"] = float(b["solve_time_ms_mean"])
+    for r in sorted((r for r in table if r["method"] == candidate), key=lambda r: int(r["cap"])):
+        if r["laps_completed"] >= b["laps_completed"] and r["xte_abs_mean"] <= b["xte_abs_mean"]:
+            out["cap"] = int(r["cap"])
+            out["candidate_ms"] = float(r["solve_time_ms_mean"])
+            out["speedup"] = float(b["solve_time_ms_mean"] / r["solve_time_ms_mean"])
+            break
+    return out
+
+
+# ----------------------------------------------------------------------------- open loop
+def sample_states(c: Mapping, bar=None) -> list[tuple[TensorDictBase, PathTrackingQuery]]:
+    """The fixed, seeded states of the anytime profile, with the TensorDict each start reads.
+
+    On each ``anytime.tracks`` track, a previous-solution MPC (cap ``anytime.sample_cap``)
+    drives ``anytime.drive_steps`` steps from rest (or until it leaves the track); then
+    ``anytime.states_per_track`` of the visited steps (after the first ``anytime.skip``)
+    are drawn without replacement with ``anytime.seed``. Each sample keeps the observation
+    and the previous solution at that step, so every warm start, the learned one included,
+    sees exactly what it would see in closed loop.
+    """
+    a = c["anytime"]
+    env_cfg, solver_cfg = c["env"], c["solver"]
+    rng = np.random.default_rng(int(a["seed"]))
+    prev = make_warmstart("previous")
+    samples = []
+    for track in make_tracks(list(a["tracks"]), env_cfg):
+        solver = make_solver(solver_cfg, env_cfg, max_evals=int(a["sample_cap"]))
+        env = make_env(env_cfg, solver_cfg, [track], seed=int(a["seed"]), solver=solver)
+        env.set_seed(int(a["seed"]))
+        td = env.reset()
+        visited = []
+        with torch.no_grad():
+            for _ in range(int(a["drive_steps"])):
+                visited.append((td.clone(), env.base_env.mpc_query()))
+                td = env.step(prev(td))
+                if bool(td.get(("next", "done"))):
+                    break
+                td = step_mdp(td)
+        pool = visited[int(a["skip"]):]
+        if not pool:
+            raise ConfigError(f"anytime: the drive on {track.name} left the track within "
+                              f"anytime.skip={a['skip']} steps; lower anytime.skip")
+        k = min(int(a["states_per_track"]), len(pool))
+        samples += [pool[i] for i in sorted(rng.choice(len(pool), size=k, replace=False))]
+        if bar is not None:
+            bar.update(1)
+    return samples
+
+
+def anytime_profile(c: Mapping, samples: Sequence[tuple[TensorDictBase, PathTrackingQuery]],
+                    policies: Mapping[str, TensorDictModuleBase], bar=None
+                    ) -> tuple[dict[str, np.ndarray], np.ndarray, list[dict]]:
+    """Best cost after each ``anytime.evals`` budget, per state and start, over a reference.
+
+    Returns:
+        ``(ratios, reference, table)``: ``ratios[method]`` is ``(states, budgets)``,
+        ``reference`` the ``(states,)`` reference costs, ``table`` the quartiles of the
+        ratio per (method, budget) (:data:`ANYTIME_FIELDS`).
+    """
+    a = c["anytime"]
+    env_cfg, solver_cfg = c["env"], c["solver"]
+    budgets = sorted(int(k) for k in a["evals"])
+    solvers = {k: make_solver(solver_cfg, env_cfg, max_evals=k, early_stop=False) for k in budgets}
+    expert = make_solver(solver_cfg, env_cfg, max_evals=int(a["reference_cap"]), early_stop=False)
+    horizon = int(solver_cfg["horizon"])
+    best = {m: np.empty((len(samples), len(budgets))) for m in policies}
+    n_max = {m: np.zeros(len(budgets), dtype=np.int64) for m in policies}
+    reference = np.empty(len(samples))
+    with torch.no_grad():
+        for i, (td, query) in enumerate(samples):
+            reference[i] = expert.solve(query, np.zeros((horizon, 2))).cost
+            for m, policy in policies.items():
+                guess = policy(td.clone()).get("action").detach().cpu().numpy().astype(np.float64)
+                for j, k in enumerate(budgets):
+                    res = solvers[k].solve(query, guess)
+                    best[m][i, j] = res.cost
+                    n_max[m][j] = max(n_max[m][j], res.n_evals)
+            if bar is not None:
+                bar.update(1)
+    floor = np.minimum(reference, np.min([b[:, -1] for b in best.values()], axis=0))
+    floor = np.maximum(floor, 1e-12)
+    ratios = {m: b / floor[:, None] for m, b in best.items()}
+    table = []
+    for m, r in ratios.items():
+        for j, k in enumerate(budgets):
+            q25, q50, q75 = np.percentile(r[:, j], [25, 50, 75])
+            table.append({"method": m, "evals": k, "states": len(samples), "ratio_median": float(q50),
+                          "ratio_q25": float(q25), "ratio_q75": float(q75),
+                          "n_evals_max": int(n_max[m][j])})
+    return ratios, floor, table
+
+
+# ----------------------------------------------------------------------------- outputs
+def _write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> None:
+    def w(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(fields), extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+
+    atomic_write(path, w)
+
+
+def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path) -> dict:
+    """Runs both measurements and writes the JSON, the two CSV tables and the figure."""
+    from tqdm.auto import tqdm
+
+    from torchrl_warmstart.report.figures.frontier import frontier_figure
+
+    c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    out = Path(output_dir)
+    caps = [int(k) for k in c["caps"]]
+    if not caps or min(caps) < 1:
+        raise ConfigError(f"caps={caps}: give at least one evaluation cap, each >= 1")
+    policies = _policies(c)
+    torch.manual_seed(int(c["seed"]))
+    a = c["anytime"]
+    n_jobs = (len(c["tracks"]) * len(policies) * len(caps) + len(a["tracks"])
+              + len(a["tracks"]) * int(a["states_per_track"]))
+    bar = tqdm(total=n_jobs, desc="frontier", disable=not c.get("progress_bar", True))
+    laps, table = closed_loop_ladder(c, policies, bar=bar)
+    samples = sample_states(c, bar=bar)
+    bar.total = bar.n + len(samples)  # a drive that leaves the track gives fewer states
+    ratios, reference, anytime = anytime_profile(c, samples, policies, bar=bar)
+    bar.close()
+    headline = speedup_at_equal_quality(table, str(c["baseline"]), str(c["candidate"]),
+                                        int(c["reference_cap"]))
+    budgets = sorted(int(k) for k in a["evals"])
+    result = {
+        "headline": headline, "closed_loop": table, "laps": laps, "anytime": anytime,
+        "anytime_ratios": {m: r.tolist() for m, r in ratios.items()},
+        "anytime_reference": reference.tolist(), "anytime_evals": budgets,
+        "config": c, "meta": run_metadata(c, seed=int(c["seed"])),
+    }
+    atomic_write(out / "frontier.json",
+                 lambda p: p.write_text(json.dumps(result, indent=2, default=str)))
+    _write_csv(out / "frontier_closed_loop.csv", table, CLOSED_LOOP_FIELDS)
+    _write_csv(out / "frontier_anytime.csv", anytime, ANYTIME_FIELDS)
+    frontier_figure(table, ratios, budgets, out / "frontier.png",
+                    taus=[float(t) for t in a["taus"]], headline=headline)
+    return result
+
+
+def _print_summary(result: Mapping) -> None:
+    for r in result["closed_loop"]:
+        print(f"{r['method']:>9s} cap {r['cap']:4d}: {r['solve_time_ms_mean']:7.3f} ms/step "
+              f"(policy {r['policy_time_ms_mean']:.3f}), {r['n_evals_mean']:6.1f} evals, "
+              f"|xte| {r['xte_abs_mean']:.4f} m, laps {r['laps_completed']}/{r['tracks']}")
+    for r in result["anytime"]:
+        print(f"{r['method']:>9s} k={r['evals']:4d}: best/ref median {r['ratio_median']:.3f} "
+              f"[{r['ratio_q25']:.3f}, {r['ratio_q75']:.3f}] over {r['states']} states")
+    h = result["headline"]
+    if h["speedup"] is None:
+        print(f"speed-up at equal quality: {h['candidate']} never matches {h['baseline']} at "
+              f"cap {h['reference_cap']} on this ladder")
+    else:
+        print(f"speed-up at equal quality: {h['candidate']} at cap {h['cap']} "
+              f"({h['candidate_ms']:.3f} ms/step) matches {h['baseline']} at cap "
+              f"{h['reference_cap']} ({h['baseline_ms']:.3f} ms/step): {h['speedup']:.2f}x")
+
+
+@hydra.main(config_path="../conf", config_name="frontier", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    """Hydra entry point: prints both tables and the headline."""
+    logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    _print_summary(run_frontier(cfg, cfg.output_dir))
+
+
+if __name__ == "__main__":
+    main()
