@@ -4,10 +4,11 @@ from __future__ import annotations
 from torchrl_warmstart.tracks.catalog import (F1TENTH_TRACKS, TRACK_SHA256, TRAIN_TRACKS,
                                               UPSTREAM_COMMIT, ZERO_SHOT_TRACKS)
 from torchrl_warmstart.tracks.download import TrackDownloadError, download_tracks
-from torchrl_warmstart.tracks.generate import generate_track
+from torchrl_warmstart.tracks.generate import generate_hairpin_track, generate_track
 from torchrl_warmstart.tracks.io import TrackFormatError, load_track, save_track
 from torchrl_warmstart.tracks.registry import (TRACKS_ENV_VAR, TrackNotFoundError, get_track,
                                                list_tracks, search_dirs)
+from torchrl_warmstart.tracks.speed_profile import SpeedProfile, speed_profile
 from torchrl_warmstart.tracks.track import Track, TrackFrame
 
 __all__ = [
@@ -24,9 +25,12 @@ __all__ = [
     "TrackDownloadError",
     "download_tracks",
     "generate_track",
+    "generate_hairpin_track",
     "get_track",
     "list_tracks",
     "load_track",
     "save_track",
     "search_dirs",
+    "speed_profile",
+    "SpeedProfile",
 ]

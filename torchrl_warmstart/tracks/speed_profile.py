@@ -12,12 +12,13 @@ it never asks for more acceleration than ``a_accel``. The MPC cost reads it by s
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from torchrl_warmstart.tracks.track import Track
 
-__all__ = ["speed_profile"]
+__all__ = ["speed_profile", "SpeedProfile"]
 
 
 def _limit_rate(v: np.ndarray, ds: np.ndarray, accel: float, reverse: bool) -> np.ndarray:
@@ -75,3 +76,28 @@ def speed_profile(track: Track, v_max: float, a_lat_max: float, a_brake: float,
     if a_accel is not None:
         v = _limit_rate(v, track.seg_len, float(a_accel), reverse=False)
     return np.ascontiguousarray(np.clip(v, float(v_floor), float(v_max)), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """The parameters of :func:`speed_profile`, as a config group builds them.
+
+    Calling it on a track gives the per-waypoint reference (cached per track object is the
+    caller's job: the cost computes it once per track).
+
+    Examples:
+        >>> from torchrl_warmstart.tracks import generate_track
+        >>> v = SpeedProfile(a_lat_max=5.0, a_brake=4.0)(generate_track(0), v_max=10.0)
+        >>> bool(v.min() >= 0.5 and v.max() <= 10.0)
+        True
+    """
+
+    a_lat_max: float = 5.0
+    a_brake: float = 4.0
+    a_accel: float | None = None
+    v_floor: float = 0.5
+    half_window: int = 3
+
+    def __call__(self, track: Track, v_max: float) -> np.ndarray:
+        return speed_profile(track, v_max, self.a_lat_max, self.a_brake, self.a_accel,
+                             self.v_floor, self.half_window)
