@@ -90,3 +90,10 @@ def test_generated_tracks_ship_in_assets():
     t = get_track("generated_0")
     g = generate_track(0)
     assert np.allclose(t.xy, g.xy)
+
+
+def test_hairpin_names_are_generated():
+    from torchrl_warmstart.tracks import generate_hairpin_track, get_track
+
+    t = get_track("hairpin_4")
+    assert t.name == "hairpin_4" and np.array_equal(t.xy, generate_hairpin_track(4).xy)

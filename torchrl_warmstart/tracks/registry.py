@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,13 +98,28 @@ def find_track_file(name: str, track_dir: str | os.PathLike | None = None) -> Tr
         f"track {name!r} not found. Searched: " + "; ".join(searched) + f". To fix: {fix}.")
 
 
+#: names of the generated hairpin tracks (:func:`~torchrl_warmstart.tracks.generate.generate_hairpin_track`)
+_HAIRPIN = re.compile(r"hairpin_(\d+)")
+
+
 def get_track(name: str, track_dir: str | os.PathLike | None = None) -> Track:
-    """Loads a track by name.
+    """Loads a track by name; ``hairpin_<seed>`` (no file of that name found) is generated.
 
     Examples:
         >>> get_track("generated_0").name  # a generated track that ships in assets/tracks
         'generated_0'
+        >>> round(float(get_track("hairpin_3").curvature_radius(1).min()), 1)  # 1.2 m hairpins
+        1.2
     """
+    match = _HAIRPIN.fullmatch(name)
+    if match:
+        try:
+            loc = find_track_file(name, track_dir)
+        except TrackNotFoundError:
+            from torchrl_warmstart.tracks.generate import generate_hairpin_track
+
+            return generate_hairpin_track(int(match.group(1)))
+        return load_track(loc.path, name=loc.name)
     loc = find_track_file(name, track_dir)
     return load_track(loc.path, name=loc.name)
 
