@@ -30,3 +30,27 @@ def test_zeros_leave_the_nuerburgring_at_cap_100(f1tenth_dir):
         r = env.rollout(10_000, ZerosWarmStart(25), break_when_any_done=True)
     assert not r["next", "lap_completed"][-1].item()
     assert r["next", "progress"][-1].item() < 0.2
+
+
+def _default_env(track, seed=0, **solver_overrides):
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.builders import make_env, make_solver
+
+    env_cfg = OmegaConf.load("conf/env/f1tenth.yaml")
+    solver_cfg = OmegaConf.load("conf/solver/cobyla.yaml")
+    solver = make_solver(solver_cfg, env_cfg, **solver_overrides)
+    return make_env(env_cfg, solver_cfg, [track], seed=seed, solver=solver)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["Hockenheim", "hairpin_0"])
+def test_default_problem_takes_the_tightest_hairpins_at_cap_100(f1tenth_dir, name):
+    # Hockenheim's 1.39 m hairpin (the tightest of the ten tracks) and a generated 1.2 m one:
+    # the curvature-limited speed reference gives the previous-solution MPC enough re-solves
+    # per metre of corner (without it the car leaves Hockenheim at 46% of the lap)
+    env = _default_env(get_track(name, f1tenth_dir))
+    with torch.no_grad():
+        r = env.rollout(10_000, PreviousSolutionWarmStart(), break_when_any_done=True)
+    assert r["next", "lap_completed"][-1].item()
+    assert r["next", "xte"].abs().max() < 0.8
