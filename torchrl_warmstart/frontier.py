@@ -314,7 +314,13 @@ def _print_summary(result: Mapping) -> None:
         print(f"{r['method']:>9s} k={r['evals']:4d}: best/ref median {r['ratio_median']:.3f} "
               f"[{r['ratio_q25']:.3f}, {r['ratio_q75']:.3f}] over {r['states']} states")
     h = result["headline"]
-    if h["speedup"] is None:
+    methods = {r["method"] for r in result["closed_loop"]}
+    if h["candidate"] not in methods or h["baseline"] not in methods:
+        print(f"speed-up at equal quality: needs both {h['candidate']!r} and {h['baseline']!r} in "
+              f"methods (a learned start: warmstart=all warmstart.checkpoint=PATH)")
+    elif h["baseline_ms"] is None:
+        print(f"speed-up at equal quality: reference_cap={h['reference_cap']} is not in caps")
+    elif h["speedup"] is None:
         print(f"speed-up at equal quality: {h['candidate']} never matches {h['baseline']} at "
               f"cap {h['reference_cap']} on this ladder")
     else:
