@@ -8,10 +8,6 @@ speed reference: the corner speed ``sqrt(a_lat_max * R)`` capped at ``v_max``, t
 backward pass so that the reference never asks for more deceleration than ``a_brake``
 (it starts slowing *before* the corner, beyond the horizon), and a forward pass so that
 it never asks for more acceleration than ``a_accel``. The MPC cost reads it by segment.
-
-Cap it (``v_max`` here) a little below the vehicle's speed limit: the model clips the
-speed at its limit, so a plan that holds the car there with positive throttle sits on a
-flat part of the cost where a local solver sees no reason to brake for the next corner.
 """
 from __future__ import annotations
 
