@@ -55,10 +55,11 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
 from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.builders import (ConfigError, make_env, make_solver, make_tracks,
-                                        make_warmstart)
-from torchrl_warmstart.evaluation import run_lap, summarize_lap
+from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.problems import make_problem
+from torchrl_warmstart.runner import run_episode
+from torchrl_warmstart.warmstarts import make_warmstart
 from torchrl_warmstart.run_info import run_metadata
 
 __all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
@@ -86,7 +87,7 @@ def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
                               "checkpoint=PATH/TO/policy.pt (or warmstart=classical)")
         from torchrl_warmstart.learning.checkpoint import load_policy
 
-        learned = load_policy(c["checkpoint"])
+        learned = load_policy(c["checkpoint"])  # a pretrained: name or a policy.pt path
         if c.get("fast_inference", True):
             from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
 
@@ -105,19 +106,19 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
         policies: warm starts by method name.
         bar: an optional tqdm bar advanced once per lap.
     """
-    env_cfg, solver_cfg = c["env"], c["solver"]
-    tracks = make_tracks(list(c["tracks"]), env_cfg)
+    problem = make_problem(c["env"], c["solver"])
+    tracks = problem.load_scenes(list(c["tracks"]))
     seed = int(c["seed"])
     laps = []
     for track in tracks:
         for method, policy in policies.items():
             for cap in c["caps"]:
-                solver = make_solver(solver_cfg, env_cfg, max_evals=int(cap))
-                env = make_env(env_cfg, solver_cfg, [track], seed=seed, solver=solver)
-                lap = run_lap(env, policy, seed=seed, max_steps=c.get("max_steps"),
-                              progress_bar=False)
-                lap.meta = {"track": track.name, "method": method, "cap": int(cap), "seed": seed}
-                row = summarize_lap(lap)
+                solver = problem.make_solver(budget=int(cap))
+                env = problem.make_env([track], seed=seed, solver=solver)
+                lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),
+                                  meta={"track": track.name, "method": method, "cap": int(cap),
+                                        "seed": seed})
+                row = problem.summarize(lap)
                 row["n_evals_max"] = int(lap.records["n_evals"].max())
                 laps.append(row)
                 if bar is not None:
@@ -183,13 +184,13 @@ def sample_states(c: Mapping, bar=None) -> list[tuple[TensorDictBase, PathTracki
     sees exactly what it would see in closed loop.
     """
     a = c["anytime"]
-    env_cfg, solver_cfg = c["env"], c["solver"]
+    problem = make_problem(c["env"], c["solver"])
     rng = np.random.default_rng(int(a["seed"]))
     prev = make_warmstart("previous")
     samples = []
-    for track in make_tracks(list(a["tracks"]), env_cfg):
-        solver = make_solver(solver_cfg, env_cfg, max_evals=int(a["sample_cap"]))
-        env = make_env(env_cfg, solver_cfg, [track], seed=int(a["seed"]), solver=solver)
+    for track in problem.load_scenes(list(a["tracks"])):
+        solver = problem.make_solver(budget=int(a["sample_cap"]))
+        env = problem.make_env([track], seed=int(a["seed"]), solver=solver)
         env.set_seed(int(a["seed"]))
         td = env.reset()
         visited = []
@@ -222,11 +223,11 @@ def anytime_profile(c: Mapping, samples: Sequence[tuple[TensorDictBase, PathTrac
         ratio per (method, budget) (:data:`ANYTIME_FIELDS`).
     """
     a = c["anytime"]
-    env_cfg, solver_cfg = c["env"], c["solver"]
+    problem = make_problem(c["env"], c["solver"])
     budgets = sorted(int(k) for k in a["evals"])
-    solvers = {k: make_solver(solver_cfg, env_cfg, max_evals=k, early_stop=False) for k in budgets}
-    expert = make_solver(solver_cfg, env_cfg, max_evals=int(a["reference_cap"]), early_stop=False)
-    horizon = int(solver_cfg["horizon"])
+    solvers = {k: problem.make_solver(budget=k, early_stop=False) for k in budgets}
+    expert = problem.make_solver(budget=int(a["reference_cap"]), early_stop=False)
+    horizon = int(c["solver"]["horizon"])
     best = {m: np.empty((len(samples), len(budgets))) for m in policies}
     n_max = {m: np.zeros(len(budgets), dtype=np.int64) for m in policies}
     reference = np.empty(len(samples))

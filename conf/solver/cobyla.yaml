@@ -22,7 +22,22 @@ early_stop_xte: 0.1        # m, accumulated |xte| over the plan
 rhobeg: 0.1                # initial trust radius, in units of the control bounds (0.02-0.3 move
                            # k = 5 costs by < 0.2x, with no consistent direction: bench_warm.py)
 rhoend: 1.0e-4
-v_ref: 10.0                # m/s
+v_ref: 10.0                # m/s: the speed reference's cap
+# Curvature-limited speed reference (torchrl_warmstart/tracks/speed_profile.py): v(s) =
+# min(v_ref, sqrt(a_lat_max R(s))), then a backward pass so that it never asks for more than
+# a_brake of deceleration (it slows before a corner, beyond the 5 m horizon). Why (measured
+# on the training tracks and generated 1.2 m hairpins, cap 100, from rest): the kinematic
+# model has no grip limit, so with a constant 10 m/s reference the car arrives at
+# Hockenheim's R = 1.39 m hairpin at 9-10 m/s, where the whole 167 deg turn fits in one
+# 0.5 s horizon and the solver finds no plan that turns in time (every start, the cap-1000
+# expert included, left the track at 46% of the lap). With the reference (a_lat_max 5 m/s^2)
+# and move blocking, zeros and previous starts complete Zandvoort, Sochi, Hockenheim and
+# hairpin_0 (without it: zeros leaves Hockenheim); a_lat_max 10 loses Sochi for zeros,
+# 20 loses Hockenheim. null: v_ref everywhere (the paper's cost).
+speed_profile:
+  a_lat_max: 5.0           # m/s^2 in corners
+  a_brake: 4.0             # m/s^2 of deceleration the reference asks for ahead of a corner
+  half_window: 3           # curvature over +-3 waypoints
 # Per-step weights of xte^2, heading_error^2, (v - v_ref)^2, dsteer^2, dthrottle^2.
 # xte dominates (5 cm of error ~ 0.5 m/s of speed deficit), heading keeps the plan
 # parallel to the centerline, the small speed weight lets the car slow into corners,
@@ -30,7 +45,7 @@ v_ref: 10.0                # m/s
 weights:
   xte: 10.0
   heading: 1.0
-  speed: 0.01
+  speed: 0.1               # 0.01 with a constant reference; 0.1 so that the car follows the profile
   steer_rate: 1.0
   throttle_rate: 0.001
 reward_mode: time          # time (paper: -solve time - xte) | evals (-n_evals/cap - xte, deterministic)

@@ -7,15 +7,13 @@ thresholds: a quality target that good plans meet (e.g. the median accumulated |
 and a cost target (a quantile of the expert's cost) that a plan standing still cannot
 meet (from rest its ``(v - v_ref)^2`` term alone costs ``25 * w_speed * v_ref^2``).
 
-Usage::
+The command line is :mod:`torchrl_warmstart.calibrate` (it builds the solvers of the
+configured problem)::
 
-    python -m torchrl_warmstart.mpc.calibration --out calibration.json
-    python -m torchrl_warmstart.mpc.calibration --blocking 5   # the blocked formulation
-    python -m torchrl_warmstart.mpc.calibration --tracks Zandvoort Sochi --states 50
+    python -m torchrl_warmstart.calibrate --out calibration.json
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -104,51 +102,3 @@ def calibrate_stop(stats: np.ndarray, quality_quantile: float = 0.5,
             "pass_both": float(np.mean((qual < q_max) & (cost <= c_max)))}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from torchrl_warmstart.mpc.cobyla import CobylaSolver
-    from torchrl_warmstart.tracks import get_track
-
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--tracks", nargs="+", default=list(TRAIN_TRACKS))
-    ap.add_argument("--track-dir", default=None)
-    ap.add_argument("--states", type=int, default=100, help="states per track")
-    ap.add_argument("--expert-cap", type=int, default=400)
-    ap.add_argument("--quality-quantile", type=float, default=0.5)
-    ap.add_argument("--cost-quantile", type=float, default=0.5)
-    ap.add_argument("--blocking", type=int, default=None,
-                    help="move-blocking knots of the driver and the expert (default: 25 x 2)")
-    ap.add_argument("--backend", default="scipy_fortran", help="the expert's backend")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
-    args = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    # the paper's MPC (cap 100, its stop rule), previous-solution start
-    driver = CobylaSolver(max_evals=100, blocking=args.blocking)
-    expert = CobylaSolver(max_evals=args.expert_cap, early_stop=False, blocking=args.blocking,
-                          backend=args.backend)
-    rows = []
-    for name in args.tracks:
-        track = get_track(name, args.track_dir)
-        queries, _ = closed_loop_queries(track, driver, args.states, seed=args.seed)
-        st = expert_plan_stats(queries, expert)
-        rows.append(st)
-        print(f"{name:12s} {len(queries):4d} states  expert quality median {np.median(st[:, 1]):.3f} m"
-              f"  cost median {np.median(st[:, 0]):.3f}  (q10 {np.quantile(st[:, 0], .1):.3f},"
-              f" q90 {np.quantile(st[:, 0], .9):.3f})", flush=True)
-    stats = np.concatenate(rows)
-    cal = calibrate_stop(stats, args.quality_quantile, args.cost_quantile)
-    cal.update(tracks=list(args.tracks), states_per_track=args.states, expert_cap=args.expert_cap,
-               blocking=args.blocking, backend=args.backend, seed=args.seed)
-    print("cost quantiles:", {q: round(float(np.quantile(stats[:, 0], q)), 4)
-                              for q in (0.25, 0.5, 0.75, 0.9)})
-    print("quality quantiles:", {q: round(float(np.quantile(stats[:, 1], q)), 4)
-                                 for q in (0.25, 0.5, 0.75, 0.9)})
-    print(json.dumps(cal, indent=2))
-    print(f"({time.perf_counter() - t0:.0f} s)")
-    if args.out:
-        atomic_write(args.out, lambda p: p.write_text(json.dumps(cal, indent=2)))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -14,6 +14,7 @@ import numpy as np
 
 from torchrl_warmstart.dynamics import BicycleParams
 from torchrl_warmstart.tracks.geometry import track_errors_window
+from torchrl_warmstart.tracks.speed_profile import SpeedProfile
 from torchrl_warmstart.tracks.track import Track
 
 __all__ = ["CostWeights", "path_tracking_cost", "path_tracking_cost_reference", "PathTrackingCost",
@@ -53,11 +54,14 @@ CTX_SIZE = 20
 
 @numba.njit(cache=True)
 def path_tracking_cost(z: np.ndarray, ctx: np.ndarray, seg0: int, xy: np.ndarray,
-                       seg_d: np.ndarray, seg_inv_len2: np.ndarray, seg_heading: np.ndarray):
+                       seg_d: np.ndarray, seg_inv_len2: np.ndarray, seg_heading: np.ndarray,
+                       v_ref_seg: np.ndarray):
     """Cost of the normalized plan ``z`` (``2H``, entries clipped to ``[-1, 1]``).
 
     Controls are ``u_k = clip(z_k, -1, 1) * u_scale`` (the clip replaces bound
-    constraints, which COBYLA handles far more slowly).
+    constraints, which COBYLA handles far more slowly). The speed term compares the plan's
+    speed with the reference of the segment it is on (``v_ref_seg``: constant, or a
+    curvature-limited :func:`~torchrl_warmstart.tracks.speed_profile.speed_profile`).
 
     Returns ``(cost, accumulated_abs_xte)``.
     """
@@ -78,7 +82,6 @@ def path_tracking_cost(z: np.ndarray, ctx: np.ndarray, seg0: int, xy: np.ndarray
     w2 = ctx[14]
     w3 = ctx[15]
     w4 = ctx[16]
-    v_ref = ctx[17]
     back = int(ctx[18])
     count = back + int(ctx[19]) + 1
     horizon = z.shape[0] // 2
@@ -98,7 +101,7 @@ def path_tracking_cost(z: np.ndarray, ctx: np.ndarray, seg0: int, xy: np.ndarray
                                                 seg_heading, seg - back, count)
         ds = steer - prev_s
         dth = thr - prev_t
-        dv = v - v_ref
+        dv = v - v_ref_seg[seg]
         cost += w0 * xte * xte + w1 * eth * eth + w2 * dv * dv + w3 * ds * ds + w4 * dth * dth
         acc += abs(xte)
         prev_s = steer
@@ -132,13 +135,18 @@ class PathTrackingCost:
     def __init__(self, track: Track, horizon: int = 25, steer_max: float = 1.2,
                  throttle_max: float = 5.0, weights: CostWeights = CostWeights(),
                  params: BicycleParams = BicycleParams(), v_ref: float = 10.0,
-                 search_back: int = 2, search_fwd: int = 4) -> None:
+                 search_back: int = 2, search_fwd: int = 4,
+                 speed_profile: SpeedProfile | None = None) -> None:
         self.track = track
         self.horizon = int(horizon)
         self.u_scale = np.array([steer_max, throttle_max], dtype=np.float64)
         self.weights = weights
         self.params = params
         self.v_ref = float(v_ref)
+        #: the speed reference of every segment (constant without a speed profile)
+        self.v_ref_seg = np.ascontiguousarray(
+            speed_profile(track, min(params.v_max, self.v_ref)) if speed_profile is not None
+            else np.full(track.num_points, self.v_ref), dtype=np.float64)
         # the plan moves at most v_max * dt per step; the window must cover that
         max_step = params.v_max * params.dt
         fwd = max(int(search_fwd), int(math.ceil(max_step / track.seg_len.min())) + 1)
@@ -174,7 +182,7 @@ class CostQuery:
         """``(kernel, args)`` such that ``kernel(z, *args)`` is this query's cost (hot loop)."""
         t = self.cost.track
         return path_tracking_cost, (self.ctx, self.segment, t.xy, t.seg_d, t.seg_inv_len2,
-                                    t.seg_heading)
+                                    t.seg_heading, self.cost.v_ref_seg)
 
     def __call__(self, z: np.ndarray) -> tuple[float, float]:
         kernel, args = self.kernel_args()
@@ -194,7 +202,10 @@ class PathTrackingObjective:
         throttle_max: acceleration bound (m/s^2).
         weights: cost weights (a :class:`CostWeights` or a dict of its fields).
         params: the MPC's internal (noise-free) vehicle model.
-        v_ref: reference speed (m/s).
+        v_ref: reference speed (m/s); with ``speed_profile`` its cap.
+        speed_profile: a curvature-limited speed reference along the track (a
+            :class:`~torchrl_warmstart.tracks.speed_profile.SpeedProfile` or a dict of its
+            fields); ``None``: ``v_ref`` everywhere (the paper's cost).
 
     Examples:
         >>> from torchrl_warmstart.mpc.problem import PathTrackingQuery
@@ -212,14 +223,17 @@ class PathTrackingObjective:
 
     def __init__(self, horizon: int = 25, steer_max: float = 1.2, throttle_max: float = 5.0,
                  weights: CostWeights | dict = CostWeights(),
-                 params: BicycleParams = BicycleParams(), v_ref: float = 10.0) -> None:
+                 params: BicycleParams = BicycleParams(), v_ref: float = 10.0,
+                 speed_profile: SpeedProfile | dict | None = None) -> None:
         if isinstance(weights, dict):
             weights = CostWeights(**weights)
+        if isinstance(speed_profile, dict):
+            speed_profile = SpeedProfile(**speed_profile)
         self.horizon = int(horizon)
         self.u_scale = np.array([steer_max, throttle_max], dtype=np.float64)
         self.cost_kwargs = dict(horizon=self.horizon, steer_max=float(steer_max),
                                 throttle_max=float(throttle_max), weights=weights,
-                                params=params, v_ref=float(v_ref))
+                                params=params, v_ref=float(v_ref), speed_profile=speed_profile)
         self._costs: dict[int, PathTrackingCost] = {}
 
     def cost_for(self, track: Track) -> PathTrackingCost:
@@ -238,8 +252,8 @@ class PathTrackingObjective:
 
 def path_tracking_cost_reference(controls: np.ndarray, state: np.ndarray, last_control: np.ndarray,
                                  track: Track, weights: CostWeights = CostWeights(),
-                                 params: BicycleParams = BicycleParams(), v_ref: float = 10.0
-                                 ) -> tuple[float, float]:
+                                 params: BicycleParams = BicycleParams(), v_ref: float = 10.0,
+                                 v_ref_seg: np.ndarray | None = None) -> tuple[float, float]:
     """Plain numpy version of :func:`path_tracking_cost` (global projection), for checks.
 
     Slow (a full-track projection per horizon step); the numba kernel must agree with it.
@@ -254,7 +268,8 @@ def path_tracking_cost_reference(controls: np.ndarray, state: np.ndarray, last_c
         f = track.frame(s)
         du = controls[k] - prev
         cost += (weights.xte * f.xte**2 + weights.heading * f.heading_error**2
-                 + weights.speed * (s[3] - v_ref) ** 2 + weights.steer_rate * du[0] ** 2
+                 + weights.speed * (s[3] - (v_ref if v_ref_seg is None else v_ref_seg[f.segment])) ** 2
+                 + weights.steer_rate * du[0] ** 2
                  + weights.throttle_rate * du[1] ** 2)
         acc += abs(f.xte)
         prev = controls[k]

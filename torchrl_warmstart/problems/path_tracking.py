@@ -30,7 +30,8 @@ ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt
             "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
             "lookahead_spacing", "random_start", "v0", "max_steps")
 SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "early_stop", "early_stop_xte",
-               "blocking", "rhobeg", "rhoend", "v_ref", "weights", "reward_mode", "portfolio")
+               "blocking", "rhobeg", "rhoend", "v_ref", "speed_profile", "weights", "reward_mode",
+               "portfolio")
 EXPERT_KEYS = ("max_evals", "early_stop", "gate_threshold")
 
 
@@ -122,7 +123,8 @@ class PathTrackingProblem(Problem):
             objective = PathTrackingObjective(
                 horizon=int(s["horizon"]), steer_max=float(e["steer_max"]),
                 throttle_max=float(e["throttle_max"]), weights=CostWeights(**weights),
-                params=bicycle_params(e), v_ref=float(s["v_ref"]))
+                params=bicycle_params(e), v_ref=float(s["v_ref"]),
+                speed_profile=s.get("speed_profile"))
             blocking = s.get("blocking")
             return CobylaSolver(
                 objective, max_evals=int(s["max_evals"]), stop=s.get("stop"),
