@@ -6,7 +6,6 @@ from pathlib import Path
 
 import pytest
 import torch
-from omegaconf import OmegaConf
 
 from torchrl_warmstart import executors
 from torchrl_warmstart.executors import (LocalExecutor, SubmititExecutor, check_executor,

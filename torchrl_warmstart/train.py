@@ -29,7 +29,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.config import validate_structure
 from torchrl_warmstart.errors import ConfigError
-from torchrl_warmstart.loggers import LOGGER_BACKENDS, log_metrics, make_logger
+from torchrl_warmstart.loggers import log_metrics, make_logger
 from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.run_info import config_hash, run_metadata
 from torchrl_warmstart.warmstarts import WARMSTARTS

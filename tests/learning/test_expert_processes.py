@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-from omegaconf import OmegaConf
 
 from torchrl_warmstart.learning import expert as expert_mod
 from torchrl_warmstart.learning.expert import (COLLECTION, MANIFEST, collect_expert_data,

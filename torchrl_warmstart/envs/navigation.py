@@ -13,10 +13,10 @@ from typing import Sequence
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.data import Binary, Composite, Unbounded
 
-from torchrl_warmstart.dynamics import BicycleParams, bicycle_step_np
+from torchrl_warmstart.dynamics import BicycleParams
+from torchrl_warmstart.envs.plant import BicyclePlant
 from torchrl_warmstart.maps.geometry import polygon_sdf, ray_ranges, road_offset, vehicle_hits
 from torchrl_warmstart.maps.navmap import NavMap
 from torchrl_warmstart.mpc.nav_costs import NavCostWeights, navigation_cost_terms
@@ -73,7 +73,7 @@ class _MapGeometry:
         return self.map.centerline[i] + t * (self.map.centerline[i + 1] - self.map.centerline[i])
 
 
-class NavigationEnv(EnvBase):
+class NavigationEnv(BicyclePlant):
     """Kinematic-bicycle navigation from a spawn point to the goal disc of an obstacle map.
 
     The plant is the noisy bicycle of Domain A (:func:`~torchrl_warmstart.dynamics.bicycle_step_np`
@@ -164,8 +164,6 @@ class NavigationEnv(EnvBase):
         torch.Size([5, 24])
     """
 
-    batch_locked = True
-
     def __init__(self, maps: NavMap | Sequence[NavMap], params: BicycleParams = BicycleParams(),
                  steer_max: float = 0.6, throttle_max: float = 5.0, n_beams: int = 16,
                  max_range: float = 15.0, fov: float = 2 * math.pi,
@@ -174,7 +172,7 @@ class NavigationEnv(EnvBase):
                  terminate_on_hit: bool = False, random_start: bool = False, v0: float = 0.0,
                  max_steps: int | None = None, seed: int | None = None,
                  device: torch.device | str = "cpu") -> None:
-        super().__init__(device=device, batch_size=torch.Size([]))
+        super().__init__(params, steer_max, throttle_max, seed=seed, device=device)
         self.maps = [maps] if isinstance(maps, NavMap) else list(maps)
         if not self.maps:
             raise ValueError("NavigationEnv needs at least one map")
@@ -183,8 +181,6 @@ class NavigationEnv(EnvBase):
                 raise ValueError(f"map {m.name!r} has no spawn pose")
         if n_beams < 1 or not max_range > 0:
             raise ValueError(f"n_beams must be >= 1 and max_range > 0, got {n_beams}, {max_range}")
-        self.params = params
-        self.u_high = np.array([steer_max, throttle_max], dtype=np.float64)
         self.n_beams = int(n_beams)
         self.max_range = float(max_range)
         self.fov = float(fov)
@@ -197,17 +193,12 @@ class NavigationEnv(EnvBase):
         self.v0 = float(v0)
         self._max_steps_cfg = max_steps
         self._geo = [_MapGeometry(m) for m in self.maps]
-        self._rng = np.random.default_rng(seed)
         self._make_specs()
-        # episode state (numpy float64; cast to the specs' float32 on output)
         self.map_index = 0
         self.spawn_index = 0
         self._pinned: tuple[int | None, int | None] = (None, None)
-        self._state = np.zeros(4)
-        self._last_u = np.zeros(2)
         self._goal_dist = 0.0
         self._n_hits = 0
-        self._steps = 0
         self.last_cost_terms: dict[str, float] = {}
         if seed is not None:
             self.set_seed(seed)
@@ -225,20 +216,9 @@ class NavigationEnv(EnvBase):
             progress=Unbounded(shape=(1,), dtype=torch.float32, device=dev),
             shape=(),
         )
-        high = torch.as_tensor(self.u_high, dtype=torch.float32, device=dev)
-        self.action_spec = Bounded(low=-high, high=high, shape=(2,), dtype=torch.float32,
-                                   device=dev)
-        self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32, device=dev)
-        self.done_spec = Composite(
-            {k: Binary(n=1, shape=(1,), dtype=torch.bool, device=dev)
-             for k in ("done", "terminated", "truncated")},
-            shape=(),
-        )
+        self._make_control_specs()
 
     # ------------------------------------------------------------------ TorchRL API
-    def _set_seed(self, seed: int | None) -> None:
-        self._rng = np.random.default_rng(seed)
-
     @property
     def nav_map(self) -> NavMap:
         """The map of the current episode."""
@@ -311,11 +291,7 @@ class NavigationEnv(EnvBase):
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        u = tensordict.get("action").detach().cpu().numpy().astype(np.float64).reshape(2)
-        u = np.clip(np.nan_to_num(u, nan=0.0), -self.u_high, self.u_high)
-        self._state = bicycle_step_np(self._state, u, self.params, rng=self._rng)
-        self._last_u = u
-        self._steps += 1
+        u = self._apply_control(tensordict)
         out, dist = self._observe()
         progress = self._goal_dist - dist
         self._goal_dist = dist
@@ -327,12 +303,8 @@ class NavigationEnv(EnvBase):
         out.update(self._flags(hit=hit, goal=goal, progress=progress))
         terminated = goal or (self.terminate_on_hit and hit)
         truncated = (not terminated) and self._steps >= self._max_steps()
-        dev = self.device
-        out.set("reward", torch.tensor([reward], dtype=torch.float32, device=dev))
-        term = torch.tensor([terminated], dtype=torch.bool, device=dev)
-        out.set("terminated", term)
-        out.set("truncated", torch.tensor([truncated], dtype=torch.bool, device=dev))
-        out.set("done", term | bool(truncated))
+        out.set("reward", torch.tensor([reward], dtype=torch.float32, device=self.device))
+        self._done_entries(out, terminated, truncated)
         return out
 
     # ------------------------------------------------------------------ helpers
@@ -395,11 +367,6 @@ class NavigationEnv(EnvBase):
         same dict object every step, so the solver's per-map preparation is reused too).
         """
         return NavigationQuery.from_map(self.nav_map, self._state.copy(), self._last_u.copy())
-
-    @property
-    def state_np(self) -> np.ndarray:
-        """The current plant state ``(x, y, yaw, v)`` in float64."""
-        return self._state.copy()
 
     @property
     def goal_distance(self) -> float:

@@ -12,10 +12,10 @@ from typing import Sequence
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.data import Binary, Composite, Unbounded
 
-from torchrl_warmstart.dynamics import BicycleParams, bicycle_step_np
+from torchrl_warmstart.dynamics import BicycleParams
+from torchrl_warmstart.envs.plant import BicyclePlant
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.tracks.track import Track
 
@@ -29,7 +29,7 @@ def observation_size(lookahead_points: int) -> int:
     return _STATE_FEATURES + 2 * lookahead_points
 
 
-class PathTrackingEnv(EnvBase):
+class PathTrackingEnv(BicyclePlant):
     """Kinematic-bicycle path tracking on closed race tracks; an episode is one lap.
 
     Observation (what a warm-start policy needs to generalize to unseen tracks):
@@ -64,34 +64,25 @@ class PathTrackingEnv(EnvBase):
         torch.Size([5, 1])
     """
 
-    batch_locked = True
-
     def __init__(self, tracks: Track | Sequence[Track], params: BicycleParams = BicycleParams(),
                  steer_max: float = 1.2, throttle_max: float = 5.0, lookahead_points: int = 10,
                  lookahead_spacing: float = 0.5, random_start: bool = False, v0: float = 0.0,
                  max_steps: int | None = None, seed: int | None = None,
                  device: torch.device | str = "cpu") -> None:
-        super().__init__(device=device, batch_size=torch.Size([]))
+        super().__init__(params, steer_max, throttle_max, seed=seed, device=device)
         self.tracks = [tracks] if isinstance(tracks, Track) else list(tracks)
         if not self.tracks:
             raise ValueError("PathTrackingEnv needs at least one track")
-        self.params = params
-        self.u_high = np.array([steer_max, throttle_max], dtype=np.float64)
         self.lookahead_points = int(lookahead_points)
         self.lookahead_spacing = float(lookahead_spacing)
         self.random_start = bool(random_start)
         self.v0 = float(v0)
         self._max_steps_cfg = max_steps
-        self._rng = np.random.default_rng(seed)
         self._make_specs()
-        # episode state (numpy float64; cast to the specs' float32 on output)
         self.track = self.tracks[0]
-        self._state = np.zeros(4)
-        self._last_u = np.zeros(2)
         self._segment = 0
         self._s = 0.0
         self._progress = 0.0
-        self._steps = 0
         self._frame = None
         if seed is not None:
             self.set_seed(seed)
@@ -106,20 +97,9 @@ class PathTrackingEnv(EnvBase):
             lap_completed=Binary(n=1, shape=(1,), dtype=torch.bool, device=self.device),
             shape=(),
         )
-        high = torch.as_tensor(self.u_high, dtype=torch.float32, device=self.device)
-        self.action_spec = Bounded(low=-high, high=high, shape=(2,), dtype=torch.float32,
-                                   device=self.device)
-        self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32, device=self.device)
-        self.done_spec = Composite(
-            {k: Binary(n=1, shape=(1,), dtype=torch.bool, device=self.device)
-             for k in ("done", "terminated", "truncated")},
-            shape=(),
-        )
+        self._make_control_specs()
 
     # ------------------------------------------------------------------ TorchRL API
-    def _set_seed(self, seed: int | None) -> None:
-        self._rng = np.random.default_rng(seed)
-
     def _max_steps(self) -> int:
         if self._max_steps_cfg is not None:
             return int(self._max_steps_cfg)
@@ -142,11 +122,7 @@ class PathTrackingEnv(EnvBase):
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        u = tensordict.get("action").detach().cpu().numpy().astype(np.float64).reshape(2)
-        u = np.clip(np.nan_to_num(u, nan=0.0), -self.u_high, self.u_high)
-        self._state = bicycle_step_np(self._state, u, self.params, rng=self._rng)
-        self._last_u = u
-        self._steps += 1
+        self._apply_control(tensordict)
         self._frame = self.track.frame(self._state, hint=self._segment)
         self._segment = self._frame.segment
         self._progress += self.track.progress_delta(self._s, self._frame.s)
@@ -157,10 +133,7 @@ class PathTrackingEnv(EnvBase):
         out = self._observe(lap_completed=lap)
         out.set("reward", torch.tensor([-abs(self._frame.xte)], dtype=torch.float32,
                                         device=self.device))
-        terminated = torch.tensor([lap or off], dtype=torch.bool, device=self.device)
-        out.set("terminated", terminated)
-        out.set("truncated", torch.tensor([truncated], dtype=torch.bool, device=self.device))
-        out.set("done", terminated | truncated)
+        self._done_entries(out, lap or off, truncated)
         return out
 
     # ------------------------------------------------------------------ helpers
@@ -192,7 +165,3 @@ class PathTrackingEnv(EnvBase):
         return PathTrackingQuery(self.track, self._state.copy(), self._last_u.copy(),
                                  self._segment)
 
-    @property
-    def state_np(self) -> np.ndarray:
-        """The current plant state ``(x, y, yaw, v)`` in float64."""
-        return self._state.copy()

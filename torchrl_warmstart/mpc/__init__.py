@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
                                           available_backends)
-from torchrl_warmstart.mpc.costs import CostWeights, PathTrackingCost, path_tracking_cost
 from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
 from torchrl_warmstart.mpc.nav_model import (NavigationContext, NavigationMPPIModel,
                                              fast_bicycle_rollout)

@@ -14,14 +14,11 @@ configured problem)::
 """
 from __future__ import annotations
 
-import json
-import sys
-import time
 from typing import Sequence
 
 import numpy as np
 
-from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart._logging import get_logger
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
 
 __all__ = ["closed_loop_queries", "expert_plan_stats", "calibrate_stop", "TRAIN_TRACKS"]

@@ -73,7 +73,6 @@ def self_intersections(xy: np.ndarray, limit: int = 5) -> list[tuple[int, int]]:
     hit = (np.abs(denom) > 1e-12) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
     order = np.lexsort((j[hit], i[hit]))
     return [(int(x), int(y)) for x, y in zip(i[hit][order], j[hit][order])][:limit]
-    return found
 
 
 def load_track(path: str | os.PathLike, name: str | None = None) -> Track:

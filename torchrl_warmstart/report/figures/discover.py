@@ -286,8 +286,6 @@ def make_figures(run_dirs: Sequence[str | os.PathLike], out_dir: str | os.PathLi
         >>> make_figures(sorted(glob("runs/f1_cobyla/*/seed*")), "/tmp/figs")  # doctest: +SKIP
         [PosixPath('/tmp/figs/tracks_overview.png'), ...]
     """
-    from omegaconf import OmegaConf
-
     out = Path(out_dir)
     runs = [r for r in (_load_run(Path(d)) for d in run_dirs) if r is not None]
     if not runs:
