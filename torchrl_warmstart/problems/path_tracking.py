@@ -32,7 +32,7 @@ ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt
 SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "early_stop", "early_stop_xte",
                "blocking", "rhobeg", "rhoend", "v_ref", "speed_profile", "weights", "reward_mode",
                "portfolio")
-EXPERT_KEYS = ("max_evals", "early_stop", "gate_threshold")
+EXPERT_KEYS = ("max_evals", "early_stop", "rhobeg", "gate_threshold")
 
 
 def bicycle_params(env: Mapping) -> BicycleParams:
@@ -162,8 +162,10 @@ class PathTrackingProblem(Problem):
         x = self.expert_cfg
         if "max_evals" not in x:
             raise ConfigError("expert.max_evals is missing (conf/expert/cobyla.yaml)")
+        extra = {"rhobeg": float(x["rhobeg"])} if x.get("rhobeg") is not None else {}
         return self.make_solver(max_evals=int(x["max_evals"]),
-                                early_stop=bool(x.get("early_stop", False)), portfolio=None)
+                                early_stop=bool(x.get("early_stop", False)), portfolio=None,
+                                **extra)
 
     def make_plant(self, scenes: Sequence[Track], seed: int | None = None, solver=None,
                    **overrides: Any) -> PathTrackingEnv:
