@@ -1,7 +1,7 @@
 """``python -m torchrl_warmstart.calibrate``: stop-rule thresholds from the expert's plans.
 
-The expert (the configured COBYLA problem at ``--expert-cap`` evaluations, zeros start,
-no stop rule) solves at states visited in closed loop on the TRAINING tracks by the
+The expert (the configured problem's ``make_expert()``: the expert group's cap and trust
+radius, zeros start, no stop rule) solves at states visited in closed loop on the TRAINING tracks by the
 fast MPC (cap 100, the paper's stop rule, previous-solution start); the quantiles of the
 expert's ``(cost, quality)`` give the thresholds of ``conf/solver/stop/*.yaml``
 (:func:`torchrl_warmstart.mpc.calibration.calibrate_stop`). The solvers are built from
@@ -39,18 +39,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--env", default="f1tenth", help="conf/env option")
     ap.add_argument("--solver", default="cobyla", help="conf/solver option")
+    ap.add_argument("--expert", default="cobyla", help="conf/expert option")
     ap.add_argument("--tracks", nargs="+", default=list(TRAIN_TRACKS))
     ap.add_argument("--states", type=int, default=100, help="states per track")
-    ap.add_argument("--expert-cap", type=int, default=400)
+    ap.add_argument("--expert-cap", type=int, default=None,
+                    help="the expert's evaluation cap (default: the expert group's)")
     ap.add_argument("--quality-quantile", type=float, default=0.5)
     ap.add_argument("--cost-quantile", type=float, default=0.5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    problem = make_problem(load_group("env", args.env), load_group("solver", args.solver))
+    expert_cfg = load_group("expert", args.expert)
+    if args.expert_cap is not None:
+        expert_cfg.max_evals = int(args.expert_cap)
+    problem = make_problem(load_group("env", args.env), load_group("solver", args.solver),
+                           expert_cfg)
     driver = problem.make_solver(budget=100, stop={"rule": "quality_below", "threshold": 0.1})
-    expert = problem.make_solver(budget=args.expert_cap, early_stop=False)
+    expert = problem.make_expert()
     rows = []
     for track in problem.load_scenes(args.tracks):
         queries, _ = closed_loop_queries(track, driver, args.states, seed=args.seed)
@@ -60,8 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{np.median(st[:, 1]):.3f}  cost median {np.median(st[:, 0]):.3f}", flush=True)
     stats = np.concatenate(rows)
     cal = calibrate_stop(stats, args.quality_quantile, args.cost_quantile)
-    cal.update(tracks=list(args.tracks), states_per_track=args.states, expert_cap=args.expert_cap,
-               env=args.env, solver=problem.solver_cfg, seed=args.seed)
+    cal.update(tracks=list(args.tracks), states_per_track=args.states, env=args.env,
+               solver=problem.solver_cfg, expert=problem.expert_cfg, seed=args.seed)
     print("cost quantiles:", {q: round(float(np.quantile(stats[:, 0], q)), 4)
                               for q in (0.25, 0.5, 0.75, 0.9)})
     print("quality quantiles:", {q: round(float(np.quantile(stats[:, 1], q)), 4)

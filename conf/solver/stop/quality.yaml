@@ -5,4 +5,4 @@
 # 0.11/0.19/0.34 m; with the paper's 25 x 2: 0.17/0.30/0.50 m).
 # A standing plan still passes it (accumulated |xte| 0), hence not the default.
 rule: quality_below
-threshold: 0.20         # m (the expert's median with the speed profile and k = 5)
+threshold: 0.21         # m (the expert's median)
