@@ -67,7 +67,7 @@ def test_reproduce_runs_reports_resumes_and_records_failures(tmp_path):
     # rerunning the same command skips the finished run
     rec2 = reproduce(c)
     assert rec2["jobs"][0]["status"] == "done" and summary.stat().st_mtime_ns == mtime
-    assert rec2["jobs"][0]["wall_s"] < rec["jobs"][0]["wall_s"]
+    assert "run already finished" in Path(rec2["jobs"][0]["log_file"]).read_text()
     # a job that fails (a wrong config key) is recorded; the report still comes out
     c_bad = dict(c, out_dir=str(tmp_path / "bad"), extra_overrides=["solver.max_evls=10"])
     rec3 = reproduce(c_bad)
