@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -36,11 +35,13 @@ def main(argv=None) -> int:
     ap.add_argument("--track", default="Zandvoort")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    from torchrl_warmstart.config import load_group
     from torchrl_warmstart.learning.expert import collect_expert_data
+    from torchrl_warmstart.problems import make_problem
 
-    env = OmegaConf.load(REPO / "conf" / "env" / "f1tenth.yaml")
-    solver = OmegaConf.load(REPO / "conf" / "solver" / "cobyla.yaml")
-    cap = int(OmegaConf.load(REPO / "conf" / "expert" / "cobyla.yaml")["max_evals"])
+    expert = load_group("expert", "cobyla")
+    problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"), expert)
+    cap = int(expert["max_evals"])
     executors = ["local"] + (["ray"] if importlib.util.find_spec("ray") else [])
     best: dict[tuple[str, int], float] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -50,8 +51,8 @@ def main(argv=None) -> int:
                     out = Path(tmp) / f"{ex}{n}"
                     shutil.rmtree(out, ignore_errors=True)
                     t0 = time.perf_counter()
-                    collect_expert_data(env, solver, [args.track], num_pairs=args.pairs,
-                                        out_dir=out, expert_max_evals=cap, seed=0, n_workers=n,
+                    collect_expert_data(problem, [args.track], num_pairs=args.pairs,
+                                        out_dir=out, seed=0, n_workers=n,
                                         shard_size=args.shard, progress_bar=False, executor=ex)
                     dt = time.perf_counter() - t0
                     best[(ex, n)] = min(dt, best.get((ex, n), float("inf")))

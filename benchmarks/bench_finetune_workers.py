@@ -26,6 +26,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _cfg(frames: int, workers: int, fpb: int, sync: bool) -> dict:
     from hydra import compose, initialize_config_dir
+
+    import torchrl_warmstart.config  # noqa: F401  (registers the structured config groups)
     from omegaconf import OmegaConf
 
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
