@@ -25,7 +25,7 @@ from torchrl_warmstart.mpc.mppi import MPPISolver
 from torchrl_warmstart.mpc.nav_costs import NavCostWeights
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
-from torchrl_warmstart.problems.path_tracking import bicycle_params
+from torchrl_warmstart.problems.path_tracking import bicycle_params, bicycle_records
 
 __all__ = ["NavigationProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "nav_cost_weights"]
 
@@ -216,11 +216,8 @@ class NavigationProblem(Problem):
     def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
-        s = nxt.get("state").double().numpy()
-        u = nxt.get(("mpc", "solution"))[:, 0].double().numpy()
-        return {**self.solver_records(rollout, "plan_obstacle_border"),
-                "x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
-                "steer": u[:, 0], "throttle": u[:, 1], "hit": self.column(nxt, "hit", n),
+        return {**self.solver_records(rollout, "plan_obstacle_border"), **bicycle_records(rollout),
+                "hit": self.column(nxt, "hit", n),
                 "n_hits": self.column(nxt, "n_hits", n),
                 "goal_distance": nxt.get("observation")[:, 5].double().numpy(),
                 "reward": self.column(nxt, "reward", n)}

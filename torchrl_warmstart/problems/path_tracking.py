@@ -24,7 +24,8 @@ from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_
 from torchrl_warmstart.tracks.registry import get_track
 from torchrl_warmstart.tracks.track import Track
 
-__all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "bicycle_params"]
+__all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "bicycle_params",
+           "bicycle_records"]
 
 ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt", "v_max",
             "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
@@ -55,6 +56,15 @@ def bicycle_params(env: Mapping) -> BicycleParams:
             raise ConfigError(f"env.{key}={env[key]} is invalid: need wheelbase > 0, dt > 0, "
                               "noise_std >= 0 and v_max > v_min >= 0")
     return p
+
+
+def bicycle_records(rollout: TensorDictBase) -> dict[str, np.ndarray]:
+    """The bicycle's per-step columns of a rollout: ``x, y, yaw, v`` (the state after the
+    step) and the applied ``steer, throttle`` (the solution's first control)."""
+    s = rollout.get(("next", "state")).double().numpy()
+    u = rollout.get(("next", "mpc", "solution"))[:, 0].double().numpy()
+    return {"x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
+            "steer": u[:, 0], "throttle": u[:, 1]}
 
 
 class PathTrackingProblem(Problem):
@@ -186,11 +196,8 @@ class PathTrackingProblem(Problem):
     def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
-        s = nxt.get("state").double().numpy()
-        u = nxt.get(("mpc", "solution"))[:, 0].double().numpy()
-        return {**self.solver_records(rollout, "plan_xte"),
-                "x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
-                "xte": self.column(nxt, "xte", n), "steer": u[:, 0], "throttle": u[:, 1],
+        return {**self.solver_records(rollout, "plan_xte"), **bicycle_records(rollout),
+                "xte": self.column(nxt, "xte", n),
                 "early_stop": self.column(nxt, ("mpc", "early_stop"), n),
                 "progress": self.column(nxt, "progress", n)}
 
