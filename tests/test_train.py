@@ -154,3 +154,29 @@ def test_nav_smoke_pipeline(tmp_path):
     assert res["rl"]["frames"] > 0
     assert (tmp_path / "nav" / "eval" / "summary.json").is_file()
     assert {a["method"] for a in res["eval"]} >= {"learned"}
+
+
+def test_finetune_diagnostics_read_the_run(smoke_run):
+    """The RL evidence (torchrl_warmstart.learning.diagnostics) rebuilds the run's actor and
+    critic from finetune_state.pt: the rebuilt actor is the saved policy, the measures are
+    finite and in range, and a BC-only run is refused with the reason."""
+    from tensordict import TensorDict
+
+    from torchrl_warmstart.learning.diagnostics import (_networks, diagnostics_table,
+                                                        finetune_diagnostics)
+    from torchrl_warmstart.learning.finetune_state import load_finetune_state
+
+    _, run_dir, _ = smoke_run
+    d = finetune_diagnostics(run_dir, n_probe=4, max_samples=200)
+    assert d["transitions"] >= 300 and d["used"] == 200
+    assert 0.0 <= d["gate_rate"] <= 1.0 and d["reward_std"] > 0
+    assert d["critic_td_r2"] <= 1.0 and -1.0 <= d["critic_reward_spearman"] <= 1.0
+    assert d["guess_leverage"] >= 0.0
+    assert "| guess_leverage" in diagnostics_table([d]) or "guess_leverage |" in diagnostics_table([d])
+    nets, _ = _networks(load_finetune_state(run_dir / "finetune_state.pt")["loss"])
+    obs = torch.randn(5, nets["actor"].obs_dim)
+    saved = load_policy(run_dir / "policy.pt")
+    torch.testing.assert_close(nets["actor"](obs),
+                               saved(TensorDict({"observation": obs}, [5]))["action"])
+    with pytest.raises(FileNotFoundError, match="not no_rl"):
+        finetune_diagnostics(run_dir / "eval")

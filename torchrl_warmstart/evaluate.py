@@ -31,6 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.learning.pretrained import is_pretrained, pretrained_card, resolve_checkpoint
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.run_info import config_hash, run_metadata
 from torchrl_warmstart.runner import run_episode
@@ -108,6 +109,14 @@ def validate_evaluation(c: Mapping, problem: Problem):
         if not c.get("checkpoint"):
             raise ConfigError("methods contains 'learned' but checkpoint is null; pass "
                               "checkpoint=PATH/TO/policy.pt")
+        if is_pretrained(c["checkpoint"]):
+            trained_for = pretrained_card(c["checkpoint"]).get("problem")
+            if trained_for and trained_for != problem.name:
+                raise ConfigError(
+                    f"{c['checkpoint']} was trained for the {trained_for} problem, not "
+                    f"{problem.name}; evaluate it with that problem's env and solver groups "
+                    f"(e.g. env=nav solver=mppi for navigation), or pick the pretrained policy "
+                    f"of {problem.name}")
         learned = load_learned(c["checkpoint"])
         probe = problem.make_env(list(scenes.values())[:1], seed=0, solver=problem.make_solver(budget=caps[0]))
         arch = learned.module.architecture()
@@ -211,7 +220,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     if learned is not None:  # a learned episode also depends on the checkpoint's bytes
         import hashlib
 
-        key_cfg["checkpoint_sha256"] = hashlib.sha256(Path(c["checkpoint"]).read_bytes()).hexdigest()
+        key_cfg["checkpoint_sha256"] = hashlib.sha256(resolve_checkpoint(c["checkpoint"]).read_bytes()).hexdigest()
     keys = {"learned": config_hash(key_cfg)}
     key_cfg.pop("checkpoint_sha256", None)
     key = config_hash(key_cfg)

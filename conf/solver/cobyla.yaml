@@ -50,3 +50,5 @@ weights:
   throttle_rate: 0.001
 reward_mode: time          # time (paper: -solve time - xte) | evals (-n_evals/cap - xte, deterministic)
 portfolio: null            # [guess, previous, zeros]: start from the best of these (MISO)
+portfolio_guard: null      # a number: keep the guess while its plan quality (plan |xte| sum, m) is
+                           # <= it, else the cheapest candidate; null: always the cheapest

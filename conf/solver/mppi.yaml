@@ -28,4 +28,6 @@ weights:
 device: auto               # CUDA when available, else CPU
 seed: null                 # the solver's own generator; null: the env seed (builders_nav)
 portfolio: null            # [guess, previous, zeros]: start from the best of these (MISO)
+portfolio_guard: null      # a number: keep the guess while its plan quality (obstacle + border cost) is
+                           # <= it, else the cheapest candidate; null: always the cheapest
 reward_mode: plant         # the transform keeps the plant's reward (no solve-time term)

@@ -116,3 +116,38 @@ def test_cobyla_early_stop_counts_the_candidates(gen_track):
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(0.0), 8.0], np.zeros(2))
     res = PortfolioSolver(solver).solve(q, np.full((25, 2), 0.1))
     assert res.early_stop and res.n_evals == 2 + 1
+
+
+@pytest.fixture(scope="module", params=["cobyla", "mppi"])
+def poor_guess_case(request, gen_track):
+    """(solver factory, query, a guess whose plan is poor in the problem's quality unit)."""
+    if request.param == "cobyla":
+        pose = gen_track.pose_at(5.0)
+        q = PathTrackingQuery(gen_track, np.r_[pose, 8.0], np.zeros(2))
+        return (lambda: CobylaSolver(max_evals=40, early_stop=False), q,
+                np.tile([0.9, 0.0], (25, 1)))  # full lock left: the plan leaves the line
+    m = get_map("straight_0")
+    q = NavigationQuery.from_map(m, m.spawn_states(v0=8.0)[0])
+    return (lambda: MPPISolver(num_samples=64, seed=0), q,
+            np.tile([0.6, 5.0], (25, 1)))  # full lock left at full throttle: into the border
+
+
+def test_a_guarded_portfolio_keeps_the_guess_unless_its_plan_is_poor(poor_guess_case):
+    """With ``guard``, the guess is kept while its plan quality is within the guard (even
+    when another candidate is cheaper) and replaced by the cheapest when it is not."""
+    make, query, bad = poor_guess_case
+    q_bad = make().evaluate_plan(query, bad)[1]
+    q_zero = make().evaluate_plan(query, np.zeros((25, 2)))[1]
+    assert q_bad > q_zero >= 0.0
+    # a guard above the poor guess's quality: it is kept although zeros is cheaper
+    loose = PortfolioSolver(make(), ["guess", "zeros"], guard=q_bad + 1.0)
+    res = loose.solve(query, bad)
+    assert res.info["portfolio_costs"]["zeros"] < res.info["portfolio_costs"]["guess"]
+    assert res.info["portfolio_choice"] == "guess"
+    # a guard below it: the cheapest (zeros) is taken, as without a guard
+    strict = PortfolioSolver(make(), ["guess", "zeros"], guard=(q_bad + q_zero) / 2)
+    assert strict.solve(query, bad).info["portfolio_choice"] == "zeros"
+    with pytest.raises(ValueError, match="guard"):
+        PortfolioSolver(make(), guard=-1.0)
+    p = with_portfolio(make(), ["guess", "previous"], guard=2.5)
+    assert isinstance(p, PortfolioSolver) and p.guard == 2.5

@@ -130,6 +130,9 @@ def save_checkpoint(path: str | os.PathLike, policy: TensorDictModule | WarmStar
 def load_checkpoint(path: str | os.PathLike) -> dict:
     """Reads and validates a checkpoint written by :func:`save_checkpoint`.
 
+    ``path`` may also be ``pretrained:<name>``, a policy that ships in ``assets/policies``
+    (:mod:`torchrl_warmstart.learning.pretrained`).
+
     Returns:
         The checkpoint dict (``format``, ``version``, ``architecture``, ``state_dict``,
         ``extra``).
@@ -143,7 +146,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         Traceback (most recent call last):
         FileNotFoundError: no policy checkpoint at /nonexistent/policy.pt
     """
-    path = Path(path)
+    from torchrl_warmstart.learning.pretrained import resolve_checkpoint
+
+    path = resolve_checkpoint(path)  # "pretrained:<name>": a policy of assets/policies
     if not path.is_file():
         raise FileNotFoundError(
             f"no policy checkpoint at {path}; train one with `{TRAIN_HINT}` (it writes "

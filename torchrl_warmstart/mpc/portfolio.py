@@ -18,6 +18,12 @@ Accounting, so that a portfolio is compared honestly with a plain solver:
   evaluations and the choice.
 - ``max_evals`` is the inner cap plus the number of candidates (the most a solve reports).
 
+A *guarded* portfolio (``guard`` set: ``solver.portfolio_guard``) keeps the first
+candidate (the guess) whenever its plan quality is at most ``guard`` and falls back to
+the cheapest candidate only when it is not: a learned guess is used as it is unless its
+plan is unsafe or poor in the problem's own quality unit (navigation: obstacle and border
+contact), so the portfolio changes only the solves it must.
+
 Candidates whose plans are identical (e.g. the first step of an episode, where the
 guess of a zeros policy is the zeros plan) are evaluated once, under the first name.
 """
@@ -54,6 +60,8 @@ class PortfolioSolver:
     Args:
         solver: the solver to wrap.
         candidates: a non-empty subset of :data:`PORTFOLIO_CANDIDATES`, in tie-break order.
+        guard: ``None``: always start from the cheapest candidate. A number: keep the first
+            candidate while its plan quality is ``<= guard``, else the cheapest.
 
     Examples:
         >>> from torchrl_warmstart.mpc import CobylaSolver, PathTrackingQuery
@@ -66,8 +74,12 @@ class PortfolioSolver:
         ('zeros', True)
     """
 
-    def __init__(self, solver: Solver, candidates: Sequence[str] = PORTFOLIO_CANDIDATES) -> None:
+    def __init__(self, solver: Solver, candidates: Sequence[str] = PORTFOLIO_CANDIDATES,
+                 guard: float | None = None) -> None:
         candidates = tuple(candidates)
+        if guard is not None and not float(guard) >= 0:
+            raise ValueError(f"portfolio guard must be a quality >= 0 (or None), got {guard!r}")
+        self.guard = None if guard is None else float(guard)
         bad = [c for c in candidates if c not in PORTFOLIO_CANDIDATES]
         if not candidates or bad or len(set(candidates)) != len(candidates):
             raise ValueError(f"portfolio candidates must be distinct names from "
@@ -133,13 +145,16 @@ class PortfolioSolver:
                 out.append((name, plan))
         return out
 
-    def _costs(self, query: Any, plans: list[np.ndarray]) -> np.ndarray:
+    def _assess(self, query: Any, plans: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         batched = getattr(self.solver, "evaluate_plans", None)
         if callable(batched):
-            costs = np.asarray(batched(query, np.stack(plans))[0], dtype=np.float64)
+            cost, quality = batched(query, np.stack(plans))
+            costs, quality = np.asarray(cost, np.float64), np.asarray(quality, np.float64)
         else:
-            costs = np.array([self.solver.evaluate_plan(query, p)[0] for p in plans])
-        return np.where(np.isfinite(costs), costs, np.inf)
+            cq = np.array([self.solver.evaluate_plan(query, p) for p in plans], dtype=np.float64)
+            costs, quality = cq[:, 0], cq[:, 1]
+        return (np.where(np.isfinite(costs), costs, np.inf),
+                np.where(np.isfinite(quality), quality, np.inf))
 
     def solve(self, query: Any, initial_guess: np.ndarray) -> SolveResult:
         """Evaluates the candidates, solves from the cheapest and remembers the solution.
@@ -149,8 +164,11 @@ class PortfolioSolver:
         """
         t0 = time.perf_counter()
         named = self.candidate_plans(initial_guess)
-        costs = self._costs(query, [p for _, p in named])
-        best = int(np.argmin(costs))  # the first of equal costs
+        costs, quality = self._assess(query, [p for _, p in named])
+        if self.guard is not None and quality[0] <= self.guard:
+            best = 0  # the first candidate's plan is good enough: keep it
+        else:
+            best = int(np.argmin(costs))  # the first of equal costs
         choice, start = named[best]
         t_choice = time.perf_counter() - t0
         result = self.solver.solve(query, start)
@@ -163,11 +181,12 @@ class PortfolioSolver:
                                    solve_time=result.solve_time + t_choice, info=info)
 
 
-def with_portfolio(solver: Solver, candidates: Sequence[str] | None) -> Solver:
+def with_portfolio(solver: Solver, candidates: Sequence[str] | None,
+                   guard: float | None = None) -> Solver:
     """``solver`` wrapped in a :class:`PortfolioSolver`, or unchanged for ``None`` / ``[]``.
 
     The config hook: ``solver.portfolio: [guess, previous, zeros]`` (or ``null``, the
-    default: no portfolio).
+    default: no portfolio) and ``solver.portfolio_guard`` (``null``: the cheapest start).
 
     Examples:
         >>> from torchrl_warmstart.mpc import CobylaSolver
@@ -182,6 +201,6 @@ def with_portfolio(solver: Solver, candidates: Sequence[str] | None) -> Solver:
         raise ValueError(f"solver.portfolio={candidates!r} must be a list of candidate names "
                          f"from {list(PORTFOLIO_CANDIDATES)} (or null), e.g. [guess, previous, zeros]")
     try:
-        return PortfolioSolver(solver, [str(c) for c in candidates])
+        return PortfolioSolver(solver, [str(c) for c in candidates], guard=guard)
     except ValueError as err:
         raise ValueError(f"solver.portfolio={list(candidates)}: {err}") from err

@@ -36,7 +36,7 @@ ENV_KEYS = ("name", "map_dir", "train_maps", "test_maps", "wheelbase", "dt", "v_
 _REWARD_KEYS = ("progress", "goal_bonus")
 SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature",
                "noise_sigma", "perturbation_cost", "weights", "v_ref", "device", "seed",
-               "reward_mode", "portfolio")
+               "reward_mode", "portfolio", "portfolio_guard")
 #: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
 EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
 _WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
@@ -145,6 +145,7 @@ class NavigationProblem(Problem):
             raise ConfigError(f"solver.noise_sigma={sigma!r} must be two stds [steer, throttle]")
         solver_seed = s.get("seed") if s.get("seed") is not None else seed
         portfolio = s.pop("portfolio", None)
+        guard = s.pop("portfolio_guard", None)
         try:
             return with_portfolio(MPPISolver(
                 horizon=int(s.get("horizon", 25)), num_samples=int(s.get("num_samples", 200)),
@@ -156,7 +157,7 @@ class NavigationProblem(Problem):
                 v_ref=float(s.get("v_ref", 8.0)),
                 perturbation_cost=bool(s.get("perturbation_cost", False)),
                 device=s.get("device"), seed=None if solver_seed is None else int(solver_seed)),
-                portfolio)
+                portfolio, guard)
         except KeyError as err:
             raise ConfigError(f"env.{err.args[0]} is missing (conf/env/nav.yaml)") from err
         except (ValueError, RuntimeError, TypeError) as err:
@@ -169,7 +170,7 @@ class NavigationProblem(Problem):
         x = {k: v for k, v in self.expert_cfg.items() if k not in ("name", "gate_threshold")}
         if seed is not None:
             x["seed"] = seed  # the expert's stream is the caller's (a data shard, the gate)
-        return self.make_solver(portfolio=None, **x)
+        return self.make_solver(portfolio=None, portfolio_guard=None, **x)
 
     def make_plant(self, scenes: Sequence[NavMap], seed: int | None = None,
                    solver: MPPISolver | None = None, **overrides: Any) -> NavigationEnv:

@@ -32,7 +32,7 @@ ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt
             "lookahead_spacing", "random_start", "v0", "max_steps")
 SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "early_stop", "early_stop_xte",
                "blocking", "rhobeg", "rhoend", "v_ref", "speed_profile", "weights", "reward_mode",
-               "portfolio")
+               "portfolio", "portfolio_guard")
 EXPERT_KEYS = ("max_evals", "early_stop", "rhobeg", "gate_threshold")
 
 
@@ -160,8 +160,9 @@ class PathTrackingProblem(Problem):
             s["max_evals"] = int(budget)
         check_keys(s, SOLVER_KEYS, "solver")
         portfolio = s.pop("portfolio", None)
+        guard = s.pop("portfolio_guard", None)
         try:
-            return with_portfolio(self._solver(s), portfolio)
+            return with_portfolio(self._solver(s), portfolio, guard)
         except ValueError as err:
             raise ConfigError(str(err)) from err
 
@@ -175,6 +176,7 @@ class PathTrackingProblem(Problem):
         extra = {"rhobeg": float(x["rhobeg"])} if x.get("rhobeg") is not None else {}
         return self.make_solver(max_evals=int(x["max_evals"]),
                                 early_stop=bool(x.get("early_stop", False)), portfolio=None,
+                                portfolio_guard=None,
                                 **extra)
 
     def make_plant(self, scenes: Sequence[Track], seed: int | None = None, solver=None,

@@ -1,0 +1,98 @@
+"""The pretrained warm starts that ship in assets/policies: they load by name, reproduce the
+guess recorded in their model card, fit their problem's env, and bad names fail clearly."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.learning.checkpoint import load_policy
+from torchrl_warmstart.learning.pretrained import (list_pretrained, pretrained_card,
+                                                   pretrained_dir, publish_pretrained,
+                                                   resolve_checkpoint)
+
+SHIPPED = {"f1_cobyla": "path_tracking", "nav_mppi": "navigation"}
+
+
+def test_both_domains_ship_a_policy():
+    assert set(SHIPPED) <= set(list_pretrained())
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_pretrained_policy_reproduces_its_card(name):
+    card = pretrained_card(name)
+    assert card["problem"] == SHIPPED[name]
+    assert card["ablation"] == "full" and card["seed"] == 0
+    assert card["config_hash"] and card["versions"]["torch"] and card["expert_data"]["num_pairs"] > 0
+    assert resolve_checkpoint(f"pretrained:{name}").stat().st_size < 1_000_000  # a few 100 KB
+    policy = load_policy(f"pretrained:{name}")
+    ref = card["reference"]
+    obs = torch.tensor(ref["observation"], dtype=torch.float32)
+    with torch.no_grad():
+        guess = policy(TensorDict({"observation": obs}, []))["action"]
+    want = torch.tensor(ref["guess"], dtype=torch.float32)
+    assert guess.shape == want.shape == (card["architecture"]["horizon"],
+                                         len(card["architecture"]["action_high"]))
+    torch.testing.assert_close(guess, want, atol=1e-5, rtol=1e-5)
+    high = torch.tensor(card["architecture"]["action_high"])
+    assert (guess.abs() <= high + 1e-6).all()
+    # the guess depends on the observation (not a constant output)
+    with torch.no_grad():
+        other = policy(TensorDict({"observation": obs.flip(0)}, []))["action"]
+    assert not torch.allclose(other, guess)
+
+
+@pytest.mark.parametrize("name,env,solver", [("f1_cobyla", "f1tenth", "cobyla"),
+                                             ("nav_mppi", "nav", "mppi")])
+def test_pretrained_policy_fits_its_problem_env(name, env, solver):
+    from torchrl_warmstart.config import load_group
+    from torchrl_warmstart.problems import make_problem
+
+    problem = make_problem(load_group("env", env), load_group("solver", solver))
+    scene = "generated_0" if env == "f1tenth" else problem.scene_names("train")[0]
+    probe = problem.make_env(problem.load_scenes([scene]), seed=0)
+    policy = load_policy(f"pretrained:{name}")
+    td = policy(probe.reset())
+    assert td["action"].shape == probe.action_spec.shape
+    assert probe.action_spec.is_in(td["action"].detach())
+
+
+def test_unknown_pretrained_name_lists_the_shipped_ones():
+    with pytest.raises(ConfigError, match="pretrained:f1_cobyla"):
+        load_policy("pretrained:f1_cobyl")
+
+
+def test_evaluate_refuses_a_policy_of_another_problem(tmp_path):
+    from torchrl_warmstart.evaluate import validate_evaluation
+    from torchrl_warmstart.config import load_group
+    from torchrl_warmstart.problems import make_problem
+
+    problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
+    with pytest.raises(ConfigError, match="trained for the navigation problem"):
+        validate_evaluation({"tracks": ["generated_0"], "methods": ["learned"], "caps": [10],
+                             "seeds": [0], "checkpoint": "pretrained:nav_mppi",
+                             "max_steps": 5}, problem)
+
+
+def test_publish_writes_policy_and_card_from_a_run(tmp_path):
+    """Publishing copies a run's policy (checksum intact) and describes it; a run without a
+    policy is refused with the reason."""
+    src = resolve_checkpoint("pretrained:f1_cobyla")
+    run = tmp_path / "run"
+    run.mkdir()
+    with pytest.raises(FileNotFoundError, match="not a finished training run"):
+        publish_pretrained(run, "mine", root=tmp_path / "policies")
+    shutil.copyfile(src, run / "policy.pt")
+    (run / "meta.json").write_text(json.dumps({"config_hash": "abc", "seed": 3,
+                                               "versions": {"torch": torch.__version__}}))
+    out = publish_pretrained(run, "mine", root=tmp_path / "policies",
+                             evaluation={"laps": "1/1"})
+    card = json.loads((out / "card.json").read_text())
+    assert card["config_hash"] == "abc" and card["evaluation"] == {"laps": "1/1"}
+    assert card["usage"].endswith("pretrained:mine")
+    assert list_pretrained(tmp_path / "policies") == ["mine"]
+    assert (out / "policy.pt").read_bytes() == src.read_bytes()

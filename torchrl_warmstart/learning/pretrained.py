@@ -1,0 +1,257 @@
+"""Pretrained warm-start policies that ship with the project (``assets/policies/``).
+
+Each pretrained policy is a directory ``assets/policies/<name>/`` holding
+
+- ``policy.pt``: a checkpoint of :mod:`torchrl_warmstart.learning.checkpoint`
+  (sha256-checked on load), the seed-0 ``full`` policy of one experiment;
+- ``card.json``: its model card: the problem (``env.name``) it was trained for, the run's
+  config hash and full config, seed, package versions, the expert data it was cloned
+  from, the training wall time and the evaluation it was shipped with.
+
+Anywhere a checkpoint path is accepted (``warmstart.checkpoint=``, ``checkpoint=`` of
+``evaluate`` / ``frontier``, ``python -m torchrl_warmstart.export``), ``pretrained:<name>``
+names one of them instead::
+
+    python -m torchrl_warmstart.evaluate warmstart=learned warmstart.checkpoint=pretrained:f1_cobyla
+
+``python -m torchrl_warmstart.learning.pretrained list`` lists them;
+``python -m torchrl_warmstart.learning.pretrained publish RUN_DIR NAME`` writes one from a
+finished training run (what the maintainers did to make the shipped ones).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.errors import ConfigError
+
+__all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
+           "resolve_checkpoint", "pretrained_card", "publish_pretrained", "main"]
+
+log = get_logger(__name__)
+
+#: a checkpoint spec starting with this names a shipped policy
+PRETRAINED_PREFIX = "pretrained:"
+#: the file names inside ``assets/policies/<name>/``
+POLICY_FILE, CARD_FILE = "policy.pt", "card.json"
+
+
+def pretrained_dir() -> Path:
+    """``<repo>/assets/policies``, where the shipped policies live."""
+    return Path(__file__).resolve().parents[2] / "assets" / "policies"
+
+
+def list_pretrained(root: str | os.PathLike | None = None) -> list[str]:
+    """The names of the shipped policies (directories with a ``policy.pt``).
+
+    Examples:
+        >>> "f1_cobyla" in list_pretrained()
+        True
+    """
+    root = Path(root) if root is not None else pretrained_dir()
+    if not root.is_dir():
+        return []
+    return sorted(p.name for p in root.iterdir() if (p / POLICY_FILE).is_file())
+
+
+def is_pretrained(spec: str | os.PathLike | None) -> bool:
+    """Whether ``spec`` is a ``pretrained:<name>`` spec (not a path)."""
+    return isinstance(spec, str) and spec.startswith(PRETRAINED_PREFIX)
+
+
+def _name_of(spec: str, root: Path) -> str:
+    name = spec[len(PRETRAINED_PREFIX):].strip()
+    have = list_pretrained(root)
+    if name not in have:
+        raise ConfigError(f"unknown pretrained policy {spec!r}: choose one of "
+                          f"{[PRETRAINED_PREFIX + h for h in have]} (directories of {root}), "
+                          "or pass the path of a policy.pt")
+    return name
+
+
+def resolve_checkpoint(spec: str | os.PathLike, root: str | os.PathLike | None = None) -> Path:
+    """The ``policy.pt`` path of a checkpoint spec: ``pretrained:<name>`` or a path.
+
+    Raises:
+        ConfigError: ``pretrained:<name>`` names no shipped policy (the message lists them).
+
+    Examples:
+        >>> resolve_checkpoint("pretrained:f1_cobyla").name
+        'policy.pt'
+        >>> str(resolve_checkpoint("runs/x/policy.pt"))
+        'runs/x/policy.pt'
+    """
+    if is_pretrained(spec):
+        root = Path(root) if root is not None else pretrained_dir()
+        return root / _name_of(str(spec), root) / POLICY_FILE
+    return Path(spec)
+
+
+def pretrained_card(spec: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The model card (``card.json``) of a shipped policy (``name`` or ``pretrained:name``).
+
+    Examples:
+        >>> pretrained_card("pretrained:f1_cobyla")["problem"]
+        'path_tracking'
+    """
+    root = Path(root) if root is not None else pretrained_dir()
+    spec = spec if is_pretrained(spec) else PRETRAINED_PREFIX + spec
+    card = root / _name_of(spec, root) / CARD_FILE
+    if not card.is_file():
+        raise ConfigError(f"pretrained policy {spec!r} has no {CARD_FILE} in {card.parent}")
+    return json.loads(card.read_text())
+
+
+def _expert_data_description(run_dir: Path) -> dict[str, Any] | None:
+    data = run_dir / "expert_data"
+    manifest = data / "manifest.json"
+    if not manifest.is_file():
+        return None
+    m = json.loads(manifest.read_text())
+    cfg = m.get("config") or {}
+    out = {"directory": data.resolve().name, "config_hash": m.get("config_hash"),
+           "seed": m.get("seed"), "num_pairs": m.get("collected_pairs", m.get("num_pairs")),
+           "scenes": cfg.get("tracks"), "expert": cfg.get("expert"),
+           "warm_start": cfg.get("warm_start"), "per_scene": m.get("expert_stats")}
+    timing = data / "collection_time.json"
+    if timing.is_file():
+        out["collection_time_s"] = json.loads(timing.read_text()).get("collection_time_s")
+    return out
+
+
+def _training_time(run_dir: Path) -> dict[str, float] | None:
+    """The run's phase times (``logs/*/scalars/time/*.csv``, last value of each), in s."""
+    out = {}
+    for f in sorted(run_dir.glob("logs/*/scalars/time/*.csv")):
+        rows = [r for r in f.read_text().splitlines() if r.strip()]
+        if rows:
+            out[f.stem] = float(rows[-1].split(",")[-1])
+    return out or None
+
+
+def _reference_io(cfg: dict[str, Any], policy_file: Path) -> dict[str, Any] | None:
+    """A fixed observation (the env's first one on the first training scene, seed 0) and
+    the policy's guess for it: what a loaded copy must reproduce."""
+    import torch
+
+    from torchrl_warmstart.learning.checkpoint import load_policy
+    from torchrl_warmstart.problems import make_problem
+
+    if not cfg.get("env") or not cfg.get("solver"):
+        return None
+    problem = make_problem(cfg["env"], cfg["solver"], cfg.get("expert"))
+    scene = problem.scene_names("train")[0]
+    env = problem.make_env(problem.load_scenes([scene]), seed=0)
+    obs = env.reset()["observation"].to(torch.float32)
+    policy = load_policy(policy_file)
+    with torch.no_grad():
+        from tensordict import TensorDict
+
+        guess = policy(TensorDict({"observation": obs}, []))["action"]
+    return {"scene": scene, "seed": 0, "observation": obs.tolist(), "guess": guess.tolist()}
+
+
+def _run_config(run_dir: Path) -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    f = run_dir / "config.yaml"
+    return OmegaConf.to_container(OmegaConf.load(f), resolve=False) if f.is_file() else {}
+
+
+def publish_pretrained(run_dir: str | os.PathLike, name: str,
+                       root: str | os.PathLike | None = None,
+                       evaluation: dict[str, Any] | None = None) -> Path:
+    """Copies a finished run's ``policy.pt`` to ``<root>/<name>/`` with its model card.
+
+    The card records the run's problem, config (and its hash), seed, versions, expert
+    data, training time and, when given, the evaluation it ships with. Both files are
+    written atomically; an existing policy of that name is replaced.
+
+    Args:
+        run_dir: a finished ``torchrl_warmstart.train`` run directory.
+        name: the name it is loaded by (``pretrained:<name>``).
+        root: where to write (default :func:`pretrained_dir`).
+        evaluation: free-form results to record in the card (e.g. laps per track).
+
+    Raises:
+        FileNotFoundError: ``run_dir`` has no ``policy.pt`` or ``meta.json`` (not finished).
+    """
+    from torchrl_warmstart.learning.checkpoint import load_checkpoint
+
+    run_dir = Path(run_dir)
+    src, meta_file = run_dir / POLICY_FILE, run_dir / "meta.json"
+    for f in (src, meta_file):
+        if not f.is_file():
+            raise FileNotFoundError(f"{f} is missing: {run_dir} is not a finished training "
+                                    "run (python -m torchrl_warmstart.train ... writes it)")
+    ckpt = load_checkpoint(src)  # verifies the checksum before it ships
+    meta = json.loads(meta_file.read_text())
+    cfg = _run_config(run_dir)
+    run_state = run_dir / "run_state.json"
+    card = {
+        "name": name,
+        "problem": (cfg.get("env") or {}).get("name"),
+        "exp_name": cfg.get("exp_name"),
+        "ablation": (cfg.get("ablation") or {}).get("name"),
+        "seed": cfg.get("seed", meta.get("seed")),
+        "architecture": ckpt["architecture"],
+        "sha256": ckpt.get("sha256"),
+        "config_hash": meta.get("config_hash"),
+        "run_key": json.loads(run_state.read_text()).get("run_key") if run_state.is_file() else None,
+        "versions": meta.get("versions"),
+        "machine": meta.get("machine"),
+        "trained_utc": meta.get("time_utc"),
+        "training_time_s": _training_time(run_dir),
+        "expert_data": _expert_data_description(run_dir),
+        "config": cfg,
+        "evaluation": evaluation,
+        "usage": f"warmstart=learned warmstart.checkpoint={PRETRAINED_PREFIX}{name}",
+    }
+    card["reference"] = _reference_io(cfg, src)
+    dest = Path(root) if root is not None else pretrained_dir()
+    (dest / name).mkdir(parents=True, exist_ok=True)
+    atomic_write(dest / name / POLICY_FILE, lambda p: shutil.copyfile(src, p))
+    atomic_write(dest / name / CARD_FILE,
+                 lambda p: p.write_text(json.dumps(card, indent=2, default=str) + "\n"))
+    log.info("published %s as %s%s (%s)", src, PRETRAINED_PREFIX, name, dest / name)
+    return dest / name
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``list`` the shipped policies or ``publish`` a run as one; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m torchrl_warmstart.learning.pretrained",
+                                     description="Pretrained warm-start policies.")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("list", help="the shipped policies and what they were trained for")
+    pub = sub.add_parser("publish", help="ship a finished run's policy.pt with its card")
+    pub.add_argument("run_dir")
+    pub.add_argument("name")
+    pub.add_argument("--root", default=None, help="default: assets/policies")
+    pub.add_argument("--evaluation", default=None,
+                     help="a JSON file of results to record in the card")
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd == "list":
+            for name in list_pretrained():
+                card = pretrained_card(name)
+                sys.stdout.write(f"{PRETRAINED_PREFIX}{name}: problem {card.get('problem')}, "
+                                 f"{card.get('ablation')} seed {card.get('seed')}, config "
+                                 f"{card.get('config_hash')}\n")
+            return 0
+        evaluation = json.loads(Path(args.evaluation).read_text()) if args.evaluation else None
+        out = publish_pretrained(args.run_dir, args.name, args.root, evaluation)
+        sys.stdout.write(f"{out}\n")
+        return 0
+    except (ConfigError, FileNotFoundError, ValueError) as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
