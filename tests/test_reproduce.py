@@ -34,6 +34,8 @@ def test_default_plan_covers_both_domains_every_ablation_and_seed():
     f1 = next(j for j in jobs if j.domain == "f1_cobyla")
     cmd = f1.command()
     assert "+exp=f1_cobyla" in cmd and "resume=true" in cmd and "eval.caps=[100,200]" in cmd
+    # the default budget drives full laps (no step limit) and the experiment's fine-tuning
+    assert not any(o.startswith(("eval.max_steps", "collector.total_frames")) for o in cmd)
     assert f"hydra.run.dir={Path('/tmp/r') / 'f1_cobyla' / f1.ablation / f'seed{f1.seed}'}" in cmd
 
 

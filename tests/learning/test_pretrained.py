@@ -96,3 +96,14 @@ def test_publish_writes_policy_and_card_from_a_run(tmp_path):
     assert card["usage"].endswith("pretrained:mine")
     assert list_pretrained(tmp_path / "policies") == ["mine"]
     assert (out / "policy.pt").read_bytes() == src.read_bytes()
+
+
+def test_export_takes_a_pretrained_name(tmp_path):
+    from torchrl_warmstart.export import export_policy
+
+    out = export_policy("pretrained:f1_cobyla", tmp_path / "p.ts", "torchscript")
+    scripted = torch.jit.load(str(out))
+    card = pretrained_card("f1_cobyla")
+    obs = torch.tensor(card["reference"]["observation"], dtype=torch.float32)[None]
+    torch.testing.assert_close(scripted(obs)[0], torch.tensor(card["reference"]["guess"]),
+                               atol=1e-5, rtol=1e-5)
