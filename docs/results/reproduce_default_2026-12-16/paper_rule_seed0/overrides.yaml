@@ -1,8 +1,0 @@
-- warmstart=all
-- warmstart.checkpoint=/tmp/lead2/runs/full/seed0/policy.pt
-- solver/stop=paper
-- tracks=[Zandvoort,Sochi,Hockenheim,Nuerburgring,BrandsHatch,Oschersleben,Shanghai,Melbourne,Catalunya,IMS]
-- caps=[100]
-- seeds=[0]
-- progress_bar=false
-- output_dir=/tmp/lead2/paper0
