@@ -66,7 +66,7 @@ def test_unknown_pretrained_name_lists_the_shipped_ones():
         load_policy("pretrained:f1_cobyl")
 
 
-def test_evaluate_refuses_a_policy_of_another_problem(tmp_path):
+def test_evaluate_refuses_a_policy_of_another_problem():
     from torchrl_warmstart.evaluate import validate_evaluation
     from torchrl_warmstart.config import load_group
     from torchrl_warmstart.problems import make_problem

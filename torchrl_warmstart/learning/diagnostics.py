@@ -49,11 +49,10 @@ def _networks(loss_state: dict[str, torch.Tensor]):
     for name in ("actor_network_params.module.", "target_actor_network_params.module."):
         sd = _sub(loss_state, name)
         high = sd["action_high"]
-        hidden = [sd[f"mlp.{i}.weight"].shape[0] for i in range(0, 100, 2)
-                  if f"mlp.{i}.weight" in sd][:-1]
-        obs_dim = sd["mlp.0.weight"].shape[1]
-        horizon = sd[max((k for k in sd if k.endswith(".weight")),
-                         key=lambda k: int(k.split(".")[1]))].shape[0] // high.numel()
+        widths = [sd[f"mlp.{i}.weight"].shape[0] for i in range(0, 100, 2)
+                  if f"mlp.{i}.weight" in sd]  # Linear layers at even indices (ReLU between)
+        hidden, obs_dim = widths[:-1], sd["mlp.0.weight"].shape[1]
+        horizon = widths[-1] // high.numel()
         net = WarmStartMLP(obs_dim, horizon, high, hidden=tuple(hidden))
         net.load_state_dict(sd, strict=True)
         nets[name.split("_network")[0]] = net.eval()

@@ -139,6 +139,7 @@ def _reference_io(cfg: dict[str, Any], policy_file: Path) -> dict[str, Any] | No
     """A fixed observation (the env's first one on the first training scene, seed 0) and
     the policy's guess for it: what a loaded copy must reproduce."""
     import torch
+    from tensordict import TensorDict
 
     from torchrl_warmstart.learning.checkpoint import load_policy
     from torchrl_warmstart.problems import make_problem
@@ -151,8 +152,6 @@ def _reference_io(cfg: dict[str, Any], policy_file: Path) -> dict[str, Any] | No
     obs = env.reset()["observation"].to(torch.float32)
     policy = load_policy(policy_file)
     with torch.no_grad():
-        from tensordict import TensorDict
-
         guess = policy(TensorDict({"observation": obs}, []))["action"]
     return {"scene": scene, "seed": 0, "observation": obs.tolist(), "guess": guess.tolist()}
 
