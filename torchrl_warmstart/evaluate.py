@@ -31,6 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.learning.pretrained import is_pretrained, pretrained_card, resolve_checkpoint
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.run_info import config_hash, run_metadata
@@ -147,7 +148,8 @@ def _read_records(path: Path) -> dict[str, np.ndarray]:
 
 def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
          learned, out: Path, key: str) -> list[tuple[dict, Episode, int]]:
-    solver = problem.make_solver(budget=int(cap), seed=int(seed))
+    solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_solver_overrides(
+        problem.solver_cfg.get("stop"), method))
     env = problem.make_env([scene], seed=int(seed), solver=solver)
     if method == "learned" and c.get("fast_inference", True):
         from torchrl_warmstart.learning.fast_policy import NumpyWarmStart

@@ -56,6 +56,7 @@ from torchrl.envs.utils import step_mdp
 
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.runner import run_episode
@@ -113,7 +114,8 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
     for track in tracks:
         for method, policy in policies.items():
             for cap in c["caps"]:
-                solver = problem.make_solver(budget=int(cap))
+                solver = problem.make_solver(budget=int(cap), **start_solver_overrides(
+                    problem.solver_cfg.get("stop"), method))
                 env = problem.make_env([track], seed=seed, solver=solver)
                 lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),
                                   meta={"track": track.name, "method": method, "cap": int(cap),

@@ -8,9 +8,13 @@ dt: 0.02                   # s
 v_max: 10.0                # m/s (speed cap)
 v_min: 0.0                 # no reversing
 noise_std: 0.01            # Gaussian noise on each of the 4 state updates (plant only)
-# Steering bound: the tightest corner of the ten tracks (Hockenheim, R = 1.39 m) needs
-# atan(L / R) = 1.12 rad with L = 2.89 m, see ../shared/tracks/README.md; 1.2 rad leaves margin.
-steer_max: 1.2             # rad
+# Steering bound: the kinematic bicycle turns on R = L / tan(steer), L = 2.89 m
+# (../shared/tracks/README.md). The tightest corner of the ten tracks (Hockenheim, R = 1.39 m)
+# needs 1.12 rad, the generated R = 0.8 m hairpins (hairpin_<seed>_r0.8-1) 1.30 rad; 1.4 rad
+# turns on 0.50 m. Measured (docs/stop_rules.md, seed 0, cap 100, two R = 0.8 m hairpin
+# tracks): with 1.2 rad the learned start left both and previous tracked at |xte| 0.27 / 0.06 m;
+# with 1.4 rad learned and previous complete both at 0.02-0.03 m.
+steer_max: 1.4             # rad
 throttle_max: 5.0          # m/s^2 (0 -> 10 m/s in 2 s)
 lookahead_points: 10       # centerline points in the observation ...
 lookahead_spacing: 0.5     # ... every 0.5 m: 5 m ahead = one horizon at full speed

@@ -1,6 +1,7 @@
 # COBYLA path-tracking MPC (Domain A).
 defaults:
-  - stop: cost             # conf/solver/stop/{cost,paper,quality,quality_and_cost}.yaml: solver/stop=paper
+  - stop: converge         # conf/solver/stop/{converge,cost,paper,stall,near_target,quality,quality_and_cost}.yaml:
+                           # solver/stop=cost (the previous default), solver/stop=paper (the paper's)
   - _self_
 
 name: cobyla
@@ -20,7 +21,8 @@ blocking: 5
 early_stop: true
 early_stop_xte: 0.1        # m, accumulated |xte| over the plan
 rhobeg: 0.1                # initial trust radius, in units of the control bounds (0.02-0.3 move
-                           # k = 5 costs by < 0.2x, with no consistent direction: bench_warm.py)
+                           # k = 5 costs by < 0.2x, with no consistent direction: bench_warm.py);
+                           # the default rule (stop: converge) sets its own rhobeg / rhoend
 rhoend: 1.0e-4
 v_ref: 10.0                # m/s: the speed reference's cap
 # Curvature-limited speed reference (torchrl_warmstart/tracks/speed_profile.py): v(s) =

@@ -126,3 +126,105 @@ def test_calibration_reads_thresholds_off_expert_plans(gen_track):
     assert 0.5 <= cal["pass_cost"] <= 1.0 and cal["n"] == 8
     with pytest.raises(ValueError, match="no finite"):
         calibrate_stop(np.full((3, 2), np.nan))
+
+
+# ---------------------------------------------------------------- issue 19: stall, converge, near_target
+from torchrl_warmstart.mpc.stop import (Converge, MissingStopTargetError, NearTarget, Stall,  # noqa: E402
+                                        start_solver_overrides)
+from torchrl_warmstart.mpc.targeted import StopTargetSolver  # noqa: E402
+
+
+def test_stall_stops_after_window_evaluations_without_relative_improvement():
+    rule = Stall(rel_tol=0.01, window=4)
+    costs = [10.0, 9.0, 8.0, 8.0, 8.0, 7.95, 7.95, 7.95, 7.95]
+    fired = [rule(c, 0.0, n) for n, c in enumerate(costs, 1)]
+    # best 8.0 at n=3; n=7 compares with n=3 (8.0 -> 7.95: 0.6% < 1%)
+    assert fired.index(True) == 6
+    # never before window + 1 evaluations, whatever the costs
+    rule = Stall(rel_tol=1.0, window=4)
+    assert [rule(1.0, 0.0, n) for n in range(1, 7)] == [False] * 4 + [True] * 2
+    # a steadily improving search never stalls
+    rule = Stall(rel_tol=0.01, window=4)
+    assert not any(rule(100.0 * 0.9 ** n, 0.0, n) for n in range(1, 200))
+
+
+def test_stall_restarts_its_history_with_every_solve():
+    rule = Stall(rel_tol=0.01, window=3)
+    assert [rule(1.0, 0.0, n) for n in range(1, 6)][-1]
+    # a new solve (n_evals == 1) on a much worse state: the old best must not leak in
+    assert not any(rule(c, 0.0, n) for n, c in enumerate([50.0, 40.0, 30.0, 20.0, 10.0], 1))
+
+
+def test_stall_rejects_bad_settings_and_round_trips():
+    with pytest.raises(ValueError, match="window"):
+        make_stop_rule({"rule": "stall", "rel_tol": 0.01, "window": 0})
+    with pytest.raises(ValueError, match="window"):
+        make_stop_rule({"rule": "stall", "rel_tol": 0.01, "window": 2.5})
+    with pytest.raises(ValueError, match="rel_tol"):
+        Stall(rel_tol=-1.0, window=3)
+    rule = make_stop_rule({"rule": "stall", "rel_tol": 0.01, "window": 10})
+    assert rule == Stall(0.01, 10) and isinstance(rule.window, int)
+    assert stop_rule_config(rule) == {"rule": "stall", "rel_tol": 0.01, "window": 10}
+
+
+def test_stall_ends_a_cobyla_solve_before_the_cap(gen_track):
+    q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(12.0), 8.0], np.zeros(2))
+    res = CobylaSolver(max_evals=400, blocking=5, stop=Stall(0.01, 10)).solve(q, np.zeros((25, 2)))
+    full = CobylaSolver(max_evals=400, blocking=5, early_stop=False).solve(q, np.zeros((25, 2)))
+    assert res.early_stop and 11 <= res.n_evals < 400
+    # stalled: within a few percent of the long solve's cost ... or the long solve's gain is slow
+    assert res.cost <= full.cost * 1.5 + 1e-6
+
+
+def test_converge_sets_the_trust_radii_and_runs_to_convergence(gen_track):
+    q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(12.0), 8.0], np.zeros(2))
+    s = CobylaSolver(max_evals=1000, blocking=5, rhobeg=0.1, rhoend=1e-4,
+                     stop={"rule": "converge", "rhobeg": 0.05, "rhoend": 0.01})
+    assert (s.rhobeg, s.rhoend) == (0.05, 0.01) and s.stop == Converge(0.05, 0.01)
+    res = s.solve(q, np.zeros((25, 2)))
+    assert res.status == SolveStatus.CONVERGED and res.n_evals < 1000
+    fine = CobylaSolver(max_evals=1000, blocking=5, stop=Converge(0.05, 1e-4)).solve(q, np.zeros((25, 2)))
+    assert fine.n_evals > res.n_evals  # a smaller rhoend searches longer
+    with pytest.raises(ValueError, match="rhoend"):
+        Converge(rhobeg=0.01, rhoend=0.1)
+
+
+def test_converge_radius_follows_the_start_through_the_overrides():
+    cfg = {"rule": "converge", "rhobeg": 0.1, "rhoend": 0.01,
+           "rhobeg_by_start": {"zeros": 0.5, "previous": 0.03}}
+    assert start_solver_overrides(cfg, "zeros")["stop"]["rhobeg"] == 0.5
+    assert start_solver_overrides(cfg, "previous")["stop"]["rhobeg"] == 0.03
+    assert start_solver_overrides(cfg, "learned") == {}
+    assert start_solver_overrides({"rule": "cost_below", "f_target": 1.0}, "zeros") == {}
+    s = CobylaSolver(stop=start_solver_overrides(cfg, "zeros")["stop"])
+    assert s.rhobeg == 0.5 and s.rhoend == 0.01
+
+
+def test_near_target_reads_the_target_off_each_query(gen_track):
+    q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(12.0), 8.0], np.zeros(2))
+    guess = np.tile([0.02, 0.5], (25, 1))
+    cost = CobylaSolver(max_evals=1, early_stop=False, blocking=5).solve(q, guess).cost
+    rule = {"rule": "near_target", "rel_tol": 0.1, "abs_tol": 0.0}
+    inner = CobylaSolver(max_evals=100, blocking=5, stop=rule)
+    # a target the guess meets within 10%: one evaluation
+    res = StopTargetSolver(inner, lambda query: cost / 1.099).solve(q, guess)
+    assert res.n_evals == 1 and res.early_stop and res.info["stop_target"] == pytest.approx(cost / 1.099)
+    assert q.stop_target == pytest.approx(cost / 1.099)
+    # a target it misses: it searches on
+    res = StopTargetSolver(inner, lambda query: cost / 1.2).solve(q, guess)
+    assert res.n_evals > 1
+    # the same solver without a target on the query: a clear error
+    with pytest.raises(MissingStopTargetError, match="stop_target"):
+        inner.solve(PathTrackingQuery(gen_track, q.state, np.zeros(2)), guess)
+
+
+def test_near_target_slack():
+    from types import SimpleNamespace
+
+    rule = NearTarget(rel_tol=0.5, abs_tol=0.1)
+    rule.reset(SimpleNamespace(stop_target=0.0))
+    assert rule(0.1, 9.0, 1) and not rule(0.11, 0.0, 1)
+    rule.reset(SimpleNamespace(stop_target=2.0))
+    assert rule(3.1, 0.0, 1) and not rule(3.2, 0.0, 1)
+    with pytest.raises(ValueError, match="rel_tol"):
+        NearTarget(rel_tol=-0.1, abs_tol=0.0)

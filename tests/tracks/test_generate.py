@@ -57,3 +57,36 @@ def test_hairpin_track_rejects_bad_arguments():
         generate_hairpin_track(0, num_hairpins=0)
     with pytest.raises(ValueError, match="hairpin_radius"):
         generate_hairpin_track(0, hairpin_radius=-1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("radius", [0.8, 0.9, 1.0])
+def test_tight_hairpins_down_to_0_8_m_have_the_requested_radius(seed, radius):
+    # issue 19 item 5: every hairpin of the track in [radius, 1.0] m, the tightest exactly radius
+    from torchrl_warmstart.tracks import generate_hairpin_track
+
+    t = generate_hairpin_track(seed, hairpin_radius=radius, max_radius=1.0)
+    r1 = t.curvature_radius(1)
+    assert abs(r1.min() - radius) < 0.05 * radius
+    # three hairpins (the loop's own corners are >= 3 m): three runs of sharp waypoints, each
+    # with its radius in [radius, 1.0] m and turning by pi
+    turn = (np.roll(t.seg_heading, -1) - t.seg_heading + np.pi) % (2 * np.pi) - np.pi
+    is_sharp = r1 < 2.0
+    starts = np.flatnonzero(is_sharp & ~np.roll(is_sharp, 1))
+    ends = np.flatnonzero(is_sharp & ~np.roll(is_sharp, -1))
+    assert len(starts) == 3 and len(ends) == 3
+    for s0 in starts:
+        e0 = ends[(ends - s0) % t.num_points == ((ends - s0) % t.num_points).min()][0]
+        run = (s0 + np.arange((e0 - s0) % t.num_points + 1)) % t.num_points
+        assert 0.95 * radius < r1[run].min() < 1.05
+        wide = (s0 - 3 + np.arange(len(run) + 6)) % t.num_points
+        assert abs(abs(turn[wide].sum()) - np.pi) < 0.15
+    assert abs(turn.sum() - 2 * np.pi) < 1e-6
+    assert t.name == f"hairpin_{seed}_r{radius:.1f}-1.0"
+
+
+def test_tight_hairpin_radius_bounds_are_checked():
+    from torchrl_warmstart.tracks import generate_hairpin_track
+
+    with pytest.raises(ValueError, match="max_radius"):
+        generate_hairpin_track(0, hairpin_radius=1.0, max_radius=0.8)

@@ -97,3 +97,24 @@ def test_hairpin_names_are_generated():
 
     t = get_track("hairpin_4")
     assert t.name == "hairpin_4" and np.array_equal(t.xy, generate_hairpin_track(4).xy)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_tight_hairpin_tracks_ship_in_assets_and_match_the_generator(seed):
+    from torchrl_warmstart.tracks import generate_hairpin_track
+    from torchrl_warmstart.tracks.registry import assets_track_dir
+
+    name = f"hairpin_{seed}_r0.8-1.0"
+    assert (assets_track_dir() / f"{name}_centerline.csv").is_file()
+    t = get_track(name)
+    g = generate_hairpin_track(seed, hairpin_radius=0.8, max_radius=1.0)
+    assert t.name == name and np.allclose(t.xy, g.xy, atol=1e-9)
+    assert abs(float(t.curvature_radius(1).min()) - 0.8) < 0.04
+
+
+def test_tight_hairpin_names_regenerate_without_a_file():
+    from torchrl_warmstart.tracks import generate_hairpin_track
+
+    t = get_track("hairpin_7_r0.9-1.0")
+    g = generate_hairpin_track(7, hairpin_radius=0.9, max_radius=1.0)
+    assert t.name == "hairpin_7_r0.9-1.0" and np.array_equal(t.xy, g.xy)

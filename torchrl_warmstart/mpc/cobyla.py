@@ -217,6 +217,10 @@ class CobylaSolver(SymmetricBounds):
         self.backend = backend
         self.rhobeg = float(rhobeg)
         self.rhoend = float(rhoend)
+        # a rule may set the trust radii (Converge) and read per-solve settings (reset(query))
+        self.rhobeg = float(getattr(self.stop, "rhobeg", self.rhobeg))
+        self.rhoend = float(getattr(self.stop, "rhoend", self.rhoend))
+        self._rule_reset = getattr(self.stop, "reset", None)
         self._run = _RUNNERS[backend]
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
 
@@ -261,6 +265,8 @@ class CobylaSolver(SymmetricBounds):
         stopped = False
         cap = self.max_evals
         rule = None if isinstance(self.stop, NoStop) else self.stop
+        if self._rule_reset is not None:
+            self._rule_reset(query)
 
         def fun(z):
             nonlocal n_evals, best, best_q, stopped

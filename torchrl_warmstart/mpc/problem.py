@@ -20,9 +20,12 @@ class PathTrackingQuery:
         last_control: ``(steer, throttle)`` applied at the previous step (the first
             control difference of the cost is taken against it).
         segment: the track segment closest to ``state`` (``None``: search the track).
+        stop_target: the cost attainable at this state, for a per-state stop rule
+            (:class:`~torchrl_warmstart.mpc.stop.NearTarget`); ``None``: none given.
     """
 
     track: Track
     state: np.ndarray
     last_control: np.ndarray
     segment: int | None = None
+    stop_target: float | None = None

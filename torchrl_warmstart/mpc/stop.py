@@ -10,17 +10,32 @@ exactly one evaluation. ``quality`` is the problem's plan-quality measure (accum
   stands still on a straight has accumulated |xte| 0 and passes it.
 - :class:`CostBelow`: ``cost <= f_target`` (PRIMA's / SciPy's absolute ``f_target``).
 - :class:`QualityAndCost`: both, so that a good plan must also not be far from optimal.
+- :class:`Stall`: the best cost improved by less than ``rel_tol`` (relative) over the last
+  ``window`` evaluations (O(1) per evaluation: a ring buffer of the best-so-far values).
+- :class:`Converge`: no early stop; the backend runs until its trust radius reaches
+  ``rhoend``, from an initial radius ``rhobeg`` matched to the start (the solver reads
+  both off the rule).
+- :class:`NearTarget`: ``cost <= (1 + rel_tol) * target + abs_tol`` with a per-state
+  ``target`` that the query carries (``query.stop_target``, e.g. a value head's prediction
+  of the cost attainable at the state, set by
+  :class:`~torchrl_warmstart.mpc.targeted.StopTargetSolver`).
+
+A rule may define ``reset(query)``: a solver calls it once at the start of every solve
+(before the first evaluation), so that a rule can read a per-state setting off the query
+without any work per evaluation. Rules with state (:class:`Stall`) belong to one solver.
 
 Configs (``conf/solver/stop/*.yaml``) are dicts with a ``rule`` key, built by
 :func:`make_stop_rule`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping, Protocol, runtime_checkable
 
-__all__ = ["StopRule", "NoStop", "QualityBelow", "CostBelow", "QualityAndCost", "STOP_RULES",
-           "make_stop_rule", "stop_rule_config"]
+__all__ = ["StopRule", "NoStop", "QualityBelow", "CostBelow", "QualityAndCost", "Stall",
+           "Converge", "NearTarget", "MissingStopTargetError", "STOP_RULES", "make_stop_rule",
+           "stop_rule_config", "start_solver_overrides"]
 
 
 @runtime_checkable
@@ -91,9 +106,135 @@ class QualityAndCost:
         return quality < self.quality_max and cost <= self.cost_max
 
 
+@dataclass
+class Stall:
+    """Stops when the best cost improved by at most ``rel_tol`` (relative) over ``window`` evaluations.
+
+    At evaluation ``n > window`` it compares the best cost so far, ``b_n``, with the best
+    cost ``window`` evaluations earlier, ``b_{n-window}``, and stops when
+    ``b_{n-window} - b_n <= rel_tol * |b_{n-window}|``. The earlier values sit in a ring
+    buffer allocated once, so a call costs O(1) and allocates nothing. A solve restarts
+    the history at its first evaluation (``n_evals == 1``). No solve stops before
+    ``window + 1`` evaluations, so a guess that is already optimal costs ``window + 1``.
+
+    Args:
+        rel_tol: relative improvement below which the search counts as stalled (>= 0).
+        window: how many evaluations the improvement is measured over (>= 1).
+
+    Examples:
+        >>> rule = Stall(rel_tol=0.01, window=3)
+        >>> [rule(c, 0.0, n) for n, c in enumerate([5.0, 4.0, 4.0, 3.99, 3.99, 3.99], 1)]
+        [False, False, False, False, True, True]
+    """
+
+    rel_tol: float
+    window: int
+
+    def __post_init__(self) -> None:
+        if self.rel_tol < 0:
+            raise ValueError(f"stall: rel_tol must be >= 0, got {self.rel_tol}")
+        if int(self.window) != self.window or self.window < 1:
+            raise ValueError(f"stall: window must be an integer >= 1, got {self.window}")
+        self.window = int(self.window)
+        self._buf = [math.inf] * self.window
+        self._best = math.inf
+
+    def __call__(self, cost: float, quality: float, n_evals: int) -> bool:
+        if n_evals == 1:
+            self._best = math.inf
+        if cost < self._best:
+            self._best = cost
+        i = n_evals % self.window
+        old = self._buf[i]  # the best cost at evaluation n_evals - window
+        self._buf[i] = self._best
+        return n_evals > self.window and old - self._best <= self.rel_tol * abs(old)
+
+
+@dataclass(frozen=True)
+class Converge:
+    """No early stop: the backend's own convergence at trust radius ``rhoend`` ends the solve.
+
+    The solver takes ``rhobeg`` and ``rhoend`` from this rule instead of its own settings.
+    ``rhobeg`` is the initial trust radius, in the solver's normalized units; match it to
+    the start's typical distance from the optimum (a start already near the optimum needs
+    a small one, zeros a large one). :func:`start_solver_overrides` sets it per start from
+    ``rhobeg_by_start`` in the rule's config.
+
+    Examples:
+        >>> Converge(rhobeg=0.05, rhoend=0.01)(0.0, 0.0, 1)
+        False
+    """
+
+    rhobeg: float
+    rhoend: float
+
+    def __post_init__(self) -> None:
+        if not 0 < self.rhoend <= self.rhobeg:
+            raise ValueError(f"converge: need 0 < rhoend <= rhobeg, got rhobeg={self.rhobeg}, "
+                             f"rhoend={self.rhoend}")
+
+    def __call__(self, cost: float, quality: float, n_evals: int) -> bool:
+        return False
+
+
+class MissingStopTargetError(ValueError):
+    """A :class:`NearTarget` rule solved a query without a per-state target."""
+
+
+@dataclass
+class NearTarget:
+    """Stops when ``cost <= (1 + rel_tol) * target + abs_tol``, ``target`` read off each query.
+
+    :meth:`reset` reads ``query.stop_target`` (a float: the cost attainable at the state,
+    e.g. a value head's prediction) at the start of every solve; the call itself is one
+    comparison. ``abs_tol`` keeps a near-zero target attainable.
+
+    Args:
+        rel_tol: relative slack over the target (>= 0).
+        abs_tol: absolute slack (>= 0), in cost units.
+
+    Raises:
+        MissingStopTargetError: (at ``reset``) the query has no ``stop_target``; wrap the
+            solver in :class:`~torchrl_warmstart.mpc.targeted.StopTargetSolver`.
+
+    Examples:
+        >>> from types import SimpleNamespace
+        >>> rule = NearTarget(rel_tol=0.5, abs_tol=0.0)
+        >>> rule.reset(SimpleNamespace(stop_target=2.0))
+        >>> rule(2.9, 0.0, 1), rule(3.1, 0.0, 1)
+        (True, False)
+    """
+
+    rel_tol: float
+    abs_tol: float
+
+    def __post_init__(self) -> None:
+        if self.rel_tol < 0 or self.abs_tol < 0:
+            raise ValueError(f"near_target: rel_tol and abs_tol must be >= 0, got {self.rel_tol}, "
+                             f"{self.abs_tol}")
+        self._limit = -math.inf
+
+    def reset(self, query: Any) -> None:
+        """Reads the per-state target of the solve that starts now."""
+        target = getattr(query, "stop_target", None)
+        if target is None:
+            raise MissingStopTargetError(
+                "stop rule near_target needs a per-state target on the query "
+                "(query.stop_target); build the solver through the problem (it wraps it in "
+                "StopTargetSolver with the value head of solver.stop.value_head) or set "
+                "query.stop_target yourself")
+        self._limit = (1.0 + self.rel_tol) * float(target) + self.abs_tol
+
+    def __call__(self, cost: float, quality: float, n_evals: int) -> bool:
+        return cost <= self._limit
+
+
 #: config name (``rule:``) -> class
 STOP_RULES = {"none": NoStop, "quality_below": QualityBelow, "cost_below": CostBelow,
-              "quality_and_cost": QualityAndCost}
+              "quality_and_cost": QualityAndCost, "stall": Stall, "converge": Converge,
+              "near_target": NearTarget}
+#: config keys that describe how a rule is used, not the rule itself (kept out of the rule)
+_DOC_KEYS = ("calibration", "note", "rhobeg_by_start", "value_head")
 
 
 def make_stop_rule(cfg: Mapping[str, Any] | StopRule | None) -> StopRule:
@@ -120,7 +261,7 @@ def make_stop_rule(cfg: Mapping[str, Any] | StopRule | None) -> StopRule:
     name = c.pop("rule", None)
     if name not in STOP_RULES:
         raise ValueError(f"solver.stop.rule={name!r}; choose one of {sorted(STOP_RULES)}")
-    for doc in ("calibration", "note"):
+    for doc in _DOC_KEYS:
         c.pop(doc, None)
     cls = STOP_RULES[name]
     fields = set(cls.__dataclass_fields__)
@@ -129,7 +270,12 @@ def make_stop_rule(cfg: Mapping[str, Any] | StopRule | None) -> StopRule:
     if unknown or missing:
         raise ValueError(f"solver.stop (rule {name!r}) takes exactly {sorted(fields)}; "
                          f"unknown: {unknown}, missing: {missing}")
-    return cls(**{k: float(v) for k, v in c.items()})
+    try:
+        values = {k: float(v) for k, v in c.items()}
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"solver.stop (rule {name!r}): every field must be a number, got "
+                         f"{c}") from err
+    return cls(**values)
 
 
 def stop_rule_config(rule: StopRule) -> dict:
@@ -138,3 +284,27 @@ def stop_rule_config(rule: StopRule) -> dict:
         if type(rule) is cls:
             return {"rule": name, **asdict(rule)}
     raise TypeError(f"{type(rule).__name__} is not a built-in stop rule")
+
+
+def start_solver_overrides(stop_cfg: Mapping[str, Any] | None, start: str) -> dict:
+    """Solver overrides for one warm start: the ``converge`` rule's ``rhobeg`` matched to it.
+
+    A ``converge`` config may hold ``rhobeg_by_start: {zeros: 0.1, previous: 0.02, ...}``:
+    the initial trust radius matched to each start's typical distance from the optimum
+    (one rule for every start; only the radius follows the start). Any other rule, or a
+    start not in the map, keeps the config as it is (``{}``).
+
+    Examples:
+        >>> cfg = {"rule": "converge", "rhobeg": 0.1, "rhoend": 0.01,
+        ...        "rhobeg_by_start": {"previous": 0.02}}
+        >>> start_solver_overrides(cfg, "previous")["stop"]["rhobeg"]
+        0.02
+        >>> start_solver_overrides(cfg, "zeros")
+        {}
+    """
+    if not stop_cfg or not isinstance(stop_cfg, Mapping) or stop_cfg.get("rule") != "converge":
+        return {}
+    by_start = stop_cfg.get("rhobeg_by_start") or {}
+    if start not in by_start:
+        return {}
+    return {"stop": {**dict(stop_cfg), "rhobeg": float(by_start[start])}}

@@ -136,16 +136,40 @@ class PathTrackingProblem(Problem):
                 params=bicycle_params(e), v_ref=float(s["v_ref"]),
                 speed_profile=s.get("speed_profile"))
             blocking = s.get("blocking")
-            return CobylaSolver(
+            solver = CobylaSolver(
                 objective, max_evals=int(s["max_evals"]), stop=s.get("stop"),
                 early_stop=bool(s.get("early_stop", True)),
                 early_stop_xte=float(s.get("early_stop_xte", 0.1)),
                 blocking=None if blocking is None else int(blocking),
                 backend=str(s["backend"]), rhobeg=float(s["rhobeg"]), rhoend=float(s["rhoend"]))
+            return self._with_stop_target(solver, s.get("stop"))
         except KeyError as err:
             raise ConfigError(f"solver.{err.args[0]} is missing (conf/solver/cobyla.yaml)") from err
         except (ValueError, ImportError) as err:
             raise ConfigError(f"solver config: {err}") from err
+
+    def _with_stop_target(self, solver: CobylaSolver, stop: Any) -> Any:
+        """Wraps ``solver`` so that each query carries the value head's target (near_target)."""
+        from torchrl_warmstart.mpc.stop import NearTarget
+
+        if not isinstance(solver.stop, NearTarget):
+            return solver
+        from torchrl_warmstart.mpc.targeted import StopTargetSolver
+        from torchrl_warmstart.problems.path_tracking_value import load_value_head
+
+        path = (stop or {}).get("value_head") if isinstance(stop, Mapping) else None
+        if not path:
+            raise ConfigError("solver.stop.rule=near_target needs solver.stop.value_head=PATH "
+                              "(fit one: python -m torchrl_warmstart.problems.path_tracking_value "
+                              "--out PATH)")
+        p = Path(str(path)).expanduser()
+        if not p.is_absolute() and not p.is_file():
+            p = Path(__file__).resolve().parents[2] / p  # relative to the repository root
+        key = str(p)
+        cache = self.__dict__.setdefault("_value_heads", {})
+        if key not in cache:
+            cache[key] = load_value_head(p)
+        return StopTargetSolver(solver, cache[key].target)
 
     def make_solver(self, budget: int | None = None, seed: int | None = None,
                     **overrides: Any) -> CobylaSolver:

@@ -95,13 +95,14 @@ def generate_hairpin_track(
     spacing: float = 0.4,
     half_width: float = 1.1,
     name: str | None = None,
+    max_radius: float = 3.0,
 ) -> Track:
     """Generates a closed track with true 180-degree hairpins of a given radius.
 
     The loop is a rounded rectangle (random size and corner radii, driven counter-
     clockwise) with ``num_hairpins`` fingers pointing outward from its sides: a right
-    quarter turn, a straight, a left hairpin of radius ``hairpin_radius`` .. 3 m (the
-    first one exactly ``hairpin_radius``), the straight back and a right quarter turn.
+    quarter turn, a straight, a left hairpin of radius ``hairpin_radius`` .. ``max_radius``
+    (the first one exactly ``hairpin_radius``), the straight back and a right quarter turn.
     The hairpin's legs are ``2 * radius`` apart, as in Hockenheim's 1.39 m hairpin (the
     tightest of the ten F1TENTH tracks), and a finger never meets another part of the loop.
     Use it to check that an MPC setting holds on corners tighter than the repo's tracks.
@@ -112,20 +113,28 @@ def generate_hairpin_track(
         num_hairpins: fingers (1 to 8), spread over the four sides.
         spacing: waypoint spacing (m).
         half_width: track half-width (m).
-        name: track name (default ``hairpin_<seed>``).
+        name: track name (default ``hairpin_<seed>``, or ``hairpin_<seed>_r<lo>-<hi>`` when
+            ``max_radius`` is not the default 3 m: the name :func:`~torchrl_warmstart.tracks.get_track`
+            regenerates it from).
+        max_radius: the other hairpins' largest radius (m, >= ``hairpin_radius``).
 
     Examples:
         >>> t = generate_hairpin_track(0, hairpin_radius=1.2)
         >>> 1.2 < float(t.curvature_radius().min()) < 1.4  # the +-2 m estimate of a 1.2 m arc
         True
+        >>> t = generate_hairpin_track(0, hairpin_radius=0.8, max_radius=1.0)
+        >>> t.name, round(float(t.curvature_radius(1).min()), 1)
+        ('hairpin_0_r0.8-1.0', 0.8)
     """
     if not 1 <= num_hairpins <= 8:
         raise ValueError(f"num_hairpins must be in 1..8, got {num_hairpins}")
     if hairpin_radius <= 0:
         raise ValueError(f"hairpin_radius must be positive, got {hairpin_radius}")
+    if max_radius < hairpin_radius:
+        raise ValueError(f"max_radius ({max_radius}) must be >= hairpin_radius ({hairpin_radius})")
     rng = np.random.default_rng(seed)
     corner = rng.uniform(3.0, 8.0, 4)
-    radii = np.r_[hairpin_radius, rng.uniform(hairpin_radius, 3.0, num_hairpins - 1)]
+    radii = np.r_[hairpin_radius, rng.uniform(hairpin_radius, max_radius, num_hairpins - 1)]
     sides = np.sort(rng.choice(np.repeat(np.arange(4), 2), size=num_hairpins, replace=False))
     fingers: list[list[tuple[float, float, float]]] = [[] for _ in range(4)]
     for r_h, side in zip(radii, sides):
@@ -149,5 +158,8 @@ def generate_hairpin_track(
         raise RuntimeError(f"generated hairpin track {seed} does not close ({closing:.3g} m)")
     xy = _resample_closed(pts[:-1], spacing)
     w = np.full(len(xy), half_width)
-    return Track(name or f"hairpin_{seed}", xy, w, w.copy(),
-                 f"generated_hairpin:{seed}:r={hairpin_radius:g}")
+    default = (f"hairpin_{seed}" if max_radius == 3.0
+               else f"hairpin_{seed}_r{hairpin_radius:.1f}-{max_radius:.1f}")
+    return Track(name or default, xy, w, w.copy(),
+                 f"generated_hairpin:{seed}:r={hairpin_radius:g}"
+                 + ("" if max_radius == 3.0 else f"-{max_radius:g}"))

@@ -98,8 +98,10 @@ def find_track_file(name: str, track_dir: str | os.PathLike | None = None) -> Tr
         f"track {name!r} not found. Searched: " + "; ".join(searched) + f". To fix: {fix}.")
 
 
-#: names of the generated hairpin tracks (:func:`~torchrl_warmstart.tracks.generate.generate_hairpin_track`)
-_HAIRPIN = re.compile(r"hairpin_(\d+)")
+#: names of the generated hairpin tracks (:func:`~torchrl_warmstart.tracks.generate.generate_hairpin_track`):
+#: ``hairpin_<seed>`` (tightest 1.2 m, others up to 3 m) or ``hairpin_<seed>_r<lo>-<hi>``
+#: (tightest exactly ``lo`` m, the others ``lo`` .. ``hi`` m)
+_HAIRPIN = re.compile(r"hairpin_(\d+)(?:_r(\d+(?:\.\d+)?)-(\d+(?:\.\d+)?))?")
 
 
 def get_track(name: str, track_dir: str | os.PathLike | None = None) -> Track:
@@ -110,6 +112,8 @@ def get_track(name: str, track_dir: str | os.PathLike | None = None) -> Track:
         'generated_0'
         >>> round(float(get_track("hairpin_3").curvature_radius(1).min()), 1)  # 1.2 m hairpins
         1.2
+        >>> round(float(get_track("hairpin_5_r0.9-1.0").curvature_radius(1).min()), 1)
+        0.9
     """
     match = _HAIRPIN.fullmatch(name)
     if match:
@@ -118,7 +122,10 @@ def get_track(name: str, track_dir: str | os.PathLike | None = None) -> Track:
         except TrackNotFoundError:
             from torchrl_warmstart.tracks.generate import generate_hairpin_track
 
-            return generate_hairpin_track(int(match.group(1)))
+            if match.group(2) is None:
+                return generate_hairpin_track(int(match.group(1)))
+            return generate_hairpin_track(int(match.group(1)), hairpin_radius=float(match.group(2)),
+                                          max_radius=float(match.group(3)), name=name)
         return load_track(loc.path, name=loc.name)
     loc = find_track_file(name, track_dir)
     return load_track(loc.path, name=loc.name)

@@ -1,4 +1,4 @@
-# The default stop rule. An absolute cost target (PRIMA's / SciPy's f_target), calibrated
+# The previous default stop rule (until issue 19; solver/stop=cost). An absolute cost target (PRIMA's / SciPy's f_target), calibrated
 # on the TRAINING tracks (Zandvoort, Sochi, Hockenheim): the median cost of the expert's
 # plans (conf/expert/cobyla.yaml: cap 400 from zeros, trust radius 0.5, no stop rule; the
 # configured cost: speed profile, k = 5 move blocking) at 300 states visited in closed
