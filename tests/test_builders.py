@@ -35,4 +35,4 @@ def test_env_from_config_uses_the_config_values():
     env = make_env(ENV, OmegaConf.merge(SOLVER, {"max_evals": 77}), [generate_track(0)], seed=0)
     assert env.transform.solver.max_evals == 77
     assert env.base_env.params.wheelbase == 2.89
-    assert float(env.action_spec.space.high[0, 0]) == pytest.approx(1.2)
+    assert float(env.action_spec.space.high[0, 0]) == pytest.approx(float(ENV.steer_max)) == pytest.approx(1.4)

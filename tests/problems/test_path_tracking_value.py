@@ -69,7 +69,8 @@ def _problem(stop):
 
     solver = OmegaConf.to_container(load_group("solver", "cobyla"), resolve=True)
     solver["stop"] = stop
-    return make_problem(OmegaConf.to_container(load_group("env", "f1tenth"), resolve=True), solver)
+    return make_problem(OmegaConf.to_container(load_group("env", "f1tenth"), resolve=True), solver,
+                        OmegaConf.to_container(load_group("expert", "cobyla"), resolve=True))
 
 
 def test_the_problem_wraps_a_near_target_solver_with_the_shipped_head(gen_track):
