@@ -32,7 +32,7 @@ SIDE_DIR = REPO / ".bench" / f"scipy-{SIDE_SCIPY}"
 
 
 def _track():
-    from torchrl_warmstart.tracks import get_track
+    from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
     shared = REPO.parent / "shared" / "tracks" / "f1tenth"
     return get_track("Zandvoort", shared if shared.is_dir() else None)
@@ -51,7 +51,8 @@ def _states(track, n: int, seed: int = 0):
 
 def bench_solves(backend: str, caps, n_states: int, reps: int) -> dict:
     """Median ms per cap-bound solve, per cap."""
-    from torchrl_warmstart.mpc import CobylaSolver, PathTrackingQuery
+    from torchrl_warmstart.mpc import CobylaSolver
+    from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 
     track = _track()
     states = _states(track, n_states)
@@ -73,7 +74,8 @@ def bench_solves(backend: str, caps, n_states: int, reps: int) -> dict:
 
 
 def bench_cost_eval(n: int = 3000) -> dict:
-    from torchrl_warmstart.mpc.costs import PathTrackingCost, path_tracking_cost_reference
+    from torchrl_warmstart.problems.path_tracking.cost import (PathTrackingCost,
+                                                               path_tracking_cost_reference)
 
     track = _track()
     cost = PathTrackingCost(track)
@@ -100,7 +102,7 @@ def bench_cost_eval(n: int = 3000) -> dict:
 
 def _numpy_local_cost_time(track, state, n):
     """A vectorized-per-step numpy cost with a local waypoint window (no numba)."""
-    from torchrl_warmstart.dynamics import bicycle_rollout_np
+    from torchrl_warmstart.problems.vehicle.dynamics import bicycle_rollout_np
 
     xy, d, il2 = track.xy, track.seg_d, track.seg_inv_len2
     seg0 = track.frame(state).segment
@@ -129,7 +131,8 @@ def bench_warmstarts(cap: int, steps: int) -> dict:
     import torch
     from torchrl.envs import TransformedEnv
 
-    from torchrl_warmstart.envs import MPCTransform, PathTrackingEnv
+    from torchrl_warmstart.envs import MPCTransform
+    from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
     from torchrl_warmstart.mpc import CobylaSolver, PreviousSolutionWarmStart, ZerosWarmStart
 
     track = _track()

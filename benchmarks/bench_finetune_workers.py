@@ -41,7 +41,7 @@ def _cfg(frames: int, workers: int, fpb: int, sync: bool) -> dict:
 def run(frames: int, workers: int, fpb: int, sync: bool = True, seed: int = 0) -> dict:
     import torch
 
-    from torchrl_warmstart.finetune_builders import run_finetune
+    from torchrl_warmstart.config.finetune_builders import run_finetune
     from torchrl_warmstart.learning.policy import make_policy
 
     torch.manual_seed(seed)

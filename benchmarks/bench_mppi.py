@@ -48,7 +48,7 @@ def _require_pytorch_mppi() -> None:
 
 def _scenes(nav_map) -> dict[str, np.ndarray]:
     """A state 5 m before the obstacle closest to the centerline, and the left spawn."""
-    from torchrl_warmstart.maps.geometry import road_offset
+    from torchrl_warmstart.problems.navigation.maps.geometry import road_offset
 
     t = nav_map.to_tensors(dtype=torch.float64)
     centers = torch.as_tensor(np.array([p.mean(0) for p in nav_map.obstacles]))
@@ -69,9 +69,9 @@ def _scenes(nav_map) -> dict[str, np.ndarray]:
 def _make(args, nav_map):
     from pytorch_mppi import MPPI
 
-    from torchrl_warmstart.dynamics import BicycleParams, bicycle_step_torch
+    from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_step_torch
     from torchrl_warmstart.mpc.mppi import MPPISolver
-    from torchrl_warmstart.mpc.nav_costs import navigation_step_cost
+    from torchrl_warmstart.problems.navigation.cost import navigation_step_cost
 
     sigma = (0.3, 1.5)
     ours = MPPISolver(horizon=args.horizon, num_samples=args.samples, iterations=1,
@@ -174,8 +174,8 @@ def main(argv=None) -> int:
     _require_pytorch_mppi()
     import pytorch_mppi
 
-    from torchrl_warmstart.maps import get_map
-    from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+    from torchrl_warmstart.problems.navigation.maps import get_map
+    from torchrl_warmstart.problems.navigation.query import NavigationQuery
 
     torch.set_num_threads(args.threads)
     nav_map = get_map(args.map)

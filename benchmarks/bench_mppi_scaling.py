@@ -36,8 +36,8 @@ def _solvers(samples, iterations, devices):
 
 
 def _query():
-    from torchrl_warmstart.maps import get_map
-    from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+    from torchrl_warmstart.problems.navigation.maps import get_map
+    from torchrl_warmstart.problems.navigation.query import NavigationQuery
 
     sys.path.insert(0, __file__.rsplit("/", 1)[0])
     from bench_mppi import _scenes  # the same scene as the MPPI speed benchmark

@@ -31,7 +31,7 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
     """One closed-loop lap with the ``start`` warm start (``previous`` | ``zeros``)."""
     import torch
 
-    from torchrl_warmstart.envs import PathTrackingEnv
+    from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 
     env = PathTrackingEnv(track, seed=seed, v0=0.0)
     td = env.reset()
@@ -56,7 +56,7 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
 
 def main(argv=None) -> int:
     from torchrl_warmstart.mpc import CobylaSolver, make_stop_rule
-    from torchrl_warmstart.tracks import get_track
+    from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--tracks", nargs="+", default=["Zandvoort", "Sochi", "Hockenheim"])

@@ -86,8 +86,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from torchrl_warmstart.mpc import CobylaSolver, NoStop, make_stop_rule
-    from torchrl_warmstart.mpc.calibration import closed_loop_queries
-    from torchrl_warmstart.tracks import get_track
+    from torchrl_warmstart.problems.path_tracking.calibration import closed_loop_queries
+    from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
     t_start = time.perf_counter()
     rng = np.random.default_rng(0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_warmstart.tracks import Track, generate_track, get_track
+from torchrl_warmstart.problems.path_tracking.tracks import Track, generate_track, get_track
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_TRACKS = REPO.parent / "shared" / "tracks" / "f1tenth"

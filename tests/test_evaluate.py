@@ -7,10 +7,10 @@ import pytest
 from omegaconf import OmegaConf
 
 from torchrl_warmstart.config import load_group
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.evaluate import evaluate
 from torchrl_warmstart.problems import Episode, make_problem
-from torchrl_warmstart.problems.path_tracking import PathTrackingProblem
+from torchrl_warmstart.problems.path_tracking.problem import PathTrackingProblem
 
 RECORD_FIELDS = PathTrackingProblem.record_fields
 evaluate_laps = evaluate

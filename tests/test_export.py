@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from torchrl_warmstart import export as export_mod
-from torchrl_warmstart.envs.navigation import navigation_observation_size
+from torchrl_warmstart.problems.navigation.env import navigation_observation_size
 from torchrl_warmstart.export import (ExportedWarmStart, check_export, export_policy,
                                       load_exported, main)
 from torchrl_warmstart.learning.checkpoint import save_checkpoint

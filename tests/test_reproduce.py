@@ -9,7 +9,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from torchrl_warmstart.builders import ConfigError
+from torchrl_warmstart.config.builders import ConfigError
 from torchrl_warmstart.reproduce import plan_jobs, reproduce
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")

@@ -12,7 +12,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
-from torchrl_warmstart.builders import ConfigError
+from torchrl_warmstart.config.builders import ConfigError
 from torchrl_warmstart.learning.checkpoint import load_policy
 from torchrl_warmstart.train import run_training
 

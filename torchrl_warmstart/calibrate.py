@@ -4,7 +4,8 @@ The expert (the configured problem's ``make_expert()``: the expert group's cap a
 radius, zeros start, no stop rule) solves at states visited in closed loop on the TRAINING tracks by the
 fast MPC (cap 100, the paper's stop rule, previous-solution start); the quantiles of the
 expert's ``(cost, quality)`` give the thresholds of ``conf/solver/stop/*.yaml``
-(:func:`torchrl_warmstart.mpc.calibration.calibrate_stop`). The solvers are built from
+(:func:`torchrl_warmstart.problems.path_tracking.calibration.calibrate_stop`). The solvers are
+built from
 ``conf/env/<env>.yaml`` and ``conf/solver/<solver>.yaml`` through the problem, so the
 calibration follows the configured cost (weights, speed profile, move blocking).
 
@@ -23,9 +24,10 @@ from typing import Sequence
 
 import numpy as np
 
-from torchrl_warmstart._logging import atomic_write
-from torchrl_warmstart.mpc.calibration import (TRAIN_TRACKS, calibrate_stop, closed_loop_queries,
-                                               expert_plan_stats)
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.problems.path_tracking.calibration import (TRAIN_TRACKS, calibrate_stop,
+                                                                  closed_loop_queries,
+                                                                  expert_plan_stats)
 
 __all__ = ["main"]
 

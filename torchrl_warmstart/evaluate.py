@@ -2,7 +2,7 @@
 
 For every (scene, method, cap, seed) and each of the scene's starts (one lap of a track;
 every spawn of a map) one episode is driven by the one runner
-(:func:`torchrl_warmstart.runner.run_episode`). A cap is the solver's budget: COBYLA's
+(:func:`torchrl_warmstart.problems.runner.run_episode`). A cap is the solver's budget: COBYLA's
 evaluation cap, MPPI's sample count. Everything is validated before the first episode
 (scene names, method names, caps, seeds, the checkpoint and its fit to the env), each
 episode's result is written as soon as it finishes, and re-running the same command in
@@ -29,13 +29,15 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
-from torchrl_warmstart.learning.pretrained import is_pretrained, pretrained_card, resolve_checkpoint
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.learning.pretrained import (is_pretrained, pretrained_card,
+                                                   resolve_checkpoint)
 from torchrl_warmstart.problems import Episode, Problem, make_problem
-from torchrl_warmstart.run_info import config_hash, run_metadata
-from torchrl_warmstart.runner import run_episode
-from torchrl_warmstart.warmstarts import WARMSTARTS, load_learned, make_warmstart
+from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
 
 __all__ = ["evaluate", "validate_evaluation", "episode_stem", "main"]
 

@@ -53,7 +53,8 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.checkpoint import load_policy
 from torchrl_warmstart.learning.policy import WarmStartMLP
 

@@ -54,13 +54,14 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems import make_problem
-from torchrl_warmstart.runner import run_episode
-from torchrl_warmstart.warmstarts import make_warmstart
-from torchrl_warmstart.run_info import run_metadata
+from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.config.warmstarts import make_warmstart
+from torchrl_warmstart.infra.run_info import run_metadata
 
 __all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
            "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]

@@ -31,10 +31,11 @@ from typing import Any, Sequence
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.builders import ConfigError
-from torchrl_warmstart.executors import TaskExecutor, make_executor
-from torchrl_warmstart.run_info import config_hash, run_metadata
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.config.builders import ConfigError
+from torchrl_warmstart.infra.executors import TaskExecutor, make_executor
+from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 
 __all__ = ["Job", "LAUNCHERS", "plan_jobs", "run_jobs", "make_launcher", "reproduce", "main"]
 
@@ -120,7 +121,7 @@ def run_jobs(jobs: list[Job], n_jobs: int, out_dir: Path, record: dict,
     """Runs ``jobs``: the ``first`` ones one by one, then the rest ``n_jobs`` at a time;
     rewrites ``reproduce.json`` after each. A failed job is recorded and the rest go on.
 
-    With an ``executor`` (e.g. submitit on SLURM, see :mod:`torchrl_warmstart.executors`)
+    With an ``executor`` (e.g. submitit on SLURM, see :mod:`torchrl_warmstart.infra.executors`)
     each job runs as one of its tasks instead of a subprocess of this process."""
     from tqdm.auto import tqdm
 

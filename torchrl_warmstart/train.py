@@ -26,13 +26,14 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.config import validate_structure
-from torchrl_warmstart.errors import ConfigError
-from torchrl_warmstart.loggers import log_metrics, make_logger
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.loggers import log_metrics, make_logger
 from torchrl_warmstart.problems import Problem, make_problem
-from torchrl_warmstart.run_info import config_hash, run_metadata
-from torchrl_warmstart.warmstarts import WARMSTARTS
+from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.config.warmstarts import WARMSTARTS
 
 __all__ = ["run_training", "validate_config", "results_key", "main"]
 
@@ -95,7 +96,7 @@ def validate_config(c: dict) -> Problem:
               "buffer.batch_size", "buffer.capacity", "bc.epochs", "bc.batch_size"):
         _int_at_least(c, k, 1)
     problem.gate_threshold()
-    from torchrl_warmstart.executors import check_executor
+    from torchrl_warmstart.infra.executors import check_executor
 
     try:
         check_executor(str(c["data"]["executor"]))
@@ -210,7 +211,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
     """
     from torchrl_warmstart.evaluate import evaluate
-    from torchrl_warmstart.finetune_builders import run_finetune
+    from torchrl_warmstart.config.finetune_builders import run_finetune
     from torchrl_warmstart.learning.bc import train_bc
     from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
     from torchrl_warmstart.learning.expert import load_expert_data
@@ -219,8 +220,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     c: dict[str, Any] = validate_structure(cfg)
     run_dir = Path(run_dir)
     problem = validate_config(c)
-    from torchrl_warmstart.finetune_builders import make_finetune_settings
-    from torchrl_warmstart.run_lock import acquire_run_lock
+    from torchrl_warmstart.config.finetune_builders import make_finetune_settings
+    from torchrl_warmstart.infra.locking import acquire_run_lock
 
     try:
         make_finetune_settings(c["collector"], int(c["seed"]))

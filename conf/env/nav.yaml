@@ -1,4 +1,4 @@
-# The obstacle-map navigation plant (Domain B, torchrl_warmstart.envs.navigation).
+# The obstacle-map navigation plant (Domain B, torchrl_warmstart.problems.navigation.env).
 # Built by torchrl_warmstart.builders_nav (make_maps / make_nav_plant / make_nav_env).
 name: navigation
 map_dir: null              # a directory with train/ and test/ map JSONs; null: assets/maps

@@ -23,7 +23,7 @@ rhobeg: 0.1                # initial trust radius, in units of the control bound
                            # k = 5 costs by < 0.2x, with no consistent direction: bench_warm.py)
 rhoend: 1.0e-4
 v_ref: 10.0                # m/s: the speed reference's cap
-# Curvature-limited speed reference (torchrl_warmstart/tracks/speed_profile.py): v(s) =
+# Curvature-limited speed reference (torchrl_warmstart/problems/path_tracking/tracks/speed_profile.py): v(s) =
 # min(v_ref, sqrt(a_lat_max R(s))), then a backward pass so that it never asks for more than
 # a_brake of deceleration (it slows before a corner, beyond the 5 m horizon). Why (measured
 # on the training tracks and generated 1.2 m hairpins, cap 100, from rest): the kinematic

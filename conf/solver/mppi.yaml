@@ -1,5 +1,5 @@
 # Batched torch MPPI navigation MPC (Domain B): torchrl_warmstart.mpc.mppi.MPPISolver on
-# the navigation model torchrl_warmstart.mpc.nav_model.NavigationMPPIModel.
+# the navigation model torchrl_warmstart.problems.navigation.model.NavigationMPPIModel.
 # The policy's guess is its nominal sequence; one solve = `iterations` MPPI updates of
 # `num_samples` sampled sequences each.
 name: mppi
@@ -11,7 +11,7 @@ temperature: 1.0           # lambda of the softmax weights (cost units)
 noise_sigma: [0.3, 1.5]    # std of the (steer rad, throttle m/s^2) perturbations
 perturbation_cost: false   # the paper's objective only (no information-theoretic term)
 v_ref: 8.0                 # m/s
-# Per-step weights (torchrl_warmstart.mpc.nav_costs.NavCostWeights; vehicle_radius comes
+# Per-step weights (torchrl_warmstart.problems.navigation.cost.NavCostWeights; vehicle_radius comes
 # from env.vehicle_radius): obstacles and borders dominate (100 per step in contact plus
 # a squared hinge in the margin), the goal term pulls the last 3 steps forward.
 weights:

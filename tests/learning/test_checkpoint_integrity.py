@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchrl_warmstart import _logging
-from torchrl_warmstart._logging import DiskFullError, atomic_write, atomic_write_bytes
+from torchrl_warmstart.infra import io as _logging
+from torchrl_warmstart.infra.io import DiskFullError, atomic_write, atomic_write_bytes
 from torchrl_warmstart.learning.checkpoint import load_checkpoint, load_policy, save_checkpoint
 from torchrl_warmstart.learning.finetune_state import load_finetune_state, save_finetune_state
 from torchrl_warmstart.learning.policy import make_policy

@@ -18,12 +18,13 @@ from torchrl.envs.utils import check_env_specs
 from torchrl.modules import Actor, ValueOperator
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
-from torchrl_warmstart.envs import MPCTransform, PathTrackingEnv
+from torchrl_warmstart.envs import MPCTransform
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 from torchrl_warmstart.learning.dagger import (DAggerDDPGLoss, align_expert_labels,
                                                ensure_expert_keys, make_gated_replay_buffer)
-from torchrl_warmstart.learning.dagger_gate import DAggerGate
+from torchrl_warmstart.envs.dagger_gate import DAggerGate
 from torchrl_warmstart.mpc import CobylaSolver
-from torchrl_warmstart.tracks import generate_track
+from torchrl_warmstart.problems.path_tracking.tracks import generate_track
 
 H, N_OBS, B = 4, 5, 6
 U_HIGH = torch.tensor([1.2, 5.0])

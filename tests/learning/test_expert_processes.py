@@ -16,7 +16,7 @@ import pytest
 from torchrl_warmstart.learning import expert as expert_mod
 from torchrl_warmstart.learning.expert import (COLLECTION, MANIFEST, collect_expert_data,
                                                load_expert_data)
-from torchrl_warmstart.locking import DirectoryLock, DirectoryLockedError
+from torchrl_warmstart.infra.locking import DirectoryLock, DirectoryLockedError
 
 REPO = Path(__file__).resolve().parents[2]
 EXPERT = dict(track_names=["generated_0"], num_pairs=40, shard_size=20,

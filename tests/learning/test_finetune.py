@@ -7,7 +7,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
-from torchrl_warmstart import finetune_builders as fb
+from torchrl_warmstart.config import finetune_builders as fb
 from torchrl_warmstart.learning.finetune import STATE_FILE, FinetuneSettings, finetune
 from torchrl_warmstart.learning.finetune_state import FinetuneStateError, load_finetune_state
 from torchrl_warmstart.learning.policy import make_policy

@@ -9,7 +9,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.checkpoint import load_policy
 from torchrl_warmstart.learning.pretrained import (list_pretrained, pretrained_card,
                                                    pretrained_dir, publish_pretrained,

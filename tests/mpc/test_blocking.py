@@ -3,7 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torchrl_warmstart.mpc import CobylaSolver, MoveBlocking, NoStop, PathTrackingQuery
+from torchrl_warmstart.mpc import CobylaSolver, MoveBlocking, NoStop
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.blocking import interpolation_basis
 from torchrl_warmstart.mpc.cobyla import _run_scipy_fortran, _Stop
 

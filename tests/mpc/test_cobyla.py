@@ -6,8 +6,9 @@ import numba
 import numpy as np
 import pytest
 
-from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, PathTrackingQuery,
-                                   SolverDivergedError, SolveStatus, available_backends)
+from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, SolverDivergedError,
+                                   SolveStatus, available_backends)
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 
 
 def _query(track, s=20.0, dy=0.0, dyaw=0.0, v=8.0):

@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_warmstart.dynamics import BicycleParams, bicycle_rollout_torch
-from torchrl_warmstart.maps import NavMap, get_map, polygon_sdf
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_rollout_torch
+from torchrl_warmstart.problems.navigation.maps import NavMap, get_map, polygon_sdf
 from torchrl_warmstart.mpc.cobyla import SolverDivergedError
 from torchrl_warmstart.mpc.mppi import MPPISolver, resolve_device
-from torchrl_warmstart.mpc.nav_model import fast_bicycle_rollout
-from torchrl_warmstart.mpc.nav_costs import (NavCostWeights, local_map, navigation_cost,
-                                             navigation_cost_terms, navigation_step_cost)
-from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+from torchrl_warmstart.problems.navigation.model import fast_bicycle_rollout
+from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_map, navigation_cost,
+                                                        navigation_cost_terms,
+                                                        navigation_step_cost)
+from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.mpc.solver import Solver, SolveStatus
 
 

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from torchrl_warmstart.maps import get_map
+from torchrl_warmstart.problems.navigation.maps import get_map
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
 from torchrl_warmstart.mpc.mppi import MPPISolver
-from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.solver import Solver
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import yaml
 
-from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, PathTrackingQuery,
-                                   QualityAndCost, QualityBelow, SolveStatus, make_stop_rule)
+from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, QualityAndCost, QualityBelow,
+                                   SolveStatus, make_stop_rule)
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.stop import stop_rule_config
-from torchrl_warmstart.tracks import Track
+from torchrl_warmstart.problems.path_tracking.tracks import Track
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "solver"
 STOP_DIR = CONF / "stop"
@@ -112,8 +113,9 @@ def test_legacy_flags_map_onto_rules():
 
 
 def test_calibration_reads_thresholds_off_expert_plans(gen_track):
-    from torchrl_warmstart.mpc.calibration import (calibrate_stop, closed_loop_queries,
-                                                   expert_plan_stats)
+    from torchrl_warmstart.problems.path_tracking.calibration import (calibrate_stop,
+                                                                      closed_loop_queries,
+                                                                      expert_plan_stats)
 
     driver = CobylaSolver(max_evals=30, blocking=3)
     queries, guesses = closed_loop_queries(gen_track, driver, n_states=8, max_steps=40)

@@ -24,7 +24,7 @@ from torchrl_warmstart.envs.mpc_transform import MPC_KEYS
 from torchrl_warmstart.learning.expert import collect_expert_data, load_expert_data
 from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
 from torchrl_warmstart.problems import Episode, Problem, available_problems, make_problem
-from torchrl_warmstart.runner import run_episode
+from torchrl_warmstart.problems.runner import run_episode
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["conf_dir", "load_group"]
 

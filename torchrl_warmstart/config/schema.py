@@ -9,7 +9,7 @@ are validated by their problem (:mod:`torchrl_warmstart.problems`).
 :func:`validate_structure` merges a composed config into :class:`TrainConfig`: an unknown
 key (``+bogus_key=1``), a wrong type (``env.train_tracks=generated_0``, a string where a
 list is needed) or a value out of range fails at start-up with a
-:class:`~torchrl_warmstart.errors.ConfigError` naming the key and what is allowed.
+:class:`~torchrl_warmstart.infra.errors.ConfigError` naming the key and what is allowed.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from typing import Any, Optional
 from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["DataConfig", "PolicyConfig", "LossConfig", "BufferConfig", "CollectorConfig",
            "BCConfig", "LoggerConfig", "AblationConfig", "EvalConfig", "TrainConfig",
@@ -260,7 +260,7 @@ def validate_structure(cfg: Any) -> dict:
         >>> validate_structure({"env": {}, "solver": {}, "expert": {}, "bogus_key": 1})
         Traceback (most recent call last):
         ...
-        torchrl_warmstart.errors.ConfigError: unknown config key 'bogus_key' ...
+        torchrl_warmstart.infra.errors.ConfigError: unknown config key 'bogus_key' ...
     """
     try:
         # plain values: a composed node keeps its own (possibly unstructured) flags

@@ -52,9 +52,9 @@ class MPCTransform(Transform):
     Examples:
         >>> from torchrl.envs import TransformedEnv
         >>> from torchrl.envs.utils import check_env_specs
-        >>> from torchrl_warmstart.envs.path_tracking import PathTrackingEnv
+        >>> from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
         >>> from torchrl_warmstart.mpc import CobylaSolver
-        >>> from torchrl_warmstart.tracks import generate_track
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> env = TransformedEnv(PathTrackingEnv(generate_track(0), seed=0),
         ...                      MPCTransform(CobylaSolver(max_evals=20)))
         >>> check_env_specs(env)

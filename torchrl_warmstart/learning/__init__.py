@@ -10,7 +10,6 @@ from torchrl_warmstart.learning.checkpoint import load_checkpoint, load_policy, 
 from torchrl_warmstart.learning.critic import GuessCritic, make_critic
 from torchrl_warmstart.learning.dagger import (DAggerDDPGLoss, align_expert_labels,
                                                ensure_expert_keys, make_gated_replay_buffer)
-from torchrl_warmstart.learning.dagger_gate import DAggerGate
 from torchrl_warmstart.learning.expert import collect_expert_data, load_expert_data
 from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
 from torchrl_warmstart.learning.finetune import (FinetuneOptimizers, FinetuneSettings, finetune,
@@ -19,7 +18,6 @@ from torchrl_warmstart.learning.policy import ObservationNormalizer, WarmStartML
 
 __all__ = [
     "DAggerDDPGLoss",
-    "DAggerGate",
     "FinetuneOptimizers",
     "FinetuneSettings",
     "GuessCritic",

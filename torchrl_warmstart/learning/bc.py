@@ -24,7 +24,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.checkpoint import save_checkpoint
 from torchrl_warmstart.learning.policy import WarmStartMLP
 

@@ -27,7 +27,8 @@ from typing import Any, Mapping
 import torch
 from tensordict.nn import TensorDictModule
 
-from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.policy import WarmStartMLP, make_policy
 
 __all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "TRAIN_HINT", "save_checkpoint",

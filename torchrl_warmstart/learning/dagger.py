@@ -4,7 +4,7 @@ The loss is ``L = lambda * L_actor + (1 - lambda) * L_imitation`` (Li et al., "F
 Model Predictive Control via Self-Supervised Initialization Learning"): the DDPG actor
 loss (the critic's value of the guess) and the mean squared error between the actor's
 guess and the expert solver's solution, the latter taken only over the samples the
-:class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` labelled (those whose
+:class:`~torchrl_warmstart.envs.dagger_gate.DAggerGate` labelled (those whose
 guess was worse than its threshold).
 
 Where the labels live. The gate writes its outputs into ``"next"`` (like the MPC
@@ -32,7 +32,8 @@ from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayB
 from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.objectives import DDPGLoss
 
-from torchrl_warmstart._logging import check_free_space, get_logger
+from torchrl_warmstart.infra.io import check_free_space
+from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = [
     "DAggerDDPGLoss",
@@ -49,7 +50,7 @@ log = get_logger(__name__)
 GUESS_QUALITY_KEY = "guess_quality"
 #: its name before the domain-neutral rename (path tracking's accumulated ``|xte|``)
 _LEGACY_QUALITY_KEY = "guess_xte"
-#: the entries :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes under
+#: the entries :class:`~torchrl_warmstart.envs.dagger_gate.DAggerGate` writes under
 #: ``"expert"``, with their per-sample shapes (``H`` for ``"solution"``) and dtypes
 EXPERT_KEYS = ("solution", "valid", GUESS_QUALITY_KEY, "solve_time")
 
@@ -340,7 +341,7 @@ def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2,
     Fills ``("expert", "solution")`` (zeros, ``batch + (H, 2)``), ``("expert", "valid")``
     (``False``, ``batch + (1,)``), ``("expert", quality_key)`` and ``("expert",
     "solve_time")`` (zeros, ``batch + (1,)``) — everything
-    :class:`~torchrl_warmstart.learning.dagger_gate.DAggerGate` writes — at the root
+    :class:`~torchrl_warmstart.envs.dagger_gate.DAggerGate` writes — at the root
     and, when ``td`` has a ``"next"`` entry, under ``"next"`` too, so that a rollout of an
     ungated env has the layout of a gated one. Existing entries are left alone; a
     ``("expert", "guess_xte")`` entry (the quality's former name) counts as the quality.
@@ -437,7 +438,7 @@ def make_gated_replay_buffer(capacity: int, batch_size: int,
         batch_size: the default ``sample()`` size.
         scratch_dir: memory-map the storage into this folder (``None``: in memory); the
             free space for the full capacity is checked when the files are created (a
-            :class:`~torchrl_warmstart._logging.DiskFullError` instead of a SIGBUS later).
+            :class:`~torchrl_warmstart.infra.io.DiskFullError` instead of a SIGBUS later).
         prefetch: number of batches sampled ahead in a background thread.
 
     Returns:

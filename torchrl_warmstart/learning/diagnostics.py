@@ -30,7 +30,7 @@ from typing import Any, Sequence
 
 import torch
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["finetune_diagnostics", "diagnostics_table", "main"]
 

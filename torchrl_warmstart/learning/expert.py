@@ -57,9 +57,10 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.executors import TaskExecutor, check_executor, make_executor
-from torchrl_warmstart.locking import DirectoryLock
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.executors import TaskExecutor, check_executor, make_executor
+from torchrl_warmstart.infra.locking import DirectoryLock
 
 if TYPE_CHECKING:  # pragma: no cover
     from torchrl_warmstart.problems import Problem
@@ -105,7 +106,7 @@ def _collect_shard(config: dict, problem: "Problem", index: int, n_pairs: int, p
     in turn through the episode runner, from all-zero guesses.
     """
     from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
-    from torchrl_warmstart.runner import rollout_episode
+    from torchrl_warmstart.problems.runner import rollout_episode
 
     if in_worker:
         torch.set_num_threads(1)
@@ -345,10 +346,10 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         shard_size: pairs per shard (the last shard may be smaller).
         progress_bar: tqdm bar over pairs (advanced per shard with workers).
         executor: where the shards run: ``"local"`` (loky processes that die with this
-            one), ``"ray"``, ``"submitit"`` (see :mod:`torchrl_warmstart.executors`), or a
-            built :class:`~torchrl_warmstart.executors.TaskExecutor` (left open).
+            one), ``"ray"``, ``"submitit"`` (see :mod:`torchrl_warmstart.infra.executors`), or a
+            built :class:`~torchrl_warmstart.infra.executors.TaskExecutor` (left open).
             The shards' bytes do not depend on it.
-        executor_options: :func:`~torchrl_warmstart.executors.make_executor` keywords
+        executor_options: :func:`~torchrl_warmstart.infra.executors.make_executor` keywords
             (``ray_address``, ``submitit``); submitit's job files default to
             ``out_dir/submitit``.
         lock_timeout_s: how long to wait for another collection into ``out_dir`` (None:
@@ -373,7 +374,7 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         >>> len(load_expert_data(out))  # doctest: +SKIP
         100
     """
-    from torchrl_warmstart.run_info import config_hash, run_metadata
+    from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 
     if isinstance(track_names, str):
         track_names = [track_names]

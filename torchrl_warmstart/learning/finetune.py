@@ -9,7 +9,7 @@ buffer, and ``utd_ratio`` gradient updates per collected frame train the
 :class:`~torchrl.objectives.DDPGLoss` with the imitation term on gated expert labels),
 followed by a :class:`~torchrl.objectives.SoftUpdate` of the target networks.
 
-Nothing here reads a config: :mod:`torchrl_warmstart.finetune_builders` turns one into
+Nothing here reads a config: :mod:`torchrl_warmstart.config.finetune_builders` turns one into
 the objects and the :class:`FinetuneSettings`.
 
 With ``num_workers > 1`` the env steps (one MPC solve each, plus the DAgger expert's
@@ -43,7 +43,7 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.objectives import LossModule, SoftUpdate
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.dagger import ensure_expert_keys
 from torchrl_warmstart.learning.finetune_state import (buffer_state, load_buffer_state,
                                                        load_finetune_state, rng_state,
@@ -293,7 +293,7 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
             the fix).
 
     Examples:
-        >>> from torchrl_warmstart import finetune_builders as fb  # doctest: +SKIP
+        >>> from torchrl_warmstart.config import finetune_builders as fb  # doctest: +SKIP
         >>> parts = fb.make_finetune_parts(cfg, policy, seed=0, lambda_=0.02)  # doctest: +SKIP
         >>> finetune(**parts, run_dir="runs/x")  # doctest: +SKIP
     """

@@ -18,7 +18,7 @@ The file is an envelope ``{"format", "version", "sha256", "payload"}`` whose pay
 the ``torch.save`` bytes of that state: a truncated or overwritten file is detected on
 load and reported with its path and the fix (delete it, or run with ``resume=false``).
 It is written atomically after a free-space check, so a full disk raises a clear
-:class:`~torchrl_warmstart._logging.DiskFullError` and leaves the previous resume point
+:class:`~torchrl_warmstart.infra.io.DiskFullError` and leaves the previous resume point
 intact.
 """
 from __future__ import annotations
@@ -37,7 +37,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 
-from torchrl_warmstart._logging import atomic_write_bytes, get_logger
+from torchrl_warmstart.infra.io import atomic_write_bytes
+from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["FINETUNE_STATE_FORMAT", "FinetuneStateError", "save_finetune_state",
            "load_finetune_state", "rng_state", "set_rng_state", "buffer_state",

@@ -17,7 +17,7 @@ import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["ObservationNormalizer", "WarmStartMLP", "make_policy", "DEFAULT_HIDDEN"]
 

@@ -28,8 +28,9 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "publish_pretrained", "main"]

@@ -2,22 +2,16 @@
 
 The solvers know nothing of TorchRL nor of any domain: COBYLA minimizes an objective
 ``z -> (cost, quality)``, MPPI samples an :class:`MPPIModel`; the problem-specific
-models (path-tracking cost, navigation model) live beside them until a problem builds them.
+models (path-tracking cost, navigation model) live in their problem's package.
 """
 from __future__ import annotations
 
 from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
                                           available_backends)
 from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
-from torchrl_warmstart.mpc.nav_model import (NavigationContext, NavigationMPPIModel,
-                                             fast_bicycle_rollout)
-from torchrl_warmstart.mpc.nav_problem import NavigationQuery
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.blocking import MoveBlocking
-from torchrl_warmstart.mpc.costs import (CostWeights, PathTrackingCost, PathTrackingObjective,
-                                         path_tracking_cost)
 from torchrl_warmstart.mpc.objective import Objective
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
 from torchrl_warmstart.mpc.stop import (CostBelow, NoStop, QualityAndCost, QualityBelow, StopRule,
                                         make_stop_rule)
@@ -28,27 +22,18 @@ __all__ = [
     "COBYLA_BACKENDS",
     "PORTFOLIO_CANDIDATES",
     "available_backends",
-    "fast_bicycle_rollout",
     "make_stop_rule",
-    "path_tracking_cost",
     "shift_solution",
     "with_portfolio",
     "CobylaSolver",
     "CostBelow",
-    "CostWeights",
     "FunctionalMPPIModel",
     "GuessSanitizer",
     "MPPIModel",
     "MPPISolver",
     "MoveBlocking",
-    "NavigationContext",
-    "NavigationMPPIModel",
-    "NavigationQuery",
     "NoStop",
     "Objective",
-    "PathTrackingCost",
-    "PathTrackingObjective",
-    "PathTrackingQuery",
     "PortfolioSolver",
     "PreviousSolutionWarmStart",
     "QualityAndCost",

@@ -1,7 +1,8 @@
 """Derivative-free MPC: COBYLA (and kin) on any objective ``z -> (cost, quality)``.
 
 The solver sees an :class:`~torchrl_warmstart.mpc.objective.Objective` only (path
-tracking is :class:`~torchrl_warmstart.mpc.costs.PathTrackingObjective`); optionally it
+tracking is :class:`~torchrl_warmstart.problems.path_tracking.cost.PathTrackingObjective`);
+optionally it
 searches ``k`` move-blocking knots instead of every step
 (:mod:`~torchrl_warmstart.mpc.blocking`).
 
@@ -166,8 +167,8 @@ class CobylaSolver(SymmetricBounds):
             objective's arguments when ``objective`` is ``None``.
 
     Examples:
-        >>> from torchrl_warmstart.mpc.problem import PathTrackingQuery
-        >>> from torchrl_warmstart.tracks import generate_track
+        >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> track = generate_track(0)
         >>> solver = CobylaSolver(max_evals=100, blocking=5)
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
@@ -194,8 +195,9 @@ class CobylaSolver(SymmetricBounds):
         if objective is None:
             # Legacy shim: builds the path-tracking objective from the old keyword
             # arguments; it goes once the problems/ layer builds the objective.
-            from torchrl_warmstart.dynamics import BicycleParams
-            from torchrl_warmstart.mpc.costs import CostWeights, PathTrackingObjective
+            from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+            from torchrl_warmstart.problems.path_tracking.cost import (CostWeights,
+                                                                       PathTrackingObjective)
 
             objective = PathTrackingObjective(
                 horizon=horizon, steer_max=steer_max, throttle_max=throttle_max,

@@ -15,7 +15,7 @@ scores them ``[K]``, ``quality`` is the problem's plan-quality measure. As in
 ``pytorch_mppi``, a problem can also be given as plain functions
 (:class:`FunctionalMPPIModel`: batched ``dynamics``, ``running_cost``, optional
 ``terminal_cost``). The navigation problem of Domain B is
-:class:`~torchrl_warmstart.mpc.nav_model.NavigationMPPIModel`.
+:class:`~torchrl_warmstart.problems.navigation.model.NavigationMPPIModel`.
 
 All ``K`` rollouts and their costs are evaluated at once (float32 by default, on CUDA
 when asked); the model decides how its rollout avoids a Python loop over the horizon.
@@ -187,8 +187,8 @@ class MPPISolver(SymmetricBounds):
             when no model is given (compatibility; see above).
 
     Examples:
-        >>> from torchrl_warmstart.maps import generate_map
-        >>> from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+        >>> from torchrl_warmstart.problems.navigation.maps import generate_map
+        >>> from torchrl_warmstart.problems.navigation.query import NavigationQuery
         >>> m = generate_map(0)
         >>> solver = MPPISolver(num_samples=64, seed=0)  # the navigation model
         >>> q = NavigationQuery.from_map(m, m.spawn_states(v0=5.0)[0])
@@ -256,9 +256,9 @@ class MPPISolver(SymmetricBounds):
     def _navigation_model(u_max, steer_max, throttle_max, weights, params, v_ref):
         # Compatibility shim: MPPISolver(...) without a model is the navigation MPC, as
         # before the solver was generic. It goes once problems/ builds the model.
-        from torchrl_warmstart.dynamics import BicycleParams
-        from torchrl_warmstart.mpc.nav_costs import NavCostWeights
-        from torchrl_warmstart.mpc.nav_model import NavigationMPPIModel
+        from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+        from torchrl_warmstart.problems.navigation.cost import NavCostWeights
+        from torchrl_warmstart.problems.navigation.model import NavigationMPPIModel
 
         if u_max is not None and (steer_max is not None or throttle_max is not None):
             raise ValueError("give u_max or steer_max/throttle_max, not both")

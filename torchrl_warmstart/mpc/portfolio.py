@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.mpc.solver import SolveResult, Solver
 
 __all__ = ["PORTFOLIO_CANDIDATES", "PortfolioSolver", "with_portfolio"]
@@ -64,8 +64,9 @@ class PortfolioSolver:
             candidate while its plan quality is ``<= guard``, else the cheapest.
 
     Examples:
-        >>> from torchrl_warmstart.mpc import CobylaSolver, PathTrackingQuery
-        >>> from torchrl_warmstart.tracks import generate_track
+        >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> track = generate_track(0)
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
         >>> solver = PortfolioSolver(CobylaSolver(max_evals=60))

@@ -6,7 +6,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["SolveStatus", "SolveResult", "Solver", "SymmetricBounds", "GuessSanitizer"]
 

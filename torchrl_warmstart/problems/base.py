@@ -27,7 +27,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase, TransformedEnv
 
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.mpc.solver import Solver
 
 __all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys"]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib
 from typing import Mapping
 
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems.base import Problem, to_dict
 
 __all__ = ["register_problem", "get_problem_class", "make_problem", "available_problems",
@@ -22,9 +22,9 @@ __all__ = ["register_problem", "get_problem_class", "make_problem", "available_p
 DEFAULT_PROBLEM = "path_tracking"
 
 _REGISTRY: dict[str, str | type[Problem]] = {
-    "path_tracking": "torchrl_warmstart.problems.path_tracking:PathTrackingProblem",
-    "navigation": "torchrl_warmstart.problems.navigation:NavigationProblem",
-    "pendulum": "torchrl_warmstart.problems.pendulum:PendulumProblem",
+    "path_tracking": "torchrl_warmstart.problems.path_tracking.problem:PathTrackingProblem",
+    "navigation": "torchrl_warmstart.problems.navigation.problem:NavigationProblem",
+    "pendulum": "torchrl_warmstart.problems.pendulum.problem:PendulumProblem",
 }
 
 

@@ -21,11 +21,12 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.report.rows import collect_rows, run_splits
 from torchrl_warmstart.problems import get_problem_class
 from torchrl_warmstart.report.tables import comparisons, markdown
-from torchrl_warmstart.run_info import run_metadata
+from torchrl_warmstart.infra.run_info import run_metadata
 
 __all__ = ["main", "find_run_dirs", "build_report"]
 

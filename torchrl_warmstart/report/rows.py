@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 from typing import Iterable
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["collect_rows", "run_splits", "domain_of"]
 

@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-from torchrl_warmstart.stats import paired_wilcoxon, relative_improvement
+from torchrl_warmstart.report.stats import paired_wilcoxon, relative_improvement
 
 __all__ = ["METHOD_ORDER", "COBYLA_METRICS", "NAV_METRICS", "cobyla_table", "nav_table",
            "episode_table", "compare", "comparisons", "markdown"]

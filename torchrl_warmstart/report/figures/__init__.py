@@ -22,11 +22,11 @@ skipped.
 
 The package, one concept a module:
 
-- :mod:`~torchrl_warmstart.report.figures.common`: resolution, colours and order of the
+- :mod:`~torchrl_warmstart.infra.plotting`: resolution, colours and order of the
   warm starts, record CSV reading, atomic PNG writing;
-- :mod:`~torchrl_warmstart.report.figures.tracking`: track overview, segment paths and
+- :mod:`~torchrl_warmstart.problems.path_tracking.figures`: track overview, segment paths and
   the tightest corner, evaluation histograms;
-- :mod:`~torchrl_warmstart.report.figures.navigation`: navigation maps and paths;
+- :mod:`~torchrl_warmstart.problems.navigation.figures`: navigation maps and paths;
 - :mod:`~torchrl_warmstart.report.figures.training`: training curves;
 - :mod:`~torchrl_warmstart.report.figures.discover`: run discovery and
   :func:`make_figures` (which looks the figure functions up in that module).
@@ -37,11 +37,11 @@ Examples:
 """
 from __future__ import annotations
 
-from torchrl_warmstart.report.figures.common import DPI, METHOD_ORDER, method_color, read_records
+from torchrl_warmstart.infra.plotting import DPI, METHOD_ORDER, method_color, read_records
 from torchrl_warmstart.report.figures.discover import make_figures
-from torchrl_warmstart.report.figures.navigation import nav_overview, nav_paths
-from torchrl_warmstart.report.figures.tracking import (corner_window, evals_histograms,
-                                                       segment_paths, track_overview)
+from torchrl_warmstart.problems.navigation.figures import nav_overview, nav_paths
+from torchrl_warmstart.problems.path_tracking.figures import (corner_window, evals_histograms,
+                                                              segment_paths, track_overview)
 from torchrl_warmstart.report.figures.training import DEFAULT_TRAIN_METRICS, training_curves
 
 __all__ = [

@@ -19,13 +19,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from torchrl_warmstart._logging import get_logger
-from torchrl_warmstart.report.figures.common import _records
-from torchrl_warmstart.report.figures.navigation import nav_overview, nav_paths
-from torchrl_warmstart.report.figures.tracking import (evals_histograms, segment_paths,
-                                                       track_overview)
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.plotting import _records
+from torchrl_warmstart.problems.navigation.figures import nav_overview, nav_paths
+from torchrl_warmstart.problems.path_tracking.figures import (evals_histograms, segment_paths,
+                                                              track_overview)
 from torchrl_warmstart.report.figures.training import _run_label, training_curves
-from torchrl_warmstart.tracks.track import Track
+from torchrl_warmstart.problems.path_tracking.tracks.track import Track
 
 __all__ = ["make_figures"]
 
@@ -134,7 +134,7 @@ def _tracking_figures(runs: list[_Run], out: Path, suffix: str, segment_track: s
         log.warning("figures: no %s lap records for training seed %d; segment figure skipped",
                     segment_track, segment_seed)
     if seg:
-        from torchrl_warmstart.tracks.registry import get_track
+        from torchrl_warmstart.problems.path_tracking.tracks.registry import get_track
 
         try:
             track = get_track(segment_track, track_dir)
@@ -185,7 +185,8 @@ def tracking_overview(runs: list[_Run], out: Path, opts: Mapping) -> list[Path]:
     """The training / zero-shot track overview of the path-tracking runs."""
     from omegaconf import OmegaConf
 
-    from torchrl_warmstart.tracks.catalog import TRAIN_TRACKS, ZERO_SHOT_TRACKS
+    from torchrl_warmstart.problems.path_tracking.tracks.catalog import (TRAIN_TRACKS,
+                                                                         ZERO_SHOT_TRACKS)
 
     cfg = runs[0].cfg
     tdir = opts.get("track_dir") or OmegaConf.select(cfg, "env.track_dir", default=None)

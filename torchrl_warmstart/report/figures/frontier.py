@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from torchrl_warmstart.report.figures.common import _order, _plt, _save, method_color
+from torchrl_warmstart.infra.plotting import _order, _plt, _save, method_color
 
 __all__ = ["frontier_figure"]
 

@@ -17,8 +17,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from torchrl_warmstart._logging import get_logger
-from torchrl_warmstart.report.figures.common import _grid_figure, _rank, _save, method_color
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.plotting import _grid_figure, _rank, _save, method_color
 
 __all__ = ["DEFAULT_TRAIN_METRICS", "training_curves"]
 

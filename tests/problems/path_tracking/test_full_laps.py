@@ -1,0 +1,57 @@
+"""Full laps on the real tracks (slow: ~1 minute each). Run with `pytest -m slow`."""
+from __future__ import annotations
+
+import pytest
+import torch
+from torchrl.envs import TransformedEnv
+
+from torchrl_warmstart.envs import MPCTransform
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
+from torchrl_warmstart.mpc import CobylaSolver, PreviousSolutionWarmStart, ZerosWarmStart
+from torchrl_warmstart.problems.path_tracking.tracks import get_track
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["Zandvoort", "Nuerburgring"])
+def test_previous_solution_completes_a_lap_at_cap_100(f1tenth_dir, name):
+    env = TransformedEnv(PathTrackingEnv(get_track(name, f1tenth_dir), seed=0),
+                         MPCTransform(CobylaSolver(max_evals=100)))
+    with torch.no_grad():
+        r = env.rollout(10_000, PreviousSolutionWarmStart(), break_when_any_done=True)
+    assert r["next", "lap_completed"][-1].item()
+    assert r["next", "xte"].abs().mean() < 0.1
+
+
+@pytest.mark.slow
+def test_zeros_leave_the_nuerburgring_at_cap_100(f1tenth_dir):
+    # what we measured (README): zeros cannot take the first hairpin at cap 100
+    env = TransformedEnv(PathTrackingEnv(get_track("Nuerburgring", f1tenth_dir), seed=0),
+                         MPCTransform(CobylaSolver(max_evals=100)))
+    with torch.no_grad():
+        r = env.rollout(10_000, ZerosWarmStart(25), break_when_any_done=True)
+    assert not r["next", "lap_completed"][-1].item()
+    assert r["next", "progress"][-1].item() < 0.2
+
+
+def _default_env(track, seed=0, **solver_overrides):
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.config.builders import make_env, make_solver
+
+    env_cfg = OmegaConf.load("conf/env/f1tenth.yaml")
+    solver_cfg = OmegaConf.load("conf/solver/cobyla.yaml")
+    solver = make_solver(solver_cfg, env_cfg, **solver_overrides)
+    return make_env(env_cfg, solver_cfg, [track], seed=seed, solver=solver)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["Hockenheim", "hairpin_0"])
+def test_default_problem_takes_the_tightest_hairpins_at_cap_100(f1tenth_dir, name):
+    # Hockenheim's 1.39 m hairpin (the tightest of the ten tracks) and a generated 1.2 m one:
+    # the curvature-limited speed reference gives the previous-solution MPC enough re-solves
+    # per metre of corner (without it the car leaves Hockenheim at 46% of the lap)
+    env = _default_env(get_track(name, f1tenth_dir))
+    with torch.no_grad():
+        r = env.rollout(10_000, PreviousSolutionWarmStart(), break_when_any_done=True)
+    assert r["next", "lap_completed"][-1].item()
+    assert r["next", "xte"].abs().max() < 0.8

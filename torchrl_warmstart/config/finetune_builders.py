@@ -1,0 +1,241 @@
+"""Config -> objects for Phase 2 (DDPG + gated DAgger fine-tuning).
+
+The entry-point layer, as in TorchRL's ``sota-implementations/ddpg/utils.py``: each
+``make_*`` reads the config group it needs and returns a TorchRL object; the library loop
+:func:`~torchrl_warmstart.learning.finetune.finetune` only ever sees the objects and a
+:class:`~torchrl_warmstart.learning.finetune.FinetuneSettings`.
+:func:`run_finetune` assembles them the way ``train`` does.
+
+Examples:
+    >>> from torchrl_warmstart.config import finetune_builders as fb  # doctest: +SKIP
+    >>> parts = fb.make_finetune_parts(cfg, policy, seed=0, lambda_=0.02)  # doctest: +SKIP
+    >>> metrics = finetune(**parts, run_dir="runs/demo")  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import ReplayBuffer
+from torchrl.envs import (Compose, EnvBase, InitTracker, RewardSum, StepCounter,
+                          TransformedEnv)
+from torchrl.modules import AdditiveGaussianModule, ValueOperator
+from torchrl.objectives import SoftUpdate, ValueEstimators
+
+from torchrl_warmstart.problems import make_problem
+from torchrl_warmstart.envs.mpc_transform import MPCTransform
+from torchrl_warmstart.learning.critic import make_critic
+from torchrl_warmstart.learning.dagger import DAggerDDPGLoss, make_gated_replay_buffer
+from torchrl_warmstart.envs.dagger_gate import DAggerGate
+from torchrl_warmstart.learning.finetune import (FinetuneOptimizers, FinetuneSettings,
+                                                 finetune, make_finetune_collector)
+
+__all__ = ["make_finetune_env", "make_env_factory", "make_exploration", "make_finetune_critic",
+           "make_loss", "make_optimizers", "make_replay_buffer", "make_collector",
+           "make_finetune_settings", "make_finetune_parts", "run_finetune"]
+
+#: worker ``i`` builds its env (its solvers' generators) from ``seed + i * stride``; the
+#: collector then reseeds every worker's plant
+_WORKER_SEED_STRIDE = 100_003
+
+
+def _plain(cfg: Mapping) -> dict:
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+    return dict(cfg)
+
+
+def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> TransformedEnv:
+    """The training env: random-start segments of the training scenes, the fast MPC as the
+    transform, and the DAgger gate querying the expert when a guess is poor.
+
+    With ``dagger=False`` the gate never queries (threshold = inf) but keeps the keys.
+    """
+    cfg = _plain(cfg)
+    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
+    scenes = problem.load_scenes(problem.scene_names("train"))
+    # sampling solvers draw from their own generator: seed the fast solver and the expert
+    solver = problem.make_solver(seed=seed)
+    expert = problem.make_expert(seed=seed + 1)
+    plant = problem.make_plant(scenes, seed=seed, solver=solver, random_start=True,
+                               max_steps=int(cfg["collector"]["max_episode_steps"]))
+    threshold = problem.gate_threshold() if dagger else math.inf
+    return TransformedEnv(plant, Compose(
+        MPCTransform(solver, reward_mode=problem.reward_mode()),
+        DAggerGate(expert, threshold),
+        InitTracker(),
+        StepCounter(),
+        RewardSum(),
+    ))
+
+
+def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True
+                     ) -> Callable[[], TransformedEnv]:
+    """A picklable factory of :func:`make_finetune_env` (a :func:`functools.partial` of a
+    module-level function on the plain config), as multi-process collectors need.
+
+    Examples:
+        >>> import pickle  # doctest: +SKIP
+        >>> f = make_env_factory(cfg, seed=0)  # doctest: +SKIP
+        >>> env = pickle.loads(pickle.dumps(f))()  # doctest: +SKIP
+    """
+    return functools.partial(make_finetune_env, _plain(cfg), seed=int(seed), dagger=bool(dagger))
+
+
+def make_exploration(policy: TensorDictModule, action_spec, collector_cfg: Mapping,
+                     annealing_frames: int) -> TensorDictSequential:
+    """Policy + Gaussian noise on the guess, ``sigma`` in units of each control's bound
+    (``collector.exploration_sigma_init`` annealed to ``exploration_sigma_end``)."""
+    high = action_spec.space.high[0].tolist()  # (control_dim,): each control's bound
+    noise = AdditiveGaussianModule(
+        spec=action_spec, sigma_init=float(collector_cfg["exploration_sigma_init"]),
+        sigma_end=float(collector_cfg["exploration_sigma_end"]),
+        annealing_num_steps=max(int(annealing_frames), 1), mean=0.0, std=high)
+    return TensorDictSequential(policy, noise)
+
+
+def make_finetune_critic(cfg: Mapping, policy: TensorDictModule, env: EnvBase) -> ValueOperator:
+    """The critic ``Q(s, U)`` sized from the env's specs, sharing the actor's observation
+    normalizer statistics (``policy.critic_hidden`` layers)."""
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    horizon = env.action_spec.shape[-2]
+    high = env.action_spec.space.high[0].clone()
+    norm = policy.module.normalizer
+    return make_critic(obs_dim, horizon, high, hidden=tuple(cfg["policy"]["critic_hidden"]),
+                       obs_mean=norm.mean, obs_std=norm.std)
+
+
+def make_loss(loss_cfg: Mapping, policy: TensorDictModule, critic: TensorDictModule,
+              lambda_: float, action_high: torch.Tensor) -> tuple[DAggerDDPGLoss, SoftUpdate]:
+    """DDPG + DAgger loss from the ``loss`` group (labels read from ``"next"``, where the
+    gate writes them) and its target-network updater."""
+    loss = DAggerDDPGLoss(policy, critic, lambda_=float(lambda_), action_scale=action_high,
+                          normalize_q=bool(loss_cfg.get("normalize_q", True)),
+                          loss_function=str(loss_cfg["loss_function"]), delay_actor=True,
+                          delay_value=True)
+    # the label of the guess action[t] is written by the gate at step t, i.e. in "next"
+    loss.set_keys(expert_action=("next", "expert", "solution"),
+                  expert_valid=("next", "expert", "valid"))
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=float(loss_cfg["gamma"]))
+    return loss, SoftUpdate(loss, tau=float(loss_cfg["tau"]))
+
+
+def make_optimizers(loss_cfg: Mapping, loss: DAggerDDPGLoss) -> FinetuneOptimizers:
+    """Adam on the actor's and on the critic's parameters (``loss.actor_lr`` / ``critic_lr``)."""
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    critic_params = list(loss.value_network_params.flatten_keys().values())
+    return FinetuneOptimizers(
+        actor=torch.optim.Adam(actor_params, lr=float(loss_cfg["actor_lr"])),
+        critic=torch.optim.Adam(critic_params, lr=float(loss_cfg["critic_lr"])))
+
+
+def make_replay_buffer(buffer_cfg: Mapping) -> ReplayBuffer:
+    """The gated replay buffer from the ``buffer`` group (``capacity``, ``batch_size``,
+    ``scratch_dir``)."""
+    return make_gated_replay_buffer(int(buffer_cfg["capacity"]), int(buffer_cfg["batch_size"]),
+                                    scratch_dir=buffer_cfg.get("scratch_dir"))
+
+
+def make_collector(collector_cfg: Mapping, env: EnvBase | Callable[[], EnvBase],
+                   policy: TensorDictModule):
+    """The collector from the ``collector`` group (``frames_per_batch``, ``num_workers``,
+    ``sync``, ``init_random_frames``); ``env`` must be a picklable factory for several
+    workers."""
+    return make_finetune_collector(env, policy, int(collector_cfg["frames_per_batch"]),
+                                   int(collector_cfg.get("num_workers", 1)),
+                                   int(collector_cfg.get("init_random_frames", 0)),
+                                   bool(collector_cfg.get("sync", True)))
+
+
+def make_finetune_settings(collector_cfg: Mapping, seed: int, extra_time_s: float = 0.0,
+                           progress_bar: bool = True) -> FinetuneSettings:
+    """The loop's :class:`FinetuneSettings` from the ``collector`` group.
+
+    Cheap and side-effect free: call it at start-up to validate the group.
+
+    Raises:
+        ValueError: a bad value, named by its ``collector.`` key.
+    """
+    c = collector_cfg
+    try:
+        return _settings(c, seed, extra_time_s, progress_bar)
+    except ValueError as err:
+        raise ValueError(str(err).replace("FinetuneSettings.", "collector.")) from None
+    except KeyError as err:
+        raise ValueError(f"collector.{err.args[0]} is missing") from None
+
+
+def _settings(c: Mapping, seed: int, extra_time_s: float, progress_bar: bool
+              ) -> FinetuneSettings:
+    return FinetuneSettings(
+        total_frames=int(c["total_frames"]), frames_per_batch=int(c["frames_per_batch"]),
+        utd_ratio=float(c["utd_ratio"]), critic_warmup_frames=int(c.get("critic_warmup_frames", 0)),
+        init_random_frames=int(c.get("init_random_frames", 0)),
+        checkpoint_every=int(c["checkpoint_every"]), extra_time_s=float(extra_time_s),
+        seed=int(seed), num_workers=int(c.get("num_workers", 1)),
+        sync=bool(c.get("sync", True)), progress_bar=bool(progress_bar))
+
+
+def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambda_: float,
+                        extra_time_s: float = 0.0, progress_bar: bool = True,
+                        dagger: bool | None = None) -> dict[str, Any]:
+    """Every argument of :func:`~torchrl_warmstart.learning.finetune.finetune` but
+    ``run_dir`` (and ``resume`` / ``log_fn``), built from the train config.
+
+    Seeds torch with ``seed`` first (the critic's initialization). ``dagger`` defaults to
+    ``loss.dagger`` and ``lambda_ < 1`` (with ``lambda_ = 1`` there is no imitation term,
+    so the gate never queries).
+    """
+    cfg = _plain(cfg)
+    torch.manual_seed(int(seed))
+    if dagger is None:
+        dagger = bool(cfg["loss"].get("dagger", True)) and float(lambda_) < 1.0
+    settings = make_finetune_settings(cfg["collector"], seed, extra_time_s, progress_bar)
+    factory = make_env_factory(cfg, seed=seed, dagger=dagger)
+    env = factory()
+    critic = make_finetune_critic(cfg, policy, env)
+    exploration = make_exploration(policy, env.action_spec, cfg["collector"],
+                                   annealing_frames=settings.total_frames)
+    loss, updater = make_loss(cfg["loss"], policy, critic, lambda_,
+                              env.action_spec.space.high[0].clone())
+    if settings.num_workers > 1:
+        env.close()  # every worker builds its own env; its solvers get their own seeds
+        env = [factory] + [make_env_factory(cfg, seed=seed + _WORKER_SEED_STRIDE * i,
+                                            dagger=dagger)
+                           for i in range(1, settings.num_workers)]
+    return {"env": env, "exploration": exploration,
+            "loss": loss, "target_updater": updater,
+            "optimizers": make_optimizers(cfg["loss"], loss),
+            "replay_buffer": make_replay_buffer(cfg["buffer"]), "settings": settings,
+            "batch_metrics": make_problem(cfg["env"], cfg["solver"], cfg["expert"]).step_metrics}
+
+
+def run_finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: int,
+                 lambda_: float, extra_time_s: float = 0.0, resume: bool = True,
+                 log_fn: Callable[[dict, int], None] | None = None,
+                 progress_bar: bool = True) -> dict:
+    """Builds the fine-tuning objects from ``cfg`` and runs
+    :func:`~torchrl_warmstart.learning.finetune.finetune` (``policy`` is trained in place).
+
+    Args:
+        cfg: the resolved train config (groups env, solver, expert, loss, buffer,
+            collector, policy).
+        policy: the actor (from BC, or freshly initialized for ``no_bc``).
+        run_dir: where ``finetune_state.pt`` (the resume point) is written.
+        seed: seeds torch, the env and the collector.
+        lambda_: weight of the DDPG actor loss (1: no imitation, the gate stays off).
+        extra_time_s: wall time to keep training after ``total_frames``.
+        resume: continue from ``run_dir/finetune_state.pt`` when it exists.
+        log_fn: ``log_fn(metrics, step)``.
+        progress_bar: a tqdm bar over collected frames.
+
+    Returns:
+        :func:`finetune`'s final metrics.
+    """
+    parts = make_finetune_parts(cfg, policy, seed, lambda_, extra_time_s, progress_bar)
+    return finetune(**parts, run_dir=run_dir, resume=resume, log_fn=log_fn)

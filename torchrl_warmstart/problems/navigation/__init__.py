@@ -1,0 +1,11 @@
+"""Navigation (Domain B): MPPI on obstacle maps.
+
+Everything of the domain, one concept a module: ``maps/`` (the scenes), ``query``,
+``cost`` (the navigation cost), ``model`` (the MPPI model), ``quality``, ``env`` (the
+plant), ``problem`` (the :class:`NavigationProblem`) and ``figures``.
+"""
+from __future__ import annotations
+
+from torchrl_warmstart.problems.navigation.problem import NavigationProblem
+
+__all__ = ["NavigationProblem"]

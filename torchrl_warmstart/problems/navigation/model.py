@@ -1,0 +1,160 @@
+"""The navigation problem as an MPPI model: bicycle rollout, map cost, obstacle/border quality.
+
+:class:`NavigationMPPIModel` is what :class:`~torchrl_warmstart.mpc.mppi.MPPISolver`
+solves for Domain B: a :class:`~torchrl_warmstart.problems.navigation.query.NavigationQuery` is
+prepared into a :class:`NavigationContext` (the state tensor and a
+:func:`~torchrl_warmstart.problems.navigation.cost.local_map` crop of the map around it), sampled
+control sequences are rolled through :func:`fast_bicycle_rollout` and scored by
+:func:`~torchrl_warmstart.problems.navigation.cost.navigation_cost`. The plan quality is the
+unweighted obstacle + border cost summed over the horizon (0 for a plan that keeps the
+vehicle disc beyond every margin, at least ``weights.collision`` per step in contact).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+from torchrl_warmstart.mpc.cobyla import SolverDivergedError
+from torchrl_warmstart.mpc.mppi import MPPIModel
+from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_map, navigation_cost,
+                                                        navigation_cost_terms, prepare_map)
+from torchrl_warmstart.problems.navigation.query import NavigationQuery
+
+__all__ = ["NavigationContext", "NavigationMPPIModel", "fast_bicycle_rollout"]
+
+#: the weighted terms of the navigation cost, in the order they are reported
+COST_TERMS = ("throttle", "steer", "speed", "obstacle", "border", "goal")
+
+
+def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
+                         params: BicycleParams = BicycleParams()) -> torch.Tensor:
+    """Noise-free bicycle rollout ``state[4]``, ``controls[..., H, 2]`` -> ``[..., H, 4]``.
+
+    The same model as :func:`~torchrl_warmstart.problems.vehicle.dynamics.bicycle_rollout_torch`
+    (equal
+    up to float round-off), with the position and yaw updates as cumulative sums: only
+    the clamped speed is stepped in a Python loop, and on CPU only when a speed would
+    leave ``[v_min, v_max]``. ``state`` is ``[4]`` or has the batch dims of ``controls``.
+
+    Examples:
+        >>> from torchrl_warmstart.problems.vehicle.dynamics import bicycle_rollout_torch
+        >>> u = torch.randn(8, 25, 2) * 0.3
+        >>> s0 = torch.tensor([1.0, 2.0, 0.3, 5.0])
+        >>> torch.allclose(fast_bicycle_rollout(s0, u), bicycle_rollout_torch(s0, u), atol=1e-4)
+        True
+    """
+    dt = params.dt
+    steer = controls[..., 0]
+    dv = controls[..., 1] * dt
+    horizon = controls.shape[-2]
+    batch = controls.shape[:-2]
+    x0, y0, yaw0, v0 = (state[..., i, None] for i in range(4))
+    v = torch.cumsum(dv, -1).add_(v0)  # speed after each step, before the clamp
+    # the speed clamp is a sequential recursion; step it only when some speed leaves the
+    # bounds (the same result otherwise; on CUDA always, to avoid a host sync)
+    if controls.device.type != "cpu" or bool((v.amin() < params.v_min) | (v.amax() > params.v_max)):
+        vk = v0.expand(*batch, 1)
+        steps = []
+        for k in range(horizon):
+            vk = torch.clamp(vk + dv[..., k:k + 1], params.v_min, params.v_max)
+            steps.append(vk)
+        v = torch.cat(steps, -1)
+    v_prev = torch.cat([v0.expand(*batch, 1), v[..., :-1]], -1)
+    yaw = torch.cumsum(v_prev * torch.tan(steer), -1).mul_(dt / params.wheelbase).add_(yaw0)
+    yaw_prev = torch.cat([yaw0.expand(*batch, 1), yaw[..., :-1]], -1)
+    step = v_prev * dt
+    x = torch.cumsum(step * torch.cos(yaw_prev), -1).add_(x0)
+    y = torch.cumsum(step * torch.sin(yaw_prev), -1).add_(y0)
+    return torch.stack([x, y, yaw, v], -1)
+
+
+class NavigationContext(NamedTuple):
+    """What one navigation solve works on (unpacks as ``state, local = context``).
+
+    Attributes:
+        state: ``(x, y, yaw, v)`` on the solver's device and dtype.
+        local: the :func:`~torchrl_warmstart.problems.navigation.cost.local_map` crop around it.
+    """
+
+    state: torch.Tensor
+    local: dict
+
+
+class NavigationMPPIModel(MPPIModel):
+    """Obstacle navigation for MPPI: kinematic bicycle on a :class:`NavMap`'s local crop.
+
+    Args:
+        weights: cost weights and margins (:class:`NavCostWeights` or a dict of its fields).
+        params: the MPC's internal (noise-free) vehicle model.
+        v_ref: reference speed (m/s).
+
+    Examples:
+        >>> from torchrl_warmstart.problems.navigation.maps import generate_map
+        >>> from torchrl_warmstart.mpc.mppi import MPPISolver
+        >>> m = generate_map(0)
+        >>> solver = MPPISolver(NavigationMPPIModel(), u_max=(0.6, 5.0),
+        ...                     noise_sigma=(0.3, 1.5), num_samples=64, seed=0)
+        >>> q = NavigationQuery.from_map(m, m.spawn_states(v0=5.0)[0])
+        >>> res = solver.solve(q, np.zeros((25, 2)))
+        >>> res.solution.shape, sorted(res.info["cost_terms"])[:2]
+        ((25, 2), ['border', 'goal'])
+    """
+
+    def __init__(self, weights: NavCostWeights | dict = NavCostWeights(),
+                 params: BicycleParams = BicycleParams(), v_ref: float = 8.0) -> None:
+        self.weights = NavCostWeights(**weights) if isinstance(weights, dict) else weights
+        self.params = params
+        self.v_ref = float(v_ref)
+        self._map_cache: tuple[int, torch.device, torch.dtype, dict] | None = None
+
+    def _on_device(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
+        cached = self._map_cache
+        if cached is not None and cached[0] is map_tensors and cached[1:3] == (device, dtype):
+            return cached[3]
+        moved = prepare_map({k: (v.to(device, dtype) if v.is_floating_point() else v.to(device))
+                             if torch.is_tensor(v) else v for k, v in map_tensors.items()})
+        self._map_cache = (map_tensors, device, dtype, moved)
+        return moved
+
+    def prepare(self, query: NavigationQuery, horizon: int, device: torch.device,
+                dtype: torch.dtype) -> NavigationContext:
+        """The state tensor and the local map a solve from ``query`` works on.
+
+        Raises:
+            SolverDivergedError: if the state is not finite.
+        """
+        if not np.all(np.isfinite(query.state)):
+            raise SolverDivergedError(
+                f"the vehicle state {query.state.tolist()} is non-finite; every plan from it "
+                "would have a non-finite cost (check the simulator / state estimate)")
+        state = torch.as_tensor(query.state, device=device, dtype=dtype)
+        reach = max(float(query.state[3]), self.params.v_max) * self.params.dt * horizon
+        local = local_map(self._on_device(query.map_tensors, device, dtype), state, reach,
+                          self.weights)
+        return NavigationContext(state, local)
+
+    def rollout(self, context: NavigationContext, controls: torch.Tensor) -> torch.Tensor:
+        return fast_bicycle_rollout(context.state, controls, self.params)
+
+    def cost(self, context: NavigationContext, states: torch.Tensor,
+             controls: torch.Tensor) -> torch.Tensor:
+        return navigation_cost(states, controls, context.local, self.weights, self.v_ref)
+
+    def quality(self, context: NavigationContext, states: torch.Tensor,
+                controls: torch.Tensor) -> torch.Tensor:
+        return self.assess(context, states, controls)[1]
+
+    def assess(self, context: NavigationContext, states: torch.Tensor, controls: torch.Tensor
+               ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """Cost, quality and the weighted cost terms of ``states`` / ``controls``, in one pass."""
+        t = navigation_cost_terms(states, controls, context.local, self.weights, self.v_ref)
+        sums = {k: t[k].sum(-1) for k in COST_TERMS}
+        terms = {k: getattr(self.weights, k) * v for k, v in sums.items()}
+        cost = torch.stack(list(terms.values())).sum(0)
+        return cost, sums["obstacle"] + sums["border"], terms
+
+    def describe(self, context: NavigationContext) -> dict:
+        return {"num_obstacles_local": int(context.local["obstacles"].shape[0])}

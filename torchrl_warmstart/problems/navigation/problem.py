@@ -1,0 +1,291 @@
+"""Domain B: obstacle navigation on road maps with an MPPI MPC (the paper's second domain).
+
+Scenes are the obstacle maps of :mod:`torchrl_warmstart.problems.navigation.maps`, the plant is
+:class:`~torchrl_warmstart.problems.navigation.env.NavigationEnv`, the solver
+:class:`~torchrl_warmstart.mpc.mppi.MPPISolver` (K samples, a few iterations), the
+expert the same MPPI with the ``expert`` group's larger budget. The plan quality is
+the plan's unweighted obstacle + border cost (0 beyond every margin, >= 100 per step in
+contact); an episode runs from a spawn to the goal disc.
+"""
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from tensordict import TensorDictBase
+
+from torchrl_warmstart.problems.navigation.env import NavigationEnv
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.problems.navigation.maps.io import (MAP_SPLITS, MapFormatError, get_map,
+                                                           list_maps, load_map)
+from torchrl_warmstart.problems.navigation.maps.navmap import NavMap
+from torchrl_warmstart.mpc.mppi import MPPISolver
+from torchrl_warmstart.problems.navigation.cost import NavCostWeights
+from torchrl_warmstart.mpc.portfolio import with_portfolio
+from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
+from torchrl_warmstart.problems.path_tracking.problem import bicycle_params, bicycle_records
+
+__all__ = ["NavigationProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "nav_cost_weights"]
+
+ENV_KEYS = ("name", "map_dir", "train_maps", "test_maps", "wheelbase", "dt", "v_max",
+            "v_min", "noise_std", "steer_max", "throttle_max", "vehicle_radius", "n_beams",
+            "max_range", "fov", "random_start", "v0", "max_steps", "terminate_on_hit",
+            "reward")
+_REWARD_KEYS = ("progress", "goal_bonus")
+SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature",
+               "noise_sigma", "perturbation_cost", "weights", "v_ref", "device", "seed",
+               "reward_mode", "portfolio", "portfolio_guard")
+#: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
+EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
+_WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
+
+
+def nav_cost_weights(solver_cfg: Mapping, env_cfg: Mapping) -> NavCostWeights:
+    """The MPPI cost weights of ``solver.weights``, with the vehicle radius of the ``env`` group.
+
+    The vehicle disc is a property of the vehicle: ``env.vehicle_radius`` sets
+    ``NavCostWeights.vehicle_radius`` (the cost's contact test and the plant's hit test);
+    a different ``solver.weights.vehicle_radius`` is rejected.
+
+    Examples:
+        >>> nav_cost_weights({"weights": {"obstacle": 2.0}}, {"vehicle_radius": 1.0}).obstacle
+        2.0
+    """
+    weights = dict(solver_cfg.get("weights") or {})
+    unknown = sorted(set(weights) - set(_WEIGHT_KEYS))
+    if unknown:
+        raise ConfigError(f"unknown key(s) {unknown} in solver.weights; allowed: "
+                          f"{sorted(_WEIGHT_KEYS)}")
+    radius = env_cfg.get("vehicle_radius")
+    if radius is not None:
+        if "vehicle_radius" in weights and float(weights["vehicle_radius"]) != float(radius):
+            raise ConfigError(f"solver.weights.vehicle_radius={weights['vehicle_radius']} differs "
+                              f"from env.vehicle_radius={radius}; set it in the env group only")
+        weights["vehicle_radius"] = float(radius)
+    return NavCostWeights(**weights)
+
+
+class NavigationProblem(Problem):
+    """MPPI navigation on obstacle maps, one episode per spawn.
+
+    Examples:
+        >>> from torchrl_warmstart.config import load_group
+        >>> p = NavigationProblem(load_group("env", "nav"), load_group("solver", "mppi"),
+        ...                       load_group("expert", "mppi"))
+        >>> [m.name for m in p.load_scenes(p.scene_names("train"))][:2]
+        ['straight_0', 'straight_1']
+        >>> p.make_expert().max_evals
+        20000
+    """
+
+    name = "navigation"
+    default_env_group = "nav"
+    scene_word = "map"
+    quality_unit = "unweighted plan obstacle + border cost"
+    success_key = "goal_reached"
+    record_fields = ("step", "x", "y", "yaw", "v", "steer", "throttle", "hit", "n_hits",
+                     "goal_distance", "reward", "n_evals", "solve_time", "policy_time",
+                     "plan_obstacle_border")
+    default_solver_group = "mppi"
+    default_reward_mode = "plant"
+
+    def validate(self) -> None:
+        check_keys(self.env_cfg, ENV_KEYS, "env")
+        check_keys(self.env_cfg.get("reward") or {}, _REWARD_KEYS, "env.reward")
+        check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
+        check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
+        if self.solver_cfg.get("name", "mppi") != "mppi":
+            raise ConfigError(f"solver.name={self.solver_cfg['name']!r} is not a navigation "
+                              "solver; use solver=mppi")
+        if self.expert_cfg.get("name", "mppi") != "mppi":
+            raise ConfigError(f"expert.name={self.expert_cfg['name']!r}; the navigation expert "
+                              "is mppi (expert=mppi)")
+        if self.reward_mode() != "plant":
+            raise ConfigError(f"solver.reward_mode={self.reward_mode()!r}; the navigation env's "
+                              "reward is the plant's (use 'plant')")
+        super().validate()
+
+    # ------------------------------------------------------------------ scenes
+    def scene_names(self, split: str) -> list[str]:
+        if split not in MAP_SPLITS:
+            raise ConfigError(f"split={split!r}; use one of {MAP_SPLITS}")
+        listed = self.env_cfg.get(f"{split}_maps")
+        if isinstance(listed, str):
+            raise ConfigError(f"env.{split}_maps={listed!r} must be a list of map names, e.g. "
+                              f"env.{split}_maps=[{listed}]")
+        names = list(listed) if listed is not None else list_maps(split, self.env_cfg.get("map_dir"))
+        if not names:
+            raise ConfigError(f"no {split} maps: env.{split}_maps is empty and "
+                              f"{self.env_cfg.get('map_dir') or 'the shipped maps directory'} has none")
+        return [str(n) for n in names]
+
+    def load_scene(self, name: str) -> NavMap:
+        try:
+            if name.endswith(".json") and Path(name).is_file():
+                return load_map(name)
+            return get_map(name, root=self.env_cfg.get("map_dir"))
+        except (FileNotFoundError, MapFormatError) as err:
+            raise ConfigError(f"env maps: {err}") from err
+
+    # ------------------------------------------------------------------ solvers and envs
+    def make_solver(self, budget: int | None = None, seed: int | None = None,
+                    **overrides: Any) -> MPPISolver:
+        """The MPPI MPC; ``budget`` is its sample count ``K``; ``seed`` its generator's seed
+        (``solver.seed`` when set wins, so a fixed solver stream can be pinned in config)."""
+        s = dict(self.solver_cfg)
+        s.update(overrides)
+        if budget is not None:
+            s["num_samples"] = int(budget)
+        check_keys(s, SOLVER_KEYS, "solver")
+        e = self.env_cfg
+        sigma = s.get("noise_sigma", (0.3, 1.5))
+        if sigma is None or len(sigma) != 2:
+            raise ConfigError(f"solver.noise_sigma={sigma!r} must be two stds [steer, throttle]")
+        solver_seed = s.get("seed") if s.get("seed") is not None else seed
+        portfolio = s.pop("portfolio", None)
+        guard = s.pop("portfolio_guard", None)
+        try:
+            return with_portfolio(MPPISolver(
+                horizon=int(s.get("horizon", 25)), num_samples=int(s.get("num_samples", 200)),
+                iterations=int(s.get("iterations", 1)),
+                temperature=float(s.get("temperature", 1.0)),
+                noise_sigma=(float(sigma[0]), float(sigma[1])),
+                steer_max=float(e["steer_max"]), throttle_max=float(e["throttle_max"]),
+                weights=nav_cost_weights(s, e), params=bicycle_params(e),
+                v_ref=float(s.get("v_ref", 8.0)),
+                perturbation_cost=bool(s.get("perturbation_cost", False)),
+                device=s.get("device"), seed=None if solver_seed is None else int(solver_seed)),
+                portfolio, guard)
+        except KeyError as err:
+            raise ConfigError(f"env.{err.args[0]} is missing (conf/env/nav.yaml)") from err
+        except (ValueError, RuntimeError, TypeError) as err:
+            if isinstance(err, ConfigError):
+                raise
+            raise ConfigError(f"solver config: {err}") from err
+
+    def make_expert(self, seed: int | None = None) -> MPPISolver:
+        """The ``solver`` group with the ``expert`` group's larger budget on top."""
+        x = {k: v for k, v in self.expert_cfg.items() if k not in ("name", "gate_threshold")}
+        if seed is not None:
+            x["seed"] = seed  # the expert's stream is the caller's (a data shard, the gate)
+        return self.make_solver(portfolio=None, portfolio_guard=None, **x)
+
+    def make_plant(self, scenes: Sequence[NavMap], seed: int | None = None,
+                   solver: MPPISolver | None = None, **overrides: Any) -> NavigationEnv:
+        """The plant; its reward scores what ``solver`` optimizes (its weights and ``v_ref``),
+        else the ``solver`` group's."""
+        e = dict(self.env_cfg)
+        e.update(overrides)
+        check_keys(e, ENV_KEYS, "env")
+        check_keys(e.get("reward") or {}, _REWARD_KEYS, "env.reward")
+        if solver is not None:
+            weights, v_ref = solver.weights, solver.v_ref
+        else:
+            weights, v_ref = nav_cost_weights(self.solver_cfg, e), float(self.solver_cfg.get("v_ref", 8.0))
+        reward = e.get("reward") or {}
+        max_steps = e.get("max_steps")
+        try:
+            return NavigationEnv(
+                list(scenes), params=bicycle_params(e), steer_max=float(e["steer_max"]),
+                throttle_max=float(e["throttle_max"]), n_beams=int(e.get("n_beams", 16)),
+                max_range=float(e.get("max_range", 15.0)),
+                fov=float(e.get("fov") if e.get("fov") is not None else 2 * math.pi),
+                cost_weights=weights, v_ref=float(v_ref),
+                progress_weight=float(reward.get("progress", 1.0)),
+                goal_bonus=float(reward.get("goal_bonus", 10.0)),
+                terminate_on_hit=bool(e.get("terminate_on_hit", False)),
+                random_start=bool(e.get("random_start", False)), v0=float(e.get("v0", 0.0)),
+                max_steps=None if max_steps is None else int(max_steps), seed=seed)
+        except ValueError as err:
+            raise ConfigError(f"env config: {err}") from err
+
+    def expert_env(self, scene_index: int, seed: int, solver, scene_names: Sequence[str]):
+        # MPPI samples from the solver's generator: the shard's stream depends on its seed only
+        return super().expert_env(scene_index, seed, solver, scene_names)
+
+    # ------------------------------------------------------------------ episodes
+    def num_starts(self, scene: NavMap) -> int:
+        return len(scene.spawns)
+
+    def begin_episode(self, env, seed: int, start: int = 0) -> None:
+        env.set_seed(seed)
+        env.transform.solver.reseed(seed)
+        env.base_env.pin_start(0, start)
+
+    def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
+        nxt = rollout.get("next")
+        n = rollout.batch_size[0]
+        return {**self.solver_records(rollout, "plan_obstacle_border"), **bicycle_records(rollout),
+                "hit": self.column(nxt, "hit", n),
+                "n_hits": self.column(nxt, "n_hits", n),
+                "goal_distance": nxt.get("observation")[:, 5].double().numpy(),
+                "reward": self.column(nxt, "reward", n)}
+
+    def episode_meta(self, start: int) -> dict:
+        return {"spawn": int(start)}
+
+    def summarize(self, episode: Episode) -> dict:
+        r = episode.records
+        hit = r["hit"] > 0.5
+        dt = float(self.env_cfg["dt"])
+        return {**episode.meta, "steps": episode.steps, "goal_reached": episode.success,
+                "time_to_goal_s": float(episode.steps * dt) if episode.success else None,
+                "hit_steps": int(hit.sum()),
+                "hit_events": int((hit & ~np.r_[False, hit[:-1]]).sum()),
+                "steer_std": float(r["steer"].std()), "return": float(r["reward"].sum()),
+                **self.timing_summary(r),
+                "plan_obstacle_border_mean": float(r["plan_obstacle_border"].mean())}
+
+    def aggregate(self, rows: Sequence[dict]) -> list[dict]:
+        groups: dict[tuple, list[dict]] = defaultdict(list)
+        for r in rows:
+            groups[(r["track"], r["method"], r["cap"])].append(r)
+        out = []
+        for (track, method, cap), rs in sorted(groups.items()):
+            reached = [r["time_to_goal_s"] for r in rs if r["goal_reached"]]
+            out.append({
+                "track": track, "method": method, "cap": cap, "episodes": len(rs),
+                "goal_reached": int(sum(r["goal_reached"] for r in rs)),
+                "time_to_goal_s_mean": float(np.mean(reached)) if reached else None,
+                "hit_steps_mean": float(np.mean([r["hit_steps"] for r in rs])),
+                "hit_events_mean": float(np.mean([r["hit_events"] for r in rs])),
+                "hit_free_episodes": int(sum(r["hit_steps"] == 0 for r in rs)),
+                **{k: float(np.mean([r[k] for r in rs]))
+                   for k in ("steer_std", "return", "solve_time_ms_mean", "solver_time_ms_mean",
+                             "policy_time_ms_mean", "n_evals_mean", "plan_obstacle_border_mean")},
+            })
+        return out
+
+    def eval_metrics(self, a: Mapping) -> dict[str, float]:
+        return {"solve_time_ms": a["solve_time_ms_mean"], "goals": a["goal_reached"],
+                "hit_steps": a["hit_steps_mean"], "steer_std": a["steer_std"],
+                "time_to_goal_s": a["time_to_goal_s_mean"] or math.nan}
+
+    def log_line(self, a: Mapping) -> str:
+        return (f"{a['track']:<13} {a['method']:<9} K {a['cap']:4d}: goal {a['goal_reached']}/"
+                f"{a['episodes']}, {a['time_to_goal_s_mean'] or float('nan'):.1f} s to goal, hit "
+                f"steps {a['hit_steps_mean']:.1f}, steer std {a['steer_std']:.3f}, "
+                f"{a['solve_time_ms_mean']:.2f} ms/step")
+
+    def step_metrics(self, next_td: TensorDictBase) -> dict[str, float]:
+        return {"hit_rate": float(next_td.get("hit").float().mean()),
+                "goals_reached": float(next_td.get("goal_reached").float().sum())}
+
+    # ------------------------------------------------------------------ expert data
+    def expert_entries(self, rollout: TensorDictBase) -> dict[str, Any]:
+        n = rollout.batch_size[0]
+        return {"hit": rollout.get(("next", "hit")).bool().reshape(n, 1)}
+
+    # ------------------------------------------------------------------ report
+    @classmethod
+    def report_spec(cls) -> ReportSpec:
+        from torchrl_warmstart.report.tables import NAV_METRICS, nav_table
+
+        return ReportSpec(title="MPPI navigation", table_prefix="mppi", table=nav_table,
+                          metrics=tuple(NAV_METRICS), compare_metrics=("steer_std", "steps", "hit_steps"),
+                          done_column="goals", cap_word="samples K",
+                          pair_word="map x seed x spawn", split_names=("train", "test"),
+                          figures="torchrl_warmstart.report.figures.discover:navigation_figures")

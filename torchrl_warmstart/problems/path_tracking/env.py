@@ -1,0 +1,167 @@
+"""The race-track plant as a TorchRL :class:`~torchrl.envs.EnvBase`.
+
+Its action is the control ``[steer, throttle]`` actually applied; wrap it in
+:class:`~torchrl_warmstart.envs.mpc_transform.MPCTransform` to get an env whose
+action is the MPC's initial guess.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Composite, Unbounded
+
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+
+__all__ = ["PathTrackingEnv", "observation_size"]
+
+_STATE_FEATURES = 5  # xte, heading error, speed, last steer, last throttle
+
+
+def observation_size(lookahead_points: int) -> int:
+    """Length of the ``"observation"`` vector for ``lookahead_points`` centerline points."""
+    return _STATE_FEATURES + 2 * lookahead_points
+
+
+class PathTrackingEnv(BicyclePlant):
+    """Kinematic-bicycle path tracking on closed race tracks; an episode is one lap.
+
+    Observation (what a warm-start policy needs to generalize to unseen tracks):
+    ``"observation"`` = ``[xte, heading_error, v, last_steer, last_throttle]`` followed by
+    ``lookahead_points`` upcoming centerline points in the vehicle frame (x forward, y
+    left), spaced ``lookahead_spacing`` metres apart along the track. Also exposed:
+    ``"state"`` (x, y, yaw, v), ``"xte"``, ``"progress"`` (fraction of the lap) and
+    ``"lap_completed"``.
+
+    The episode terminates when the car leaves the track (``|xte|`` beyond the track
+    width) or completes a lap (``lap_completed`` tells them apart); it is truncated
+    after ``max_steps``. The reward of this plant alone is ``-|xte|``.
+
+    Args:
+        tracks: a track or several; each reset picks one uniformly (seeded).
+        params: vehicle parameters (the plant adds ``params.noise_std`` noise).
+        steer_max: steering bound (rad).
+        throttle_max: acceleration bound (m/s^2).
+        lookahead_points: number of centerline points in the observation.
+        lookahead_spacing: their spacing (m).
+        random_start: start each lap at a random point of the track (else at waypoint 0).
+        v0: initial speed (m/s).
+        max_steps: truncation; default 3x the steps of a lap at ``params.v_max``.
+        seed: RNG seed (noise, track and start choice).
+
+    Examples:
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
+        >>> env = PathTrackingEnv(generate_track(0), seed=0)
+        >>> check_env_specs(env)
+        >>> env.rollout(5)["next", "xte"].shape
+        torch.Size([5, 1])
+    """
+
+    def __init__(self, tracks: Track | Sequence[Track], params: BicycleParams = BicycleParams(),
+                 steer_max: float = 1.2, throttle_max: float = 5.0, lookahead_points: int = 10,
+                 lookahead_spacing: float = 0.5, random_start: bool = False, v0: float = 0.0,
+                 max_steps: int | None = None, seed: int | None = None,
+                 device: torch.device | str = "cpu") -> None:
+        super().__init__(params, steer_max, throttle_max, seed=seed, device=device)
+        self.tracks = [tracks] if isinstance(tracks, Track) else list(tracks)
+        if not self.tracks:
+            raise ValueError("PathTrackingEnv needs at least one track")
+        self.lookahead_points = int(lookahead_points)
+        self.lookahead_spacing = float(lookahead_spacing)
+        self.random_start = bool(random_start)
+        self.v0 = float(v0)
+        self._max_steps_cfg = max_steps
+        self._make_specs()
+        self.track = self.tracks[0]
+        self._segment = 0
+        self._s = 0.0
+        self._progress = 0.0
+        self._frame = None
+        if seed is not None:
+            self.set_seed(seed)
+
+    def _make_specs(self) -> None:
+        obs_dim = observation_size(self.lookahead_points)
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(obs_dim,), dtype=torch.float32, device=self.device),
+            state=Unbounded(shape=(4,), dtype=torch.float32, device=self.device),
+            xte=Unbounded(shape=(1,), dtype=torch.float32, device=self.device),
+            progress=Unbounded(shape=(1,), dtype=torch.float32, device=self.device),
+            lap_completed=Binary(n=1, shape=(1,), dtype=torch.bool, device=self.device),
+            shape=(),
+        )
+        self._make_control_specs()
+
+    # ------------------------------------------------------------------ TorchRL API
+    def _max_steps(self) -> int:
+        if self._max_steps_cfg is not None:
+            return int(self._max_steps_cfg)
+        return int(math.ceil(3.0 * self.track.length / (self.params.v_max * self.params.dt)))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        self.track = self.tracks[int(self._rng.integers(len(self.tracks)))] if len(self.tracks) > 1 \
+            else self.tracks[0]
+        s0 = float(self._rng.uniform(0, self.track.length)) if self.random_start else 0.0
+        pose = self.track.pose_at(s0)
+        self._state = np.array([pose[0], pose[1], pose[2], self.v0])
+        self._last_u = np.zeros(2)
+        self._frame = self.track.frame(self._state)
+        self._segment = self._frame.segment
+        self._s = self._frame.s
+        self._progress = 0.0
+        self._steps = 0
+        out = self._observe(lap_completed=False)
+        out.update(self.full_done_spec.zero())
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        self._apply_control(tensordict)
+        self._frame = self.track.frame(self._state, hint=self._segment)
+        self._segment = self._frame.segment
+        self._progress += self.track.progress_delta(self._s, self._frame.s)
+        self._s = self._frame.s
+        lap = self._progress >= self.track.length
+        off = self._frame.off_track
+        truncated = (not lap and not off) and self._steps >= self._max_steps()
+        out = self._observe(lap_completed=lap)
+        out.set("reward", torch.tensor([-abs(self._frame.xte)], dtype=torch.float32,
+                                        device=self.device))
+        self._done_entries(out, lap or off, truncated)
+        return out
+
+    # ------------------------------------------------------------------ helpers
+    def _observe(self, lap_completed: bool) -> TensorDict:
+        x, y, yaw, v = self._state
+        f = self._frame
+        s_ahead = f.s + self.lookahead_spacing * np.arange(1, self.lookahead_points + 1)
+        pts = self.track.points_at(s_ahead) - np.array([x, y])
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = np.c_[c * pts[:, 0] + s * pts[:, 1], -s * pts[:, 0] + c * pts[:, 1]]
+        obs = np.concatenate([[f.xte, f.heading_error, v, self._last_u[0], self._last_u[1]],
+                              local.ravel()])
+        dev = self.device
+        return TensorDict(
+            {
+                "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
+                "state": torch.as_tensor(self._state, dtype=torch.float32, device=dev),
+                "xte": torch.tensor([f.xte], dtype=torch.float32, device=dev),
+                "progress": torch.tensor([self._progress / self.track.length],
+                                         dtype=torch.float32, device=dev),
+                "lap_completed": torch.tensor([lap_completed], dtype=torch.bool, device=dev),
+            },
+            batch_size=[],
+            device=dev,
+        )
+
+    def mpc_query(self) -> PathTrackingQuery:
+        """The MPC problem at the current (measured) state, for the MPC transform."""
+        return PathTrackingQuery(self.track, self._state.copy(), self._last_u.copy(),
+                                 self._segment)
+

@@ -1,0 +1,305 @@
+"""Domain A: path tracking on race tracks with a COBYLA MPC (the paper's first domain).
+
+Scenes are F1TENTH / generated tracks (:mod:`torchrl_warmstart.problems.path_tracking.tracks`),
+the plant is
+:class:`~torchrl_warmstart.problems.path_tracking.env.PathTrackingEnv`, the solver
+:class:`~torchrl_warmstart.mpc.cobyla.CobylaSolver` on the path-tracking cost, the
+expert the same solver from zeros with its stop rule off and a high cap. The plan
+quality is the plan's accumulated ``|xte|`` (m); an episode is one lap.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from tensordict import TensorDictBase
+
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.mpc.cobyla import CobylaSolver
+from torchrl_warmstart.problems.path_tracking.cost import CostWeights, PathTrackingObjective
+from torchrl_warmstart.mpc.portfolio import with_portfolio
+from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
+from torchrl_warmstart.problems.path_tracking.tracks.registry import get_track
+from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+
+__all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "bicycle_params",
+           "bicycle_records"]
+
+ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt", "v_max",
+            "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
+            "lookahead_spacing", "random_start", "v0", "max_steps")
+SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "early_stop", "early_stop_xte",
+               "blocking", "rhobeg", "rhoend", "v_ref", "speed_profile", "weights", "reward_mode",
+               "portfolio", "portfolio_guard")
+EXPERT_KEYS = ("max_evals", "early_stop", "rhobeg", "gate_threshold")
+
+
+def bicycle_params(env: Mapping) -> BicycleParams:
+    """Vehicle parameters from an ``env`` group (shared by the bicycle problems).
+
+    Examples:
+        >>> bicycle_params({"wheelbase": 2.89, "dt": 0.02, "v_max": 10, "v_min": 0,
+        ...                 "noise_std": 0.01}).dt
+        0.02
+    """
+    try:
+        p = BicycleParams(wheelbase=float(env["wheelbase"]), dt=float(env["dt"]),
+                          v_max=float(env["v_max"]), v_min=float(env["v_min"]),
+                          noise_std=float(env["noise_std"]))
+    except KeyError as err:
+        raise ConfigError(f"env.{err.args[0]} is missing (vehicle parameters)") from err
+    for key, ok in (("wheelbase", p.wheelbase > 0), ("dt", p.dt > 0), ("noise_std", p.noise_std >= 0),
+                    ("v_max", p.v_max > p.v_min >= 0)):
+        if not ok:
+            raise ConfigError(f"env.{key}={env[key]} is invalid: need wheelbase > 0, dt > 0, "
+                              "noise_std >= 0 and v_max > v_min >= 0")
+    return p
+
+
+def bicycle_records(rollout: TensorDictBase) -> dict[str, np.ndarray]:
+    """The bicycle's per-step columns of a rollout: ``x, y, yaw, v`` (the state after the
+    step) and the applied ``steer, throttle`` (the solution's first control)."""
+    s = rollout.get(("next", "state")).double().numpy()
+    u = rollout.get(("next", "mpc", "solution"))[:, 0].double().numpy()
+    return {"x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
+            "steer": u[:, 0], "throttle": u[:, 1]}
+
+
+class PathTrackingProblem(Problem):
+    """COBYLA path tracking on race tracks.
+
+    Examples:
+        >>> from torchrl_warmstart.config import load_group
+        >>> p = PathTrackingProblem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
+        ...                         load_group("expert", "cobyla"))
+        >>> env = p.make_env(p.load_scenes(["generated_0"]), seed=0)
+        >>> env.action_spec.shape
+        torch.Size([25, 2])
+    """
+
+    name = "path_tracking"
+    default_env_group = "f1tenth"
+    scene_word = "track"
+    quality_unit = "m of accumulated plan |xte|"
+    success_key = "lap_completed"
+    records_dir = "laps"
+    record_fields = ("step", "x", "y", "yaw", "v", "xte", "steer", "throttle", "n_evals",
+                     "solve_time", "policy_time", "early_stop", "plan_xte", "progress")
+    default_solver_group = "cobyla"
+    default_reward_mode = "time"
+
+    def validate(self) -> None:
+        check_keys(self.env_cfg, ENV_KEYS, "env")
+        check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
+        check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
+        if self.solver_cfg.get("name", "cobyla") != "cobyla":
+            raise ConfigError(f"solver.name={self.solver_cfg['name']!r} is not a path-tracking "
+                              "solver; use solver=cobyla")
+        mode = self.reward_mode()
+        if mode not in ("time", "evals"):
+            raise ConfigError(f"solver.reward_mode={mode!r}; use 'time' or 'evals'")
+        super().validate()
+
+    # ------------------------------------------------------------------ scenes
+    def scene_names(self, split: str) -> list[str]:
+        if split not in ("train", "test"):
+            raise ConfigError(f"split={split!r}; use 'train' or 'test'")
+        key = f"{split}_tracks"
+        names = self.env_cfg.get(key)
+        if names is None:
+            raise ConfigError(f"env.{key} is missing")
+        if isinstance(names, str):
+            raise ConfigError(f"env.{key}={names!r} must be a list of track names, e.g. "
+                              f"env.{key}=[{names}]")
+        return [str(n) for n in names]
+
+    def load_scene(self, name: str) -> Track:
+        return get_track(name, self.env_cfg.get("track_dir"))
+
+    # ------------------------------------------------------------------ solvers and envs
+    def _solver(self, s: dict) -> CobylaSolver:
+        e = self.env_cfg
+        for key in ("horizon", "max_evals"):
+            if key in s and int(s[key]) < 1:
+                raise ConfigError(f"solver.{key}={s[key]} must be >= 1")
+        weights = s.get("weights") or {}
+        unknown = sorted(set(weights) - set(CostWeights.__dataclass_fields__))
+        if unknown:
+            raise ConfigError(f"unknown key(s) {unknown} in solver.weights; allowed: "
+                              f"{sorted(CostWeights.__dataclass_fields__)}")
+        try:
+            objective = PathTrackingObjective(
+                horizon=int(s["horizon"]), steer_max=float(e["steer_max"]),
+                throttle_max=float(e["throttle_max"]), weights=CostWeights(**weights),
+                params=bicycle_params(e), v_ref=float(s["v_ref"]),
+                speed_profile=s.get("speed_profile"))
+            blocking = s.get("blocking")
+            return CobylaSolver(
+                objective, max_evals=int(s["max_evals"]), stop=s.get("stop"),
+                early_stop=bool(s.get("early_stop", True)),
+                early_stop_xte=float(s.get("early_stop_xte", 0.1)),
+                blocking=None if blocking is None else int(blocking),
+                backend=str(s["backend"]), rhobeg=float(s["rhobeg"]), rhoend=float(s["rhoend"]))
+        except KeyError as err:
+            raise ConfigError(f"solver.{err.args[0]} is missing (conf/solver/cobyla.yaml)") from err
+        except (ValueError, ImportError) as err:
+            raise ConfigError(f"solver config: {err}") from err
+
+    def make_solver(self, budget: int | None = None, seed: int | None = None,
+                    **overrides: Any) -> CobylaSolver:
+        """The COBYLA MPC; ``budget`` is its evaluation cap (COBYLA is deterministic: no seed).
+
+        With ``solver.portfolio`` (e.g. ``[guess, previous, zeros]``) it is wrapped in a
+        :class:`~torchrl_warmstart.mpc.portfolio.PortfolioSolver` (never the expert).
+        """
+        s = dict(self.solver_cfg)
+        s.update(overrides)
+        if budget is not None:
+            s["max_evals"] = int(budget)
+        check_keys(s, SOLVER_KEYS, "solver")
+        portfolio = s.pop("portfolio", None)
+        guard = s.pop("portfolio_guard", None)
+        try:
+            return with_portfolio(self._solver(s), portfolio, guard)
+        except ValueError as err:
+            raise ConfigError(str(err)) from err
+
+    def make_expert(self, seed: int | None = None) -> CobylaSolver:
+        """The solver from zeros with the ``expert`` group's cap; its stop rule off unless
+        ``expert.early_stop`` (then the ``solver`` group's rule). Same formulation (move
+        blocking) as the fast solver, so that its labels are plans the MPC can represent."""
+        x = self.expert_cfg
+        if "max_evals" not in x:
+            raise ConfigError("expert.max_evals is missing (conf/expert/cobyla.yaml)")
+        extra = {"rhobeg": float(x["rhobeg"])} if x.get("rhobeg") is not None else {}
+        return self.make_solver(max_evals=int(x["max_evals"]),
+                                early_stop=bool(x.get("early_stop", False)), portfolio=None,
+                                portfolio_guard=None,
+                                **extra)
+
+    def make_plant(self, scenes: Sequence[Track], seed: int | None = None, solver=None,
+                   **overrides: Any) -> PathTrackingEnv:
+        e = dict(self.env_cfg)
+        e.update(overrides)
+        check_keys(e, ENV_KEYS, "env")
+        try:
+            return PathTrackingEnv(
+                list(scenes), params=bicycle_params(e), steer_max=float(e["steer_max"]),
+                throttle_max=float(e["throttle_max"]), lookahead_points=int(e["lookahead_points"]),
+                lookahead_spacing=float(e["lookahead_spacing"]),
+                random_start=bool(e["random_start"]), v0=float(e["v0"]),
+                max_steps=e.get("max_steps"), seed=seed)
+        except KeyError as err:
+            raise ConfigError(f"env.{err.args[0]} is missing (conf/env/f1tenth.yaml)") from err
+
+    # ------------------------------------------------------------------ episodes
+    def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
+        nxt = rollout.get("next")
+        n = rollout.batch_size[0]
+        return {**self.solver_records(rollout, "plan_xte"), **bicycle_records(rollout),
+                "xte": self.column(nxt, "xte", n),
+                "early_stop": self.column(nxt, ("mpc", "early_stop"), n),
+                "progress": self.column(nxt, "progress", n)}
+
+    def summarize(self, episode: Episode) -> dict:
+        r = episode.records
+        total = r["solve_time"] + r["policy_time"]
+        return {
+            **episode.meta,
+            "steps": episode.steps,
+            "lap_completed": episode.success,
+            "off_track": episode.failure,
+            "completed": episode.completed,
+            "progress": float(r["progress"][-1]) if episode.steps else 0.0,
+            **self.timing_summary(r),
+            "solve_time_ms_std": float(total.std() * 1e3),
+            "n_evals_std": float(r["n_evals"].std()),
+            "xte_abs_mean": float(np.abs(r["xte"]).mean()),
+            "xte_abs_std": float(np.abs(r["xte"]).std()),
+            "early_stop_rate": float(r["early_stop"].mean()),
+        }
+
+    def aggregate(self, rows: Sequence[dict]) -> list[dict]:
+        from collections import defaultdict
+
+        groups: dict[tuple, list[dict]] = defaultdict(list)
+        for r in rows:
+            groups[(r["track"], r["method"], r["cap"])].append(r)
+        out = []
+        for (track, method, cap), rs in sorted(groups.items()):
+            def m(k):
+                return float(np.mean([r[k] for r in rs]))
+
+            out.append({
+                "track": track, "method": method, "cap": cap, "seeds": len(rs), "episodes": len(rs),
+                "laps_completed": int(sum(r["lap_completed"] for r in rs)),
+                "completed": int(sum(r.get("completed", r["lap_completed"]) for r in rs)),
+                "solve_time_ms_mean": m("solve_time_ms_mean"),
+                "solve_time_ms_std_over_seeds": float(np.std([r["solve_time_ms_mean"] for r in rs])),
+                "solver_time_ms_mean": m("solver_time_ms_mean"),
+                "policy_time_ms_mean": m("policy_time_ms_mean"),
+                "n_evals_mean": m("n_evals_mean"),
+                "xte_abs_mean": m("xte_abs_mean"),
+                "early_stop_rate": m("early_stop_rate"),
+                "progress_mean": m("progress"),
+            })
+        return out
+
+    def eval_metrics(self, a: Mapping) -> dict[str, float]:
+        return {"n_evals": a["n_evals_mean"], "solve_time_ms": a["solve_time_ms_mean"],
+                "xte": a["xte_abs_mean"], "laps": a["laps_completed"]}
+
+    def log_line(self, a: Mapping) -> str:
+        return (f"{a['track']:<13} {a['method']:<9} cap {a['cap']:3d}: "
+                f"{a['solve_time_ms_mean']:6.2f} ms/step (policy {a['policy_time_ms_mean']:.3f}), "
+                f"{a['n_evals_mean']:5.1f} evals, |xte| {a['xte_abs_mean']:.3f} m, laps "
+                f"{a['laps_completed']}/{a['seeds']}, early stop {100 * a['early_stop_rate']:.1f}%")
+
+    def episode_figures(self, episodes: Mapping[tuple, Episode], scenes: Mapping[str, Track],
+                        methods: Sequence[str], caps: Sequence[int], seeds: Sequence[int],
+                        out: Path) -> list[Path]:
+        """Driven paths (first seed) and evaluations per solve, per track and cap."""
+        from torchrl_warmstart.problems.path_tracking.plots import plot_eval_histogram, plot_paths
+
+        written = []
+        seed0 = min(seeds)
+        for t, track in scenes.items():
+            for cap in caps:
+                eps = {m: episodes.get((t, m, int(cap), seed0, 0)) for m in methods}
+                eps = {m: e for m, e in eps.items() if e is not None}
+                if not eps:
+                    continue
+                paths = {m: np.c_[e.records["x"], e.records["y"]] for m, e in eps.items()}
+                failed = [m for m, e in eps.items() if not e.success]
+                written.append(plot_paths(track, paths, out / f"paths_{t}_cap{cap}.png",
+                                          title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
+                hist = {m: np.concatenate([episodes[(t, m, int(cap), s, 0)].records["n_evals"]
+                                           for s in seeds if (t, m, int(cap), s, 0) in episodes])
+                        for m in methods}
+                written.append(plot_eval_histogram(hist, out / f"evals_hist_{t}_cap{cap}.png",
+                                                   int(cap), title=f"{t}: evaluations per solve, cap {cap}"))
+        return [p for p in written if p is not None]
+
+    def step_metrics(self, next_td: TensorDictBase) -> dict[str, float]:
+        return {"xte_abs": float(next_td.get("xte").abs().mean())}
+
+    # ------------------------------------------------------------------ expert data
+    def expert_entries(self, rollout: TensorDictBase) -> dict[str, Any]:
+        n = rollout.batch_size[0]
+        return {"xte": rollout.get("xte").float().reshape(n, 1)}
+
+    # ------------------------------------------------------------------ report
+    @classmethod
+    def report_spec(cls) -> ReportSpec:
+        from torchrl_warmstart.report.tables import COBYLA_METRICS, cobyla_table
+
+        return ReportSpec(title="COBYLA path tracking", table_prefix="cobyla", table=cobyla_table,
+                          metrics=tuple(COBYLA_METRICS),
+                          compare_metrics=("solve_time_ms_mean", "n_evals_mean", "xte_abs_mean"),
+                          done_column="laps", cap_word="evaluation cap", pair_word="track x seed",
+                          split_names=("train", "zero-shot"),
+                          figures="torchrl_warmstart.report.figures.discover:tracking_figures",
+                          overview="torchrl_warmstart.report.figures.discover:tracking_overview")

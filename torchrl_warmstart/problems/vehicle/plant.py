@@ -1,0 +1,91 @@
+"""What the bicycle plants share: control specs, seeding, the noisy step, the MPC state.
+
+:class:`BicyclePlant` is the base of
+:class:`~torchrl_warmstart.problems.path_tracking.env.PathTrackingEnv`
+and :class:`~torchrl_warmstart.problems.navigation.env.NavigationEnv`: an
+:class:`~torchrl.envs.EnvBase`
+whose action is the control ``[steer, throttle]`` actually applied (a ``Bounded`` spec
+the MPC transform widens to the ``(H, 2)`` guess), whose plant is the paper's kinematic
+bicycle with Gaussian noise on every state update, seeded through ``set_seed``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Binary, Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_step_np
+
+__all__ = ["BicyclePlant"]
+
+
+class BicyclePlant(EnvBase):
+    """Base of the bicycle plants: subclasses add their observation spec and episode logic.
+
+    Args:
+        params: vehicle parameters (the plant adds ``params.noise_std`` noise).
+        steer_max: steering bound (rad).
+        throttle_max: acceleration bound (m/s^2).
+        seed: RNG seed of the plant noise (and of the subclass's random choices).
+        device: the specs' device.
+
+    Examples:
+        >>> from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
+        >>> isinstance(PathTrackingEnv(generate_track(0), seed=0), BicyclePlant)
+        True
+    """
+
+    batch_locked = True
+
+    def __init__(self, params: BicycleParams = BicycleParams(), steer_max: float = 1.2,
+                 throttle_max: float = 5.0, seed: int | None = None,
+                 device: torch.device | str = "cpu") -> None:
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self.params = params
+        self.u_high = np.array([steer_max, throttle_max], dtype=np.float64)
+        self._rng = np.random.default_rng(seed)
+        # episode state (numpy float64; cast to the specs' float32 on output)
+        self._state = np.zeros(4)
+        self._last_u = np.zeros(2)
+        self._steps = 0
+
+    def _make_control_specs(self) -> None:
+        """The action (the applied control), reward and done specs every plant has."""
+        dev = self.device
+        high = torch.as_tensor(self.u_high, dtype=torch.float32, device=dev)
+        self.action_spec = Bounded(low=-high, high=high, shape=(2,), dtype=torch.float32,
+                                   device=dev)
+        self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32, device=dev)
+        self.done_spec = Composite(
+            {k: Binary(n=1, shape=(1,), dtype=torch.bool, device=dev)
+             for k in ("done", "terminated", "truncated")},
+            shape=(),
+        )
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def _apply_control(self, tensordict: TensorDictBase) -> np.ndarray:
+        """Steps the noisy bicycle with the action (NaN -> 0, clipped to the bounds);
+        returns the control applied."""
+        u = tensordict.get("action").detach().cpu().numpy().astype(np.float64).reshape(2)
+        u = np.clip(np.nan_to_num(u, nan=0.0), -self.u_high, self.u_high)
+        self._state = bicycle_step_np(self._state, u, self.params, rng=self._rng)
+        self._last_u = u
+        self._steps += 1
+        return u
+
+    def _done_entries(self, out: TensorDictBase, terminated: bool, truncated: bool) -> None:
+        dev = self.device
+        term = torch.tensor([terminated], dtype=torch.bool, device=dev)
+        out.set("terminated", term)
+        out.set("truncated", torch.tensor([truncated], dtype=torch.bool, device=dev))
+        out.set("done", term | bool(truncated))
+
+    @property
+    def state_np(self) -> np.ndarray:
+        """The current plant state ``(x, y, yaw, v)`` in float64."""
+        return self._state.copy()
