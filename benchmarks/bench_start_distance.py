@@ -32,9 +32,9 @@ def main(argv=None) -> int:
     from torchrl_warmstart.config import load_group
     from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
     from torchrl_warmstart.problems import make_problem
-    from torchrl_warmstart.problems.path_tracking_value import query_observation
-    from torchrl_warmstart.tracks.catalog import ZERO_SHOT_TRACKS
-    from torchrl_warmstart.warmstarts import load_learned
+    from torchrl_warmstart.problems.path_tracking.value import query_observation
+    from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
+    from torchrl_warmstart.config.warmstarts import load_learned
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tracks", nargs="+", default=["Zandvoort", "Hockenheim", "generated_0"])

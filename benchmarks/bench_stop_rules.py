@@ -66,7 +66,7 @@ def run_lap(args: tuple) -> dict:
     policy = None
     if start == "learned":
         from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
-        from torchrl_warmstart.warmstarts import load_learned
+        from torchrl_warmstart.config.warmstarts import load_learned
 
         policy = NumpyWarmStart(load_learned(checkpoint))
     track = problem.load_scenes([track_name])[0]
@@ -110,7 +110,7 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--json", default=None, help="append the per-lap rows to this JSON file")
     args = ap.parse_args(argv)
-    from torchrl_warmstart.tracks.catalog import ZERO_SHOT_TRACKS
+    from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
 
     bad = [t for t in args.tracks if t in ZERO_SHOT_TRACKS]
     if bad:

@@ -33,8 +33,9 @@ class StopTargetSolver:
         target_fn: ``query -> float``, the cost attainable at the query's state.
 
     Examples:
-        >>> from torchrl_warmstart.mpc import CobylaSolver, PathTrackingQuery
-        >>> from torchrl_warmstart.tracks import generate_track
+        >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> track = generate_track(0)
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
         >>> inner = CobylaSolver(max_evals=100, blocking=5,
