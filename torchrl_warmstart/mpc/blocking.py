@@ -108,7 +108,10 @@ class MoveBlocking:
     def bind(self, kernel: Callable, args: tuple) -> tuple[Callable, tuple]:
         """``(kernel', args')`` evaluating ``kernel`` on the expansion of the knots.
 
-        Allocates the plan buffer once here; each call of ``kernel'`` allocates nothing.
+        The plan buffer is allocated once per :class:`MoveBlocking` (a solver binds one
+        problem at a time); each call of ``kernel'`` allocates nothing.
         """
-        zbuf = np.zeros(self.horizon * self.control_dim)
+        zbuf = self.__dict__.get("_zbuf")
+        if zbuf is None:
+            zbuf = self._zbuf = np.zeros(self.horizon * self.control_dim)
         return blocked_kernel(kernel), (self.basis, zbuf, *args)

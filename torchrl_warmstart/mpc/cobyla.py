@@ -17,9 +17,19 @@ Backends (``backend=`` / ``conf/solver/cobyla.yaml``):
   (``benchmarks/bench_warm.py`` compares them).
 
 The stop rule (:mod:`~torchrl_warmstart.mpc.stop`, checked at every evaluation, the first
-included) and the evaluation cap are enforced by raising from inside the objective, which
-every backend propagates; the solver keeps the best point it saw itself, so the result
-never depends on how a backend reports an interrupted run.
+included) and the evaluation cap are enforced by the solver; the solver keeps the best
+point it saw itself, so the result never depends on how a backend reports its end. The
+per-solve work outside the evaluations is kept small (``benchmarks/bench_controller.py``):
+
+- the cap is the backend's own limit (``maxfun`` / ``maxeval``): no exception;
+- the first evaluation (the initial guess) is made before the backend is called; a guess
+  that meets the stop rule (or a cap of 1) never starts the backend, otherwise the
+  backend's first evaluation (at the same point) is served from it;
+- a later stop tells ``nlopt`` to stop (``force_stop``); scipy's Fortran cannot be told,
+  so it is interrupted by an exception, with fd 2 silenced only around those calls (f2py
+  prints "capi_return is NULL" when a callback raises);
+- buffers and the backend object are allocated once per solver; guess sanitation and
+  scaling are one compiled call.
 """
 from __future__ import annotations
 
@@ -82,62 +92,134 @@ class _quiet_fd2:
         return False
 
 
-def _noop(x):
-    return None
-
-
 def _run_scipy_fortran(fun: Callable, x0: np.ndarray, rhobeg: float, rhoend: float,
                        maxfun: int) -> None:
+    """scipy's Fortran COBYLA on ``fun(z, con) -> float`` from ``x0``, at most ``maxfun``
+    evaluations (fd 2 silenced: ``fun`` may raise to stop)."""
     from scipy.optimize import _cobyla
 
-    def calcfc(x, con):
-        return fun(x)
-
-    info = np.zeros(4, np.float64)
-    # f2py prints "capi_return is NULL" to fd 2 whenever the objective raises (our early
-    # stop); silence fd 2 for the duration of the call only.
     with _quiet_fd2():
-        _cobyla.minimize(calcfc, m=0, x=np.copy(x0), rhobeg=rhobeg, rhoend=rhoend, iprint=0,
-                         maxfun=maxfun, dinfo=info, callback=_noop)
+        _cobyla.minimize(fun, 0, np.array(x0, dtype=np.float64), float(rhobeg), float(rhoend),
+                         np.zeros(4), id, 0, int(maxfun))
 
 
-def _run_scipy(fun: Callable, x0: np.ndarray, rhobeg: float, rhoend: float, maxfun: int) -> None:
-    from scipy.optimize import minimize
+class _Backend:
+    """One derivative-free method, set up once per solver (dimension, radii, cap).
 
-    with _quiet_fd2():  # scipy<=1.15 wraps the same Fortran code (see above)
-        minimize(fun, x0, method="COBYLA", tol=rhoend,
-                 options={"maxiter": maxfun, "rhobeg": rhobeg})
+    ``run(fun, x0)`` minimizes ``fun(z, extra) -> float`` from ``x0`` with at most ``maxfun``
+    evaluations; ``stop()`` is called by ``fun`` when the stop rule fires and returns
+    whether ``fun`` must raise :class:`_Stop` (the backend cannot be told). ``quiet``: an
+    exception raised through the backend prints to fd 2 (f2py), which is silenced then.
+    ``exact_cap``: the backend never evaluates past ``maxfun`` by itself (nlopt's BOBYQA
+    does for a cap below its interpolation set: the solver stops it at the cap).
+    """
+
+    quiet = False
+    exact_cap = True
+    first_at_x0 = True  # its first evaluation is at x0 exactly (BOBYQA moves x0 off the bounds)
+    check_first = False  # compare the first evaluated point with x0 (not guaranteed by the code)
+
+    def __init__(self, n: int, rhobeg: float, rhoend: float, maxfun: int) -> None:
+        self.n, self.rhobeg, self.rhoend, self.maxfun = int(n), float(rhobeg), float(rhoend), int(maxfun)
+
+    def run(self, fun: Callable, x0: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def stop(self) -> bool:
+        return True
 
 
-def _nlopt_runner(algorithm: str, bounded: bool) -> Callable:
-    def run(fun: Callable, x0: np.ndarray, rhobeg: float, rhoend: float, maxfun: int) -> None:
+class _ScipyFortranBackend(_Backend):
+    # f2py: positional arguments (keyword parsing costs more than the call), the builtin
+    # ``id`` as the per-iteration callback (the cheapest callable f2py accepts), the
+    # decision vector and info buffers allocated once. The cap is Fortran's own MAXFUN;
+    # an early stop raises (f2py has no other way out).
+    quiet = True
+
+    def __init__(self, n: int, rhobeg: float, rhoend: float, maxfun: int) -> None:
+        super().__init__(n, rhobeg, rhoend, maxfun)
+        from scipy.optimize import _cobyla
+
+        self._minimize = _cobyla.minimize
+        self._x = np.zeros(self.n)
+        self._dinfo = np.zeros(4)
+
+    def run(self, fun: Callable, x0: np.ndarray) -> None:
+        x = self._x
+        x[:] = x0
+        self._minimize(fun, 0, x, self.rhobeg, self.rhoend, self._dinfo, id, 0, self.maxfun)
+
+
+class _ScipyBackend(_Backend):
+    quiet = True  # scipy<=1.15 wraps the same Fortran code (see above)
+
+    def run(self, fun: Callable, x0: np.ndarray) -> None:
+        from scipy.optimize import minimize
+
+        minimize(lambda z: fun(z, None), x0, method="COBYLA", tol=self.rhoend,
+                 options={"maxiter": self.maxfun, "rhobeg": self.rhobeg})
+
+
+class _NloptBackend(_Backend):
+    # One nlopt.opt per solver; the cap and an early stop are nlopt's force_stop (its
+    # ForcedStop is raised by optimize, after the fact, not through the objective).
+    exact_cap = False
+    def __init__(self, n: int, rhobeg: float, rhoend: float, maxfun: int, algorithm: str,
+                 bounded: bool) -> None:
+        super().__init__(n, rhobeg, rhoend, maxfun)
         import nlopt
 
-        opt = nlopt.opt(getattr(nlopt, algorithm), x0.size)
-        opt.set_min_objective(lambda x, grad: fun(x))
-        opt.set_maxeval(maxfun + 1)  # the objective raises at the cap first
+        self.first_at_x0 = algorithm == "LN_COBYLA"
+        self.check_first = True
+
+        self._forced = nlopt.ForcedStop
+        self.bounded = bounded
+        opt = nlopt.opt(getattr(nlopt, algorithm), self.n)
+        opt.set_min_objective(self._objective)
+        # the solver stops it at the cap (force_stop); maxeval one beyond it keeps nlopt's
+        # own choices (BOBYQA's start depends on it) those of a run interrupted at the cap
+        opt.set_maxeval(self.maxfun + 1)
         if bounded:  # the kernels clip to [-1, 1]; bounds keep these methods inside the box
-            opt.set_lower_bounds(-np.ones(x0.size))
-            opt.set_upper_bounds(np.ones(x0.size))
-        opt.set_initial_step(rhobeg)
-        opt.set_xtol_abs(rhoend)
+            opt.set_lower_bounds(-np.ones(self.n))
+            opt.set_upper_bounds(np.ones(self.n))
+        opt.set_initial_step(self.rhobeg)
+        opt.set_xtol_abs(self.rhoend)
+        self.opt = opt
+        self._fun: Callable | None = None
+
+    def _objective(self, x, grad):
+        return self._fun(x, grad)
+
+    def run(self, fun: Callable, x0: np.ndarray) -> None:
+        self._fun = fun
         try:
-            opt.optimize(np.clip(x0, -1.0, 1.0) if bounded else np.copy(x0))
-        except nlopt.ForcedStop as err:  # nlopt wraps exceptions raised in the objective
-            raise _Stop() from err
-        except SystemError as err:  # ... or, when it was about to return anyway, SWIG does
+            self.opt.optimize(np.clip(x0, -1.0, 1.0) if self.bounded else np.array(x0))
+        except self._forced:
+            pass
+        except SystemError as err:  # SWIG, when the objective raised as nlopt returned
             if isinstance(err.__cause__ or err.__context__, _Stop):
                 raise _Stop() from err
             raise
+        finally:
+            self._fun = None
 
-    return run
+    def stop(self) -> bool:
+        self.opt.force_stop()
+        return False
 
 
-_RUNNERS = {"scipy_fortran": _run_scipy_fortran, "scipy": _run_scipy,
-            "nlopt": _nlopt_runner("LN_COBYLA", bounded=False),
-            "nlopt_bobyqa": _nlopt_runner("LN_BOBYQA", bounded=True),
-            "nlopt_newuoa": _nlopt_runner("LN_NEWUOA_BOUND", bounded=True),
-            "nlopt_sbplx": _nlopt_runner("LN_SBPLX", bounded=True)}
+def _nlopt(algorithm: str, bounded: bool) -> Callable[..., _Backend]:
+    def make(n: int, rhobeg: float, rhoend: float, maxfun: int) -> _Backend:
+        return _NloptBackend(n, rhobeg, rhoend, maxfun, algorithm, bounded)
+
+    return make
+
+
+_RUNNERS = {"scipy_fortran": _ScipyFortranBackend, "scipy": _ScipyBackend,
+            "nlopt": _nlopt("LN_COBYLA", bounded=False),
+            "nlopt_bobyqa": _nlopt("LN_BOBYQA", bounded=True),
+            "nlopt_newuoa": _nlopt("LN_NEWUOA_BOUND", bounded=True),
+            "nlopt_sbplx": _nlopt("LN_SBPLX", bounded=True)}
 
 
 class CobylaSolver(SymmetricBounds):
@@ -217,8 +299,26 @@ class CobylaSolver(SymmetricBounds):
         self.backend = backend
         self.rhobeg = float(rhobeg)
         self.rhoend = float(rhoend)
-        self._run = _RUNNERS[backend]
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
+        # built on first use and rebuilt when the settings change (nlopt objects do not pickle)
+        self._backend: _Backend | None = None
+        self._backend_key: tuple = ()
+        self._best_z = np.zeros(0)
+        self._z_full = np.zeros(self.horizon * self.control_dim)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_backend"] = None
+        state["_backend_key"] = ()
+        return state
+
+    def _get_backend(self, n: int) -> _Backend:
+        key = (self.backend, n, self.rhobeg, self.rhoend, self.max_evals)
+        if self._backend is None or key != self._backend_key:
+            self._backend = _RUNNERS[self.backend](n, self.rhobeg, self.rhoend, self.max_evals)
+            self._backend_key = key
+            self._best_z = np.zeros(n)
+        return self._backend
 
     @property
     def early_stop(self) -> bool:
@@ -248,50 +348,77 @@ class CobylaSolver(SymmetricBounds):
             SolverDivergedError: if every evaluated plan had a non-finite cost.
         """
         t0 = time.perf_counter()
-        guess = self.sanitizer(initial_guess)
+        z0 = self.sanitizer.normalized(initial_guess, self.u_scale, self._z_full)
         kernel, args = self.objective.bind(query)
-        z0 = (guess / self.u_scale).ravel()
-        if self.blocking is not None:
-            kernel, args = self.blocking.bind(kernel, args)
-            z0 = self.blocking.project(z0)
-        best_z = z0.copy()
-        n_evals = 0
-        best = np.inf
-        best_q = np.inf
-        stopped = False
+        blocking = self.blocking
+        if blocking is not None:
+            kernel, args = blocking.bind(kernel, args)
+            z0 = blocking.project(z0)
+        backend = self._get_backend(z0.shape[0])
+        if isinstance(backend, _NloptBackend) and backend.bounded:
+            z0 = np.clip(z0, -1.0, 1.0)  # where these backends evaluate first
+        best_z = self._best_z
+        best_z[:] = z0
         cap = self.max_evals
         rule = None if isinstance(self.stop, NoStop) else self.stop
+        n_evals = 0
+        best = best_q = np.inf
+        stopped = False
+        first: list[float] = []
+        if backend.first_at_x0:
+            # the first evaluation before the backend: a guess that meets the rule ends here;
+            # otherwise the backend's first evaluation (at z0) is served from it
+            c0, q0 = kernel(z0, *args)
+            n_evals = 1
+            if c0 < best:
+                best, best_q = c0, q0
+            stopped = rule is not None and rule(c0, q0, 1)
+            first.append(c0 if c0 < 1e20 else 1e20)
+        status = SolveStatus.EARLY_STOP if stopped else SolveStatus.MAX_EVALS
+        if not stopped and n_evals < cap:
+            request_stop = backend.stop
+            exact_cap = backend.exact_cap
+            check_first = backend.check_first
 
-        def fun(z):
-            nonlocal n_evals, best, best_q, stopped
-            c, q = kernel(z, *args)
-            n_evals += 1
-            if c < best:
-                best = c
-                best_q = q
-                best_z[:] = z
-            if rule is not None and rule(c, q, n_evals):
-                stopped = True
-                raise _Stop()
-            if n_evals >= cap:
-                raise _Stop()
-            return c if c < 1e20 else 1e20  # also maps NaN to a large finite value
+            def fun(z, _extra=None):
+                nonlocal n_evals, best, best_q, stopped
+                if first:
+                    if not check_first or np.array_equal(z, z0):
+                        return first.pop()
+                    first.clear()
+                c, q = kernel(z, *args)
+                n_evals += 1
+                if c < best:
+                    best = c
+                    best_q = q
+                    best_z[:] = z
+                if rule is not None and not stopped and rule(c, q, n_evals):
+                    stopped = True
+                    if request_stop():
+                        raise _Stop()
+                elif n_evals >= cap and not exact_cap:
+                    request_stop()
+                return c if c < 1e20 else 1e20  # also maps NaN to a large finite value
 
-        status = SolveStatus.CONVERGED
-        try:
-            self._run(fun, z0, self.rhobeg, self.rhoend, cap)
-        except _Stop:
-            status = SolveStatus.EARLY_STOP if stopped else SolveStatus.MAX_EVALS
-        if not np.isfinite(best):
+            try:
+                if rule is not None and backend.quiet:
+                    with _quiet_fd2():
+                        backend.run(fun, z0)
+                else:
+                    backend.run(fun, z0)
+            except _Stop:
+                pass
+            if stopped:
+                status = SolveStatus.EARLY_STOP
+            elif n_evals < cap:
+                status = SolveStatus.CONVERGED
+        if not best < np.inf:
             raise SolverDivergedError(
                 f"every plan evaluated from state {np.asarray(getattr(query, 'state', query)).tolist()} "
                 "had a non-finite cost; the state is invalid or the model diverged (check for "
                 "NaN in the state or an unbounded control)")
-        if status == SolveStatus.CONVERGED and n_evals >= cap:
-            status = SolveStatus.MAX_EVALS
-        plan = best_z if self.blocking is None else self.blocking.expand(best_z)
+        plan = best_z if blocking is None else blocking.expand(best_z)
         solution = np.clip(plan, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale
         return SolveResult(solution=solution, cost=float(best), n_evals=n_evals,
                            solve_time=time.perf_counter() - t0,
-                           early_stop=status == SolveStatus.EARLY_STOP, status=status,
-                           quality=float(best_q))
+                           early_stop=stopped, status=status, quality=float(best_q))

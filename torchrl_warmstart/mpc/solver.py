@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
+import numba
 import numpy as np
 
 from torchrl_warmstart._logging import get_logger
@@ -106,6 +107,26 @@ class SymmetricBounds:
         return self.u_scale
 
 
+@numba.njit(cache=True)
+def _sanitize_into(g, low, high, tol, scale, out):
+    """Writes ``clip(nan_to_0(g), low, high) / scale`` into ``out`` (flat, row-major);
+    returns the counts of non-finite and of out-of-bound (beyond ``tol``) entries."""
+    rows, m = g.shape
+    n_bad = 0
+    n_out = 0
+    for h in range(rows):
+        for j in range(m):
+            v = np.float64(g[h, j])
+            if not np.isfinite(v):
+                v = 0.0
+                n_bad += 1
+            if v < low[j] - tol[j] or v > high[j] + tol[j]:
+                n_out += 1
+            v = min(max(v, low[j]), high[j])
+            out[h * m + j] = v / scale[j]
+    return n_bad, n_out
+
+
 class GuessSanitizer:
     """Replaces non-finite guess entries and clips out-of-bound ones, with a logged warning.
 
@@ -130,6 +151,8 @@ class GuessSanitizer:
         self.horizon = horizon
         self.log_every = log_every
         self.counts = {"nonfinite": 0, "out_of_bounds": 0}
+        # float32 round-off of a solution at the bound is not worth a warning
+        self._tol = 1e-5 * np.maximum(np.abs(self.high - self.low), 1.0)
 
     def _warn(self, kind: str, msg: str) -> None:
         self.counts[kind] += 1
@@ -157,3 +180,27 @@ class GuessSanitizer:
                        f"control bounds [{self.low.tolist()}, {self.high.tolist()}]; clipped")
         np.clip(g, self.low, self.high, out=g)
         return g
+
+    def normalized(self, guess: np.ndarray, scale: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The sanitized guess divided by ``scale``, flattened into ``out`` (``(H m,)``).
+
+        Same values and warnings as ``self(guess) / scale``, in one compiled pass without
+        allocation (the solvers' per-solve path).
+        """
+        g = guess if isinstance(guess, np.ndarray) else np.asarray(guess, dtype=np.float64)
+        m = self.low.shape[0]
+        if g.ndim == 1 and g.shape[0] % m == 0:
+            g = g.reshape(-1, m)
+        if g.ndim != 2 or (self.horizon is not None and g.shape != (self.horizon, m)) \
+                or g.dtype.kind != "f" or g.shape[0] * m != out.shape[0]:
+            g = self(guess)  # the general path (and its errors)
+            np.divide(g.reshape(-1), np.tile(scale, g.shape[0]), out=out)
+            return out
+        n_bad, n_out = _sanitize_into(g, self.low, self.high, self._tol, scale, out)
+        if n_bad:
+            self._warn("nonfinite", f"initial guess has {n_bad} NaN/inf entries; "
+                       "replaced by 0 (check the warm-start policy for divergence)")
+        if n_out:
+            self._warn("out_of_bounds", f"initial guess has {n_out} entries outside the "
+                       f"control bounds [{self.low.tolist()}, {self.high.tolist()}]; clipped")
+        return out
