@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import Transform
 
+from torchrl_warmstart.mpc.controller import WarmStartedMPC
 from torchrl_warmstart.mpc.solver import SolveResult, Solver
 
 __all__ = ["MPCTransform", "REWARD_MODES", "MPC_KEYS"]
@@ -40,6 +41,11 @@ class MPCTransform(Transform):
     algorithm: any :class:`~torchrl_warmstart.mpc.solver.Solver` fits. A solver that keeps
     state across solves (a portfolio start remembering the previous solution) is told of
     every new episode through its optional ``reset()``.
+
+    The solve goes through a :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC`
+    (:attr:`controller`, the object a deployment uses without TorchRL); the ``"mpc"``
+    entries are written from tensors built once per step (no spec is rebuilt or zeroed
+    per step; the specs are built once per device).
 
     Args:
         solver: the MPC solver.
@@ -69,13 +75,28 @@ class MPCTransform(Transform):
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         super().__init__(in_keys=[], out_keys=[], in_keys_inv=[action_key],
                          out_keys_inv=[action_key])
-        self.solver = solver
+        self.controller = WarmStartedMPC(solver, warm_start="zeros")
         self.reward_mode = reward_mode
         self.xte_key = xte_key
         self.time_scale = float(time_scale)
         self.xte_scale = float(xte_scale)
         self.action_key = action_key
-        self.last_result: SolveResult | None = None
+        self._specs: dict = {}
+        self._zero_mpc: dict = {}
+
+    @property
+    def solver(self) -> Solver:
+        """The MPC solver (the controller's)."""
+        return self.controller.solver
+
+    @solver.setter
+    def solver(self, solver: Solver) -> None:
+        self.controller.solver = solver
+
+    @property
+    def last_result(self) -> SolveResult | None:
+        """The last solve's result."""
+        return self.controller.last_result
 
     # ------------------------------------------------------------------ specs
     @property
@@ -100,6 +121,12 @@ class MPCTransform(Transform):
         return input_spec
 
     def _mpc_spec(self, device) -> Composite:
+        spec = self._specs.get(device)
+        if spec is None:
+            spec = self._specs[device] = self._build_mpc_spec(device)
+        return spec.clone()
+
+    def _build_mpc_spec(self, device) -> Composite:
         h = self.horizon
         return Composite(
             solution=Unbounded(shape=(h, self.control_dim), dtype=torch.float32, device=device),
@@ -128,21 +155,32 @@ class MPCTransform(Transform):
                             "the plant env to describe its MPC problem")
         return env
 
+    def _mpc_td(self, result: SolveResult, sol: torch.Tensor, device) -> TensorDictBase:
+        """The ``"mpc"`` entry of one step (built directly: its values match its spec)."""
+        f32 = torch.tensor([result.solve_time, result.quality, result.cost], device=device)
+        source = {"solution": sol, "solve_time": f32[0:1], "n_evals":
+                  torch.tensor([result.n_evals], device=device), "early_stop":
+                  torch.tensor([result.early_stop], device=device), "quality": f32[1:2],
+                  "cost": f32[2:3]}
+        # _new_unsafe: no per-entry validation (TorchRL's own envs build their outputs so)
+        return TensorDict._new_unsafe(source, batch_size=torch.Size([]), device=device)
+
+    def _zero_mpc_td(self, device) -> TensorDictBase:
+        zero = self._zero_mpc.get(device)
+        if zero is None:
+            zero = self._zero_mpc[device] = self._mpc_spec(device).zero()
+        return zero.clone()
+
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         guess = tensordict.get(self.action_key)
         query = self._base_env().mpc_query()
-        result = self.solver.solve(query, guess.detach().cpu().double().numpy())
-        self.last_result = result
+        g = guess.detach()
+        result = self.controller.solve(query, g.numpy() if g.device.type == "cpu"
+                                       else g.cpu().numpy())
         dev = guess.device
         sol = torch.as_tensor(result.solution, dtype=guess.dtype, device=dev)
         tensordict.set(self.action_key, sol[0])
-        tensordict.set("mpc", self._mpc_spec(dev).zero())
-        tensordict.set(("mpc", "solution"), sol)
-        tensordict.set(("mpc", "solve_time"), torch.tensor([result.solve_time], device=dev))
-        tensordict.set(("mpc", "n_evals"), torch.tensor([result.n_evals], device=dev))
-        tensordict.set(("mpc", "early_stop"), torch.tensor([result.early_stop], device=dev))
-        tensordict.set(("mpc", "quality"), torch.tensor([result.quality], device=dev))
-        tensordict.set(("mpc", "cost"), torch.tensor([result.cost], device=dev))
+        tensordict.set("mpc", self._mpc_td(result, sol, dev))
         return tensordict
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
@@ -162,8 +200,6 @@ class MPCTransform(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
                ) -> TensorDictBase:
-        reset = getattr(self.solver, "reset", None)  # Solver protocol: optional episode reset
-        if reset is not None:
-            reset()
-        tensordict_reset.set("mpc", self._mpc_spec(tensordict_reset.device).zero())
+        self.controller.reset()  # and the solver's optional reset() (Solver protocol)
+        tensordict_reset.set("mpc", self._zero_mpc_td(tensordict_reset.device))
         return tensordict_reset

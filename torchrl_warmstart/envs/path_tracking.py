@@ -15,6 +15,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 
 from torchrl_warmstart.dynamics import BicycleParams
+from torchrl_warmstart.envs.path_tracking_obs import path_tracking_observation
 from torchrl_warmstart.envs.plant import BicyclePlant
 from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.tracks.track import Track
@@ -75,6 +76,7 @@ class PathTrackingEnv(BicyclePlant):
             raise ValueError("PathTrackingEnv needs at least one track")
         self.lookahead_points = int(lookahead_points)
         self.lookahead_spacing = float(lookahead_spacing)
+        self._offsets = self.lookahead_spacing * np.arange(1, self.lookahead_points + 1)
         self.random_start = bool(random_start)
         self.v0 = float(v0)
         self._max_steps_cfg = max_steps
@@ -138,27 +140,20 @@ class PathTrackingEnv(BicyclePlant):
 
     # ------------------------------------------------------------------ helpers
     def _observe(self, lap_completed: bool) -> TensorDict:
-        x, y, yaw, v = self._state
         f = self._frame
-        s_ahead = f.s + self.lookahead_spacing * np.arange(1, self.lookahead_points + 1)
-        pts = self.track.points_at(s_ahead) - np.array([x, y])
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = np.c_[c * pts[:, 0] + s * pts[:, 1], -s * pts[:, 0] + c * pts[:, 1]]
-        obs = np.concatenate([[f.xte, f.heading_error, v, self._last_u[0], self._last_u[1]],
-                              local.ravel()])
+        obs = path_tracking_observation(self.track, self._state, f, self._last_u, self._offsets)
         dev = self.device
-        return TensorDict(
-            {
-                "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
-                "state": torch.as_tensor(self._state, dtype=torch.float32, device=dev),
-                "xte": torch.tensor([f.xte], dtype=torch.float32, device=dev),
-                "progress": torch.tensor([self._progress / self.track.length],
-                                         dtype=torch.float32, device=dev),
-                "lap_completed": torch.tensor([lap_completed], dtype=torch.bool, device=dev),
-            },
-            batch_size=[],
-            device=dev,
-        )
+        f32 = torch.tensor([f.xte, self._progress / self.track.length], dtype=torch.float32,
+                           device=dev)
+        source = {
+            "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
+            "state": torch.as_tensor(self._state, dtype=torch.float32, device=dev),
+            "xte": f32[0:1],
+            "progress": f32[1:2],
+            "lap_completed": torch.tensor([lap_completed], dtype=torch.bool, device=dev),
+        }
+        # built directly (no per-entry validation: the values match the specs by construction)
+        return TensorDict._new_unsafe(source, batch_size=torch.Size([]), device=dev)
 
     def mpc_query(self) -> PathTrackingQuery:
         """The MPC problem at the current (measured) state, for the MPC transform."""

@@ -1,0 +1,175 @@
+"""A deployable warm-started MPC controller: numpy state in, control out, no TorchRL.
+
+:class:`WarmStartedMPC` holds a warm start (a learned policy as a numpy or ONNX
+function, the previous solution shifted, or zeros) and a solver
+(:class:`~torchrl_warmstart.mpc.solver.Solver`). At each control step it assembles the
+observation, runs the warm start, solves from its guess and returns the first control.
+The problem supplies what is domain-specific through a small :class:`ControllerIO`
+(observation assembly and the solver's query from a state); the controller knows
+nothing of tracks or maps.
+
+The TorchRL env's :class:`~torchrl_warmstart.envs.mpc_transform.MPCTransform` solves
+through the same object (:meth:`WarmStartedMPC.solve`), and
+``benchmarks/bench_controller.py`` times it, so what is measured is what a user deploys.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from torchrl_warmstart.mpc.solver import SolveResult, Solver
+
+__all__ = ["ControllerIO", "WarmStartedMPC", "GUESS_SOURCES", "shift_plan"]
+
+#: the built-in warm starts (besides a policy function)
+GUESS_SOURCES = ("zeros", "previous")
+
+
+def shift_plan(plan: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Drops the first step of ``plan[H, m]`` and repeats the last one (numpy twin of
+    :func:`~torchrl_warmstart.mpc.warmstart.shift_solution`).
+
+    Examples:
+        >>> shift_plan(np.arange(6.).reshape(3, 2)).tolist()
+        [[2.0, 3.0], [4.0, 5.0], [4.0, 5.0]]
+    """
+    out = np.empty_like(plan) if out is None else out
+    out[:-1] = plan[1:]
+    out[-1] = plan[-1]
+    return out
+
+
+@runtime_checkable
+class ControllerIO(Protocol):
+    """What a problem gives the controller: its observation and its solver query.
+
+    ``reset(scene)`` starts an episode on a scene (a track, a map); ``observe(state,
+    last_control)`` is the policy's float32 observation; ``query(state, last_control)`` is
+    the solver's problem instance at that state. Both are called once per step, observe
+    first, with the same arguments (an implementation may share work between them).
+    """
+
+    def reset(self, scene: Any) -> None:
+        ...
+
+    def observe(self, state: np.ndarray, last_control: np.ndarray) -> np.ndarray:
+        ...
+
+    def query(self, state: np.ndarray, last_control: np.ndarray) -> Any:
+        ...
+
+
+class WarmStartedMPC:
+    """A warm-started MPC controller: ``control = controller(state)``.
+
+    Args:
+        solver: the MPC solver (COBYLA, MPPI, a portfolio, ...).
+        warm_start: ``"zeros"``, ``"previous"`` (the previous solution shifted by one step,
+            last step repeated; zeros at the start of an episode) or a policy function
+            ``obs[obs_dim] -> guess[H, m]`` (e.g.
+            :meth:`NumpyWarmStart.forward_numpy
+            <torchrl_warmstart.learning.fast_policy.NumpyWarmStart.forward_numpy>` or an
+            :class:`~torchrl_warmstart.learning.fast_policy.OnnxWarmStart`).
+        io: the problem's :class:`ControllerIO` (needed by :meth:`__call__`; :meth:`solve`
+            and :meth:`step` take a ready query).
+        previous_dtype: the dtype the previous solution is kept in for ``"previous"``
+            (float32: what the TorchRL env stores and shifts, so that both give the same
+            guesses).
+
+    Attributes:
+        last_result: the last :class:`~torchrl_warmstart.mpc.solver.SolveResult`.
+        last_guess: the last initial guess ``(H, m)``.
+        policy_time: wall time (s) of the last warm start (observation assembly excluded).
+        last_control: the control returned last (``zeros`` after :meth:`reset`).
+
+    Examples:
+        >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.mpc.problem import PathTrackingQuery
+        >>> from torchrl_warmstart.tracks import generate_track
+        >>> track = generate_track(0)
+        >>> ctrl = WarmStartedMPC(CobylaSolver(max_evals=50, blocking=5), "previous")
+        >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 8.0], np.zeros(2), 0)
+        >>> u = ctrl.step(q)
+        >>> u.shape, ctrl.last_result.n_evals <= 50
+        ((2,), True)
+    """
+
+    def __init__(self, solver: Solver, warm_start: str | Callable[[np.ndarray], np.ndarray] = "previous",
+                 io: ControllerIO | None = None, previous_dtype=np.float32) -> None:
+        if isinstance(warm_start, str) and warm_start not in GUESS_SOURCES:
+            raise ValueError(f"warm_start={warm_start!r}; use one of {GUESS_SOURCES} or a policy "
+                             "function obs -> guess[H, m]")
+        if not isinstance(warm_start, str) and not callable(warm_start):
+            raise TypeError(f"warm_start must be {GUESS_SOURCES} or callable, got "
+                            f"{type(warm_start).__name__}")
+        self.solver = solver
+        self.warm_start = warm_start
+        self.io = io
+        self.horizon = int(solver.horizon)
+        self.control_dim = int(np.asarray(solver.u_scale).reshape(-1).shape[0])
+        self._prev = np.zeros((self.horizon, self.control_dim), dtype=previous_dtype)
+        self._shifted = np.zeros_like(self._prev)
+        self._zeros = np.zeros((self.horizon, self.control_dim))
+        self.last_result: SolveResult | None = None
+        self.last_guess: np.ndarray | None = None
+        self.policy_time = 0.0
+        self.last_control = np.zeros(self.control_dim)
+
+    @property
+    def needs_observation(self) -> bool:
+        """Whether the warm start reads the observation (a policy)."""
+        return not isinstance(self.warm_start, str)
+
+    def reset(self, scene: Any = None) -> None:
+        """Starts an episode (on ``scene``, passed to the io): forgets the previous solution."""
+        self._prev[:] = 0.0
+        self.last_control = np.zeros(self.control_dim)
+        self.last_result = None
+        reset = getattr(self.solver, "reset", None)  # Solver protocol: optional episode reset
+        if reset is not None:
+            reset()
+        if self.io is not None and scene is not None:
+            self.io.reset(scene)
+
+    def guess(self, obs: np.ndarray | None = None) -> np.ndarray:
+        """The warm start's initial guess ``(H, m)`` (timed into :attr:`policy_time`)."""
+        t0 = time.perf_counter()
+        ws = self.warm_start
+        if ws == "previous":
+            g = shift_plan(self._prev, self._shifted)
+        elif ws == "zeros":
+            g = self._zeros
+        else:
+            if obs is None:
+                raise ValueError("a policy warm start needs the observation")
+            g = ws(obs)
+        self.policy_time = time.perf_counter() - t0
+        return g
+
+    def solve(self, query: Any, guess: np.ndarray) -> SolveResult:
+        """Solves ``query`` from ``guess`` and remembers the solution (for ``"previous"``)."""
+        result = self.solver.solve(query, guess)
+        self._prev[:] = result.solution
+        self.last_result = result
+        self.last_guess = guess
+        return result
+
+    def step(self, query: Any, obs: np.ndarray | None = None) -> np.ndarray:
+        """One control step on a ready query: warm start, solve, first control."""
+        result = self.solve(query, self.guess(obs))
+        self.last_control = result.solution[0]
+        return self.last_control
+
+    def __call__(self, state: np.ndarray, last_control: np.ndarray | None = None) -> np.ndarray:
+        """The control for ``state`` (the problem's io assembles observation and query).
+
+        ``last_control`` defaults to the control this controller returned last.
+        """
+        if self.io is None:
+            raise ValueError("WarmStartedMPC(...) needs io= (the problem's ControllerIO) to be "
+                             "called on a state; use step(query) with a ready query")
+        u_prev = self.last_control if last_control is None else last_control
+        obs = self.io.observe(state, u_prev) if self.needs_observation else None
+        return self.step(self.io.query(state, u_prev), obs)
