@@ -189,12 +189,28 @@ class MPCTransform(Transform):
         next_tensordict.set("mpc", mpc)
         if self.reward_mode == "plant":
             return next_tensordict
+        xte_t = next_tensordict.get(self.xte_key)
+        if xte_t.device.type != "cpu" or xte_t.numel() != 1:
+            return self._step_batched(mpc, next_tensordict, xte_t)
+        # float32 scalar arithmetic, as the tensors' (the same IEEE operations, one tensor)
+        f32 = np.float32
+        if self.reward_mode == "time":
+            effort = f32(self.time_scale) * mpc.get("solve_time").numpy()[0]
+        else:
+            effort = f32(mpc.get("n_evals").numpy()[0]) / f32(self.solver.max_evals)
+        xte = abs(xte_t.numpy().reshape(-1)[0])
+        reward = -(effort + f32(self.xte_scale) * xte)
+        dtype = next_tensordict.get("reward").dtype
+        next_tensordict.set("reward", torch.tensor([reward], dtype=torch.float32).to(dtype))
+        return next_tensordict
+
+    def _step_batched(self, mpc: TensorDictBase, next_tensordict: TensorDictBase,
+                      xte: torch.Tensor) -> TensorDictBase:
         if self.reward_mode == "time":
             effort = self.time_scale * mpc.get("solve_time").float()
         else:
             effort = mpc.get("n_evals").float() / float(self.solver.max_evals)
-        xte = next_tensordict.get(self.xte_key).abs()
-        reward = -(effort + self.xte_scale * xte)
+        reward = -(effort + self.xte_scale * xte.abs())
         next_tensordict.set("reward", reward.to(next_tensordict.get("reward").dtype))
         return next_tensordict
 

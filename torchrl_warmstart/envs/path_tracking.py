@@ -135,7 +135,7 @@ class PathTrackingEnv(BicyclePlant):
         out = self._observe(lap_completed=lap)
         out.set("reward", torch.tensor([-abs(self._frame.xte)], dtype=torch.float32,
                                         device=self.device))
-        self._done_entries(out, lap or off, truncated)
+        self._done_entries(out, bool(lap or off), bool(truncated))
         return out
 
     # ------------------------------------------------------------------ helpers

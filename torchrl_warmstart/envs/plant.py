@@ -69,19 +69,22 @@ class BicyclePlant(EnvBase):
     def _apply_control(self, tensordict: TensorDictBase) -> np.ndarray:
         """Steps the noisy bicycle with the action (NaN -> 0, clipped to the bounds);
         returns the control applied."""
-        u = tensordict.get("action").detach().cpu().numpy().astype(np.float64).reshape(2)
-        u = np.clip(np.nan_to_num(u, nan=0.0), -self.u_high, self.u_high)
+        a = tensordict.get("action").detach()
+        u = (a.numpy() if a.device.type == "cpu" else a.cpu().numpy()).astype(np.float64).reshape(2)
+        # NaN -> 0, then the bounds (which also take +-inf to them, as nan_to_num + clip did)
+        u = np.minimum(np.maximum(np.where(u == u, u, 0.0), -self.u_high), self.u_high)
         self._state = bicycle_step_np(self._state, u, self.params, rng=self._rng)
         self._last_u = u
         self._steps += 1
         return u
 
     def _done_entries(self, out: TensorDictBase, terminated: bool, truncated: bool) -> None:
-        dev = self.device
-        term = torch.tensor([terminated], dtype=torch.bool, device=dev)
-        out.set("terminated", term)
-        out.set("truncated", torch.tensor([truncated], dtype=torch.bool, device=dev))
-        out.set("done", term | bool(truncated))
+        terminated, truncated = bool(terminated), bool(truncated)
+        flags = torch.tensor([terminated, truncated, terminated or truncated], dtype=torch.bool,
+                             device=self.device)
+        out.set("terminated", flags[0:1])
+        out.set("truncated", flags[1:2])
+        out.set("done", flags[2:3])
 
     @property
     def state_np(self) -> np.ndarray:

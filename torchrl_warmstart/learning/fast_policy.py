@@ -55,6 +55,8 @@ class NumpyWarmStart(TensorDictModuleBase):
                          m.bias.detach().cpu().numpy().astype(f32).copy()) for m in linears]
         self._high = np.tile(net.action_high.detach().cpu().numpy().astype(f32), net.horizon)
         self._shape = (net.horizon, net.control_dim)
+        self._bufs = [np.empty(w.shape[1], dtype=f32) for w, _ in self._layers]
+        self._x0 = np.empty(self._mean.shape[0], dtype=f32)
 
     def forward_numpy(self, obs: np.ndarray) -> np.ndarray:
         """``(..., obs_dim)`` float32 -> ``(..., H, 2)`` guesses."""
@@ -66,8 +68,36 @@ class NumpyWarmStart(TensorDictModuleBase):
                 np.maximum(x, 0.0, out=x)
         return (np.tanh(x) * self._high).reshape(*x.shape[:-1], *self._shape)
 
+    def guess(self, obs: np.ndarray) -> np.ndarray:
+        """One observation ``(obs_dim,)`` -> ``(H, 2)``: :meth:`forward_numpy`'s values
+        (the same operations) with its intermediate buffers allocated once."""
+        x = self._x0
+        np.subtract(obs, self._mean, out=x)
+        np.multiply(x, self._inv_std, out=x)
+        np.clip(x, -self._clip, self._clip, out=x)
+        last = len(self._layers) - 1
+        for i, (w, b) in enumerate(self._layers):
+            y = self._bufs[i]
+            np.matmul(x, w, out=y)
+            np.add(y, b, out=y)
+            if i < last:
+                np.maximum(y, 0.0, out=y)
+            x = y
+        out = np.tanh(x)
+        np.multiply(out, self._high, out=out)
+        return out.reshape(self._shape)
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_bufs", "_x0")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bufs = [np.empty(w.shape[1], dtype=np.float32) for w, _ in self._layers]
+        self._x0 = np.empty(self._mean.shape[0], dtype=np.float32)
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = tensordict.get("observation").detach().cpu().numpy().astype(np.float32, copy=False)
-        guess = torch.from_numpy(self.forward_numpy(obs))
+        o = tensordict.get("observation").detach()
+        obs = (o.numpy() if o.device.type == "cpu" else o.cpu().numpy()).astype(np.float32, copy=False)
+        guess = torch.from_numpy(self.guess(obs) if obs.ndim == 1 else self.forward_numpy(obs))
         tensordict.set("action", guess.to(tensordict.device) if tensordict.device else guess)
         return tensordict
