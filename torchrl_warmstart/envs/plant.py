@@ -8,6 +8,7 @@ bicycle with Gaussian noise on every state update, seeded through ``set_seed``.
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -17,6 +18,17 @@ from torchrl.envs import EnvBase
 from torchrl_warmstart.dynamics import BicycleParams, bicycle_step_np
 
 __all__ = ["BicyclePlant"]
+
+
+@numba.njit(cache=True)
+def _clean_control(u: np.ndarray, high: np.ndarray) -> None:
+    """In place: NaN -> 0, then clipped to ``[-high, high]`` (+-inf go to the bounds), as
+    ``np.clip(np.nan_to_num(u, nan=0.0), -high, high)``."""
+    for i in range(u.shape[0]):
+        v = u[i]
+        if v != v:
+            v = 0.0
+        u[i] = min(max(v, -high[i]), high[i])
 
 
 class BicyclePlant(EnvBase):
@@ -71,8 +83,7 @@ class BicyclePlant(EnvBase):
         returns the control applied."""
         a = tensordict.get("action").detach()
         u = (a.numpy() if a.device.type == "cpu" else a.cpu().numpy()).astype(np.float64).reshape(2)
-        # NaN -> 0, then the bounds (which also take +-inf to them, as nan_to_num + clip did)
-        u = np.minimum(np.maximum(np.where(u == u, u, 0.0), -self.u_high), self.u_high)
+        _clean_control(u, self.u_high)
         self._state = bicycle_step_np(self._state, u, self.params, rng=self._rng)
         self._last_u = u
         self._steps += 1
