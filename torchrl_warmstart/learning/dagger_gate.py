@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import Transform
@@ -107,6 +107,7 @@ class DAggerGate(Transform):
         self.n_steps = 0
         self.n_queries = 0
         self.last_result: SolveResult | None = None
+        self._spec_cache: dict = {}
 
     # ------------------------------------------------------------------ specs
     @property
@@ -119,6 +120,26 @@ class DAggerGate(Transform):
         return int(np.asarray(self.expert_solver.u_scale).shape[0])
 
     def _expert_spec(self, device) -> Composite:
+        spec = self._spec_cache.get(device)
+        if spec is None:  # built once per device (not at every step)
+            spec = self._spec_cache[device] = self._build_expert_spec(device)
+        return spec.clone()
+
+    def _entry(self, device, quality: float, result: SolveResult | None) -> TensorDictBase:
+        """The step's ``out_key`` entry, built directly (its values match its spec)."""
+        want = (self.horizon, self.control_dim)
+        if result is None:
+            solution = torch.zeros(want, dtype=torch.float32, device=device)
+            f32 = torch.tensor([quality, 0.0], dtype=torch.float32, device=device)
+        else:
+            solution = torch.as_tensor(result.solution, dtype=torch.float32, device=device)
+            f32 = torch.tensor([quality, result.solve_time], dtype=torch.float32, device=device)
+        source = {"solution": solution,
+                  "valid": torch.tensor([result is not None], dtype=torch.bool, device=device),
+                  "guess_quality": f32[0:1], "solve_time": f32[1:2]}
+        return TensorDict._new_unsafe(source, batch_size=torch.Size([]), device=device)
+
+    def _build_expert_spec(self, device) -> Composite:
         return Composite(
             solution=Unbounded(shape=(self.horizon, self.control_dim), dtype=torch.float32,
                                device=device),
@@ -172,11 +193,11 @@ class DAggerGate(Transform):
             raise ValueError(f"DAggerGate got an action of shape {tuple(guess.shape)}, expected "
                              f"the initial guess {want}; compose it after the MPCTransform")
         query = self._base_env().mpc_query()
-        quality = self.guess_quality(query, guess.detach().cpu().double().numpy())
+        g = guess.detach()
+        quality = self.guess_quality(query, g.numpy() if g.device.type == "cpu" else g.cpu().numpy())
         dev = guess.device
-        out = self._expert_spec(dev).zero()
-        out.set("guess_quality", torch.tensor([quality], dtype=torch.float32, device=dev))
         self.n_steps += 1
+        result = None
         if not quality <= self.threshold:  # worse than the threshold, or NaN
             try:
                 result = self.expert_solver.solve(query, np.zeros(want))
@@ -185,11 +206,7 @@ class DAggerGate(Transform):
             else:
                 self.n_queries += 1
                 self.last_result = result
-                out.set("solution", torch.as_tensor(result.solution, dtype=torch.float32,
-                                                    device=dev))
-                out.set("valid", torch.ones(1, dtype=torch.bool, device=dev))
-                out.set("solve_time", torch.tensor([result.solve_time], dtype=torch.float32,
-                                                   device=dev))
+        out = self._entry(dev, quality, result)
         # set the whole entry (not its leaves): the input is a shallow clone whose nested
         # tensordicts are shared with the caller's
         tensordict.set(self.out_key, out)
