@@ -277,16 +277,25 @@ def _finetune(frames: int) -> dict:
     cfg.pop("hydra", None)
     policy = load_learned("pretrained:f1_cobyla")
     torch.manual_seed(0)
+    parts = {"sampling": 0.0, "training": 0.0}
+
+    def log_fn(metrics: dict, _frames: int) -> None:  # the loop's own split per batch
+        parts["sampling"] += float(metrics.get("time/sampling_s", 0.0))
+        parts["training"] += float(metrics.get("time/training_s", 0.0))
+
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = run_finetune(OmegaConf.create(cfg), policy, tmp, seed=0,
                            lambda_=float(cfg["ablation"]["lambda_"]) if "ablation" in cfg
                            and "lambda_" in cfg["ablation"] else 0.02,
-                           resume=False, progress_bar=False)
+                           resume=False, progress_bar=False, log_fn=log_fn)
         wall = time.perf_counter() - t0
     n = float(res.get("frames", frames))
-    return {"frames": n, "wall_s": wall, "loop_wall_s": float(res.get("wall_s", wall)),
-            "frames_per_s": n / float(res.get("wall_s", wall))}
+    loop = float(res.get("wall_s", wall))
+    return {"frames": n, "wall_s": wall, "loop_wall_s": loop, "frames_per_s": n / loop,
+            "collect_ms_per_frame": 1e3 * parts["sampling"] / n,
+            "update_ms_per_frame": 1e3 * parts["training"] / n,
+            "dagger_query_rate": float(res.get("dagger_query_rate", float("nan")))}
 
 
 def measure(args) -> dict:
@@ -369,7 +378,9 @@ def _rows(r: dict) -> list[tuple[str, float]]:
                      (f"WarmStartedMPC {meth}: wall per step (us)", x["wall_us"])]
     f = r.get("finetune")
     if f:
-        rows.append(("fine-tuning frames/s (1 worker)", f["frames_per_s"]))
+        rows += [("fine-tuning frames/s (1 worker)", f["frames_per_s"]),
+                 ("fine-tuning: collection ms per frame", f["collect_ms_per_frame"]),
+                 ("fine-tuning: updates ms per frame", f["update_ms_per_frame"])]
     return rows
 
 
