@@ -263,9 +263,9 @@ def _finetune(frames: int) -> dict:
         register_configs()
     except ImportError:
         pass
-    import torchrl_warmstart
+    from torchrl_warmstart.config.paths import conf_dir
 
-    conf = Path(torchrl_warmstart.__file__).resolve().parents[1] / "conf"
+    conf = conf_dir()
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
         cfg = compose("train", overrides=["+exp=f1_cobyla", "progress_bar=false",
                                           f"collector.total_frames={frames}",
