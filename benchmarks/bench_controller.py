@@ -45,6 +45,19 @@ DEFAULT_BASELINE = "894264e"
 
 
 # ---------------------------------------------------------------------- measurement
+def _mod(*names: str):
+    """The first importable of ``names`` (the layout moved modules; the baseline revision
+    may have the old paths)."""
+    import importlib
+
+    for name in names:
+        try:
+            return importlib.import_module(name)
+        except ImportError:
+            continue
+    raise ImportError(f"none of {names} is importable")
+
+
 def _median_time(fn, reps: int) -> float:
     import numpy as np
 
@@ -59,7 +72,8 @@ def _median_time(fn, reps: int) -> float:
 def _queries(problem, track, n: int):
     import numpy as np
 
-    from torchrl_warmstart.mpc.problem import PathTrackingQuery
+    PathTrackingQuery = _mod("torchrl_warmstart.problems.path_tracking.query",
+                             "torchrl_warmstart.mpc.problem").PathTrackingQuery
 
     rng = np.random.default_rng(0)
     out = []
@@ -143,7 +157,8 @@ def _profile_split(env, policy, steps: int) -> dict:
     import cProfile
     import pstats
 
-    from torchrl_warmstart.runner import rollout_episode
+    rollout_episode = _mod("torchrl_warmstart.problems.runner",
+                           "torchrl_warmstart.runner").rollout_episode
 
     prof = cProfile.Profile()
     env.set_seed(0)
@@ -182,8 +197,11 @@ def _loop(problem, track, steps: int, reps_policy: int) -> dict:
     import torch
 
     from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
-    from torchrl_warmstart.runner import rollout_episode
-    from torchrl_warmstart.warmstarts import load_learned, make_warmstart
+
+    rollout_episode = _mod("torchrl_warmstart.problems.runner",
+                           "torchrl_warmstart.runner").rollout_episode
+    ws = _mod("torchrl_warmstart.config.warmstarts", "torchrl_warmstart.warmstarts")
+    load_learned, make_warmstart = ws.load_learned, ws.make_warmstart
 
     learned = load_learned("pretrained:f1_cobyla")
     fast = NumpyWarmStart(learned)
@@ -222,12 +240,15 @@ def _controller(problem, track, states, controls, reps: int) -> dict | None:
     import numpy as np
 
     try:
-        from torchrl_warmstart.envs.path_tracking_obs import PathTrackingIO
+        PathTrackingIO = _mod("torchrl_warmstart.problems.path_tracking.io",
+                              "torchrl_warmstart.envs.path_tracking_obs").PathTrackingIO
         from torchrl_warmstart.mpc.controller import WarmStartedMPC
     except ImportError:
         return None
     from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
-    from torchrl_warmstart.warmstarts import load_learned
+
+    load_learned = _mod("torchrl_warmstart.config.warmstarts",
+                        "torchrl_warmstart.warmstarts").load_learned
 
     fast = NumpyWarmStart(load_learned("pretrained:f1_cobyla"))
     e = problem.env_cfg
@@ -254,8 +275,10 @@ def _finetune(frames: int) -> dict:
     import torch
     from hydra import compose, initialize_config_dir
 
-    from torchrl_warmstart.finetune_builders import run_finetune
-    from torchrl_warmstart.warmstarts import load_learned
+    run_finetune = _mod("torchrl_warmstart.config.finetune_builders",
+                        "torchrl_warmstart.finetune_builders").run_finetune
+    load_learned = _mod("torchrl_warmstart.config.warmstarts",
+                        "torchrl_warmstart.warmstarts").load_learned
 
     try:
         from torchrl_warmstart.config.schema import register_configs

@@ -9,13 +9,15 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import TransformedEnv
 
-from torchrl_warmstart.envs import MPCTransform, PathTrackingEnv
-from torchrl_warmstart.envs.path_tracking_obs import PathTrackingIO
-from torchrl_warmstart.mpc import (CobylaSolver, NoStop, PathTrackingQuery, PreviousSolutionWarmStart,
-                                   QualityBelow, SolveStatus, available_backends)
+from torchrl_warmstart.envs import MPCTransform
+from torchrl_warmstart.mpc import (CobylaSolver, NoStop, PreviousSolutionWarmStart, QualityBelow,
+                                   SolveStatus, available_backends)
 from torchrl_warmstart.mpc import cobyla as cobyla_mod
 from torchrl_warmstart.mpc.controller import WarmStartedMPC, shift_plan
-from torchrl_warmstart.runner import rollout_episode
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
+from torchrl_warmstart.problems.path_tracking.io import PathTrackingIO
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+from torchrl_warmstart.problems.runner import rollout_episode
 
 BACKENDS = [b for b in ("scipy_fortran", "nlopt", "nlopt_bobyqa") if b in available_backends()]
 

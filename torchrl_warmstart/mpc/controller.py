@@ -86,8 +86,8 @@ class WarmStartedMPC:
 
     Examples:
         >>> from torchrl_warmstart.mpc import CobylaSolver
-        >>> from torchrl_warmstart.mpc.problem import PathTrackingQuery
-        >>> from torchrl_warmstart.tracks import generate_track
+        >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> track = generate_track(0)
         >>> ctrl = WarmStartedMPC(CobylaSolver(max_evals=50, blocking=5), "previous")
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 8.0], np.zeros(2), 0)
