@@ -361,12 +361,13 @@ def _run(root: Path, args) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def _best(a, b):
-    """Per-metric minimum of two measurements (the least disturbed by the machine's load)."""
+def _best(a, b, key: str = ""):
+    """Per-metric best of two measurements (the least disturbed by the machine's load): the
+    minimum of a time, the maximum of a rate (``*_per_s``)."""
     if isinstance(a, dict):
-        return {k: _best(a[k], b[k]) if k in b else a[k] for k in a}
+        return {k: _best(a[k], b[k], k) if k in b else a[k] for k in a}
     if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        return min(a, b)
+        return max(a, b) if key.endswith("per_s") else min(a, b)
     return a
 
 
@@ -413,13 +414,15 @@ def _print(results: dict[str, dict]) -> None:
     keys = list(dict.fromkeys(k for n in names for k in table[n]))
     head = f"{'':58s}" + "".join(f"{n:>12s}" for n in names)
     if len(names) == 2:
-        head += f"{'old/new':>10s}"
+        head += f"{'speedup':>10s}"
     print(head)
     for k in keys:
         vals = [table[n].get(k, float("nan")) for n in names]
         line = f"{k:58s}" + "".join(f"{v:12.1f}" for v in vals)
-        if len(names) == 2 and vals[1] == vals[1] and vals[1] != 0:
-            line += f"{vals[0] / vals[1]:10.2f}"
+        if len(names) == 2 and vals[1] == vals[1] and vals[1] != 0 and vals[0] != 0:
+            # old/new for times, new/old for rates: > 1 is better for the new path
+            ratio = vals[1] / vals[0] if "/s" in k else vals[0] / vals[1]
+            line += f"{ratio:10.2f}"
         print(line)
     for n, r in results.items():
         split = r["loop"]["previous"].get("split")
@@ -427,6 +430,8 @@ def _print(results: dict[str, dict]) -> None:
             print(f"{n}: profiled shares of the rollout's time outside solve and policy: "
                   + ", ".join(f"{k} {100 * v:.0f}%" for k, v in split.items()))
         print(f"{n}: load average at start {r['load'][0]:.2f}, at end {r['load_end'][0]:.2f}")
+    print("speedup: old/new for times and counts, new/old for rates; each metric is the best "
+          "of the rounds")
 
 
 def main(argv=None) -> int:
