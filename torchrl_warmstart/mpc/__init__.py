@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
                                           available_backends)
+from torchrl_warmstart.mpc.controller import ControllerIO, WarmStartedMPC
 from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.blocking import MoveBlocking
@@ -26,6 +27,7 @@ __all__ = [
     "shift_solution",
     "with_portfolio",
     "CobylaSolver",
+    "ControllerIO",
     "CostBelow",
     "FunctionalMPPIModel",
     "GuessSanitizer",
@@ -43,5 +45,6 @@ __all__ = [
     "Solver",
     "SolverDivergedError",
     "StopRule",
+    "WarmStartedMPC",
     "ZerosWarmStart",
 ]
