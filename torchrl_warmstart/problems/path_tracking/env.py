@@ -14,10 +14,11 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
+from torchrl_warmstart.problems.path_tracking.io import path_tracking_observation
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
 
 __all__ = ["PathTrackingEnv", "observation_size"]
 
@@ -75,6 +76,7 @@ class PathTrackingEnv(BicyclePlant):
             raise ValueError("PathTrackingEnv needs at least one track")
         self.lookahead_points = int(lookahead_points)
         self.lookahead_spacing = float(lookahead_spacing)
+        self._offsets = self.lookahead_spacing * np.arange(1, self.lookahead_points + 1)
         self.random_start = bool(random_start)
         self.v0 = float(v0)
         self._max_steps_cfg = max_steps
@@ -133,32 +135,25 @@ class PathTrackingEnv(BicyclePlant):
         out = self._observe(lap_completed=lap)
         out.set("reward", torch.tensor([-abs(self._frame.xte)], dtype=torch.float32,
                                         device=self.device))
-        self._done_entries(out, lap or off, truncated)
+        self._done_entries(out, bool(lap or off), bool(truncated))
         return out
 
     # ------------------------------------------------------------------ helpers
     def _observe(self, lap_completed: bool) -> TensorDict:
-        x, y, yaw, v = self._state
         f = self._frame
-        s_ahead = f.s + self.lookahead_spacing * np.arange(1, self.lookahead_points + 1)
-        pts = self.track.points_at(s_ahead) - np.array([x, y])
-        c, s = math.cos(yaw), math.sin(yaw)
-        local = np.c_[c * pts[:, 0] + s * pts[:, 1], -s * pts[:, 0] + c * pts[:, 1]]
-        obs = np.concatenate([[f.xte, f.heading_error, v, self._last_u[0], self._last_u[1]],
-                              local.ravel()])
+        obs = path_tracking_observation(self.track, self._state, f, self._last_u, self._offsets)
         dev = self.device
-        return TensorDict(
-            {
-                "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
-                "state": torch.as_tensor(self._state, dtype=torch.float32, device=dev),
-                "xte": torch.tensor([f.xte], dtype=torch.float32, device=dev),
-                "progress": torch.tensor([self._progress / self.track.length],
-                                         dtype=torch.float32, device=dev),
-                "lap_completed": torch.tensor([lap_completed], dtype=torch.bool, device=dev),
-            },
-            batch_size=[],
-            device=dev,
-        )
+        f32 = torch.tensor([f.xte, self._progress / self.track.length], dtype=torch.float32,
+                           device=dev)
+        source = {
+            "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
+            "state": torch.as_tensor(self._state, dtype=torch.float32, device=dev),
+            "xte": f32[0:1],
+            "progress": f32[1:2],
+            "lap_completed": torch.tensor([lap_completed], dtype=torch.bool, device=dev),
+        }
+        # built directly (no per-entry validation: the values match the specs by construction)
+        return TensorDict._new_unsafe(source, batch_size=torch.Size([]), device=dev)
 
     def mpc_query(self) -> PathTrackingQuery:
         """The MPC problem at the current (measured) state, for the MPC transform."""
