@@ -14,8 +14,9 @@ from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolve
 from torchrl_warmstart.mpc.blocking import MoveBlocking
 from torchrl_warmstart.mpc.objective import Objective
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
-from torchrl_warmstart.mpc.stop import (CostBelow, NoStop, QualityAndCost, QualityBelow, StopRule,
-                                        make_stop_rule)
+from torchrl_warmstart.mpc.stop import (Converge, CostBelow, NearTarget, NoStop, QualityAndCost,
+                                        QualityBelow, Stall, StopRule, make_stop_rule)
+from torchrl_warmstart.mpc.targeted import StopTargetSolver
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
                                              shift_solution)
 
@@ -28,12 +29,14 @@ __all__ = [
     "with_portfolio",
     "CobylaSolver",
     "ControllerIO",
+    "Converge",
     "CostBelow",
     "FunctionalMPPIModel",
     "GuessSanitizer",
     "MPPIModel",
     "MPPISolver",
     "MoveBlocking",
+    "NearTarget",
     "NoStop",
     "Objective",
     "PortfolioSolver",
@@ -44,7 +47,9 @@ __all__ = [
     "SolveStatus",
     "Solver",
     "SolverDivergedError",
+    "Stall",
     "StopRule",
+    "StopTargetSolver",
     "WarmStartedMPC",
     "ZerosWarmStart",
 ]
