@@ -131,7 +131,6 @@ class ValueHead(nn.Module):
         obs = query_observation(query, self.config["lookahead_points"], self.config["lookahead_spacing"])
         return max(float(self.predict_cost(obs)), 0.0)
 
-    __call__ = nn.Module.__call__
 
 
 def fit_value_head(obs: np.ndarray, cost: np.ndarray, quantile: float = 0.5,
