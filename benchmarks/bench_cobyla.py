@@ -52,13 +52,15 @@ def _states(track, n: int, seed: int = 0):
 def bench_solves(backend: str, caps, n_states: int, reps: int) -> dict:
     """Median ms per cap-bound solve, per cap."""
     from torchrl_warmstart.mpc import CobylaSolver
+    from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+    from torchrl_warmstart.mpc.stop import QualityBelow
     from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 
     track = _track()
     states = _states(track, n_states)
     out = {}
     for cap in caps:
-        solver = CobylaSolver(max_evals=cap, early_stop=False, backend=backend)
+        solver = CobylaSolver(PathTrackingObjective(), max_evals=cap, backend=backend)
         guess = np.zeros((25, 2))
         solver.solve(PathTrackingQuery(track, states[0], np.zeros(2)), guess)  # warm-up / JIT
         times, evals = [], []
@@ -134,12 +136,15 @@ def bench_warmstarts(cap: int, steps: int) -> dict:
     from torchrl_warmstart.envs import MPCTransform
     from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
     from torchrl_warmstart.mpc import CobylaSolver, PreviousSolutionWarmStart, ZerosWarmStart
+    from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+    from torchrl_warmstart.mpc.stop import QualityBelow
 
     track = _track()
     out = {}
     for name, pol in (("zeros", ZerosWarmStart(25)), ("previous", PreviousSolutionWarmStart())):
         env = TransformedEnv(PathTrackingEnv(track, seed=0, v0=10.0),
-                             MPCTransform(CobylaSolver(max_evals=cap)))
+                             MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=cap,
+                                                       stop=QualityBelow(0.1)), tracking_key="xte"))
         with torch.no_grad():
             r = env.rollout(steps, pol, break_when_any_done=True)
         out[name] = {"ms_per_step": float(r["next", "mpc", "solve_time"].mean() * 1e3),

@@ -70,14 +70,14 @@ def _make(args, nav_map):
     from pytorch_mppi import MPPI
 
     from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_step_torch
-    from torchrl_warmstart.mpc.mppi import MPPISolver
+    from torchrl_warmstart.problems.navigation.model import navigation_mppi
     from torchrl_warmstart.problems.navigation.cost import navigation_step_cost
 
     sigma = (0.3, 1.5)
-    ours = MPPISolver(horizon=args.horizon, num_samples=args.samples, iterations=1,
+    ours = navigation_mppi(horizon=args.horizon, num_samples=args.samples, iterations=1,
                       temperature=args.temperature, noise_sigma=sigma, perturbation_cost=True,
                       seed=0)
-    params, weights, v_ref, h = BicycleParams(), ours.weights, ours.v_ref, args.horizon
+    params, weights, v_ref, h = BicycleParams(), ours.model.weights, ours.model.v_ref, args.horizon
     g0 = h - weights.goal_steps
     ctx: dict = {}
 

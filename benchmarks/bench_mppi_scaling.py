@@ -28,9 +28,9 @@ import torch
 
 
 def _solvers(samples, iterations, devices):
-    from torchrl_warmstart.mpc.mppi import MPPISolver
+    from torchrl_warmstart.problems.navigation.model import navigation_mppi
 
-    return {(d, k): MPPISolver(horizon=25, num_samples=k, iterations=iterations, seed=0,
+    return {(d, k): navigation_mppi(horizon=25, num_samples=k, iterations=iterations, seed=0,
                                device=d)
             for d in devices for k in samples}
 

@@ -56,6 +56,7 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
 
 def main(argv=None) -> int:
     from torchrl_warmstart.mpc import CobylaSolver, make_stop_rule
+    from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
     from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
     ap = argparse.ArgumentParser()
@@ -73,7 +74,8 @@ def main(argv=None) -> int:
         track = get_track(name)
         for k in args.blocking:
             for r, rule in rules.items():
-                solver = CobylaSolver(max_evals=args.cap, stop=rule, blocking=k or None)
+                solver = CobylaSolver(PathTrackingObjective(),
+                                      max_evals=args.cap, stop=rule, blocking=k or None)
                 for s in args.starts:
                     d = rows.setdefault((k, r, s), {})[name] = run_lap(track, solver, s)
                     print(f"  {name} k={k} {r} {s}: {d}", flush=True)

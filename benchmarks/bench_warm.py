@@ -86,17 +86,21 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from torchrl_warmstart.mpc import CobylaSolver, NoStop, make_stop_rule
-    from torchrl_warmstart.problems.path_tracking.calibration import closed_loop_queries
+    from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+    from torchrl_warmstart.mpc.stop import QualityBelow
+    from torchrl_warmstart.problems.calibration import closed_loop_queries
+    from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
     from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
     t_start = time.perf_counter()
     rng = np.random.default_rng(0)
-    driver = CobylaSolver(max_evals=100)
-    ref_solver = CobylaSolver(max_evals=args.ref_cap, early_stop=False)
+    driver = CobylaSolver(PathTrackingObjective(), max_evals=100, stop=QualityBelow(0.1))
+    ref_solver = CobylaSolver(PathTrackingObjective(), max_evals=args.ref_cap)
     problems = []  # (query, {start: guess}, ref_cost)
     for name in TRAIN:
         track = get_track(name)
-        qs, prevs = closed_loop_queries(track, driver, args.states, seed=0)
+        qs, prevs = closed_loop_queries(PathTrackingEnv(track, seed=0, v0=0.0), driver,
+                                        args.states)
         for q, prev in zip(qs, prevs):
             ref = ref_solver.solve(q, prev)
             near = np.clip(ref.solution + rng.normal(0, 0.02, ref.solution.shape) * driver.u_scale,
@@ -107,9 +111,11 @@ def main(argv=None) -> int:
           f"{time.perf_counter() - t_start:.0f} s", flush=True)
 
     cfgs = configs(args.quick)
-    stop = make_stop_rule(json.loads(args.stop)) if args.stop else None
-    solvers = {n: CobylaSolver(max_evals=args.cap, stop=NoStop(), **kw) for n, kw in cfgs.items()}
-    stoppers = {n: CobylaSolver(max_evals=args.cap, stop=stop, **kw) for n, kw in cfgs.items()
+    stop = make_stop_rule(json.loads(args.stop)) if args.stop else QualityBelow(0.1)
+    solvers = {n: CobylaSolver(PathTrackingObjective(),
+                               max_evals=args.cap, stop=NoStop(), **kw) for n, kw in cfgs.items()}
+    stoppers = {n: CobylaSolver(PathTrackingObjective(),
+                                max_evals=args.cap, stop=stop, **kw) for n, kw in cfgs.items()
                 if "rhobeg" not in kw and "backend" not in kw}  # formulations only
     if args.baseline:
         Old = load_baseline(Path(args.baseline))

@@ -1,12 +1,12 @@
 # python -m torchrl_warmstart.evaluate [key=value ...]
-# Full laps of each warm start on each track, seed and evaluation cap.
 defaults:
   - env: f1tenth
   - solver: cobyla
   - warmstart: classical      # classical | zeros | previous | learned | all
   - _self_
 
-tracks: [Zandvoort, Nuerburgring]
+scenes: null                   # scene names; null: the env group's test scenes
+tracks: null                   # alias of scenes (tracks=[Zandvoort,Nuerburgring])
 methods: ${warmstart.methods}  # or an explicit list: methods=[zeros,learned]
 caps: [100, 200]
 seeds: [0, 1, 2]

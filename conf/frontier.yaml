@@ -1,7 +1,4 @@
 # python -m torchrl_warmstart.frontier [key=value ...]
-# The effort-quality frontier of each warm start: closed-loop laps at a ladder of caps,
-# and an open-loop anytime profile on fixed states from the zero-shot tracks.
-# With a trained policy: warmstart=all warmstart.checkpoint=PATH/TO/policy.pt
 defaults:
   - env: f1tenth
   - solver: cobyla
@@ -18,8 +15,7 @@ tracks: [Nuerburgring, BrandsHatch, Melbourne]
 caps: [1, 5, 10, 25, 50, 100, 200]
 max_steps: null                # hard stop per lap (null: the env's own truncation)
 
-# the headline: the smallest cap at which `candidate` matches `baseline` at
-# `reference_cap` (laps no fewer, mean |xte| no larger), as a ratio of ms per step
+# the headline: the smallest cap at which the candidate matches the baseline
 candidate: learned
 baseline: previous
 reference_cap: 100

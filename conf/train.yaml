@@ -1,9 +1,4 @@
 # python -m torchrl_warmstart.train +exp=f1_cobyla [key=value ...]
-# Phase 1 (expert data + behaviour cloning), Phase 2 (DDPG + gated DAgger), evaluation.
-# The generic groups (policy, loss, buffer, collector, bc, logger, eval, data) are
-# structured configs: their keys, types and defaults are the dataclasses of
-# torchrl_warmstart/config/schema.py (`--cfg job` prints the composed config); env, solver
-# and expert are the problem's groups (conf/env, conf/solver, conf/expert).
 defaults:
   - env: f1tenth
   - solver: cobyla          # the fast MPC the policy warm-starts (cap 100, early stop on)

@@ -16,6 +16,7 @@ from torchrl_warmstart.export import (ExportedWarmStart, check_export, export_po
                                       load_exported, main)
 from torchrl_warmstart.learning.checkpoint import save_checkpoint
 from torchrl_warmstart.learning.policy import make_policy
+from torchrl_warmstart.problems.navigation.problem import NavigationProblem
 
 HAVE_ONNX = all(importlib.util.find_spec(m) is not None
                 for m in ("onnx", "onnxscript", "onnxruntime"))
@@ -58,7 +59,8 @@ def test_onnx_file_names_its_input_output_and_layout(tmp_path):
     import onnx
     import onnxruntime as ort
 
-    out = export_policy(_policy("navigation"), tmp_path / "nav.onnx", "onnx")
+    out = export_policy(_policy("navigation"), tmp_path / "nav.onnx", "onnx",
+                        controls=NavigationProblem.control_names)
     sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     (inp,), (outp,) = sess.get_inputs(), sess.get_outputs()
     assert inp.name == "observation" and inp.type == "tensor(float)" and inp.shape[1] == 24
@@ -113,3 +115,20 @@ def test_cli_missing_checkpoint_says_how_to_train(tmp_path, capsys):
     assert main([str(tmp_path / "nope.pt"), "--format", "torchscript", "--out",
                  str(tmp_path / "x.ts")]) == 2
     assert "torchrl_warmstart.train" in capsys.readouterr().err
+
+
+def test_control_names_come_from_the_checkpoints_problem(tmp_path):
+    from torchrl_warmstart.export import control_names, export_metadata
+
+    run = tmp_path / "run"
+    run.mkdir()
+    ckpt = save_checkpoint(run / "policy.pt", _policy("path_tracking"))
+    assert control_names(ckpt, 2) == ("u0", "u1")  # no config beside it: generic names
+    (run / "config.yaml").write_text("env:\n  name: path_tracking\n")
+    assert control_names(ckpt, 2) == ("steer", "throttle")
+    assert control_names("pretrained:f1_cobyla", 2) == ("steer", "throttle")
+    module = ExportedWarmStart(_policy("path_tracking"))
+    assert export_metadata(module, None, ["a", "b"])["controls"] == "a,b"
+    with pytest.raises(ValueError, match="names 1 controls"):
+        export_metadata(module, None, ["a"])
+

@@ -1,18 +1,18 @@
 """``python -m torchrl_warmstart.calibrate``: stop-rule thresholds from the expert's plans.
 
-The expert (the configured problem's ``make_expert()``: the expert group's cap and trust
-radius, zeros start, no stop rule) solves at states visited in closed loop on the TRAINING tracks by the
-fast MPC (cap 100, the paper's stop rule, previous-solution start); the quantiles of the
-expert's ``(cost, quality)`` give the thresholds of ``conf/solver/stop/*.yaml``
-(:func:`torchrl_warmstart.problems.path_tracking.calibration.calibrate_stop`). The solvers are
-built from
-``conf/env/<env>.yaml`` and ``conf/solver/<solver>.yaml`` through the problem, so the
-calibration follows the configured cost (weights, speed profile, move blocking).
+For any problem: the expert (the problem's ``make_expert()``: the expert group's cap,
+zeros start, no stop rule) solves at states visited in closed loop on the TRAINING scenes
+by the fast MPC (the solver group with its stop rule, a previous-solution start); the
+quantiles of the expert's ``(cost, quality)`` give the thresholds of a stop rule
+(:func:`torchrl_warmstart.problems.calibration.calibrate_stop`), in the problem's units.
+The solvers are built from the ``env``, ``solver`` and ``expert`` config groups through
+the problem, so the calibration follows the configured cost.
 
 Examples::
 
     python -m torchrl_warmstart.calibrate --out calibration.json
-    python -m torchrl_warmstart.calibrate --tracks Zandvoort Sochi --states 50
+    python -m torchrl_warmstart.calibrate --env nav --scenes straight_0 --states 20
+    python -m torchrl_warmstart.calibrate --config-dir examples/point_mass/conf --env point_mass
 """
 from __future__ import annotations
 
@@ -24,26 +24,28 @@ from typing import Sequence
 
 import numpy as np
 
+from torchrl_warmstart.config import add_config_dir, load_group
 from torchrl_warmstart.infra.io import atomic_write
-from torchrl_warmstart.problems.path_tracking.calibration import (TRAIN_TRACKS, calibrate_stop,
-                                                                  closed_loop_queries,
-                                                                  expert_plan_stats)
+from torchrl_warmstart.problems import make_problem, problem_of_config
+from torchrl_warmstart.problems.calibration import (calibrate_stop, closed_loop_queries,
+                                                    expert_plan_stats)
 
 __all__ = ["main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry point (prints the per-track statistics and the thresholds)."""
-    from torchrl_warmstart.config import load_group
-    from torchrl_warmstart.problems import make_problem
-
+    """Command-line entry point (prints the per-scene statistics and the thresholds)."""
     ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.calibrate",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--env", default="f1tenth", help="conf/env option")
-    ap.add_argument("--solver", default="cobyla", help="conf/solver option")
-    ap.add_argument("--expert", default="cobyla", help="conf/expert option")
-    ap.add_argument("--tracks", nargs="+", default=list(TRAIN_TRACKS))
-    ap.add_argument("--states", type=int, default=100, help="states per track")
+    ap.add_argument("--config-dir", action="append", default=[],
+                    help="a config dir of your own, searched before conf/ (repeatable)")
+    ap.add_argument("--env", default="f1tenth", help="env group option")
+    ap.add_argument("--solver", default=None, help="solver group option (default: the problem's)")
+    ap.add_argument("--expert", default=None, help="expert group option (default: the solver's)")
+    ap.add_argument("--scenes", "--tracks", nargs="+", default=None, dest="scenes",
+                    help="training scenes (default: the env group's train scenes)")
+    ap.add_argument("--states", type=int, default=100, help="states per scene")
+    ap.add_argument("--driver-cap", type=int, default=100, help="the closed-loop MPC's budget")
     ap.add_argument("--expert-cap", type=int, default=None,
                     help="the expert's evaluation cap (default: the expert group's)")
     ap.add_argument("--quality-quantile", type=float, default=0.5)
@@ -52,24 +54,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    expert_cfg = load_group("expert", args.expert)
+    for d in args.config_dir:
+        add_config_dir(d)
+    env_cfg = load_group("env", args.env)
+    solver_name = args.solver or problem_of_config(env_cfg).default_solver_group
+    expert_cfg = load_group("expert", args.expert or solver_name)
     if args.expert_cap is not None:
         expert_cfg.max_evals = int(args.expert_cap)
-    problem = make_problem(load_group("env", args.env), load_group("solver", args.solver),
-                           expert_cfg)
-    driver = problem.make_solver(budget=100, stop={"rule": "quality_below", "threshold": 0.1})
+    problem = make_problem(env_cfg, load_group("solver", solver_name), expert_cfg)
+    driver = problem.make_solver(budget=args.driver_cap)
     expert = problem.make_expert()
+    names = list(args.scenes or problem.scene_names("train"))
     rows = []
-    for track in problem.load_scenes(args.tracks):
-        queries, _ = closed_loop_queries(track, driver, args.states, seed=args.seed)
+    for name, scene in zip(names, problem.load_scenes(names)):
+        plant = problem.make_plant([scene], seed=args.seed)
+        plant.set_seed(args.seed)
+        queries, _ = closed_loop_queries(plant, driver, args.states)
         st = expert_plan_stats(queries, expert)
         rows.append(st)
-        print(f"{track.name:12s} {len(queries):4d} states  expert quality median "
+        print(f"{name:12s} {len(queries):4d} states  expert quality median "
               f"{np.median(st[:, 1]):.3f}  cost median {np.median(st[:, 0]):.3f}", flush=True)
     stats = np.concatenate(rows)
     cal = calibrate_stop(stats, args.quality_quantile, args.cost_quantile)
-    cal.update(tracks=list(args.tracks), states_per_track=args.states, env=args.env,
-               solver=problem.solver_cfg, expert=problem.expert_cfg, seed=args.seed)
+    cal.update(problem=problem.name, quality_unit=problem.quality_unit, scenes=names,
+               states_per_scene=args.states, env=args.env, solver=problem.solver_cfg,
+               expert=problem.expert_cfg, seed=args.seed)
     print("cost quantiles:", {q: round(float(np.quantile(stats[:, 0], q)), 4)
                               for q in (0.25, 0.5, 0.75, 0.9)})
     print("quality quantiles:", {q: round(float(np.quantile(stats[:, 1], q)), 4)

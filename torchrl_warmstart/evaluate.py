@@ -39,7 +39,7 @@ from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
 
-__all__ = ["evaluate", "validate_evaluation", "episode_stem", "main"]
+__all__ = ["evaluate", "validate_evaluation", "scene_names", "episode_stem", "main"]
 
 log = get_logger(__name__)
 
@@ -73,6 +73,28 @@ def _positive_ints(values: Any, key: str) -> list[int]:
     return out
 
 
+def scene_names(c: Mapping, problem: Problem) -> list[str]:
+    """The evaluation's scenes: ``scenes``, else ``tracks`` (its alias), else the env group's
+    test scenes.
+
+    Raises:
+        ConfigError: both keys set differently, a string instead of a list, or an empty list.
+    """
+    scenes, tracks = c.get("scenes"), c.get("tracks")
+    if scenes is not None and tracks is not None and list(scenes) != list(tracks):
+        raise ConfigError(f"scenes={list(scenes)} and its alias tracks={list(tracks)} differ; "
+                          "set one of them")
+    key, names = ("scenes", scenes) if scenes is not None else ("tracks", tracks)
+    if names is None:
+        return problem.scene_names("test")
+    if isinstance(names, str):
+        raise ConfigError(f"{key}={names!r} must be a list of {problem.scene_word} names, "
+                          f"e.g. {key}=[{names}]")
+    if not names:
+        raise ConfigError(f"{key} is empty; name at least one {problem.scene_word}")
+    return [str(n) for n in names]
+
+
 def validate_evaluation(c: Mapping, problem: Problem):
     """Checks everything an evaluation needs before its first episode.
 
@@ -99,12 +121,7 @@ def validate_evaluation(c: Mapping, problem: Problem):
     ms = c.get("max_steps")
     if ms is not None and int(ms) < 1:
         raise ConfigError(f"max_steps={ms} must be >= 1 (or null: the env's own truncation)")
-    names = c["tracks"] if not isinstance(c["tracks"], str) else None
-    if names is None:
-        raise ConfigError(f"tracks={c['tracks']!r} must be a list of {problem.scene_word} names, "
-                          f"e.g. tracks=[{c['tracks']}]")
-    if not names:
-        raise ConfigError(f"tracks is empty; name at least one {problem.scene_word}")
+    names = scene_names(c, problem)
     scenes = dict(zip([str(n) for n in names], problem.load_scenes([str(n) for n in names])))
     learned = None
     if "learned" in methods:
@@ -193,7 +210,8 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     """Runs every episode of the evaluation config and writes records, summary and figures.
 
     Args:
-        cfg: ``env``, ``solver``, ``tracks`` (scene names), ``methods``, ``caps``,
+        cfg: ``env``, ``solver``, ``scenes`` (scene names; ``tracks`` is its alias; unset:
+            the env group's test scenes), ``methods``, ``caps``,
             ``seeds``, ``checkpoint``, ``max_steps``, ``n_jobs``, ``progress_bar``,
             ``save_records``, ``fast_inference``.
         output_dir: where everything is written (finished episodes there are reused).

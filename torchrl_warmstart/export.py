@@ -14,8 +14,9 @@ raw observation and gets the guess in physical units:
   frame, ``obs_dim = 5 + 2 * lookahead_points`` = 25; navigation: ``[v, last_steer,
   last_throttle, heading_error, lateral_offset, goal_distance, goal_cos, goal_sin]``
   then ``n_beams`` ranges, ``obs_dim = 8 + n_beams`` = 24);
-- output ``"action"``: float32 ``(batch, H, 2)``, the initial guess, column 0 steer
-  (rad), column 1 throttle (m/s^2), row 0 the first control.
+- output ``"action"``: float32 ``(batch, H, m)``, the initial guess in physical units, one
+  column per control in the problem's order (``controls`` in the metadata: the problem's
+  ``control_names``, e.g. ``steer,throttle``), row 0 the first control.
 
 The ONNX file's metadata (``metadata_props``) and the TorchScript file's extra file
 ``meta.json`` hold ``obs_dim``, ``horizon``, ``controls``, ``action_high`` and the source
@@ -53,20 +54,24 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from omegaconf import OmegaConf
+
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.learning.checkpoint import load_policy
+from torchrl_warmstart.learning.checkpoint import is_pretrained, load_policy
 from torchrl_warmstart.learning.policy import WarmStartMLP
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.learning.pretrained import pretrained_card
+from torchrl_warmstart.problems.registry import get_problem_class
 
 __all__ = ["FORMATS", "INPUT_NAME", "OUTPUT_NAME", "ExportedWarmStart", "export_policy",
-           "load_exported", "check_export", "export_metadata", "main"]
+           "load_exported", "check_export", "export_metadata", "control_names", "main"]
 
 log = get_logger(__name__)
 
 FORMATS = ("onnx", "torchscript")
 INPUT_NAME = "observation"
 OUTPUT_NAME = "action"
-CONTROLS = ("steer", "throttle")
 #: modules each format needs for exporting / for running the file, and the pip extra
 _NEEDS = {"onnx": (("onnx", "onnxscript"), ("onnxruntime",)), "torchscript": ((), ())}
 
@@ -130,11 +135,43 @@ class ExportedWarmStart(nn.Module):
         return y * self.action_high
 
 
-def export_metadata(module: ExportedWarmStart, source: str | None = None) -> dict[str, str]:
+def control_names(source: str | os.PathLike | None, control_dim: int) -> tuple[str, ...]:
+    """The names of a policy's ``control_dim`` outputs: its problem's ``control_names``.
+
+    The problem is the one of the checkpoint's run (``env.name`` of the ``config.yaml``
+    beside it) or of the pretrained policy's card; ``u0, u1, ...`` when neither says.
+
+    Examples:
+        >>> control_names(None, 2)
+        ('u0', 'u1')
+    """
+    name = None
+    if source is not None and is_pretrained(source):
+        name = pretrained_card(str(source)).get("problem")
+    elif source is not None and (Path(source).parent / "config.yaml").is_file():
+        cfg = OmegaConf.load(Path(source).parent / "config.yaml")
+        name = OmegaConf.select(cfg, "env.name", default=None)
+    if name:
+        try:
+            names = tuple(get_problem_class(str(name)).control_names)
+        except ConfigError as err:
+            log.warning("control names of %s: %s", source, err)
+            names = ()
+        if len(names) == control_dim:
+            return names
+    return tuple(f"u{i}" for i in range(control_dim))
+
+
+def export_metadata(module: ExportedWarmStart, source: str | None = None,
+                    controls: Sequence[str] | None = None) -> dict[str, str]:
     """What a consumer of the file needs to know (stored in it), as strings."""
+    controls = tuple(controls) if controls else control_names(source, module.control_dim)
+    if len(controls) != module.control_dim:
+        raise ValueError(f"controls={list(controls)} names {len(controls)} controls, the policy "
+                         f"has {module.control_dim}")
     return {"format": "torchrl_warmstart.warmstart_policy", "input": INPUT_NAME,
             "output": OUTPUT_NAME, "obs_dim": str(module.obs_dim),
-            "horizon": str(module.horizon), "controls": ",".join(CONTROLS[:module.control_dim]),
+            "horizon": str(module.horizon), "controls": ",".join(controls),
             "action_high": ",".join(f"{v:.9g}" for v in module.action_high.tolist()),
             "output_shape": f"batch,{module.horizon},{module.control_dim}",
             "source": source or ""}
@@ -148,7 +185,8 @@ def _as_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike
 
 
 def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
-                  out: str | os.PathLike, fmt: str = "onnx", opset: int | None = None) -> Path:
+                  out: str | os.PathLike, fmt: str = "onnx", opset: int | None = None,
+                  controls: Sequence[str] | None = None) -> Path:
     """Writes ``policy`` (or the checkpoint at that path) as an ONNX or TorchScript file.
 
     Args:
@@ -156,6 +194,7 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
         out: the file to write (atomically; parent directories are created).
         fmt: ``"onnx"`` or ``"torchscript"``.
         opset: ONNX opset version (None: the exporter's default).
+        controls: the output columns' names (None: :func:`control_names` of the checkpoint).
 
     Returns:
         ``out`` as a :class:`~pathlib.Path`.
@@ -168,7 +207,7 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
     _require(fmt, "export")
     policy, source = _as_policy(policy)
     module = ExportedWarmStart(policy)
-    meta = export_metadata(module, source)
+    meta = export_metadata(module, source, controls)
     example = torch.zeros(2, module.obs_dim)
     out = Path(out)
     if fmt == "torchscript":
@@ -281,17 +320,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--samples", type=int, default=256, help="observations --check uses")
     parser.add_argument("--seed", type=int, default=0, help="seed of --check's observations")
     parser.add_argument("--opset", type=int, default=None, help="ONNX opset version")
+    parser.add_argument("--controls", default=None,
+                        help="comma-separated output names (default: the problem's control names)")
     args = parser.parse_args(argv)
+    controls = args.controls.split(",") if args.controls else None
     try:
         policy = load_policy(args.checkpoint)
-        out = export_policy(args.checkpoint, args.out, args.format, opset=args.opset)
+        out = export_policy(args.checkpoint, args.out, args.format, opset=args.opset,
+                            controls=controls)
     except (FileNotFoundError, ValueError, ImportError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     net = policy.module
     print(f"wrote {out} ({args.format}): input {INPUT_NAME!r} float32 (batch, {net.obs_dim}) -> "
           f"output {OUTPUT_NAME!r} float32 (batch, {net.horizon}, {net.control_dim}) "
-          f"[{', '.join(CONTROLS[:net.control_dim])}]")
+          f"[{', '.join(controls or control_names(args.checkpoint, net.control_dim))}]")
     if not args.check:
         return 0
     try:

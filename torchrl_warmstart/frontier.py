@@ -226,8 +226,8 @@ def anytime_profile(c: Mapping, samples: Sequence[tuple[TensorDictBase, PathTrac
     a = c["anytime"]
     problem = make_problem(c["env"], c["solver"])
     budgets = sorted(int(k) for k in a["evals"])
-    solvers = {k: problem.make_solver(budget=k, early_stop=False) for k in budgets}
-    expert = problem.make_solver(budget=int(a["reference_cap"]), early_stop=False)
+    solvers = {k: problem.make_solver(budget=k, stop=None) for k in budgets}
+    expert = problem.make_solver(budget=int(a["reference_cap"]), stop=None)
     horizon = int(c["solver"]["horizon"])
     best = {m: np.empty((len(samples), len(budgets))) for m in policies}
     n_max = {m: np.zeros(len(budgets), dtype=np.int64) for m in policies}

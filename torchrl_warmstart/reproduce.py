@@ -31,10 +31,10 @@ from typing import Any, Sequence
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart.infra.io import atomic_write
-from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.config.builders import ConfigError
 from torchrl_warmstart.infra.executors import TaskExecutor, make_executor
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 
 __all__ = ["Job", "LAUNCHERS", "plan_jobs", "run_jobs", "make_launcher", "reproduce", "main"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -26,14 +27,24 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart.infra.io import atomic_write
-from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.config import validate_structure
-from torchrl_warmstart.infra.errors import ConfigError
-from torchrl_warmstart.infra.loggers import log_metrics, make_logger
-from torchrl_warmstart.problems import Problem, make_problem
-from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.config.finetune_builders import make_finetune_settings, run_finetune
 from torchrl_warmstart.config.warmstarts import WARMSTARTS
+from torchrl_warmstart.evaluate import evaluate, validate_evaluation
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.executors import check_executor
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.locking import acquire_run_lock
+from torchrl_warmstart.infra.loggers import log_metrics, make_logger
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.learning.bc import train_bc
+from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
+from torchrl_warmstart.learning.expert import (DATA_FORMAT_VERSION, collect_expert_data,
+                                               load_expert_data)
+from torchrl_warmstart.learning.policy import make_policy
+from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
+from torchrl_warmstart.problems import Problem, make_problem
 
 __all__ = ["run_training", "validate_config", "results_key", "main"]
 
@@ -96,15 +107,11 @@ def validate_config(c: dict) -> Problem:
               "buffer.batch_size", "buffer.capacity", "bc.epochs", "bc.batch_size"):
         _int_at_least(c, k, 1)
     problem.gate_threshold()
-    from torchrl_warmstart.infra.executors import check_executor
-
     try:
         check_executor(str(c["data"]["executor"]))
     except (ValueError, ImportError) as err:
         raise ConfigError(f"data.executor: {err}") from err
     # the evaluation after training: every scene, method and budget must exist before the work
-    from torchrl_warmstart.evaluate import validate_evaluation
-
     ev = c["eval"]
     for k in ("tracks", "zero_shot_tracks", "baselines"):
         if isinstance(ev.get(k), str):
@@ -140,8 +147,6 @@ def _save_state(run_dir: Path, state: dict) -> None:
 
 
 def _data_dir(c: dict, problem: Problem) -> Path:
-    from torchrl_warmstart.learning.expert import DATA_FORMAT_VERSION
-
     key = {"env": c["env"], "solver": c["solver"], "expert": c["expert"],
            "tracks": problem.scene_names("train"), "num_pairs": c["data"]["num_pairs"],
            "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"],
@@ -151,8 +156,6 @@ def _data_dir(c: dict, problem: Problem) -> Path:
 
 def _collect(c: dict, problem: Problem, run_dir: Path, state: dict) -> tuple[Path, float]:
     """Expert data; returns its directory and the wall time its collection took."""
-    from torchrl_warmstart.learning.expert import collect_expert_data
-
     data_dir = _data_dir(c, problem)
     timing = data_dir / "collection_time.json"
     n_total = math.ceil(int(c["data"]["num_pairs"]) / int(c["data"]["shard_size"]))
@@ -189,8 +192,6 @@ def _collect(c: dict, problem: Problem, run_dir: Path, state: dict) -> tuple[Pat
 
 def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: int = 500) -> None:
     """``no_bc``: observation statistics from the fast MPC with zero guesses (no labels)."""
-    from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
-
     env = problem.make_env(problem.load_scenes(problem.scene_names("train")), seed=seed,
                            random_start=True)
     obs = []
@@ -202,31 +203,13 @@ def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: i
     policy.module.normalizer.fit(torch.cat(obs)[:steps])
 
 
-def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None) -> dict:
-    """Runs (or resumes) one training run in ``run_dir``; returns the final summary.
+def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None) -> tuple[dict, dict] | Path:
+    """Takes the run directory: its lock, its state (resume / overwrite / fork) and its config.
 
-    Args:
-        cfg: the composed train config (``conf/train.yaml`` + overrides).
-        run_dir: the run directory (resolved config, state, checkpoints, logs, results).
-        forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
+    Returns:
+        ``(state, meta)`` of the run to do here, or the run directory of a fork (the config
+        changed and ``fork=true``) or of a finished run (``resume=true``) to return instead.
     """
-    from torchrl_warmstart.evaluate import evaluate
-    from torchrl_warmstart.config.finetune_builders import run_finetune
-    from torchrl_warmstart.learning.bc import train_bc
-    from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
-    from torchrl_warmstart.learning.expert import load_expert_data
-    from torchrl_warmstart.learning.policy import make_policy
-
-    c: dict[str, Any] = validate_structure(cfg)
-    run_dir = Path(run_dir)
-    problem = validate_config(c)
-    from torchrl_warmstart.config.finetune_builders import make_finetune_settings
-    from torchrl_warmstart.infra.locking import acquire_run_lock
-
-    try:
-        make_finetune_settings(c["collector"], int(c["seed"]))
-    except ValueError as err:
-        raise ConfigError(str(err)) from err
     acquire_run_lock(run_dir)  # a second process on this run directory is refused
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
@@ -248,46 +231,31 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                     f"{run_dir}-fork-<hash>) with the new config, or overwrite=true to discard it")
             fork_dir = run_dir.parent / f"{run_dir.name}-fork-{run_key[:8]}"
             log.info("config changed (%s): forking into a new run %s", ", ".join(differ), fork_dir)
-            forked = dict(c, fork=False, resume=bool((fork_dir / STATE_FILE).is_file()))
-            return run_training(forked, fork_dir, forked_from=str(run_dir))
+            return fork_dir
     if c.get("overwrite") and not c.get("resume"):
         state = {}
         for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt", "summary.json"):
             (run_dir / stale).unlink(missing_ok=True)
-        import shutil
-
         shutil.rmtree(run_dir / "finetune_buffer", ignore_errors=True)
     run_dir.mkdir(parents=True, exist_ok=True)
-    seed = int(c["seed"])
-    meta = run_metadata(c, seed=seed)
+    meta = run_metadata(c, seed=int(c["seed"]))
     if forked_from:
         meta["forked_from"] = forked_from
     state.update(run_key=run_key, run_config=flat)
     _save_state(run_dir, state)
     if c.get("resume") and state.get("eval_done") and (run_dir / "summary.json").is_file():
         log.info("run already finished with this config: %s (summary.json kept)", run_dir)
-        return json.loads((run_dir / "summary.json").read_text())
+        return run_dir
     atomic_write(run_dir / "config.yaml", lambda p: p.write_text(OmegaConf.to_yaml(c)))
     atomic_write(run_dir / "meta.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
-    torch.manual_seed(seed)
-    np.random.seed(seed)
-    torch.set_num_threads(int(c.get("threads", 1)))
-    ab = c["ablation"]
-    logger = make_logger(c["logger"], run_dir / "logs", f"{c['exp_name']}_{ab['name']}_s{seed}",
-                         config=c, fresh=bool(c.get("overwrite")) and not c.get("resume"))
+    return state, meta
 
-    def log_fn(metrics: dict, step: int) -> None:
-        log_metrics(logger, metrics, step)
 
-    t_run = time.time()
-    timings = dict(state.get("timings", {}))
-
-    # ---- Phase 1: expert data and behaviour cloning
-    env_probe = problem.make_env(problem.load_scenes(problem.scene_names("train")[:1]))
-    obs_dim = env_probe.observation_spec["observation"].shape[-1]
-    horizon = env_probe.action_spec.shape[-2]
-    high = env_probe.action_spec.space.high[0].clone()
-    policy = make_policy(obs_dim, horizon, high, hidden=tuple(c["policy"]["hidden"]))
+def _behaviour_cloning(c: dict, problem: Problem, policy, run_dir: Path, state: dict,
+                       meta: dict, timings: dict, log_fn) -> tuple[Any, float]:
+    """Phase 1: expert data (Algorithm 1) and behaviour cloning; returns the policy and the
+    expert data's collection time."""
+    ab, seed = c["ablation"], int(c["seed"])
     collection_time = 0.0
     if ab["bc"] or ab["extra_rl_time_from_collection"]:
         t0 = time.time()
@@ -315,29 +283,36 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
             _save_state(run_dir, state)
     elif not state.get("normalizer_fitted"):
         _fit_normalizer_without_expert(problem, policy, seed)
+    return policy, collection_time
 
-    # ---- Phase 2: DDPG + gated DAgger
+
+def _fine_tune(c: dict, policy, run_dir: Path, state: dict, meta: dict, timings: dict,
+               collection_time: float, log_fn):
+    """Phase 2: DDPG + gated DAgger (Algorithm 2); writes ``policy.pt``."""
+    ab, seed = c["ablation"], int(c["seed"])
     policy.train()
     if ab["rl"]:
         if state.get("rl_done") and (run_dir / "policy.pt").is_file():
-            policy = load_policy(run_dir / "policy.pt")
-        else:
-            t0 = time.time()
-            extra = collection_time if ab["extra_rl_time_from_collection"] else 0.0
-            ft = run_finetune(c, policy, run_dir, seed=seed, lambda_=float(c["loss"]["lambda_"]),
-                              extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
-                              progress_bar=bool(c["progress_bar"]))
-            timings["rl_s"] = time.time() - t0
-            state.update(rl_done=True, rl_metrics=ft, timings=timings)
-            save_checkpoint(run_dir / "policy.pt", policy,
-                            extra={"phase": "rl", "metrics": ft, "config_hash": meta["config_hash"]})
-            _save_state(run_dir, state)
+            return load_policy(run_dir / "policy.pt")
+        t0 = time.time()
+        extra = collection_time if ab["extra_rl_time_from_collection"] else 0.0
+        ft = run_finetune(c, policy, run_dir, seed=seed, lambda_=float(c["loss"]["lambda_"]),
+                          extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
+                          progress_bar=bool(c["progress_bar"]))
+        timings["rl_s"] = time.time() - t0
+        state.update(rl_done=True, rl_metrics=ft, timings=timings)
+        save_checkpoint(run_dir / "policy.pt", policy,
+                        extra={"phase": "rl", "metrics": ft, "config_hash": meta["config_hash"]})
+        _save_state(run_dir, state)
     else:
         save_checkpoint(run_dir / "policy.pt", policy, extra={"phase": "bc",
                                                                "config_hash": meta["config_hash"]})
+    return policy
 
-    # ---- Evaluation on the training and zero-shot scenes
-    ev = c["eval"]
+
+def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
+    """The evaluation on the training and zero-shot scenes (learned, and the baselines)."""
+    ev, ab = c["eval"], c["ablation"]
     with_baselines = ab["eval_baselines"] if ab.get("eval_baselines") is not None else ab["name"] == "full"
     baselines = list(ev.get("baselines") or []) if with_baselines else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
@@ -346,14 +321,62 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                 "seeds": list(ev["seeds"]), "checkpoint": str(run_dir / "policy.pt"),
                 "max_steps": ev.get("max_steps"), "n_jobs": 1,
                 "progress_bar": bool(c["progress_bar"]), "save_records": True}
-    t0 = time.time()
     summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
-    timings["eval_s"] = time.time() - t0
-    timings["total_s"] = timings.get("total_s", 0.0) + time.time() - t_run
     for a in summary["aggregate"]:
         split = "train" if a["track"] in ev["tracks"] else "zero_shot"
         prefix = f"eval/{split}/{a['track']}/{a['method']}/cap{a['cap']}"
         log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, 0)
+    return summary
+
+
+def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None) -> dict:
+    """Runs (or resumes) one training run in ``run_dir``; returns the final summary.
+
+    Args:
+        cfg: the composed train config (``conf/train.yaml`` + overrides).
+        run_dir: the run directory (resolved config, state, checkpoints, logs, results).
+        forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
+    """
+    c: dict[str, Any] = validate_structure(cfg)
+    run_dir = Path(run_dir)
+    problem = validate_config(c)
+    try:
+        make_finetune_settings(c["collector"], int(c["seed"]))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+    opened = _open_run_dir(c, run_dir, forked_from)
+    if isinstance(opened, Path) and opened != run_dir:  # the config changed: a new run beside
+        forked = dict(c, fork=False, resume=bool((opened / STATE_FILE).is_file()))
+        return run_training(forked, opened, forked_from=str(run_dir))
+    if isinstance(opened, Path):  # finished before with this config
+        return json.loads((run_dir / "summary.json").read_text())
+    state, meta = opened
+    seed = int(c["seed"])
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    torch.set_num_threads(int(c.get("threads", 1)))
+    ab = c["ablation"]
+    logger = make_logger(c["logger"], run_dir / "logs", f"{c['exp_name']}_{ab['name']}_s{seed}",
+                         config=c, fresh=bool(c.get("overwrite")) and not c.get("resume"))
+
+    def log_fn(metrics: dict, step: int) -> None:
+        log_metrics(logger, metrics, step)
+
+    t_run = time.time()
+    timings = dict(state.get("timings", {}))
+    probe = problem.make_env(problem.load_scenes(problem.scene_names("train")[:1]))
+    policy = make_policy(probe.observation_spec["observation"].shape[-1],
+                         probe.action_spec.shape[-2], probe.action_spec.space.high[0].clone(),
+                         hidden=tuple(c["policy"]["hidden"]))
+
+    policy, collection_time = _behaviour_cloning(c, problem, policy, run_dir, state, meta,
+                                                 timings, log_fn)
+    policy = _fine_tune(c, policy, run_dir, state, meta, timings, collection_time, log_fn)
+    t0 = time.time()
+    summary = _evaluate_run(c, problem, run_dir, log_fn)
+    timings["eval_s"] = time.time() - t0
+
+    timings["total_s"] = timings.get("total_s", 0.0) + time.time() - t_run
     log_fn({f"time/{k}": v for k, v in timings.items()}, 0)
     state.update(eval_done=True, timings=timings)
     _save_state(run_dir, state)

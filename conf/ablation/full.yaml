@@ -1,6 +1,5 @@
 # @package _global_
 # Ours: BC pretraining, then DDPG fine-tuning with the gated DAgger loss
-# (loss.lambda_ = 0.02: see torchrl_warmstart.config.schema.LossConfig for why).
 ablation:
   name: full
   bc: true

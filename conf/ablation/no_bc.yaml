@@ -1,6 +1,5 @@
 # @package _global_
-# RL from scratch (DDPG + gated DAgger, no BC); as in the paper it gets extra training time
-# equal to the expert data-collection time of the full method.
+# RL from scratch (DDPG + gated DAgger, no BC), with the expert data time as extra RL time
 ablation:
   name: no_bc
   bc: false

@@ -8,8 +8,7 @@ dt: 0.02                   # s
 v_max: 10.0                # m/s (speed cap)
 v_min: 0.0                 # no reversing
 noise_std: 0.01            # Gaussian noise on each of the 4 state updates (plant only)
-# Steering bound: the tightest corner of the ten tracks (Hockenheim, R = 1.39 m) needs
-# atan(L / R) = 1.12 rad with L = 2.89 m, see ../shared/tracks/README.md; 1.2 rad leaves margin.
+# Steering bound: the tightest corner (Hockenheim, R = 1.39 m) needs 1.12 rad
 steer_max: 1.2             # rad
 throttle_max: 5.0          # m/s^2 (0 -> 10 m/s in 2 s)
 lookahead_points: 10       # centerline points in the observation ...

@@ -1,5 +1,4 @@
-# Pendulum swing-up (the "bring your own problem" example, torchrl_warmstart.problems.pendulum.problem):
-# theta'' = -g/l sin(theta) - b theta' + u/(m l^2), theta = 0 hanging down, pi upright.
+# Pendulum swing-up: theta'' = -g/l sin(theta) - b theta' + u/(m l^2), theta = 0 down
 name: pendulum
 dt: 0.05                   # s: the control period and the MPPI model's step (H dt = 1.25 s)
 gravity: 9.81              # m/s^2

@@ -1,6 +1,5 @@
 # @package _global_
-# The paper's COBYLA domain: train on Zandvoort, Sochi, Hockenheim; evaluate on those and
-# zero-shot on the other seven tracks. Sized for ~1 hour on 2 CPU cores (see README).
+# The paper's COBYLA domain: train on 3 tracks, zero-shot on the other 7 (~1 h, 2 cores)
 exp_name: f1_cobyla
 solver:
   reward_mode: evals       # deterministic reward: -n_evals/cap - |xte| (see README)

@@ -1,12 +1,5 @@
 # @package _global_
-# The paper's MPPI navigation domain: train on the 4 train maps, evaluate on those and
-# zero-shot on the 6 test maps.
-# Sized for a 2-core CPU (the 12 runs of an ablation multirun: 77.5 min of job time,
-# about 40 min at 2 jobs, measured 2026-12-12):
-# a 1000 x 5 expert (5x the samples, 5x the iterations of the MPC; on 5 curved_2 states it
-# reached the plan costs of 2000 x 10 within 0.5% in 1/4 of the time), 4000 pairs and 3000
-# fine-tuning frames. The paper's scale (2000 x 10 expert, 10k pairs, 10k frames) is the
-# `full` budget of torchrl_warmstart.reproduce; it wants a GPU (solver.device: auto).
+# The paper's MPPI navigation domain: 4 train maps, zero-shot on 6 test maps
 defaults:
   - override /env: nav
   - override /solver: mppi

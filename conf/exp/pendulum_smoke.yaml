@@ -1,6 +1,5 @@
 # @package _global_
-# The pendulum pipeline (expert data -> BC -> DDPG + gated DAgger -> evaluation) in well
-# under a minute on CPU (CI): train on the default and heavy pendulums, zero-shot on long.
+# The pendulum pipeline end to end in well under a minute on CPU (CI)
 defaults:
   - override /env: pendulum
   - override /solver: pendulum_mppi
@@ -10,9 +9,7 @@ exp_name: pendulum_smoke
 expert:
   num_samples: 500
   iterations: 3
-  # the DAgger gate's threshold, rad of mean plan angle error to the upright. The expert's
-  # own plans on the training pendulums (the 400 pairs of this experiment): 25th percentile
-  # 0.08 rad (held upright), median 1.33 rad (any plan of the swing is far from upright).
+  # rad of mean plan angle error to the upright (expert plans: median 1.33)
   gate_threshold: 1.0
 data:
   num_pairs: 400

@@ -1,19 +1,13 @@
-# Batched torch MPPI navigation MPC (Domain B): torchrl_warmstart.mpc.mppi.MPPISolver on
-# the navigation model torchrl_warmstart.problems.navigation.model.NavigationMPPIModel.
-# The policy's guess is its nominal sequence; one solve = `iterations` MPPI updates of
-# `num_samples` sampled sequences each.
+# Batched torch MPPI navigation MPC (Domain B): the guess is its nominal sequence
 name: mppi
 horizon: 25
 num_samples: 200           # K per iteration
-iterations: 1              # standard MPPI: one update per control step; the warm start
-                           # carries the optimization across steps
+iterations: 1              # standard MPPI: one update per control step
 temperature: 1.0           # lambda of the softmax weights (cost units)
 noise_sigma: [0.3, 1.5]    # std of the (steer rad, throttle m/s^2) perturbations
 perturbation_cost: false   # the paper's objective only (no information-theoretic term)
 v_ref: 8.0                 # m/s
-# Per-step weights (torchrl_warmstart.problems.navigation.cost.NavCostWeights; vehicle_radius comes
-# from env.vehicle_radius): obstacles and borders dominate (100 per step in contact plus
-# a squared hinge in the margin), the goal term pulls the last 3 steps forward.
+# Per-step cost weights (obstacles and borders dominate; vehicle_radius from env)
 weights:
   throttle: 0.01
   steer: 0.1
@@ -26,8 +20,7 @@ weights:
   border_margin: 0.3
   collision: 100.0
 device: auto               # CUDA when available, else CPU
-seed: null                 # the solver's own generator; null: the env seed (builders_nav)
+seed: null                 # the solver's own generator; null: the env seed
 portfolio: null            # [guess, previous, zeros]: start from the best of these (MISO)
-portfolio_guard: null      # a number: keep the guess while its plan quality (obstacle + border cost) is
-                           # <= it, else the cheapest candidate; null: always the cheapest
+portfolio_guard: null      # keep the guess while its plan quality is <= this; null: cheapest
 reward_mode: plant         # the transform keeps the plant's reward (no solve-time term)

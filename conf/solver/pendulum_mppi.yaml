@@ -1,6 +1,4 @@
 # The generic torchrl_warmstart.mpc.mppi.MPPISolver on the pendulum model
-# (torchrl_warmstart.problems.pendulum.model.PendulumMPPIModel). The guess is its nominal
-# torque sequence; one solve = `iterations` MPPI updates of `num_samples` samples.
 name: mppi
 horizon: 25
 num_samples: 128           # K per iteration

@@ -24,7 +24,7 @@ def _cfgs():
     from torchrl_warmstart.problems import make_problem
 
     return (make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
-                         {"max_evals": 20, "early_stop": False}),)
+                         {"max_evals": 20, "stop": None}),)
 
 
 def _shards(out: Path) -> list[dict]:

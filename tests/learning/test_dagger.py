@@ -25,6 +25,8 @@ from torchrl_warmstart.learning.dagger import (DAggerDDPGLoss, align_expert_labe
 from torchrl_warmstart.envs.dagger_gate import DAggerGate
 from torchrl_warmstart.mpc import CobylaSolver
 from torchrl_warmstart.problems.path_tracking.tracks import generate_track
+from torchrl_warmstart.mpc.stop import QualityBelow
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
 
 H, N_OBS, B = 4, 5, 6
 U_HIGH = torch.tensor([1.2, 5.0])
@@ -306,9 +308,9 @@ def test_ensure_expert_keys_fills_only_missing():
     td.set(("expert", "valid"), torch.ones(3, 1, dtype=torch.bool))
     ensure_expert_keys(td, horizon=7)
     assert td["expert", "valid"].all()
-    # the quality's former name counts as present: no second quality entry is added
-    old = TensorDict({("expert", "guess_xte"): torch.ones(3, 1)}, [3])
-    assert ("expert", "guess_quality") not in ensure_expert_keys(old, 7).keys(True)
+    # an existing quality entry is kept, not overwritten with zeros
+    given = TensorDict({("expert", "guess_quality"): torch.full((3, 1), 2.0)}, [3])
+    assert (ensure_expert_keys(given, 7)["expert", "guess_quality"] == 2.0).all()
 
 
 def test_gated_buffer_roundtrip(tmp_path):
@@ -333,9 +335,10 @@ def track():
 
 def _gated_env(track, threshold: float, seed: int = 0) -> TransformedEnv:
     plant = PathTrackingEnv(track, seed=seed, v0=5.0)
-    gate = DAggerGate(CobylaSolver(max_evals=60, early_stop=False), threshold=threshold)
-    return TransformedEnv(plant, Compose(MPCTransform(CobylaSolver(max_evals=20),
-                                                      reward_mode="evals"), gate))
+    gate = DAggerGate(CobylaSolver(PathTrackingObjective(), max_evals=60), threshold=threshold)
+    fast = CobylaSolver(PathTrackingObjective(), max_evals=20, stop=QualityBelow(0.1))
+    return TransformedEnv(plant, Compose(MPCTransform(fast, reward_mode="evals",
+                                                      tracking_key="xte"), gate))
 
 
 def test_gate_specs(track):
@@ -352,9 +355,11 @@ def test_gate_specs(track):
 
 
 def test_gate_must_be_outside_the_mpc_transform(track):
-    gate = DAggerGate(CobylaSolver(max_evals=60, early_stop=False), threshold=0.0)
+    gate = DAggerGate(CobylaSolver(PathTrackingObjective(), max_evals=60), threshold=0.0)
     env = TransformedEnv(PathTrackingEnv(track, seed=0),
-                         Compose(gate, MPCTransform(CobylaSolver(max_evals=20))))
+                         Compose(gate, MPCTransform(CobylaSolver(
+                             PathTrackingObjective(), max_evals=20, stop=QualityBelow(0.1)),
+                             tracking_key="xte")))
     with pytest.raises(ValueError, match="after"):
         env.action_spec
 
@@ -391,7 +396,7 @@ def test_gate_sees_the_guess_not_the_control(track):
     """Compose runs _inv_call last-to-first: the gate reads the (H, 2) guess."""
     env = _gated_env(track, threshold=1e9)
     gate = env.transform[-1]
-    expert = CobylaSolver(max_evals=200, early_stop=False)
+    expert = CobylaSolver(PathTrackingObjective(), max_evals=200)
 
     def step_with(guess):
         td = env.reset()
@@ -423,7 +428,7 @@ def test_gate_threshold_splits_queries(track):
 
 def test_invalid_threshold_raises():
     with pytest.raises(ValueError, match="threshold"):
-        DAggerGate(CobylaSolver(max_evals=60, early_stop=False), threshold=math.nan)
+        DAggerGate(CobylaSolver(PathTrackingObjective(), max_evals=60), threshold=math.nan)
 
 
 def test_rollouts_through_gated_buffer_keep_keys(track):
@@ -435,7 +440,9 @@ def test_rollouts_through_gated_buffer_keep_keys(track):
     rb.extend(td)
     # an ungated rollout, filled with empty labels, fits the same layout
     plain = TransformedEnv(PathTrackingEnv(track, seed=1, v0=5.0),
-                           MPCTransform(CobylaSolver(max_evals=20), reward_mode="evals"))
+                           MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=20,
+                                                     stop=QualityBelow(0.1)),
+                                        reward_mode="evals", tracking_key="xte"))
     quality = "guess_quality"  # the gate's quality entry
     td2 = ensure_expert_keys(plain.rollout(3, break_when_any_done=False), horizon=25,
                              quality_key=quality)

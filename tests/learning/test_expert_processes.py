@@ -29,7 +29,7 @@ def _cfgs():
     from torchrl_warmstart.problems import make_problem
 
     return (make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
-                         {"max_evals": 20, "early_stop": False}),)
+                         {"max_evals": 20, "stop": None}),)
 
 
 def _children(pid: int) -> set[int]:
@@ -73,7 +73,7 @@ def test_kill_9_of_the_parent_takes_its_two_workers_with_it(tmp_path):
         solver = load_group("solver", "cobyla")
         solver.blocking = None  # the paper's 25 x 2 expert: slow shards, workers stay busy
         p = make_problem(load_group("env", "f1tenth"), solver,
-                         {{"max_evals": 400, "early_stop": False}})
+                         {{"max_evals": 400, "stop": None}})
         collect_expert_data(p, ["generated_0"], num_pairs=4000, shard_size=500,
                             out_dir={str(tmp_path / 'data')!r}, seed=0,
                             n_workers=2, progress_bar=False)

@@ -160,18 +160,17 @@ def test_collector_settings_errors_name_the_config_key():
         fb.make_finetune_settings({"frames_per_batch": 10}, seed=0)
 
 
-def test_step_metrics_read_domain_neutral_keys_with_the_old_names_as_fallback():
+def test_step_metrics_read_domain_neutral_keys_only():
     from tensordict import TensorDict
 
     from torchrl_warmstart.learning.finetune import step_metrics
 
+    td = TensorDict({("next", "mpc", "quality"): torch.full((2, 1), 1.0),
+                     ("next", "expert", "guess_quality"): torch.full((2, 1), 2.0),
+                     ("next", "mpc", "n_evals"): torch.tensor([[2], [4]])}, [2])
+    assert step_metrics(td) == {"train/n_evals": 3.0, "train/plan_quality": 1.0,
+                                "train/guess_quality": 2.0}
+    # the pre-rename names are not read any more
     old = TensorDict({("next", "mpc", "plan_xte"): torch.full((2, 1), 3.0),
-                      ("next", "expert", "guess_xte"): torch.full((2, 1), 4.0),
-                      ("next", "mpc", "n_evals"): torch.tensor([[2], [4]])}, [2])
-    assert step_metrics(old) == {"train/n_evals": 3.0, "train/plan_quality": 3.0,
-                                 "train/guess_quality": 4.0}
-    new = old.clone()
-    new["next", "mpc", "quality"] = torch.full((2, 1), 1.0)
-    new["next", "expert", "guess_quality"] = torch.full((2, 1), 2.0)
-    m = step_metrics(new)
-    assert m["train/plan_quality"] == 1.0 and m["train/guess_quality"] == 2.0
+                      ("next", "expert", "guess_xte"): torch.full((2, 1), 4.0)}, [2])
+    assert step_metrics(old) == {}

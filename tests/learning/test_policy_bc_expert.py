@@ -153,7 +153,7 @@ def _problem(cfgs, expert_max_evals=60):
     from torchrl_warmstart.problems import make_problem
 
     env_cfg, solver_cfg = cfgs
-    return make_problem(env_cfg, solver_cfg, {"max_evals": expert_max_evals, "early_stop": False})
+    return make_problem(env_cfg, solver_cfg, {"max_evals": expert_max_evals, "stop": None})
 
 
 def _all_tensors(td: TensorDict) -> dict:
@@ -179,7 +179,7 @@ def test_expert_collection_layout_and_labels(expert_dir):
     manifest = json.loads((expert_dir / MANIFEST).read_text())
     assert manifest["complete"] and manifest["num_pairs"] == 120 and manifest["seed"] == 3
     assert [s["file"] for s in manifest["shards"]] == [shard_name(i) for i in range(3)]
-    assert manifest["config"]["expert"] == {"max_evals": 60, "early_stop": False}
+    assert manifest["config"]["expert"] == {"max_evals": 60, "stop": None}
     assert manifest["config"]["problem"] == "path_tracking"
     stats = manifest["expert_stats"]["generated_0"]
     assert stats["steps"] == 120 and stats["episodes"] >= 3

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from torchrl_warmstart.mpc import CobylaSolver, MoveBlocking, NoStop
-from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.blocking import interpolation_basis
 from torchrl_warmstart.mpc.cobyla import _run_scipy_fortran, _Stop
+from torchrl_warmstart.mpc.stop import QualityBelow
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 
 
 @pytest.mark.parametrize("knots", [1, 2, 3, 5, 8, 25])
@@ -30,7 +32,7 @@ def test_a_plan_in_the_knot_space_round_trips_exactly(knots):
 
 
 def test_blocked_kernel_is_the_cost_of_the_expanded_plan(gen_track):
-    solver = CobylaSolver()
+    solver = CobylaSolver(PathTrackingObjective(), stop=QualityBelow(0.1))
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(3.0), 7.0], np.zeros(2))
     kernel, args = solver.objective.bind(q)
     mb = MoveBlocking(25, 4, 2)
@@ -40,7 +42,7 @@ def test_blocked_kernel_is_the_cost_of_the_expanded_plan(gen_track):
 
 
 def test_blocked_solution_lies_in_the_knot_space_and_its_cost_is_reported(gen_track):
-    solver = CobylaSolver(max_evals=60, stop=NoStop(), blocking=5)
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=60, stop=NoStop(), blocking=5)
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(3.0), 7.0], np.zeros(2))
     res = solver.solve(q, np.zeros((25, 2)))
     z = res.solution / solver.u_scale
@@ -55,8 +57,9 @@ def test_blocking_none_is_the_paper_formulation_unchanged(gen_track):
     """Same evaluations and plan as scipy's COBYLA run directly on the 50-variable kernel."""
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(3.0) + [0, 0.3, 0], 7.0],
                           np.zeros(2))
-    res = CobylaSolver(max_evals=80, stop=NoStop()).solve(q, np.zeros((25, 2)))
-    kernel, args = CobylaSolver().objective.bind(q)
+    res = CobylaSolver(PathTrackingObjective(),
+                       max_evals=80, stop=NoStop()).solve(q, np.zeros((25, 2)))
+    kernel, args = CobylaSolver(PathTrackingObjective(), stop=QualityBelow(0.1)).objective.bind(q)
     seen = []
 
     def fun(z):
@@ -70,17 +73,65 @@ def test_blocking_none_is_the_paper_formulation_unchanged(gen_track):
     best_cost, best_z = min(seen, key=lambda t: t[0])
     assert res.cost == best_cost and res.n_evals == len(seen)
     np.testing.assert_array_equal(res.solution, np.clip(best_z, -1, 1).reshape(25, 2)
-                                  * CobylaSolver().u_scale)
+                                  * CobylaSolver(PathTrackingObjective(),
+                                                 stop=QualityBelow(0.1)).u_scale)
 
 
 def test_full_knots_equal_no_blocking(gen_track):
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(3.0), 7.0], np.zeros(2))
-    a = CobylaSolver(max_evals=70, stop=NoStop()).solve(q, np.zeros((25, 2)))
-    b = CobylaSolver(max_evals=70, stop=NoStop(), blocking=25).solve(q, np.zeros((25, 2)))
+    a = CobylaSolver(PathTrackingObjective(),
+                     max_evals=70, stop=NoStop()).solve(q, np.zeros((25, 2)))
+    b = CobylaSolver(PathTrackingObjective(),
+                     max_evals=70, stop=NoStop(), blocking=25).solve(q, np.zeros((25, 2)))
     assert a.cost == b.cost
     np.testing.assert_array_equal(a.solution, b.solution)
 
 
 def test_bad_knot_count_is_a_clear_error():
     with pytest.raises(ValueError, match="1 <= knots <= horizon"):
-        CobylaSolver(blocking=30)
+        CobylaSolver(PathTrackingObjective(), blocking=30, stop=QualityBelow(0.1))
+
+
+class _PlainObjective:
+    """A user's objective whose kernel is plain Python (not decorated with numba.njit)."""
+
+    horizon, control_dim, u_scale = 6, 1, np.ones(1)
+
+    def __init__(self, kernel):
+        self.kernel = kernel
+
+    def bind(self, query):
+        return self.kernel, (float(query),)
+
+
+def _plain_kernel(z, target):
+    c = 0.0
+    for i in range(z.shape[0]):
+        c += (min(max(z[i], -1.0), 1.0) - target) ** 2
+    return c, c
+
+
+class _Weights:
+    w = 2.0
+
+
+_WEIGHTS = _Weights()  # a Python object: numba cannot type a global of this kind
+
+
+def _untypable_kernel(z, target):
+    c = 0.0
+    for i in range(z.shape[0]):
+        c += _WEIGHTS.w * (z[i] - target) ** 2
+    return c, c
+
+
+def test_a_plain_python_kernel_is_compiled_for_move_blocking():
+    res = CobylaSolver(_PlainObjective(_plain_kernel), max_evals=100, blocking=2).solve(
+        0.5, np.zeros((6, 1)))
+    assert abs(res.solution[0, 0] - 0.5) < 1e-2
+
+
+def test_an_uncompilable_kernel_gets_a_clear_error():
+    with pytest.raises(TypeError, match=r"numba could not compile .*@numba\.njit"):
+        CobylaSolver(_PlainObjective(_untypable_kernel), max_evals=10, blocking=2).solve(
+            0.5, np.zeros((6, 1)))

@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_rollout_torch
-from torchrl_warmstart.problems.navigation.maps import NavMap, get_map, polygon_sdf
-from torchrl_warmstart.mpc.cobyla import SolverDivergedError
 from torchrl_warmstart.mpc.mppi import MPPISolver, resolve_device
-from torchrl_warmstart.problems.navigation.model import fast_bicycle_rollout
+from torchrl_warmstart.mpc.solver import SolverDivergedError
+from torchrl_warmstart.mpc.solver import Solver, SolveStatus
 from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_map, navigation_cost,
                                                         navigation_cost_terms,
                                                         navigation_step_cost)
+from torchrl_warmstart.problems.navigation.maps import NavMap, get_map, polygon_sdf
+from torchrl_warmstart.problems.navigation.model import fast_bicycle_rollout, navigation_mppi
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
-from torchrl_warmstart.mpc.solver import Solver, SolveStatus
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_rollout_torch
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -42,39 +42,39 @@ def _query(m, x=0.0, y=10.0, yaw=math.pi / 2, v=8.0):
 
 
 def test_shapes_bounds_and_status(open_road):
-    solver = MPPISolver(num_samples=64, seed=0)
+    solver = navigation_mppi(num_samples=64, seed=0)
     assert isinstance(solver, Solver)
     res = solver.solve(_query(open_road), np.zeros((25, 2)))
     assert res.solution.shape == (25, 2) and res.solution.dtype == np.float64
     assert np.all(np.abs(res.solution) <= solver.u_scale + 1e-12)
     assert res.n_evals == 64 and res.status == SolveStatus.MAX_EVALS and not res.early_stop
-    assert res.solve_time > 0 and np.isfinite(res.cost) and res.plan_xte >= 0
+    assert res.solve_time > 0 and np.isfinite(res.cost) and res.quality >= 0
     assert set(res.info["cost_terms"]) == {"throttle", "steer", "speed", "obstacle", "border",
                                            "goal"}
 
 
 @pytest.mark.parametrize("iterations", [1, 3])
 def test_n_evals_is_samples_times_iterations(open_road, iterations):
-    solver = MPPISolver(num_samples=50, iterations=iterations, seed=0)
+    solver = navigation_mppi(num_samples=50, iterations=iterations, seed=0)
     assert solver.solve(_query(open_road), np.zeros((25, 2))).n_evals == 50 * iterations
     assert solver.max_evals == 50 * iterations
 
 
 def test_reproducible_with_seed(open_road):
     q, g = _query(open_road), np.zeros((25, 2))
-    a = MPPISolver(num_samples=64, seed=3).solve(q, g)
-    b = MPPISolver(num_samples=64, seed=3).solve(q, g)
-    c = MPPISolver(num_samples=64, seed=4).solve(q, g)
+    a = navigation_mppi(num_samples=64, seed=3).solve(q, g)
+    b = navigation_mppi(num_samples=64, seed=3).solve(q, g)
+    c = navigation_mppi(num_samples=64, seed=4).solve(q, g)
     assert np.array_equal(a.solution, b.solution) and a.cost == b.cost
     assert not np.array_equal(a.solution, c.solution)
-    s = MPPISolver(num_samples=64, seed=3)
+    s = navigation_mppi(num_samples=64, seed=3)
     first = s.solve(q, g)
     s.reseed(3)
     assert np.array_equal(s.solve(q, g).solution, first.solution)
 
 
 def test_bad_guess_is_sanitized(open_road, caplog):
-    solver = MPPISolver(num_samples=32, seed=0)
+    solver = navigation_mppi(num_samples=32, seed=0)
     g = np.zeros((25, 2))
     g[3, 0] = np.nan
     g[5, 1] = 50.0
@@ -90,18 +90,18 @@ def test_bad_guess_is_sanitized(open_road, caplog):
 def test_non_finite_state_raises(open_road):
     q = NavigationQuery.from_map(open_road, np.array([np.nan, 10.0, 1.57, 8.0]))
     with pytest.raises(SolverDivergedError, match="non-finite"):
-        MPPISolver(num_samples=16, seed=0).solve(q, np.zeros((25, 2)))
+        navigation_mppi(num_samples=16, seed=0).solve(q, np.zeros((25, 2)))
 
 
 def test_cost_decreases_from_a_bad_guess(open_road):
-    solver = MPPISolver(num_samples=200, iterations=3, seed=0)
+    solver = navigation_mppi(num_samples=200, iterations=3, seed=0)
     q = _query(open_road, x=2.5, yaw=math.pi / 2 - 0.2, v=6.0)  # heading for the right border
     guess = np.tile([-0.6, -3.0], (25, 1))  # hard right and braking: off the road, slow
     guess_cost = float(solver.evaluate(solver.prepare(q), torch.tensor(guess, dtype=torch.float32)))
     res = solver.solve(q, guess)
     assert guess_cost > 1000  # the guess leaves the road
     assert res.cost < 0.5 * guess_cost
-    one = MPPISolver(num_samples=200, seed=0).solve(q, guess)
+    one = navigation_mppi(num_samples=200, seed=0).solve(q, guess)
     assert one.cost < guess_cost  # a single iteration already improves on it
 
 
@@ -110,11 +110,11 @@ def test_good_warm_start_beats_zeros_with_one_iteration():
     # accelerates around the obstacle
     m = _road([_box(0.0, 15.0, 1.0)])
     q = _query(m, y=10.0, v=3.0)
-    expert = MPPISolver(num_samples=400, iterations=15, seed=0).solve(q, np.zeros((25, 2)))
+    expert = navigation_mppi(num_samples=400, iterations=15, seed=0).solve(q, np.zeros((25, 2)))
     warm, cold = [], []
     for seed in range(5):
-        warm.append(MPPISolver(seed=seed).solve(q, expert.solution).cost)
-        cold.append(MPPISolver(seed=seed).solve(q, np.zeros((25, 2))).cost)
+        warm.append(navigation_mppi(seed=seed).solve(q, expert.solution).cost)
+        cold.append(navigation_mppi(seed=seed).solve(q, np.zeros((25, 2))).cost)
     assert np.mean(warm) < np.mean(cold)
     assert max(warm) < min(cold)
 
@@ -122,7 +122,7 @@ def test_good_warm_start_beats_zeros_with_one_iteration():
 def test_plan_avoids_an_obstacle_straight_ahead():
     m = _road([_box(0.0, 14.5, 1.0)])  # front face 3.5 m ahead of the vehicle
     q = _query(m, y=10.0, v=6.0)
-    solver = MPPISolver(num_samples=500, iterations=20, seed=0)
+    solver = navigation_mppi(num_samples=500, iterations=20, seed=0)
     state, local = solver.prepare(q)
     zeros = torch.zeros(25, 2)
     straight = float(navigation_cost_terms(fast_bicycle_rollout(state, zeros), zeros,
@@ -138,7 +138,7 @@ def test_plan_avoids_an_obstacle_straight_ahead():
 
 
 def test_iterate_is_the_mppi_update(open_road):
-    solver = MPPISolver(num_samples=40, temperature=2.0, seed=0)
+    solver = navigation_mppi(num_samples=40, temperature=2.0, seed=0)
     state, local = context = solver.prepare(_query(open_road))
     nominal = torch.full((25, 2), 0.1)
     noise = solver.sample_noise()
@@ -197,13 +197,13 @@ def test_device_resolution():
     want = "cuda" if torch.cuda.is_available() else "cpu"
     assert resolve_device("auto").type == want
     with pytest.raises(ValueError, match="temperature"):
-        MPPISolver(temperature=0.0)
+        navigation_mppi(temperature=0.0)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_cuda_matches_cpu(open_road):
     q = _query(open_road)
-    gpu = MPPISolver(num_samples=64, seed=0, device="cuda").solve(q, np.zeros((25, 2)))
+    gpu = navigation_mppi(num_samples=64, seed=0, device="cuda").solve(q, np.zeros((25, 2)))
     assert gpu.info["device"].startswith("cuda") and gpu.solution.shape == (25, 2)
     assert np.isfinite(gpu.cost)
 
@@ -286,18 +286,19 @@ def test_mppi_module_imports_nothing_navigation_specific():
     assert not [n for n in names if any(w in n for w in ("nav", "maps", "dynamics"))], names
 
 
-def test_model_arguments_are_checked_and_attributes_forward_to_the_model():
+def test_model_arguments_are_checked_and_the_model_is_required():
     kw = dict(dynamics=_double_integrator, running_cost=_to_target)
     with pytest.raises(ValueError, match="u_max"):
         MPPISolver(**kw, noise_sigma=[1.0])
-    with pytest.raises(ValueError, match="steer_max"):
-        MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0], steer_max=0.5)
+    with pytest.raises(TypeError):
+        MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0], steer_max=0.5)  # no domain keywords
     with pytest.raises(ValueError, match="1 positive stds"):
         MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0, 2.0])
     with pytest.raises(ValueError, match="both dynamics and running_cost"):
         MPPISolver(dynamics=_double_integrator, u_max=[1.0], noise_sigma=[1.0])
-    nav = MPPISolver(v_ref=6.0, steer_max=0.5)
-    assert nav.v_ref == 6.0 and nav.weights is nav.model.weights
-    assert nav.u_scale.tolist() == [0.5, 5.0]
-    with pytest.raises(AttributeError, match="no attribute 'nope'"):
-        nav.nope
+    with pytest.raises(TypeError, match="needs the problem"):
+        MPPISolver(u_max=[1.0], noise_sigma=[1.0])  # no navigation default any more
+    nav = navigation_mppi(v_ref=6.0, steer_max=0.5)
+    assert nav.model.v_ref == 6.0 and nav.u_scale.tolist() == [0.5, 5.0]
+    with pytest.raises(AttributeError):
+        nav.v_ref  # no forwarding to the model

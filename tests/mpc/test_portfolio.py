@@ -5,13 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from torchrl_warmstart.problems.navigation.maps import get_map
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
-from torchrl_warmstart.mpc.mppi import MPPISolver
-from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
-from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.solver import Solver
+from torchrl_warmstart.mpc.stop import QualityBelow
+from torchrl_warmstart.problems.navigation.maps import get_map
+from torchrl_warmstart.problems.navigation.model import navigation_mppi
+from torchrl_warmstart.problems.navigation.query import NavigationQuery
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -31,12 +33,12 @@ def case(request, gen_track) -> _Case:
         pose = gen_track.pose_at(5.0)
         off = 0.4 * np.array([-math.sin(pose[2]), math.cos(pose[2])])  # 0.4 m left of the line
         q = PathTrackingQuery(gen_track, np.r_[pose[:2] + off, pose[2] - 0.1, 8.0], np.zeros(2))
-        return _Case(lambda: CobylaSolver(max_evals=60, early_stop=False), q,
-                     CobylaSolver(max_evals=400, early_stop=False))
+        return _Case(lambda: CobylaSolver(PathTrackingObjective(), max_evals=60), q,
+                     CobylaSolver(PathTrackingObjective(), max_evals=400))
     m = get_map("straight_0")
     q = NavigationQuery.from_map(m, m.spawn_states(v0=2.0)[0])  # slow: zeros stays slow
-    return _Case(lambda: MPPISolver(num_samples=64, seed=0), q,
-                 MPPISolver(num_samples=400, iterations=10, seed=0))
+    return _Case(lambda: navigation_mppi(num_samples=64, seed=0), q,
+                 navigation_mppi(num_samples=400, iterations=10, seed=0))
 
 
 def test_it_is_a_solver_and_checks_its_candidates(case):
@@ -112,7 +114,7 @@ def test_identical_candidates_are_evaluated_once(case):
 
 def test_cobyla_early_stop_counts_the_candidates(gen_track):
     # a stop rule every plan meets: COBYLA stops at its first evaluation (the chosen start)
-    solver = CobylaSolver(max_evals=60, early_stop=True, early_stop_xte=1e9)
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=60, stop=QualityBelow(1e9))
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(0.0), 8.0], np.zeros(2))
     res = PortfolioSolver(solver).solve(q, np.full((25, 2), 0.1))
     assert res.early_stop and res.n_evals == 2 + 1
@@ -124,11 +126,11 @@ def poor_guess_case(request, gen_track):
     if request.param == "cobyla":
         pose = gen_track.pose_at(5.0)
         q = PathTrackingQuery(gen_track, np.r_[pose, 8.0], np.zeros(2))
-        return (lambda: CobylaSolver(max_evals=40, early_stop=False), q,
+        return (lambda: CobylaSolver(PathTrackingObjective(), max_evals=40), q,
                 np.tile([0.9, 0.0], (25, 1)))  # full lock left: the plan leaves the line
     m = get_map("straight_0")
     q = NavigationQuery.from_map(m, m.spawn_states(v0=8.0)[0])
-    return (lambda: MPPISolver(num_samples=64, seed=0), q,
+    return (lambda: navigation_mppi(num_samples=64, seed=0), q,
             np.tile([0.6, 5.0], (25, 1)))  # full lock left at full throttle: into the border
 
 

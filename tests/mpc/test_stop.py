@@ -8,8 +8,9 @@ import yaml
 
 from torchrl_warmstart.mpc import (CobylaSolver, CostBelow, NoStop, QualityAndCost, QualityBelow,
                                    SolveStatus, make_stop_rule)
-from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.stop import stop_rule_config
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems.path_tracking.tracks import Track
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "solver"
@@ -73,16 +74,18 @@ def test_bad_configs_name_the_problem():
 
 
 def test_standing_plan_passes_the_paper_rule_but_not_the_default(straight_track):
-    solver = CobylaSolver(max_evals=100)
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=100, stop=QualityBelow(0.1))
     q = _at_rest(straight_track)
     cost, quality = solver.evaluate_plan(q, np.zeros((25, 2)))
     assert quality < 1e-9  # standing still on the centerline: no cross-track error at all
     assert _rule("paper")(cost, quality, 1)
     assert not _rule("default")(cost, quality, 1)
     # and the default rule does not stop the solver there: it searches on and drives off
-    res = CobylaSolver(max_evals=100, stop=_rule("default")).solve(q, np.zeros((25, 2)))
+    res = CobylaSolver(PathTrackingObjective(),
+                       max_evals=100, stop=_rule("default")).solve(q, np.zeros((25, 2)))
     assert res.n_evals > 1 and res.solution[:, 1].mean() > 0
-    paper = CobylaSolver(max_evals=100, stop=_rule("paper")).solve(q, np.zeros((25, 2)))
+    paper = CobylaSolver(PathTrackingObjective(),
+                         max_evals=100, stop=_rule("paper")).solve(q, np.zeros((25, 2)))
     assert paper.n_evals == 1 and paper.early_stop
 
 
@@ -92,36 +95,51 @@ def test_a_guess_that_meets_the_target_costs_one_evaluation(gen_track, kind, blo
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(12.0), 8.0], np.zeros(2))
     guess = np.tile([0.02, 0.5], (25, 1))
     # the guess in the solver's own variables (knots, when blocking) is what is evaluated first
-    probe = CobylaSolver(max_evals=1, early_stop=False, blocking=blocking).solve(q, guess)
+    probe = CobylaSolver(PathTrackingObjective(), max_evals=1, blocking=blocking).solve(q, guess)
     cost, quality = probe.cost, probe.quality
     rule = {"quality": QualityBelow(quality * 1.001), "cost": CostBelow(cost),
             "both": QualityAndCost(quality * 1.001, cost)}[kind]
-    res = CobylaSolver(max_evals=100, stop=rule, blocking=blocking).solve(q, guess)
+    res = CobylaSolver(PathTrackingObjective(),
+                       max_evals=100, stop=rule, blocking=blocking).solve(q, guess)
     assert res.n_evals == 1 and res.status == SolveStatus.EARLY_STOP
     strict = {"quality": QualityBelow(quality * 0.999), "cost": CostBelow(cost * 0.999),
               "both": QualityAndCost(quality * 0.999, cost)}[kind]
-    assert CobylaSolver(max_evals=100, stop=strict, blocking=blocking).solve(q, guess).n_evals > 1
+    assert CobylaSolver(PathTrackingObjective(),
+                        max_evals=100, stop=strict, blocking=blocking).solve(q, guess).n_evals > 1
 
 
-def test_legacy_flags_map_onto_rules():
-    assert CobylaSolver(early_stop=True, early_stop_xte=0.2).stop == QualityBelow(0.2)
-    assert CobylaSolver(early_stop=False).stop == NoStop()
-    assert not CobylaSolver(early_stop=False).early_stop
-    # early_stop=False (the expert) wins over a configured rule
-    assert CobylaSolver(early_stop=False, stop={"rule": "cost_below", "f_target": 1.0}).stop == NoStop()
-    assert CobylaSolver(stop={"rule": "cost_below", "f_target": 1.0}).stop == CostBelow(1.0)
+def test_stop_is_a_rule_or_its_config_and_none_means_no_stop():
+    assert CobylaSolver(PathTrackingObjective(), stop=QualityBelow(0.2)).stop == QualityBelow(0.2)
+    assert CobylaSolver(PathTrackingObjective()).stop == NoStop()  # no domain default
+    assert not CobylaSolver(PathTrackingObjective()).early_stop
+    assert CobylaSolver(PathTrackingObjective(),
+                        stop={"rule": "cost_below", "f_target": 1.0}).stop == CostBelow(1.0)
+
+
+def test_the_objective_is_required_and_the_legacy_arguments_are_gone():
+    with pytest.raises(TypeError):
+        CobylaSolver(max_evals=10)  # no path-tracking default any more
+    with pytest.raises(TypeError, match="needs an Objective"):
+        CobylaSolver(None)
+    for legacy in ({"early_stop": False}, {"early_stop_xte": 0.1}, {"steer_max": 1.0},
+                   {"v_ref": 8.0}):
+        with pytest.raises(TypeError):
+            CobylaSolver(PathTrackingObjective(), **legacy)
 
 
 def test_calibration_reads_thresholds_off_expert_plans(gen_track):
-    from torchrl_warmstart.problems.path_tracking.calibration import (calibrate_stop,
-                                                                      closed_loop_queries,
-                                                                      expert_plan_stats)
+    from torchrl_warmstart.problems.calibration import (calibrate_stop, closed_loop_queries,
+                                                        expert_plan_stats)
+    from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 
-    driver = CobylaSolver(max_evals=30, blocking=3)
-    queries, guesses = closed_loop_queries(gen_track, driver, n_states=8, max_steps=40)
+    driver = CobylaSolver(PathTrackingObjective(),
+                          max_evals=30, blocking=3, stop=QualityBelow(0.1))
+    plant = PathTrackingEnv(gen_track, seed=0, v0=0.0, max_steps=40)
+    queries, guesses = closed_loop_queries(plant, driver, n_states=8)
     assert len(queries) == 8 and all(g.shape == (25, 2) for g in guesses)
     assert queries[0].state[3] == 0.0 and queries[-1].state[3] > 0.0  # from rest, then driving
-    stats = expert_plan_stats(queries, CobylaSolver(max_evals=60, early_stop=False, blocking=3))
+    stats = expert_plan_stats(queries, CobylaSolver(PathTrackingObjective(),
+                                                    max_evals=60, blocking=3))
     cal = calibrate_stop(stats, quality_quantile=0.5, cost_quantile=0.75)
     assert cal["quality_max"] == pytest.approx(np.median(stats[:, 1]))
     assert cal["pass_cost"] == pytest.approx(np.mean(stats[:, 0] <= cal["cost_max"]))

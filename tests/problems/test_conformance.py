@@ -1,30 +1,22 @@
-"""Conformance of every registered problem to the :class:`Problem` contract.
+"""Conformance of every built-in problem to the :class:`Problem` contract.
 
-On the model of TorchRL's ``LossModuleTestBase``: one set of checks that every problem
-must pass, run here for each name of ``available_problems()`` with that problem's small
-configs (:data:`CASES`). A new problem passes this file before it is merged; register it
-and add its case (small solver and expert budgets, one training scene, its smoke
-experiment).
+The checks are the library's (:class:`torchrl_warmstart.testing.ProblemConformance`, which
+a user's own tests subclass for their problem); this file runs them for each name of
+``available_problems()`` with that problem's small configs (:data:`CASES`), plus each
+problem's smoke training end to end.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
-import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from torchrl.envs.utils import check_env_specs
 
 from torchrl_warmstart.config import load_group
-from torchrl_warmstart.envs.mpc_transform import MPC_KEYS
-from torchrl_warmstart.learning.expert import collect_expert_data, load_expert_data
-from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
-from torchrl_warmstart.problems import Episode, Problem, available_problems, make_problem
-from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.problems import Problem, available_problems, make_problem
+from torchrl_warmstart.testing import ConformanceCase, ProblemConformance
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
@@ -76,109 +68,26 @@ def _case(name: str) -> ProblemCase:
 
 
 @pytest.fixture(scope="module", params=available_problems())
-def case(request) -> tuple[Problem, ProblemCase]:
+def problem_case(request) -> tuple[Problem, ProblemCase]:
     c = _case(request.param)
     problem = make_problem(_group("env", *c.env), _group("solver", *c.solver),
                            _group("expert", *c.expert))
     return problem, c
 
 
-def _env(problem: Problem, c: ProblemCase, seed: int = 0):
-    return problem.make_env(problem.load_scenes([c.scene]), seed=seed)
-
-
 @pytest.mark.usefixtures("one_torch_thread")
-class TestProblemConformance:
-    """The checks every registered problem passes (one parametrization per problem)."""
+class TestProblemConformance(ProblemConformance):
+    """The library's conformance suite (:mod:`torchrl_warmstart.testing`), once per problem."""
 
-    def test_name_and_registry_agree(self, case):
-        problem, c = case
+    @pytest.fixture(scope="class")
+    def case(self, problem_case) -> ConformanceCase:
+        problem, c = problem_case
+        return ConformanceCase(problem, c.scene)
+
+    def test_name_matches_the_env_group(self, problem_case):
+        problem, c = problem_case
         assert problem.name in available_problems()
         assert problem.name == _group("env", *c.env)["name"]
-        assert problem.scene_names("train") and problem.scene_names("test")
-        assert set(problem.record_fields) >= {"solve_time", "policy_time", "n_evals"}
-
-    def test_env_specs(self, case):
-        problem, c = case
-        check_env_specs(_env(problem, c))
-
-    def test_guess_round_trips_through_the_mpc_transform(self, case):
-        problem, c = case
-        env = _env(problem, c)
-        spec = env.action_spec
-        horizon, m = spec.shape[-2:]
-        assert horizon == problem.make_solver().horizon
-        td = env.reset()
-        td.set("action", spec.rand())
-        nxt = env.step(td).get("next")
-        sol = nxt.get(("mpc", "solution"))
-        assert sol.shape == spec.shape == torch.Size([horizon, m])
-        assert env.observation_spec["mpc", "solution"].shape == spec.shape
-        low, high = spec.space.low, spec.space.high
-        tol = 1e-5 * (high - low).abs().clamp_min(1.0)
-        assert bool(((sol >= low - tol) & (sol <= high + tol)).all())
-        assert set(MPC_KEYS) <= set(nxt.get("mpc").keys())
-        assert math.isfinite(float(nxt.get(("mpc", "quality"))))
-        assert math.isfinite(float(nxt.get("reward")))
-
-    def test_evaluate_plan_is_finite_and_ranks_the_solution(self, case):
-        problem, c = case
-        env = _env(problem, c)
-        env.reset()
-        query = env.base_env.mpc_query()
-        solver = problem.make_expert(seed=0)
-        zeros = np.zeros(tuple(env.action_spec.shape))
-        cost, quality = solver.evaluate_plan(query, zeros)
-        assert math.isfinite(cost) and math.isfinite(quality)
-        # the plan an expert solve from zeros returns is no worse than zeros themselves
-        res = solver.solve(query, zeros)
-        assert res.cost <= cost + 1e-6 * max(abs(cost), 1.0)
-        assert math.isfinite(res.quality)
-
-    def test_short_rollout_records_and_summary(self, case):
-        problem, c = case
-        env = _env(problem, c)
-        policy = ZerosWarmStart(*env.action_spec.shape[-2:])
-        meta = {"track": c.scene, "method": "zeros", "cap": 1, "seed": 0}
-        ep = run_episode(problem, env, policy, seed=0, max_steps=4, meta=meta)
-        assert isinstance(ep, Episode) and ep.steps == 4 and ep.truncated
-        assert set(problem.record_fields) <= set(ep.records)
-        for k in problem.record_fields:
-            assert ep.records[k].shape == (4,), k
-            assert np.isfinite(ep.records[k]).all(), k
-        assert (ep.records["policy_time"] >= 0).all()
-        row = problem.summarize(ep)
-        assert {k: row[k] for k in meta} == meta
-        agg = problem.aggregate([row, dict(row, seed=1)])
-        assert len(agg) == 1 and agg[0]["episodes"] == 2
-        assert isinstance(problem.log_line(agg[0]), str)
-        metrics = problem.eval_metrics(agg[0])  # logged as scalars
-        assert metrics and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                               for v in metrics.values())
-
-    def test_same_seed_same_episode(self, case):
-        problem, c = case
-        runs = []
-        for _ in range(2):
-            env = _env(problem, c, seed=3)
-            policy = ZerosWarmStart(*env.action_spec.shape[-2:])
-            runs.append(run_episode(problem, env, policy, seed=3, max_steps=3).records)
-        for k in problem.record_fields:
-            if k not in ("solve_time", "policy_time"):
-                np.testing.assert_allclose(runs[0][k], runs[1][k], err_msg=k)
-
-    def test_expert_data_loads(self, case, tmp_path):
-        problem, c = case
-        out = collect_expert_data(problem, [c.scene], num_pairs=6, out_dir=tmp_path / "data",
-                                  seed=0, shard_size=3, progress_bar=False)
-        data = load_expert_data(out)
-        horizon, m = _env(problem, c).action_spec.shape[-2:]
-        assert data.batch_size == torch.Size([6])
-        assert data["expert", "solution"].shape == (6, horizon, m)
-        assert bool(data["expert", "valid"].all())
-        assert torch.isfinite(data["expert", "quality"]).all()
-        obs_spec = _env(problem, c).observation_spec["observation"]
-        assert data["observation"].shape[-1] == obs_spec.shape[-1]
 
 
 def _smoke_params():

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from torchrl_warmstart.problems.navigation.maps import get_map
+from torchrl_warmstart.problems.path_tracking.tracks import Track, save_track
 from torchrl_warmstart.report import figures
 from torchrl_warmstart.report.figures import (corner_window, evals_histograms, make_figures,
                                               nav_paths, read_records, segment_paths,
                                               track_overview, training_curves)
-from torchrl_warmstart.problems.path_tracking.tracks import Track, save_track
 
 from tests.conftest import circle_track
 

@@ -2,8 +2,9 @@ from __future__ import annotations
 
 import json
 
-from torchrl_warmstart.report import (build_report, cobyla_table, collect_rows, compare, main,
-                                      nav_table)
+from torchrl_warmstart.problems.navigation.problem import NavigationProblem
+from torchrl_warmstart.problems.path_tracking.problem import PathTrackingProblem
+from torchrl_warmstart.report import build_report, collect_rows, compare, main, spec_table
 
 
 def _run(tmp_path, name, ablation, seed, laps):
@@ -28,7 +29,7 @@ def test_tables_compare_and_notes(tmp_path, capsys):
     rows, notes = collect_rows(dirs + [tmp_path / "missing"])
     assert any("missing" in n for n in notes)
     assert {r["method"] for r in rows} == {"full", "no_rl", "zeros"}
-    table = cobyla_table(rows, 100, ["Zandvoort"], ["IMS"])
+    table = spec_table(PathTrackingProblem.report_spec())(rows, 100, ["Zandvoort"], ["IMS"])
     ims_zeros = [r for r in table if r["track"] == "IMS" and r["method"] == "zeros"][0]
     assert ims_zeros["status"] == "Failed (1/3)" and ims_zeros["laps"] == "2/3"
     c = compare(rows, 100, "full", "no_rl", "solve_time_ms_mean", ["Zandvoort", "IMS"])
@@ -65,7 +66,7 @@ def test_navigation_tables_pair_spawns_and_mark_failures(tmp_path):
         dirs.append(_nav_run(tmp_path, f"full{s}", "full", s, eps))
     rows, notes = collect_rows(dirs)
     assert not notes and {r["domain"] for r in rows} == {"navigation"}
-    table = nav_table(rows, 200, ["straight_0"], ["curved_103"])
+    table = spec_table(NavigationProblem.report_spec())(rows, 200, ["straight_0"], ["curved_103"])
     z = [r for r in table if r["track"] == "curved_103" and r["method"] == "zeros"][0]
     assert z["goals"] == "5/6" and z["status"] == "Failed (1/6)"
     tot = [r for r in table if r["split"] == "test" and r["track"] == "total" and r["method"] == "full"][0]

@@ -18,10 +18,10 @@ from typing import Any, Mapping, Sequence
 
 from torchrl.envs import EnvBase, TransformedEnv
 
+from torchrl_warmstart.config.warmstarts import WARMSTARTS, make_warmstart
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.mpc.solver import Solver
 from torchrl_warmstart.problems import Problem, make_problem
-from torchrl_warmstart.config.warmstarts import WARMSTARTS, make_warmstart
 
 __all__ = [
     "ConfigError",

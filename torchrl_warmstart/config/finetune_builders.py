@@ -28,7 +28,6 @@ from torchrl.modules import AdditiveGaussianModule, ValueOperator
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
 from torchrl_warmstart.problems import make_problem
-from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.learning.critic import make_critic
 from torchrl_warmstart.learning.dagger import DAggerDDPGLoss, make_gated_replay_buffer
 from torchrl_warmstart.envs.dagger_gate import DAggerGate
@@ -66,7 +65,7 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> Transform
                                max_steps=int(cfg["collector"]["max_episode_steps"]))
     threshold = problem.gate_threshold() if dagger else math.inf
     return TransformedEnv(plant, Compose(
-        MPCTransform(solver, reward_mode=problem.reward_mode()),
+        problem.mpc_transform(solver),
         DAggerGate(expert, threshold),
         InitTracker(),
         StepCounter(),

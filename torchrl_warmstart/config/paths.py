@@ -1,4 +1,12 @@
-"""Locating the project's Hydra config tree (``conf/``) from the package."""
+"""Locating the config trees: the project's ``conf/`` and the user's own config dirs.
+
+A problem that lives outside the library keeps its groups (``env/``, ``solver/``,
+``expert/``, ``exp/``) in a directory of its own. Hydra finds them through its search path
+(``hydra.searchpath=[file:///path/to/my_conf]`` on the command line, or in a config);
+:func:`load_group` (builders, the report, ``calibrate``) looks in the directories of
+``$TORCHRL_WARMSTART_CONFIG_PATH`` (``os.pathsep``-separated) and those added with
+:func:`add_config_dir` before the project's ``conf/``.
+"""
 from __future__ import annotations
 
 import os
@@ -8,7 +16,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart.infra.errors import ConfigError
 
-__all__ = ["conf_dir", "load_group"]
+__all__ = ["conf_dir", "config_dirs", "add_config_dir", "load_group", "CONFIG_PATH_ENV"]
+
+#: the environment variable listing the user's config dirs
+CONFIG_PATH_ENV = "TORCHRL_WARMSTART_CONFIG_PATH"
+_EXTRA_DIRS: list[Path] = []
 
 
 def conf_dir() -> Path:
@@ -29,8 +41,34 @@ def conf_dir() -> Path:
                       "set TORCHRL_WARMSTART_CONF to the project's conf/ directory")
 
 
+def add_config_dir(path: str | os.PathLike) -> None:
+    """Adds a user config dir (searched before ``conf/``, after ``$TORCHRL_WARMSTART_CONFIG_PATH``).
+
+    Raises:
+        ConfigError: ``path`` is not a directory.
+    """
+    p = Path(path).resolve()
+    if not p.is_dir():
+        raise ConfigError(f"config dir {path} is not a directory")
+    if p not in _EXTRA_DIRS:
+        _EXTRA_DIRS.append(p)
+
+
+def config_dirs() -> list[Path]:
+    """The config trees searched, first match wins: the user's dirs, then ``conf/``.
+
+    Examples:
+        >>> config_dirs()[-1] == conf_dir()
+        True
+    """
+    env = [Path(p) for p in os.environ.get(CONFIG_PATH_ENV, "").split(os.pathsep) if p]
+    return [*env, *_EXTRA_DIRS, conf_dir()]
+
+
 def load_group(group: str, name: str) -> DictConfig:
     """One config group option, e.g. ``load_group("env", "f1tenth")``, from any directory.
+
+    The option is looked up in :func:`config_dirs` (the user's dirs first).
 
     Raises:
         ConfigError: naming the group's available options when ``name`` is not one.
@@ -39,11 +77,12 @@ def load_group(group: str, name: str) -> DictConfig:
         >>> load_group("solver", "cobyla").max_evals
         100
     """
-    d = conf_dir() / group
-    f = d / f"{name}.yaml"
-    if not f.is_file():
-        options = sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
-        raise ConfigError(f"no config {group}/{name}.yaml; available {group} options: {options}")
+    dirs = [d / group for d in config_dirs()]
+    f = next((d / f"{name}.yaml" for d in dirs if (d / f"{name}.yaml").is_file()), None)
+    if f is None:
+        options = sorted({p.stem for d in dirs if d.is_dir() for p in d.glob("*.yaml")})
+        raise ConfigError(f"no config {group}/{name}.yaml in {[str(d) for d in dirs]}; "
+                          f"available {group} options: {options}")
     cfg = OmegaConf.load(f)
     if "defaults" in cfg:  # group files may compose sub-groups (solver/stop, ...)
         defaults = cfg.pop("defaults")

@@ -1,8 +1,7 @@
 """The DAgger gate: label the states where the policy's guess is poor with an expert solve.
 
 Paper, Alg. 2: at every step the guess is rolled through the MPC's noise-free model; if
-the plan's quality (the problem's measure: accumulated ``|xte|`` for path tracking, the
-obstacle + border cost for navigation) exceeds a threshold, the expert (the problem's
+the plan's quality (the problem's own measure) exceeds a threshold, the expert (the problem's
 ``make_expert()``) is run from all zeros on the same problem and its solution becomes
 the imitation label of that state. The gate asks the expert solver for the quality
 (:meth:`Solver.evaluate_plan <torchrl_warmstart.mpc.solver.Solver.evaluate_plan>`), so
@@ -20,7 +19,7 @@ from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import Transform
 
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.mpc.cobyla import SolverDivergedError
+from torchrl_warmstart.mpc.solver import SolverDivergedError
 from torchrl_warmstart.mpc.solver import SolveResult, Solver
 
 __all__ = ["DAggerGate"]
@@ -75,10 +74,12 @@ class DAggerGate(Transform):
         >>> from torchrl_warmstart.envs import MPCTransform
         >>> from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
         >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
         >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
-        >>> gate = DAggerGate(CobylaSolver(max_evals=200, early_stop=False), threshold=1.0)
+        >>> gate = DAggerGate(CobylaSolver(PathTrackingObjective(), max_evals=200), threshold=1.0)
+        >>> fast = CobylaSolver(PathTrackingObjective(), max_evals=20)
         >>> env = TransformedEnv(PathTrackingEnv(generate_track(0), seed=0),
-        ...                      Compose(MPCTransform(CobylaSolver(max_evals=20)), gate))
+        ...                      Compose(MPCTransform(fast), gate))
         >>> td = env.rollout(3)
         >>> td["next", "expert", "solution"].shape, gate.n_steps
         (torch.Size([3, 25, 2]), 3)
@@ -96,9 +97,9 @@ class DAggerGate(Transform):
                                 f"horizon, u_scale); {type(expert_solver).__name__} has no "
                                 f"{attr!r}")
         if getattr(expert_solver, "early_stop", False):
-            log.warning("the DAgger expert solver has early_stop=True: its labels stop at the "
+            log.warning("the DAgger expert solver has a stop rule: its labels stop at the "
                         "early-stop threshold; the paper's expert runs to its evaluation cap "
-                        "(early_stop=False)")
+                        "(stop=None)")
         super().__init__(in_keys=[], out_keys=[], in_keys_inv=[action_key],
                          out_keys_inv=[action_key])
         self.expert_solver = expert_solver

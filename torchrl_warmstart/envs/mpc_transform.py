@@ -1,8 +1,8 @@
 """The MPC transform: the policy's initial guess in, a solve, the first control out.
 
 This is the piece that turns "learn a warm start" into an ordinary RL problem: the
-transformed env's action is the initial guess ``U0`` (``H x 2``), the reward is the
-negative solve effort plus the tracking error, and any TorchRL policy, loss or
+transformed env's action is the initial guess ``U0`` (``H x m``), the reward is the
+negative solve effort plus the problem's tracking term, and any TorchRL policy, loss or
 collector works on it unchanged.
 """
 from __future__ import annotations
@@ -26,15 +26,17 @@ MPC_KEYS = ("solution", "solve_time", "n_evals", "early_stop", "quality", "cost"
 class MPCTransform(Transform):
     """Wraps a plant env whose action is a control so that the action is the MPC's initial guess.
 
-    At every step it reads the guess (``action``, ``H x 2``), runs ``solver`` warm-started
+    At every step it reads the guess (``action``, ``H x m``), runs ``solver`` warm-started
     from it on the base env's current problem (``base_env.mpc_query()``), writes the
     solve's outputs under ``"mpc"`` (``solution``, ``solve_time``, ``n_evals``,
-    ``early_stop``, ``quality`` -- the problem's plan-quality measure --, ``cost``), applies ``solution[0]`` to the base env, and
-    sets ``reward = -effort - |xte|`` with ``effort`` the solve time in seconds
-    (``reward_mode="time"``, the paper's) or ``n_evals / max_evals``
-    (``reward_mode="evals"``, deterministic, for reproducible runs). With
-    ``reward_mode="plant"`` the base env's own reward is kept (the navigation domain: MPPI's
-    samples run in parallel, so the paper's reward there has no solve-time term).
+    ``early_stop``, ``quality`` -- the problem's plan-quality measure --, ``cost``),
+    applies ``solution[0]`` to the base env, and sets ``reward = -effort - tracking``:
+    ``effort`` is the solve time in seconds (``reward_mode="time"``, the paper's) or
+    ``n_evals / max_evals`` (``reward_mode="evals"``, deterministic, for reproducible
+    runs); ``tracking`` is ``tracking_scale * |next[tracking_key]|``, the problem's
+    tracking term (none when ``tracking_key`` is ``None``). With ``reward_mode="plant"``
+    the base env's own reward is kept (e.g. when a problem's reward has no solve-effort
+    term).
 
     The solver knows nothing of TorchRL and this transform nothing of the solver's
     algorithm: any :class:`~torchrl_warmstart.mpc.solver.Solver` fits. A solver that keeps
@@ -44,9 +46,11 @@ class MPCTransform(Transform):
     Args:
         solver: the MPC solver.
         reward_mode: ``"time"``, ``"evals"`` or ``"plant"``.
-        xte_key: the base env's cross-track-error entry used in the reward.
+        tracking_key: the base env's entry whose magnitude is the reward's tracking term
+            (the problem's :attr:`~torchrl_warmstart.problems.base.Problem.tracking_key`);
+            ``None``: the reward is the effort alone.
         time_scale: multiplies the solve time (s) in the reward.
-        xte_scale: multiplies ``|xte|`` (m) in the reward.
+        tracking_scale: multiplies ``|next[tracking_key]|`` in the reward.
         action_key: the action entry (guess outside, control inside).
 
     Examples:
@@ -54,26 +58,28 @@ class MPCTransform(Transform):
         >>> from torchrl.envs.utils import check_env_specs
         >>> from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
         >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
         >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> env = TransformedEnv(PathTrackingEnv(generate_track(0), seed=0),
-        ...                      MPCTransform(CobylaSolver(max_evals=20)))
+        ...                      MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=20),
+        ...                                   tracking_key="xte"))
         >>> check_env_specs(env)
         >>> env.rollout(3)["next", "mpc", "solution"].shape
         torch.Size([3, 25, 2])
     """
 
-    def __init__(self, solver: Solver, reward_mode: str = "time", xte_key: NestedKey = "xte",
-                 time_scale: float = 1.0, xte_scale: float = 1.0,
-                 action_key: NestedKey = "action") -> None:
+    def __init__(self, solver: Solver, reward_mode: str = "time",
+                 tracking_key: NestedKey | None = None, time_scale: float = 1.0,
+                 tracking_scale: float = 1.0, action_key: NestedKey = "action") -> None:
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         super().__init__(in_keys=[], out_keys=[], in_keys_inv=[action_key],
                          out_keys_inv=[action_key])
         self.solver = solver
         self.reward_mode = reward_mode
-        self.xte_key = xte_key
+        self.tracking_key = tracking_key
         self.time_scale = float(time_scale)
-        self.xte_scale = float(xte_scale)
+        self.tracking_scale = float(tracking_scale)
         self.action_key = action_key
         self.last_result: SolveResult | None = None
 
@@ -155,8 +161,14 @@ class MPCTransform(Transform):
             effort = self.time_scale * mpc.get("solve_time").float()
         else:
             effort = mpc.get("n_evals").float() / float(self.solver.max_evals)
-        xte = next_tensordict.get(self.xte_key).abs()
-        reward = -(effort + self.xte_scale * xte)
+        reward = -effort
+        if self.tracking_key is not None:
+            tracking = next_tensordict.get(self.tracking_key, None)
+            if tracking is None:
+                raise KeyError(f"MPCTransform(tracking_key={self.tracking_key!r}): the plant "
+                               f"wrote no {self.tracking_key!r} entry; set tracking_key to the "
+                               "plant's tracking-error entry, or None for an effort-only reward")
+            reward = reward - self.tracking_scale * tracking.abs()
         next_tensordict.set("reward", reward.to(next_tensordict.get("reward").dtype))
         return next_tensordict
 

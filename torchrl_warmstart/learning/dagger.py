@@ -48,8 +48,6 @@ log = get_logger(__name__)
 
 #: the gate's measure of a guess's plan quality, in the problem's own unit
 GUESS_QUALITY_KEY = "guess_quality"
-#: its name before the domain-neutral rename (path tracking's accumulated ``|xte|``)
-_LEGACY_QUALITY_KEY = "guess_xte"
 #: the entries :class:`~torchrl_warmstart.envs.dagger_gate.DAggerGate` writes under
 #: ``"expert"``, with their per-sample shapes (``H`` for ``"solution"``) and dtypes
 EXPERT_KEYS = ("solution", "valid", GUESS_QUALITY_KEY, "solve_time")
@@ -343,8 +341,7 @@ def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2,
     "solve_time")`` (zeros, ``batch + (1,)``) — everything
     :class:`~torchrl_warmstart.envs.dagger_gate.DAggerGate` writes — at the root
     and, when ``td`` has a ``"next"`` entry, under ``"next"`` too, so that a rollout of an
-    ungated env has the layout of a gated one. Existing entries are left alone; a
-    ``("expert", "guess_xte")`` entry (the quality's former name) counts as the quality.
+    ungated env has the layout of a gated one. Existing entries are left alone.
 
     Args:
         td: any tensordict (modified in place).
@@ -368,9 +365,6 @@ def ensure_expert_keys(td: TensorDictBase, horizon: int, control_dim: int = 2,
         zeros = _expert_zeros(sub.batch_size, horizon, control_dim, sub.device, quality_key)
         for name, value in zeros.items():
             key = prefix + ("expert", name)
-            if name == quality_key and td.get(prefix + ("expert", _LEGACY_QUALITY_KEY),
-                                              default=None) is not None:
-                continue
             if td.get(key, default=None) is None:
                 td.set(key, value)
     return td

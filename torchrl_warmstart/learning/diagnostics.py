@@ -3,8 +3,9 @@
 :func:`finetune_diagnostics` reads a run's ``finetune_state.pt`` (the final replay buffer,
 actor and critic) and measures what the DDPG part of the loss can work with:
 
-- **reward**: mean and std of the per-step reward, and of the solver evaluations and
-  |xte| it is made of (path tracking) or the plan quality (every problem);
+- **reward**: mean and std of the per-step reward, and of the solver evaluations and the
+  problem's tracking term it is made of (``<tracking_key>_abs``, when the problem has one)
+  and of the plan quality;
 - **gate**: the share of transitions the DAgger gate labelled with the expert;
 - **critic fit**: R^2 of ``Q(s, a)`` against its TD target ``r + gamma Q'(s', pi'(s'))``
   on the buffer, and the rank correlation of ``Q(s, a)`` with the reward;
@@ -29,8 +30,10 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import torch
+from omegaconf import OmegaConf
 
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class
 
 __all__ = ["finetune_diagnostics", "diagnostics_table", "main"]
 
@@ -116,13 +119,13 @@ def finetune_diagnostics(run_dir: str | os.PathLike, sigma: float | None = None,
     data = st["buffer"]["data"]
     if data is None or not len(data):
         raise ValueError(f"{path} holds an empty replay buffer")
+    cfg = OmegaConf.load(run_dir / "config.yaml") if (run_dir / "config.yaml").is_file() else None
     if sigma is None:
-        sigma = 0.05
-        cfg_file = run_dir / "config.yaml"
-        if cfg_file.is_file():
-            from omegaconf import OmegaConf
-
-            sigma = float(OmegaConf.load(cfg_file).collector.get("exploration_sigma_init", sigma))
+        sigma = 0.05 if cfg is None else float(cfg.collector.get("exploration_sigma_init", 0.05))
+    tracking = None
+    if cfg is not None:
+        tracking = get_problem_class(OmegaConf.select(cfg, "env.name", default=None)
+                                     or DEFAULT_PROBLEM).tracking_key
     gen = torch.Generator().manual_seed(seed)
     idx = torch.randperm(len(data), generator=gen)[:max_samples]
     d = data[idx]
@@ -140,8 +143,10 @@ def finetune_diagnostics(run_dir: str | os.PathLike, sigma: float | None = None,
     out: dict[str, Any] = {"run": str(run_dir), "transitions": int(len(data)),
                            "used": int(len(d)), "gamma": gamma, "sigma": sigma}
     out["reward_mean"], out["reward_std"] = float(r.mean()), float(r.std())
-    for key, name in ((("next", "mpc", "n_evals"), "n_evals"), (("next", "xte"), "xte_abs"),
-                      (("next", "mpc", "quality"), "plan_quality")):
+    terms = [(("next", "mpc", "n_evals"), "n_evals"), (("next", "mpc", "quality"), "plan_quality")]
+    if tracking is not None:
+        terms.insert(1, (("next", tracking), f"{tracking}_abs"))
+    for key, name in terms:
         if key in d.keys(True):
             v = d[key].float().abs().squeeze(-1)
             out[f"{name}_mean"], out[f"{name}_std"] = float(v.mean()), float(v.std())

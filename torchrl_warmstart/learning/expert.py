@@ -27,7 +27,7 @@ Per-pair entries of every shard (``N`` = pairs in the shard, ``H`` = horizon):
 - ``("expert", "valid")`` ``(N, 1)`` bool: True (the label is usable);
 - ``("expert", "n_evals")`` ``(N, 1)`` int64, ``("expert", "cost")`` and
   ``("expert", "quality")`` ``(N, 1)`` float32 (the plan quality, for stop-rule calibration);
-- ``("episode", "track")`` ``(N, 1)`` int64: index into ``manifest["config"]["tracks"]``;
+- ``("episode", "scene")`` ``(N, 1)`` int64: index into ``manifest["config"]["scenes"]``;
 - ``("episode", "shard")``, ``("episode", "id")`` (episode index within the shard),
   ``("episode", "step")`` (step within the episode): ``(N, 1)`` int64;
 - ``("episode", "success" | "failure" | "truncated")`` ``(N, 1)`` bool: how the step
@@ -74,7 +74,7 @@ MANIFEST = "manifest.json"
 #: settings of a collection that has not finished (replaced by the manifest when it does)
 COLLECTION = "collection.json"
 LOCK_FILE = ".collect.lock"
-DATA_FORMAT_VERSION = 2
+DATA_FORMAT_VERSION = 3  # 3: scenes / (episode, scene), formerly tracks / track
 
 
 def shard_name(index: int) -> str:
@@ -110,7 +110,7 @@ def _collect_shard(config: dict, problem: "Problem", index: int, n_pairs: int, p
 
     if in_worker:
         torch.set_num_threads(1)
-    names, seed = config["tracks"], int(config["seed"])
+    names, seed = config["scenes"], int(config["seed"])
     solver = problem.make_expert(seed=_shard_seed(seed, index, len(names)))
     policy = ZerosWarmStart(solver.horizon, control_dim=len(solver.u_scale))
     envs: dict[int, Any] = {}
@@ -143,7 +143,7 @@ def _collect_shard(config: dict, problem: "Problem", index: int, n_pairs: int, p
                 "quality": nxt.get(("mpc", "quality")).float().reshape(n, 1),
             },
             "episode": {
-                "track": torch.full((n, 1), track_k, dtype=torch.int64),
+                "scene": torch.full((n, 1), track_k, dtype=torch.int64),
                 "shard": torch.full((n, 1), int(index), dtype=torch.int64),
                 "id": torch.full((n, 1), episode, dtype=torch.int64),
                 "step": torch.arange(n, dtype=torch.int64).reshape(n, 1),
@@ -168,7 +168,7 @@ def _shard_stats(data: TensorDict, names: Sequence[str]) -> dict:
     ...) is summed as ``<entry>_abs_sum`` (its mean absolute value in the manifest).
     """
     ep = data.get("episode")
-    tr = ep.get("track").reshape(-1)
+    tr = ep.get("scene").reshape(-1)
     ids = ep.get("id").reshape(-1)
     succ = ep.get("success").reshape(-1)
     fail = ep.get("failure").reshape(-1)
@@ -390,7 +390,7 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         check_executor(executor)
     config = {"format_version": DATA_FORMAT_VERSION, "problem": problem.name,
               "env": problem.env_cfg, "solver": problem.solver_cfg, "expert": problem.expert_cfg,
-              "tracks": names, "seed": int(seed), "shard_size": shard_size,
+              "scenes": names, "seed": int(seed), "shard_size": shard_size,
               "warm_start": "zeros"}
     config = json.loads(json.dumps(config, default=str))
     # fail fast (in this process) on bad scenes or expert settings

@@ -177,9 +177,8 @@ def step_metrics(batch: TensorDictBase) -> dict[str, float]:
     """Per-batch env metrics from domain-neutral keys of a collected batch.
 
     ``train/reward``, ``train/n_evals`` (``("mpc", "n_evals")``), ``train/solve_time_ms``,
-    ``train/plan_quality`` (``("mpc", "quality")``, or the older ``("mpc", "plan_xte")``),
-    ``train/guess_quality`` (the gate's ``("expert", "guess_quality")`` or the older
-    ``guess_xte``) and ``train/dagger_query_rate`` (``("next", "expert", "valid")``); an
+    ``train/plan_quality`` (``("mpc", "quality")``), ``train/guess_quality`` (the gate's
+    ``("expert", "guess_quality")``) and ``train/dagger_query_rate`` (``("next", "expert", "valid")``); an
     entry is left out when its key is absent.
 
     Examples:
@@ -209,10 +208,10 @@ def step_metrics(batch: TensorDictBase) -> dict[str, float]:
     solve_time = first(("mpc", "solve_time"))
     if solve_time is not None:
         out["train/solve_time_ms"] = float(solve_time.float().mean() * 1e3)
-    quality = first(("mpc", "quality"), ("mpc", "plan_xte"))
+    quality = first(("mpc", "quality"))
     if quality is not None:
         out["train/plan_quality"] = float(quality.float().mean())
-    guess_q = first(("expert", "guess_quality"), ("expert", "guess_xte"))
+    guess_q = first(("expert", "guess_quality"))
     if guess_q is not None:
         out["train/guess_quality"] = float(guess_q.float().mean())
     valid = first(("expert", "valid"))

@@ -4,7 +4,7 @@ The policy is the actor of TorchRL's DDPG (a :class:`~tensordict.nn.TensorDictMo
 reading ``"observation"`` and writing ``"action"``), and is first trained by behavior
 cloning of an expert MPC (:mod:`torchrl_warmstart.learning.bc`). Its output is squashed
 by ``tanh`` and scaled by the per-control bounds, so every guess it emits lies inside
-the control box ``[-steer_max, steer_max] x [-throttle_max, throttle_max]``.
+the control box ``[-action_high, action_high]``.
 
 The observation normalizer is a submodule with buffers, so its statistics travel with
 the ``state_dict`` (and therefore with every checkpoint).
@@ -98,8 +98,8 @@ class WarmStartMLP(nn.Module):
     Args:
         obs_dim: length of the observation vector.
         horizon: ``H``, the number of control steps of the guess.
-        action_high: per-control bound ``(2,)`` = ``[steer_max, throttle_max]`` (or
-            ``(control_dim,)`` in general); the guess is ``tanh(mlp(x)) * action_high``.
+        action_high: per-control bound ``(control_dim,)`` (the plant's action bounds); the
+            guess is ``tanh(mlp(x)) * action_high``.
         hidden: hidden layer sizes.
 
     Examples:

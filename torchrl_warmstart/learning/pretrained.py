@@ -31,68 +31,16 @@ from typing import Any, Sequence
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.learning.checkpoint import (CARD_FILE, POLICY_FILE, PRETRAINED_PREFIX,
+                                                   is_pretrained, list_pretrained, load_checkpoint,
+                                                   pretrained_name,
+                                                   load_policy, pretrained_dir,
+                                                   resolve_checkpoint)
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "publish_pretrained", "main"]
 
 log = get_logger(__name__)
-
-#: a checkpoint spec starting with this names a shipped policy
-PRETRAINED_PREFIX = "pretrained:"
-#: the file names inside ``assets/policies/<name>/``
-POLICY_FILE, CARD_FILE = "policy.pt", "card.json"
-
-
-def pretrained_dir() -> Path:
-    """``<repo>/assets/policies``, where the shipped policies live."""
-    return Path(__file__).resolve().parents[2] / "assets" / "policies"
-
-
-def list_pretrained(root: str | os.PathLike | None = None) -> list[str]:
-    """The names of the shipped policies (directories with a ``policy.pt``).
-
-    Examples:
-        >>> "f1_cobyla" in list_pretrained()
-        True
-    """
-    root = Path(root) if root is not None else pretrained_dir()
-    if not root.is_dir():
-        return []
-    return sorted(p.name for p in root.iterdir() if (p / POLICY_FILE).is_file())
-
-
-def is_pretrained(spec: str | os.PathLike | None) -> bool:
-    """Whether ``spec`` is a ``pretrained:<name>`` spec (not a path)."""
-    return isinstance(spec, str) and spec.startswith(PRETRAINED_PREFIX)
-
-
-def _name_of(spec: str, root: Path) -> str:
-    name = spec[len(PRETRAINED_PREFIX):].strip()
-    have = list_pretrained(root)
-    if name not in have:
-        raise ConfigError(f"unknown pretrained policy {spec!r}: choose one of "
-                          f"{[PRETRAINED_PREFIX + h for h in have]} (directories of {root}), "
-                          "or pass the path of a policy.pt")
-    return name
-
-
-def resolve_checkpoint(spec: str | os.PathLike, root: str | os.PathLike | None = None) -> Path:
-    """The ``policy.pt`` path of a checkpoint spec: ``pretrained:<name>`` or a path.
-
-    Raises:
-        ConfigError: ``pretrained:<name>`` names no shipped policy (the message lists them).
-
-    Examples:
-        >>> resolve_checkpoint("pretrained:f1_cobyla").name
-        'policy.pt'
-        >>> str(resolve_checkpoint("runs/x/policy.pt"))
-        'runs/x/policy.pt'
-    """
-    if is_pretrained(spec):
-        root = Path(root) if root is not None else pretrained_dir()
-        return root / _name_of(str(spec), root) / POLICY_FILE
-    return Path(spec)
-
 
 def pretrained_card(spec: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
     """The model card (``card.json``) of a shipped policy (``name`` or ``pretrained:name``).
@@ -103,7 +51,7 @@ def pretrained_card(spec: str, root: str | os.PathLike | None = None) -> dict[st
     """
     root = Path(root) if root is not None else pretrained_dir()
     spec = spec if is_pretrained(spec) else PRETRAINED_PREFIX + spec
-    card = root / _name_of(spec, root) / CARD_FILE
+    card = root / pretrained_name(spec, root) / CARD_FILE
     if not card.is_file():
         raise ConfigError(f"pretrained policy {spec!r} has no {CARD_FILE} in {card.parent}")
     return json.loads(card.read_text())
@@ -118,7 +66,7 @@ def _expert_data_description(run_dir: Path) -> dict[str, Any] | None:
     cfg = m.get("config") or {}
     out = {"directory": data.resolve().name, "config_hash": m.get("config_hash"),
            "seed": m.get("seed"), "num_pairs": m.get("collected_pairs", m.get("num_pairs")),
-           "scenes": cfg.get("tracks"), "expert": cfg.get("expert"),
+           "scenes": cfg.get("scenes"), "expert": cfg.get("expert"),
            "warm_start": cfg.get("warm_start"), "per_scene": m.get("expert_stats")}
     timing = data / "collection_time.json"
     if timing.is_file():
@@ -142,7 +90,6 @@ def _reference_io(cfg: dict[str, Any], policy_file: Path) -> dict[str, Any] | No
     import torch
     from tensordict import TensorDict
 
-    from torchrl_warmstart.learning.checkpoint import load_policy
     from torchrl_warmstart.problems import make_problem
 
     if not cfg.get("env") or not cfg.get("solver"):
@@ -182,8 +129,6 @@ def publish_pretrained(run_dir: str | os.PathLike, name: str,
     Raises:
         FileNotFoundError: ``run_dir`` has no ``policy.pt`` or ``meta.json`` (not finished).
     """
-    from torchrl_warmstart.learning.checkpoint import load_checkpoint
-
     run_dir = Path(run_dir)
     src, meta_file = run_dir / POLICY_FILE, run_dir / "meta.json"
     for f in (src, meta_file):

@@ -6,13 +6,13 @@ models (path-tracking cost, navigation model) live in their problem's package.
 """
 from __future__ import annotations
 
-from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
-                                          available_backends)
-from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
-from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.blocking import MoveBlocking
+from torchrl_warmstart.mpc.cobyla import COBYLA_BACKENDS, CobylaSolver, available_backends
+from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
 from torchrl_warmstart.mpc.objective import Objective
-from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
+from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
+from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDivergedError,
+                                          SolveStatus, Solver)
 from torchrl_warmstart.mpc.stop import (CostBelow, NoStop, QualityAndCost, QualityBelow, StopRule,
                                         make_stop_rule)
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,

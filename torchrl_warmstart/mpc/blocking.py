@@ -15,8 +15,13 @@ from typing import Callable
 
 import numba
 import numpy as np
+from numba.core.registry import CPUDispatcher
 
-__all__ = ["MoveBlocking", "interpolation_basis", "blocked_kernel"]
+from torchrl_warmstart.infra.logging import get_logger
+
+__all__ = ["MoveBlocking", "interpolation_basis", "blocked_kernel", "compiled"]
+
+log = get_logger(__name__)
 
 
 def interpolation_basis(horizon: int, knots: int) -> np.ndarray:
@@ -42,6 +47,31 @@ def interpolation_basis(horizon: int, knots: int) -> np.ndarray:
 
 
 _BLOCKED: dict[Callable, Callable] = {}
+_COMPILED: dict[Callable, Callable] = {}
+
+
+def compiled(kernel: Callable) -> Callable:
+    """``kernel`` as a numba function: as is when it is one, else compiled with ``numba.njit``.
+
+    Compiled code (the move-blocking wrapper) can only call compiled kernels; a plain
+    Python kernel is compiled for the user (once, logged). Whether numba can type it shows
+    at its first call: :class:`~torchrl_warmstart.mpc.cobyla.CobylaSolver` then raises a
+    ``TypeError`` saying so.
+
+    Examples:
+        >>> def k(z):
+        ...     return z.sum(), 0.0
+        >>> compiled(k)(np.ones(3))
+        (3.0, 0.0)
+    """
+    if isinstance(kernel, CPUDispatcher):
+        return kernel
+    fn = _COMPILED.get(kernel)
+    if fn is None:
+        log.info("compiling the plain-Python kernel %s with numba.njit (decorate it with "
+                 "@numba.njit to do this yourself)", getattr(kernel, "__qualname__", kernel))
+        fn = _COMPILED[kernel] = numba.njit(kernel)
+    return fn
 
 
 def blocked_kernel(kernel: Callable) -> Callable:
@@ -52,6 +82,8 @@ def blocked_kernel(kernel: Callable) -> Callable:
     """
     fn = _BLOCKED.get(kernel)
     if fn is None:
+        inner = compiled(kernel)
+
         @numba.njit
         def blocked(y, basis, zbuf, *args):
             horizon, k = basis.shape
@@ -62,7 +94,7 @@ def blocked_kernel(kernel: Callable) -> Callable:
                     for i in range(k):
                         acc += basis[h, i] * y[i * m + j]
                     zbuf[h * m + j] = acc
-            return kernel(zbuf, *args)
+            return inner(zbuf, *args)
 
         fn = _BLOCKED[kernel] = blocked
     return fn

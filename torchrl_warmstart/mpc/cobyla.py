@@ -1,9 +1,7 @@
 """Derivative-free MPC: COBYLA (and kin) on any objective ``z -> (cost, quality)``.
 
-The solver sees an :class:`~torchrl_warmstart.mpc.objective.Objective` only (path
-tracking is :class:`~torchrl_warmstart.problems.path_tracking.cost.PathTrackingObjective`);
-optionally it
-searches ``k`` move-blocking knots instead of every step
+The solver sees an :class:`~torchrl_warmstart.mpc.objective.Objective` only (a problem
+builds it); optionally it searches ``k`` move-blocking knots instead of every step
 (:mod:`~torchrl_warmstart.mpc.blocking`).
 
 Backends (``backend=`` / ``conf/solver/cobyla.yaml``):
@@ -31,20 +29,18 @@ import time
 from typing import Callable
 
 import numpy as np
+from numba.core.errors import TypingError
 
 from torchrl_warmstart.mpc.blocking import MoveBlocking
 from torchrl_warmstart.mpc.objective import Objective
-from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, SymmetricBounds
-from torchrl_warmstart.mpc.stop import NoStop, QualityBelow, StopRule, make_stop_rule
+from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDivergedError,
+                                          SolveStatus, SymmetricBounds)
+from torchrl_warmstart.mpc.stop import NoStop, StopRule, make_stop_rule
 
-__all__ = ["CobylaSolver", "COBYLA_BACKENDS", "available_backends", "SolverDivergedError"]
+__all__ = ["CobylaSolver", "COBYLA_BACKENDS", "available_backends"]
 
 COBYLA_BACKENDS = ("scipy_fortran", "scipy", "nlopt", "nlopt_bobyqa", "nlopt_newuoa",
                    "nlopt_sbplx")
-
-
-class SolverDivergedError(RuntimeError):
-    """The cost became non-finite for every evaluated plan (a state far off the model)."""
 
 
 class _Stop(Exception):
@@ -149,40 +145,40 @@ class CobylaSolver(SymmetricBounds):
     them to ``[-1, 1]`` (no explicit bound constraints).
 
     Args:
-        objective: the problem (:class:`~torchrl_warmstart.mpc.objective.Objective`).
-            ``None`` builds the path-tracking objective from the legacy keyword arguments
-            (``horizon``, ``steer_max``, ``throttle_max``, ``weights``, ``params``, ``v_ref``).
+        objective: the problem (:class:`~torchrl_warmstart.mpc.objective.Objective`):
+            its ``bind(query)`` gives a compiled kernel ``z -> (cost, quality)``.
         max_evals: evaluation cap (the paper's 100 or 200).
         stop: the stop rule (:mod:`~torchrl_warmstart.mpc.stop`; a rule or its config
-            dict); ``None``: the legacy ``early_stop`` / ``early_stop_xte`` pair.
-        early_stop: ``False`` disables every stop rule (the expert); ``True`` with
-            ``stop=None`` is the paper's rule ``QualityBelow(early_stop_xte)``.
-        early_stop_xte: the paper rule's threshold (m), used only when ``stop`` is ``None``.
+            dict); ``None``: none, every solve runs to the cap or to convergence (the
+            expert).
         blocking: number of move-blocking knots ``k`` (``None``: every step is a variable,
             the paper's formulation).
         backend: one of :data:`COBYLA_BACKENDS`.
         rhobeg: initial trust-region radius (initial step) in normalized units.
         rhoend: final trust-region radius.
-        horizon, steer_max, throttle_max, weights, params, v_ref: the path-tracking
-            objective's arguments when ``objective`` is ``None``.
 
     Examples:
-        >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
-        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
-        >>> track = generate_track(0)
-        >>> solver = CobylaSolver(max_evals=100, blocking=5)
-        >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
-        >>> res = solver.solve(q, np.zeros((25, 2)))
-        >>> res.solution.shape, res.n_evals <= 100
-        ((25, 2), True)
+        >>> import numba
+        >>> @numba.njit
+        ... def kernel(z, target):  # drive every control to `target`
+        ...     c = 0.0
+        ...     for i in range(z.shape[0]):
+        ...         c += (z[i] - target) ** 2
+        ...     return c, c
+        >>> class ToTarget:
+        ...     horizon, control_dim, u_scale = 10, 1, np.array([2.0])
+        ...     def bind(self, query):
+        ...         return kernel, (float(query),)
+        >>> solver = CobylaSolver(ToTarget(), max_evals=200, blocking=2)
+        >>> res = solver.solve(0.5, np.zeros((10, 1)))
+        >>> res.solution.shape, bool(abs(res.solution[0, 0] - 1.0) < 1e-2)
+        ((10, 1), True)
     """
 
-    def __init__(self, objective: Objective | None = None, max_evals: int = 100,
-                 stop: StopRule | dict | None = None, early_stop: bool = True,
-                 early_stop_xte: float = 0.1, blocking: int | None = None,
-                 backend: str = "scipy_fortran", rhobeg: float = 0.1, rhoend: float = 1e-4,
-                 horizon: int = 25, steer_max: float = 1.2, throttle_max: float = 5.0,
-                 weights=None, params=None, v_ref: float = 10.0) -> None:
+    def __init__(self, objective: Objective, max_evals: int = 100,
+                 stop: StopRule | dict | None = None, blocking: int | None = None,
+                 backend: str = "scipy_fortran", rhobeg: float = 0.1,
+                 rhoend: float = 1e-4) -> None:
         if backend not in _RUNNERS:
             raise ValueError(f"unknown COBYLA backend {backend!r}; choose one of {COBYLA_BACKENDS}")
         if backend not in available_backends():
@@ -192,28 +188,16 @@ class CobylaSolver(SymmetricBounds):
                 "constraints.txt), the nlopt backends need `pip install nlopt` (extra 'nlopt')")
         if max_evals < 1:
             raise ValueError(f"max_evals must be >= 1, got {max_evals}")
-        if objective is None:
-            # Legacy shim: builds the path-tracking objective from the old keyword
-            # arguments; it goes once the problems/ layer builds the objective.
-            from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-            from torchrl_warmstart.problems.path_tracking.cost import (CostWeights,
-                                                                       PathTrackingObjective)
-
-            objective = PathTrackingObjective(
-                horizon=horizon, steer_max=steer_max, throttle_max=throttle_max,
-                weights=CostWeights() if weights is None else weights,
-                params=BicycleParams() if params is None else params, v_ref=v_ref)
+        if not all(hasattr(objective, a) for a in ("bind", "horizon", "control_dim", "u_scale")):
+            raise TypeError(f"CobylaSolver needs an Objective (bind, horizon, control_dim, "
+                            f"u_scale), got {type(objective).__name__}; see "
+                            "torchrl_warmstart.mpc.objective.Objective")
         self.objective = objective
         self.horizon = int(objective.horizon)
         self.control_dim = int(objective.control_dim)
         self.u_scale = np.asarray(objective.u_scale, dtype=np.float64)
         self.max_evals = int(max_evals)
-        if not early_stop:
-            self.stop: StopRule = NoStop()
-        elif stop is None:
-            self.stop = QualityBelow(float(early_stop_xte))
-        else:
-            self.stop = make_stop_rule(stop)
+        self.stop: StopRule = NoStop() if stop is None else make_stop_rule(stop)
         self.blocking = None if blocking is None else MoveBlocking(self.horizon, int(blocking),
                                                                    self.control_dim)
         self.backend = backend
@@ -226,10 +210,6 @@ class CobylaSolver(SymmetricBounds):
     def early_stop(self) -> bool:
         """Whether a stop rule can end a solve before the cap."""
         return not isinstance(self.stop, NoStop)
-
-    def cost_for(self, track):
-        """The (cached) path-tracking cost of ``track`` (path-tracking objectives only)."""
-        return self.objective.cost_for(track)
 
     def evaluate_plan(self, query, plan: np.ndarray) -> tuple[float, float]:
         """``(cost, quality)`` of ``plan`` (``(H, m)``, physical units): one evaluation.
@@ -284,6 +264,13 @@ class CobylaSolver(SymmetricBounds):
             self._run(fun, z0, self.rhobeg, self.rhoend, cap)
         except _Stop:
             status = SolveStatus.EARLY_STOP if stopped else SolveStatus.MAX_EVALS
+        except TypingError as err:
+            name = getattr(self.objective.bind(query)[0], "__qualname__", "the kernel")
+            raise TypeError(
+                f"numba could not compile the objective's kernel {name} (move blocking calls it "
+                "from compiled code): write it with numpy arrays and scalars only (no Python "
+                "objects, no globals other than numba functions) and decorate it with "
+                f"@numba.njit; numba said: {str(err).splitlines()[0]}") from err
         if not np.isfinite(best):
             raise SolverDivergedError(
                 f"every plan evaluated from state {np.asarray(getattr(query, 'state', query)).tolist()} "

@@ -14,8 +14,7 @@ initial state and whatever the cost needs, on the solver's device), ``rollout`` 
 scores them ``[K]``, ``quality`` is the problem's plan-quality measure. As in
 ``pytorch_mppi``, a problem can also be given as plain functions
 (:class:`FunctionalMPPIModel`: batched ``dynamics``, ``running_cost``, optional
-``terminal_cost``). The navigation problem of Domain B is
-:class:`~torchrl_warmstart.problems.navigation.model.NavigationMPPIModel`.
+``terminal_cost``). Each problem builds its own model.
 
 All ``K`` rollouts and their costs are evaluated at once (float32 by default, on CUDA
 when asked); the model decides how its rollout avoids a Python loop over the horizon.
@@ -28,8 +27,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from torchrl_warmstart.mpc.cobyla import SolverDivergedError
-from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, SymmetricBounds
+from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDivergedError,
+                                          SolveStatus, SymmetricBounds)
 
 __all__ = ["MPPIModel", "FunctionalMPPIModel", "MPPISolver", "resolve_device"]
 
@@ -163,38 +162,31 @@ class FunctionalMPPIModel(MPPIModel):
 class MPPISolver(SymmetricBounds):
     """Sampling-based MPC (MPPI) of an :class:`MPPIModel` whose nominal sequence is the guess.
 
-    Attributes the solver does not have are looked up on its model (for the navigation
-    model: ``weights``, ``params``, ``v_ref``).
-
     Args:
         model: the problem (an :class:`MPPIModel`); or give ``dynamics`` and
             ``running_cost`` (and optionally ``terminal_cost``, ``prepare``, ``quality``)
-            for a :class:`FunctionalMPPIModel`. With neither, the navigation model is
-            built from ``steer_max``, ``throttle_max``, ``weights``, ``params``, ``v_ref``.
+            for a :class:`FunctionalMPPIModel`.
         horizon: number of control steps ``H``.
         num_samples: sampled trajectories ``K`` per iteration.
         iterations: MPPI updates per solve (each samples ``K`` new trajectories).
         temperature: ``lambda`` of the softmax weights (cost units).
         noise_sigma: standard deviations of the ``m`` control perturbations.
-        u_max: symmetric control bounds ``[m]`` (required with a model).
+        u_max: symmetric control bounds ``[m]`` (required).
         perturbation_cost: add the information-theoretic control cost
             ``lambda sum_t U_t^T Sigma^-1 eps_t`` to each sample's cost before weighting
             (as ``pytorch_mppi`` does); off by default (the problem's objective only).
         device: ``None`` (CPU), ``"auto"`` (CUDA when available) or a torch device.
         seed: seed of the solver's own ``torch.Generator`` (``None``: nondeterministic).
         dtype: compute dtype.
-        steer_max, throttle_max, weights, params, v_ref: the navigation model's settings
-            when no model is given (compatibility; see above).
 
     Examples:
-        >>> from torchrl_warmstart.problems.navigation.maps import generate_map
-        >>> from torchrl_warmstart.problems.navigation.query import NavigationQuery
-        >>> m = generate_map(0)
-        >>> solver = MPPISolver(num_samples=64, seed=0)  # the navigation model
-        >>> q = NavigationQuery.from_map(m, m.spawn_states(v0=5.0)[0])
-        >>> res = solver.solve(q, np.zeros((25, 2)))
+        >>> solver = MPPISolver(dynamics=lambda x0, u: x0 + 0.1 * torch.cumsum(u, -2),
+        ...                     running_cost=lambda x, u: ((x - 1.0) ** 2).sum(-1),
+        ...                     horizon=10, u_max=[1.0], noise_sigma=[0.5], num_samples=64,
+        ...                     seed=0)
+        >>> res = solver.solve(np.zeros(1), np.zeros((10, 1)))
         >>> res.solution.shape, res.n_evals
-        ((25, 2), 64)
+        ((10, 1), 64)
     """
 
     def __init__(self, model: MPPIModel | None = None, *, dynamics: Callable | None = None,
@@ -204,30 +196,21 @@ class MPPISolver(SymmetricBounds):
                  temperature: float = 1.0, noise_sigma: Sequence[float] = (0.3, 1.5),
                  u_max: Sequence[float] | None = None, perturbation_cost: bool = False,
                  device: str | torch.device | None = None, seed: int | None = None,
-                 dtype: torch.dtype = torch.float32, steer_max: float | None = None,
-                 throttle_max: float | None = None, weights: Any = None, params: Any = None,
-                 v_ref: float | None = None) -> None:
+                 dtype: torch.dtype = torch.float32) -> None:
         if num_samples < 1 or iterations < 1 or horizon < 1:
             raise ValueError(f"horizon, num_samples and iterations must be >= 1, got "
                              f"{horizon}, {num_samples}, {iterations}")
         if not temperature > 0:
             raise ValueError(f"temperature must be positive, got {temperature}")
-        nav = dict(steer_max=steer_max, throttle_max=throttle_max, weights=weights,
-                   params=params, v_ref=v_ref)
         if dynamics is not None or running_cost is not None:
             if model is not None or dynamics is None or running_cost is None:
                 raise ValueError("give either a model or both dynamics and running_cost")
             model = FunctionalMPPIModel(dynamics, running_cost, terminal_cost, prepare, quality)
         if model is None:
-            model, u_max = self._navigation_model(u_max, **nav)
-        else:
-            given = sorted(k for k, v in nav.items() if v is not None)
-            if given:
-                raise ValueError(f"{given} configure the built-in navigation model; with a "
-                                 "model, set them on the model and pass u_max")
-            if u_max is None:
-                raise ValueError("u_max (the symmetric control bounds, one per control) is "
-                                 "required with a model")
+            raise TypeError("MPPISolver needs the problem: a model (an MPPIModel) or "
+                            "dynamics= and running_cost=")
+        if u_max is None:
+            raise ValueError("u_max (the symmetric control bounds, one per control) is required")
         self.model = model
         self.u_scale = np.asarray(u_max, dtype=np.float64).reshape(-1)
         m = self.u_scale.shape[0]
@@ -251,34 +234,6 @@ class MPPISolver(SymmetricBounds):
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
-
-    @staticmethod
-    def _navigation_model(u_max, steer_max, throttle_max, weights, params, v_ref):
-        # Compatibility shim: MPPISolver(...) without a model is the navigation MPC, as
-        # before the solver was generic. It goes once problems/ builds the model.
-        from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-        from torchrl_warmstart.problems.navigation.cost import NavCostWeights
-        from torchrl_warmstart.problems.navigation.model import NavigationMPPIModel
-
-        if u_max is not None and (steer_max is not None or throttle_max is not None):
-            raise ValueError("give u_max or steer_max/throttle_max, not both")
-        if u_max is None:
-            u_max = (0.6 if steer_max is None else steer_max,
-                     5.0 if throttle_max is None else throttle_max)
-        model = NavigationMPPIModel(NavCostWeights() if weights is None else weights,
-                                    BicycleParams() if params is None else params,
-                                    8.0 if v_ref is None else v_ref)
-        return model, u_max
-
-    def __getattr__(self, name: str) -> Any:
-        # only called when normal lookup fails: forward public names to the model
-        if name.startswith("_") or name == "model":
-            raise AttributeError(name)
-        try:
-            return getattr(self.__dict__["model"], name)
-        except (KeyError, AttributeError):
-            raise AttributeError(f"{type(self).__name__} (and its model) has no attribute "
-                                 f"{name!r}") from None
 
     def reseed(self, seed: int | None) -> None:
         """Restarts the solver's random stream (``None``: from OS entropy)."""

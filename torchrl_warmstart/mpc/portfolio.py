@@ -64,13 +64,13 @@ class PortfolioSolver:
             candidate while its plan quality is ``<= guard``, else the cheapest.
 
     Examples:
-        >>> from torchrl_warmstart.mpc import CobylaSolver
-        >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
-        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
-        >>> track = generate_track(0)
-        >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
-        >>> solver = PortfolioSolver(CobylaSolver(max_evals=60))
-        >>> res = solver.solve(q, np.full((25, 2), 0.9))  # a poor guess: full lock
+        >>> import torch
+        >>> from torchrl_warmstart.mpc.mppi import MPPISolver
+        >>> mppi = MPPISolver(dynamics=lambda x0, u: x0 + torch.cumsum(u, -2),  # hold x at 0
+        ...                   running_cost=lambda x, u: (x ** 2).sum(-1), horizon=5,
+        ...                   u_max=[1.0], noise_sigma=[0.1], num_samples=16, seed=0)
+        >>> solver = PortfolioSolver(mppi)
+        >>> res = solver.solve(np.zeros(1), np.full((5, 1), 0.9))  # a poor guess
         >>> res.info["portfolio_choice"], res.n_evals <= solver.max_evals
         ('zeros', True)
     """
@@ -190,11 +190,14 @@ def with_portfolio(solver: Solver, candidates: Sequence[str] | None,
     default: no portfolio) and ``solver.portfolio_guard`` (``null``: the cheapest start).
 
     Examples:
-        >>> from torchrl_warmstart.mpc import CobylaSolver
-        >>> type(with_portfolio(CobylaSolver(), ["guess", "zeros"])).__name__
+        >>> from torchrl_warmstart.mpc.mppi import MPPISolver
+        >>> mppi = MPPISolver(dynamics=lambda x0, u: x0 + u.cumsum(-2),
+        ...                   running_cost=lambda x, u: (x ** 2).sum(-1), u_max=[1.0],
+        ...                   noise_sigma=[0.1])
+        >>> type(with_portfolio(mppi, ["guess", "zeros"])).__name__
         'PortfolioSolver'
-        >>> type(with_portfolio(CobylaSolver(), None)).__name__
-        'CobylaSolver'
+        >>> type(with_portfolio(mppi, None)).__name__
+        'MPPISolver'
     """
     if candidates is None or (not isinstance(candidates, str) and len(candidates) == 0):
         return solver

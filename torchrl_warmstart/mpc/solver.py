@@ -8,9 +8,14 @@ import numpy as np
 
 from torchrl_warmstart.infra.logging import get_logger
 
-__all__ = ["SolveStatus", "SolveResult", "Solver", "SymmetricBounds", "GuessSanitizer"]
+__all__ = ["SolveStatus", "SolveResult", "Solver", "SymmetricBounds", "GuessSanitizer",
+           "SolverDivergedError"]
 
 log = get_logger(__name__)
+
+
+class SolverDivergedError(RuntimeError):
+    """The cost became non-finite for every evaluated plan (a state far off the model)."""
 
 
 class SolveStatus:
@@ -29,7 +34,7 @@ class SolveResult:
     """What every solver returns.
 
     Attributes:
-        solution: ``(H, 2)`` controls, within the control bounds.
+        solution: ``(H, m)`` controls, within the control bounds.
         cost: cost of ``solution``.
         n_evals: number of cost evaluations (COBYLA) or sampled trajectories (MPPI).
         solve_time: wall time of the solve in seconds (the solver only; the policy's
@@ -37,9 +42,8 @@ class SolveResult:
         early_stop: whether the stop rule fired.
         status: one of :class:`SolveStatus`.
         quality: the problem's plan-quality measure of ``solution`` (lower is better, in
-            the problem's own unit: accumulated |xte| in m for path tracking, the
-            unweighted obstacle + border cost for navigation). Stop rules and the DAgger
-            gate compare it with a threshold.
+            the problem's own unit). Stop rules and the DAgger gate compare it with a
+            threshold.
         info: backend-specific extras.
     """
 
@@ -51,11 +55,6 @@ class SolveResult:
     status: str
     quality: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def plan_xte(self) -> float:
-        """Deprecated alias of :attr:`quality` (kept while callers migrate)."""
-        return self.quality
 
 
 @runtime_checkable
@@ -97,12 +96,12 @@ class SymmetricBounds:
 
     @property
     def u_low(self) -> np.ndarray:
-        """Lower control bounds ``[steer, throttle]``."""
+        """Lower control bounds ``[m]``."""
         return -self.u_scale
 
     @property
     def u_high(self) -> np.ndarray:
-        """Upper control bounds ``[steer, throttle]``."""
+        """Upper control bounds ``[m]``."""
         return self.u_scale
 
 
@@ -143,7 +142,7 @@ class GuessSanitizer:
             g = g.reshape(-1, self.low.shape[0])
         if self.horizon is not None and g.shape != (self.horizon, self.low.shape[0]):
             raise ValueError(f"initial guess has shape {tuple(np.shape(guess))}, expected "
-                             f"({self.horizon}, {self.low.shape[0]}) = (horizon, [steer, throttle])")
+                             f"({self.horizon}, {self.low.shape[0]}) = (horizon, controls)")
         bad = ~np.isfinite(g)
         if bad.any():
             self._warn("nonfinite", f"initial guess has {int(bad.sum())} NaN/inf entries; "

@@ -29,7 +29,7 @@ class ZerosWarmStart(TensorDictModuleBase):
 
     Args:
         horizon: ``H``.
-        control_dim: controls per step (2: steer, throttle).
+        control_dim: controls per step ``m``.
         out_key: where the guess is written.
 
     Examples:

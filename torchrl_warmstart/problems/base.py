@@ -6,9 +6,10 @@ threshold (through :meth:`Solver.evaluate_plan
 <torchrl_warmstart.mpc.solver.Solver.evaluate_plan>`), the per-step records and the
 summary of an episode, the extra entries of its expert data and its report tables. The
 rest of the library (the MPC transform, the episode runner, expert data, fine-tuning,
-evaluation, the report) only calls these methods, so a new domain is one module plus
-one registry entry (see :mod:`torchrl_warmstart.problems.registry` and the README's
-"Bring your own problem").
+evaluation, the report) only calls these methods, so a new domain is a module of your
+own, found from its config (``env.name=my_module:MyProblem``, see
+:mod:`torchrl_warmstart.problems.registry`), with no edit to the library
+(``docs/bring_your_own_problem.md``; ``examples/point_mass/`` is a complete one).
 
 A problem is built from plain config dicts (the ``env``, ``solver`` and ``expert``
 groups) and pickles cheaply, so its bound methods serve as env factories in worker
@@ -20,7 +21,7 @@ import math
 from abc import ABC, abstractmethod
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 from tensordict import TensorDictBase
@@ -95,15 +96,16 @@ class Episode:
 
 @dataclass(frozen=True)
 class ReportSpec:
-    """How the report shows a problem's episodes.
+    """How the report shows a problem's episodes (plain data: the report builds the tables).
 
     Attributes:
         title: section title ("COBYLA path tracking").
         table_prefix: file prefix of its tables (``<prefix>_cap<K>.csv``).
-        table: ``table(rows, cap, train, test) -> list[dict]``.
-        metrics: the table's metric columns.
+        metrics: the table's metric columns (keys of the summary rows).
         compare_metrics: metrics of the paired comparisons.
         done_column: the column counting successes ("laps", "goals").
+        done_key: the summary rows' success entry counted in ``done_column``.
+        digits: decimals per metric in the table (default 2).
         cap_word: what a cap is ("evaluation cap", "samples K").
         pair_word: what a Wilcoxon pair is ("track x seed").
         split_names: names of the two splits.
@@ -115,10 +117,11 @@ class ReportSpec:
 
     title: str
     table_prefix: str
-    table: Callable[..., list[dict]]
-    metrics: tuple[str, ...]
-    compare_metrics: tuple[str, ...]
-    done_column: str
+    metrics: tuple[str, ...] = ("solve_time_ms_mean", "n_evals_mean")
+    compare_metrics: tuple[str, ...] = ("solve_time_ms_mean", "n_evals_mean")
+    done_column: str = "successes"
+    done_key: str = "success"
+    digits: Mapping[str, int] = field(default_factory=dict)
     cap_word: str = "cap"
     pair_word: str = "scene x seed"
     split_names: tuple[str, str] = ("train", "test")
@@ -144,6 +147,9 @@ class Problem(ABC):
         records_dir: the evaluation's folder of per-episode records.
         default_solver_group: the ``conf/solver`` option used when only scenes are needed.
         default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
+        tracking_key: the plant entry whose magnitude the effort reward adds as its
+            tracking term (``None``: effort only).
+        control_names: the names of the ``m`` controls (exports, records, docs).
 
     Args:
         env: the ``env`` group (its ``name`` selects the problem).
@@ -169,6 +175,8 @@ class Problem(ABC):
     records_dir: ClassVar[str] = "episodes"
     default_solver_group: ClassVar[str] = ""
     default_reward_mode: ClassVar[str] = "time"
+    tracking_key: ClassVar[str | None] = None
+    control_names: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, env: Mapping, solver: Mapping, expert: Mapping | None = None) -> None:
         self.env_cfg = to_dict(env)
@@ -246,12 +254,16 @@ class Problem(ABC):
         """The MPC transform's reward mode (``solver.reward_mode`` or the problem's default)."""
         return str(self.solver_cfg.get("reward_mode") or self.default_reward_mode)
 
+    def mpc_transform(self, solver: Solver) -> MPCTransform:
+        """The MPC transform of ``solver`` with this problem's reward (mode and tracking term)."""
+        return MPCTransform(solver, reward_mode=self.reward_mode(), tracking_key=self.tracking_key)
+
     def make_env(self, scenes: Sequence[Any], seed: int | None = None,
                  solver: Solver | None = None, **plant_overrides: Any) -> TransformedEnv:
         """The plant wrapped in the MPC transform: action = the solver's initial guess."""
         solver = solver if solver is not None else self.make_solver(seed=seed)
         plant = self.make_plant(scenes, seed=seed, solver=solver, **plant_overrides)
-        return TransformedEnv(plant, MPCTransform(solver, reward_mode=self.reward_mode()))
+        return TransformedEnv(plant, self.mpc_transform(solver))
 
     def expert_env(self, scene_index: int, seed: int, solver: Solver,
                    scene_names: Sequence[str]) -> TransformedEnv:
@@ -325,7 +337,15 @@ class Problem(ABC):
 
     @abstractmethod
     def summarize(self, episode: Episode) -> dict:
-        """One row of the evaluation summary (``episode.meta`` included)."""
+        """One row of the evaluation summary (``episode.meta`` included); start from
+        :meth:`generic_summary` to fit the generic report table."""
+
+    def generic_summary(self, episode: Episode) -> dict:
+        """The row entries every problem can give: ``episode.meta``, ``steps``, ``success``,
+        ``failure``, ``completed`` and the :meth:`timing_summary` of its records."""
+        return {**episode.meta, "steps": episode.steps, "success": episode.success,
+                "failure": episode.failure, "completed": episode.completed,
+                **self.timing_summary(episode.records)}
 
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
         """Mean over seeds (and starts) per (scene, method, cap): counts are summed."""
@@ -370,6 +390,8 @@ class Problem(ABC):
 
     # ------------------------------------------------------------------ report
     @classmethod
-    def report_spec(cls) -> ReportSpec | None:
-        """How the report tabulates this problem (``None``: the generic table)."""
-        return None
+    def report_spec(cls) -> ReportSpec:
+        """How the report tabulates this problem; the default is the generic table: successes
+        (the rows' ``success``), solve time and evaluations, per scene and method (rows as
+        :meth:`generic_summary` writes them)."""
+        return ReportSpec(title=cls.name.replace("_", " "), table_prefix=cls.name)

@@ -1,25 +1,37 @@
 """The problem registry: ``env.name`` -> the :class:`~torchrl_warmstart.problems.base.Problem`.
 
-The only place that maps a domain name to code. Entries are ``"module:Class"`` strings
-(imported on first use) or classes registered at run time with :func:`register_problem`.
+The only place that maps a domain name to code. ``env.name`` is one of
+
+- a registered name: the built-in problems, classes registered at run time with
+  :func:`register_problem`, and those other packages declare in the
+  :data:`ENTRY_POINT_GROUP` entry-point group (in their ``pyproject.toml``:
+  ``[project.entry-points."torchrl_warmstart.problems"]``, then
+  ``my_problem = "my_pkg.my_module:MyProblem"``);
+- a ``"module:Class"`` path (``env.name=my_pkg.my_module:MyProblem``): a problem that
+  lives outside the library, found without editing it.
 
 Examples:
     >>> sorted(available_problems())[:2]
     ['navigation', 'path_tracking']
+    >>> get_problem_class("torchrl_warmstart.problems.pendulum.problem:PendulumProblem").name
+    'pendulum'
 """
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 from typing import Mapping
 
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems.base import Problem, to_dict
 
 __all__ = ["register_problem", "get_problem_class", "make_problem", "available_problems",
-           "problem_of_config", "DEFAULT_PROBLEM"]
+           "problem_of_config", "DEFAULT_PROBLEM", "ENTRY_POINT_GROUP"]
 
-#: the problem of an ``env`` group without a ``name`` (configs older than the registry)
+#: the problem of an ``env`` group without a ``name``
 DEFAULT_PROBLEM = "path_tracking"
+#: the entry-point group other packages declare their problems in
+ENTRY_POINT_GROUP = "torchrl_warmstart.problems"
 
 _REGISTRY: dict[str, str | type[Problem]] = {
     "path_tracking": "torchrl_warmstart.problems.path_tracking.problem:PathTrackingProblem",
@@ -33,25 +45,53 @@ def register_problem(name: str, problem: str | type[Problem]) -> None:
     _REGISTRY[str(name)] = problem
 
 
+def _entry_points() -> dict[str, str]:
+    return {ep.name: ep.value for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+
+
 def available_problems() -> list[str]:
-    """The registered problem names."""
-    return sorted(_REGISTRY)
+    """The registered problem names (built-in, registered and entry-point problems)."""
+    return sorted(set(_REGISTRY) | set(_entry_points()))
+
+
+def _load(path: str, name: str) -> type[Problem]:
+    module, _, attr = path.partition(":")
+    if not module or not attr:
+        raise ConfigError(f"env.name={name!r}: a problem path is 'module:Class', e.g. "
+                          "env.name=my_pkg.my_module:MyProblem")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except ModuleNotFoundError as err:
+        raise ConfigError(f"env.name={name!r}: cannot import {module!r} ({err}); put its "
+                          "directory on PYTHONPATH or install its package") from err
+    except AttributeError as err:
+        raise ConfigError(f"env.name={name!r}: {module!r} has no {attr!r}") from err
+    if not (isinstance(cls, type) and issubclass(cls, Problem)):
+        raise ConfigError(f"env.name={name!r} is {cls!r}, not a subclass of "
+                          "torchrl_warmstart.problems.Problem")
+    return cls
 
 
 def get_problem_class(name: str) -> type[Problem]:
-    """The problem class registered as ``name``.
+    """The problem class of ``name``: a registered name or a ``"module:Class"`` path.
 
     Raises:
-        ConfigError: naming the registered problems when ``name`` is not one of them.
+        ConfigError: naming the registered problems when ``name`` is none of them.
     """
-    entry = _REGISTRY.get(str(name))
+    name = str(name)
+    entry = _REGISTRY.get(name)
+    if entry is None and ":" in name:
+        entry = _REGISTRY[name] = _load(name, name)
+        _REGISTRY.setdefault(entry.name, entry)  # its rows name it by its short name
+    if entry is None:
+        entry = _entry_points().get(name)
     if entry is None:
         raise ConfigError(f"env.name={name!r} is not a registered problem; choose one of "
-                          f"{available_problems()} (or register_problem() your own)")
+                          f"{available_problems()}, give a 'module:Class' path "
+                          "(env.name=my_pkg.my_module:MyProblem) or register_problem() your own")
     if isinstance(entry, str):
-        module, _, cls = entry.partition(":")
-        entry = getattr(importlib.import_module(module), cls)
-        _REGISTRY[str(name)] = entry
+        entry = _load(entry, name)
+        _REGISTRY[name] = entry
     return entry
 
 

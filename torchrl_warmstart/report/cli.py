@@ -23,10 +23,10 @@ from typing import Sequence
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.report.rows import collect_rows, run_splits
-from torchrl_warmstart.problems import get_problem_class
-from torchrl_warmstart.report.tables import comparisons, markdown
 from torchrl_warmstart.infra.run_info import run_metadata
+from torchrl_warmstart.problems import get_problem_class
+from torchrl_warmstart.report.rows import collect_rows, run_splits
+from torchrl_warmstart.report.tables import comparisons, markdown, spec_table
 
 __all__ = ["main", "find_run_dirs", "build_report"]
 
@@ -87,14 +87,12 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
     for domain in sorted({r["domain"] for r in rows}):
         spec = get_problem_class(domain).report_spec()
         drows = [r for r in rows if r["domain"] == domain]
-        if spec is None:
-            notes.append(f"{domain}: the problem declares no report table")
-            continue
         title = spec.title
+        spec_rows = spec_table(spec)
         train, test = run_splits(domain, [r["_config"] for r in drows])
         splits = tuple(zip(spec.split_names, (train, test)))
         for cap in (caps or sorted({r["cap"] for r in drows})):
-            table = spec.table(drows, cap, train, test)
+            table = spec_rows(drows, cap, train, test)
             name = f"{spec.table_prefix}_cap{cap}"
             if not table:
                 notes.append(f"{title}, cap {cap}: no episodes")

@@ -5,7 +5,9 @@ import json
 from pathlib import Path
 from typing import Iterable
 
+from torchrl_warmstart.config.paths import load_group
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class
 
 __all__ = ["collect_rows", "run_splits", "domain_of"]
 
@@ -13,16 +15,15 @@ log = get_logger(__name__)
 
 
 def domain_of(row: dict, config: dict | None = None) -> str:
-    """The problem an episode row belongs to: its ``problem`` entry, else its run's
-    ``env.name`` (rows written before rows carried it), else the registry's default.
+    """The problem an episode row belongs to: its run's ``env.name`` (what the registry
+    resolves, a ``module:Class`` path included), else the row's ``problem`` entry, else the
+    registry's default.
 
     Examples:
         >>> domain_of({"problem": "navigation"}), domain_of({}, {"env": {"name": "navigation"}})
         ('navigation', 'navigation')
     """
-    from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM
-
-    return str(row.get("problem") or ((config or {}).get("env") or {}).get("name")
+    return str(((config or {}).get("env") or {}).get("name") or row.get("problem")
                or DEFAULT_PROBLEM)
 
 
@@ -44,14 +45,9 @@ def run_splits(domain: str, configs: Iterable[dict] = ()) -> tuple[list[str], li
         tr, te = ev.get("tracks"), ev.get("zero_shot_tracks")
         if isinstance(tr, list) and isinstance(te, list):
             return [str(t) for t in tr], [str(t) for t in te]
-    from torchrl_warmstart.config import conf_dir
-    from torchrl_warmstart.problems import get_problem_class
-
     cls = get_problem_class(domain)
-    env = _load_yaml(conf_dir() / "env" / f"{cls.default_env_group}.yaml")
     try:
-        from torchrl_warmstart.config import load_group
-
+        env = load_group("env", cls.default_env_group)
         p = cls(env, load_group("solver", cls.default_solver_group))
         return p.scene_names("train"), p.scene_names("test")
     except Exception as err:  # noqa: BLE001 - a report must not fail on the defaults

@@ -1,25 +1,20 @@
-"""The paper's tables: per track / map and method, mean +- std over seeds, with totals and
-"compared with" rows (relative improvement, paired Wilcoxon signed-rank test, stars)."""
+"""The report's tables for any problem: per scene and method, mean +- std over seeds, with
+totals and "compared with" rows (relative improvement, paired Wilcoxon signed-rank test,
+stars). What a table shows comes from the problem's
+:class:`~torchrl_warmstart.problems.base.ReportSpec`."""
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
+from torchrl_warmstart.problems.base import ReportSpec
 from torchrl_warmstart.report.stats import paired_wilcoxon, relative_improvement
 
-__all__ = ["METHOD_ORDER", "COBYLA_METRICS", "NAV_METRICS", "cobyla_table", "nav_table",
-           "episode_table", "compare", "comparisons", "markdown"]
+__all__ = ["METHOD_ORDER", "episode_table", "spec_table", "compare", "comparisons", "markdown"]
 
 METHOD_ORDER = ("zeros", "previous", "no_bc", "no_rl", "no_dagger", "full")
-# solve time = solver + policy inference (both parts shown), evaluations, tracking error
-COBYLA_METRICS = ("solve_time_ms_mean", "solver_time_ms_mean", "policy_time_ms_mean",
-                  "n_evals_mean", "xte_abs_mean")
-# the paper's MPPI metrics: steering std, steps (to the goal or the step limit), hits
-NAV_METRICS = ("steer_std", "steps", "hit_steps", "hit_events", "solve_time_ms_mean")
-_DIGITS = {"xte_abs_mean": 3, "steer_std": 3, "policy_time_ms_mean": 3, "steps": 1,
-           "hit_steps": 2, "hit_events": 2}
 
 
 def _fmt(values: Sequence[float], digits: int = 2) -> str:
@@ -32,7 +27,8 @@ def _methods(keys) -> list[str]:
 
 
 def _table(rows: list[dict], cap: int, splits: Sequence[tuple[str, Sequence[str]]],
-           metrics: Sequence[str], done_key: str, done_name: str) -> list[dict]:
+           metrics: Sequence[str], done_key: str, done_name: str,
+           digits: Mapping[str, int]) -> list[dict]:
     by = defaultdict(list)
     for r in rows:
         if r["cap"] == cap:
@@ -49,64 +45,50 @@ def _table(rows: list[dict], cap: int, splits: Sequence[tuple[str, Sequence[str]
                 row = {"split": split, "track": t, "method": m, done_name: f"{done}/{len(rs)}"}
                 for k in metrics:
                     vals = [r[k] for r in rs if r.get(k) is not None]
-                    row[k] = _fmt(vals, _DIGITS.get(k, 2)) if vals else "n/a"
+                    row[k] = _fmt(vals, digits.get(k, 2)) if vals else "n/a"
                 row["status"] = "ok" if done == len(rs) else f"Failed ({len(rs) - done}/{len(rs)})"
                 out.append(row)
     return out
 
 
 def episode_table(metrics: Sequence[str], done_key: str, done_name: str,
-                  split_names: tuple[str, str] = ("train", "test")):
-    """A report table for any problem (what a :class:`~torchrl_warmstart.problems.ReportSpec`
-    takes): ``table(rows, cap, train, test)`` with one row per (split, scene, method), mean
-    +- std of ``metrics``, successes ``done_key`` counted as ``done_name`` and ``Failed (k/n)``.
+                  split_names: tuple[str, str] = ("train", "test"),
+                  digits: Mapping[str, int] | None = None):
+    """A report table for any problem: ``table(rows, cap, train, test)`` with one row per
+    (split, scene, method), mean +- std of ``metrics``, successes ``done_key`` counted as
+    ``done_name`` and ``Failed (k/n)`` where an episode did not complete; ``"total"`` rows
+    pool each split.
 
     Examples:
         >>> t = episode_table(("steps",), "swung_up", "upright")
         >>> t([{"track": "long", "method": "zeros", "cap": 64, "swung_up": True, "steps": 9}],
         ...   64, [], ["long"])[0]["upright"]
         '1/1'
+        >>> t([{"track": "long", "method": "zeros", "cap": 64, "swung_up": False, "steps": 9}],
+        ...   64, [], ["long"])[0]["status"]
+        'Failed (1/1)'
     """
+    digits = dict(digits or {})
+
     def table(rows: list[dict], cap: int, train: Sequence[str], test: Sequence[str]) -> list[dict]:
         return _table(rows, cap, ((split_names[0], train), (split_names[1], test)), metrics,
-                      done_key, done_name)
+                      done_key, done_name, digits)
 
     return table
 
 
-def cobyla_table(rows: list[dict], cap: int, train_tracks: Sequence[str],
-                 test_tracks: Sequence[str]) -> list[dict]:
-    """One row per (split, track, method) at one evaluation cap: mean +- std over seeds of
-    every :data:`COBYLA_METRICS` entry, laps completed, and ``Failed (k/n)`` where a lap
-    was not completed (or, in a ``max_steps`` segment evaluation, where the car left the
-    track within the segment: the rows' ``completed``); ``track == "total"`` rows pool
-    each split.
+def spec_table(spec: ReportSpec):
+    """The :func:`episode_table` a problem's :class:`~torchrl_warmstart.problems.base.ReportSpec`
+    describes.
 
     Examples:
-        >>> r = {"track": "IMS", "method": "zeros", "cap": 100, "lap_completed": False,
-        ...      **{k: 1.0 for k in COBYLA_METRICS}}
-        >>> cobyla_table([r], 100, [], ["IMS"])[0]["status"]
-        'Failed (1/1)'
-    """
-    return _table(rows, cap, (("train", train_tracks), ("zero-shot", test_tracks)),
-                  COBYLA_METRICS, "lap_completed", "laps")
-
-
-def nav_table(rows: list[dict], cap: int, train_maps: Sequence[str],
-              test_maps: Sequence[str]) -> list[dict]:
-    """One row per (split, map, method) at one MPPI sample count ``cap``: mean +- std over
-    (seed, spawn) episodes of steering std, steps, hit steps and hit events, solve time;
-    goals reached, and ``Failed (k/n)`` where the goal was not reached.
-
-    Examples:
-        >>> r = {"track": "straight_100", "method": "full", "cap": 200, "goal_reached": True,
-        ...      "steer_std": 0.2, "steps": 90, "hit_steps": 0, "hit_events": 0,
-        ...      "solve_time_ms_mean": 5.0}
-        >>> nav_table([r], 200, [], ["straight_100"])[0]["goals"]
+        >>> t = spec_table(ReportSpec(title="demo", table_prefix="demo"))
+        >>> t([{"track": "a", "method": "zeros", "cap": 10, "success": True,
+        ...     "solve_time_ms_mean": 1.0, "n_evals_mean": 10.0}], 10, ["a"], [])[0]["successes"]
         '1/1'
     """
-    return _table(rows, cap, (("train", train_maps), ("test", test_maps)),
-                  NAV_METRICS, "goal_reached", "goals")
+    return episode_table(spec.metrics, spec.done_key, spec.done_column, spec.split_names,
+                         spec.digits)
 
 
 def _pair_key(r: dict) -> tuple:

@@ -1,7 +1,4 @@
-# Multirun jobs as submitit jobs on this machine (one process each, all started at once),
-# with the project's defaults over hydra-submitit-launcher's `submitit_local`
-# (pip install -e .[slurm]): the same job files and logs as on SLURM, without a cluster.
-#   python -m torchrl_warmstart.train -m +exp=smoke ablation=full,no_rl hydra/launcher=local_jobs
+# Multirun jobs as submitit jobs on this machine (one process each, all at once)
 defaults:
   - submitit_local
   - _self_

@@ -1,10 +1,4 @@
-# Multirun jobs as one SLURM array job, with the project's defaults over
-# hydra-submitit-launcher's `submitit_slurm` (pip install -e .[slurm]):
-#   python -m torchrl_warmstart.train -m +exp=f1_cobyla ablation=full,no_bc,no_dagger,no_rl \
-#       seed=0,1,2 hydra/launcher=slurm hydra.launcher.partition=cpu
-# Every key of the plugin's SlurmQueueConf can be overridden (hydra.launcher.<key>=...).
-# Expert data is shared through data.dir: put it on a file system every node sees (the
-# first job collects it under a lock, the others wait for it).
+# Multirun jobs as one SLURM array job (hydra-submitit-launcher, pip install -e .[slurm])
 defaults:
   - submitit_slurm
   - _self_

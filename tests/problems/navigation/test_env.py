@@ -12,17 +12,17 @@ from omegaconf import OmegaConf
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_warmstart.infra.errors import ConfigError
-from torchrl_warmstart.problems.navigation.problem import NavigationProblem
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.mpc import PreviousSolutionWarmStart, ZerosWarmStart
+from torchrl_warmstart.problems.navigation.cost import NavCostWeights, navigation_step_cost
 from torchrl_warmstart.problems.navigation.env import (NAV_STATE_FEATURES, NavigationEnv,
                                                        navigation_observation_size)
 from torchrl_warmstart.problems.navigation.maps import NavMap, get_map
-from torchrl_warmstart.mpc import PreviousSolutionWarmStart, ZerosWarmStart
-from torchrl_warmstart.mpc.mppi import MPPISolver
-from torchrl_warmstart.problems.navigation.cost import NavCostWeights, navigation_step_cost
+from torchrl_warmstart.problems.navigation.model import navigation_mppi
+from torchrl_warmstart.problems.navigation.problem import NavigationProblem
 from torchrl_warmstart.problems.navigation.quality import mppi_plan_quality
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
 
@@ -103,7 +103,7 @@ def test_specs_plant_and_transformed(train_maps):
     check_env_specs(plant)
     assert plant.observation_spec["observation"].shape == (navigation_observation_size(16),)
     assert navigation_observation_size(16) == len(NAV_STATE_FEATURES) + 16
-    solver = MPPISolver(num_samples=32, params=BicycleParams(dt=0.1), seed=0)
+    solver = navigation_mppi(num_samples=32, params=BicycleParams(dt=0.1), seed=0)
     env = TransformedEnv(NavigationEnv(train_maps, params=BicycleParams(dt=0.1), seed=0),
                          MPCTransform(solver, reward_mode="plant"))
     check_env_specs(env)
@@ -268,9 +268,9 @@ def test_builders_from_the_config_groups(env_cfg, solver_cfg):
     assert [m.name for m in make_maps("test", env_cfg)] == list(env_cfg.test_maps)
     maps = make_maps(["straight_0"], env_cfg)
     solver = make_mppi_solver(solver_cfg, env_cfg)
-    assert solver.params.dt == env_cfg.dt and solver.params.noise_std == env_cfg.noise_std
+    assert solver.model.params.dt == env_cfg.dt and solver.model.params.noise_std == env_cfg.noise_std
     assert solver.u_scale.tolist() == [env_cfg.steer_max, env_cfg.throttle_max]
-    assert solver.weights.vehicle_radius == env_cfg.vehicle_radius
+    assert solver.model.weights.vehicle_radius == env_cfg.vehicle_radius
     expert = make_mppi_expert(solver_cfg, env_cfg, OmegaConf.load(CONF / "expert" / "mppi.yaml"))
     assert (expert.num_samples, expert.iterations) == (2000, 10)
     plant = make_nav_plant(env_cfg, maps, seed=0, solver_cfg=solver_cfg, terminate_on_hit=True)
@@ -325,7 +325,7 @@ def test_experiment_configs_compose(exp):
 # ---------------------------------------------------------------------------- MPPI on the plant
 def test_plan_quality_is_the_solves_plan_measure(train_maps):
     m = _road([_box(-1.0, 20.0, 1.0, 22.0)])
-    solver = MPPISolver(num_samples=64, params=P0, seed=0)
+    solver = navigation_mppi(num_samples=64, params=P0, seed=0)
     from torchrl_warmstart.problems.navigation.query import NavigationQuery
 
     q = NavigationQuery.from_map(m, np.array([0.0, 10.0, math.pi / 2, 8.0]))

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_warmstart.problems.navigation.maps import get_map
-from torchrl_warmstart.mpc.cobyla import SolverDivergedError
 from torchrl_warmstart.mpc.mppi import MPPIModel
+from torchrl_warmstart.mpc.solver import SolverDivergedError
 from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, navigation_cost,
                                                         navigation_cost_terms)
+from torchrl_warmstart.problems.navigation.maps import get_map
 from torchrl_warmstart.problems.navigation.model import (COST_TERMS, NavigationContext,
                                                          NavigationMPPIModel, fast_bicycle_rollout)
 from torchrl_warmstart.problems.navigation.query import NavigationQuery

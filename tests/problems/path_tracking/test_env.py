@@ -7,13 +7,17 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_warmstart.envs import MPCTransform
-from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv, observation_size
 from torchrl_warmstart.mpc import CobylaSolver, PreviousSolutionWarmStart, ZerosWarmStart
+from torchrl_warmstart.mpc.stop import QualityBelow
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv, observation_size
 
 
 def _env(track, cap=40, reward_mode="time", **kw):
     return TransformedEnv(PathTrackingEnv(track, seed=0, **kw),
-                          MPCTransform(CobylaSolver(max_evals=cap), reward_mode=reward_mode))
+                          MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=cap,
+                                                    stop=QualityBelow(0.1)),
+                                       reward_mode=reward_mode, tracking_key="xte"))
 
 
 def test_plant_and_mpc_env_specs(gen_track):

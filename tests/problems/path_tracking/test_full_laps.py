@@ -6,8 +6,10 @@ import torch
 from torchrl.envs import TransformedEnv
 
 from torchrl_warmstart.envs import MPCTransform
-from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 from torchrl_warmstart.mpc import CobylaSolver, PreviousSolutionWarmStart, ZerosWarmStart
+from torchrl_warmstart.mpc.stop import QualityBelow
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
 
@@ -15,7 +17,8 @@ from torchrl_warmstart.problems.path_tracking.tracks import get_track
 @pytest.mark.parametrize("name", ["Zandvoort", "Nuerburgring"])
 def test_previous_solution_completes_a_lap_at_cap_100(f1tenth_dir, name):
     env = TransformedEnv(PathTrackingEnv(get_track(name, f1tenth_dir), seed=0),
-                         MPCTransform(CobylaSolver(max_evals=100)))
+                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=100,
+                                                   stop=QualityBelow(0.1)), tracking_key="xte"))
     with torch.no_grad():
         r = env.rollout(10_000, PreviousSolutionWarmStart(), break_when_any_done=True)
     assert r["next", "lap_completed"][-1].item()
@@ -26,7 +29,8 @@ def test_previous_solution_completes_a_lap_at_cap_100(f1tenth_dir, name):
 def test_zeros_leave_the_nuerburgring_at_cap_100(f1tenth_dir):
     # what we measured (README): zeros cannot take the first hairpin at cap 100
     env = TransformedEnv(PathTrackingEnv(get_track("Nuerburgring", f1tenth_dir), seed=0),
-                         MPCTransform(CobylaSolver(max_evals=100)))
+                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=100,
+                                                   stop=QualityBelow(0.1)), tracking_key="xte"))
     with torch.no_grad():
         r = env.rollout(10_000, ZerosWarmStart(25), break_when_any_done=True)
     assert not r["next", "lap_completed"][-1].item()

@@ -15,13 +15,13 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
+from torchrl_warmstart.problems.navigation.cost import NavCostWeights, navigation_cost_terms
 from torchrl_warmstart.problems.navigation.maps.geometry import (polygon_sdf, ray_ranges,
                                                                  road_offset, vehicle_hits)
 from torchrl_warmstart.problems.navigation.maps.navmap import NavMap
-from torchrl_warmstart.problems.navigation.cost import NavCostWeights, navigation_cost_terms
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
 
 __all__ = ["NavigationEnv", "navigation_observation_size", "NAV_STATE_FEATURES"]
 

@@ -16,14 +16,14 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-from torchrl_warmstart.mpc.cobyla import SolverDivergedError
-from torchrl_warmstart.mpc.mppi import MPPIModel
+from torchrl_warmstart.mpc.mppi import MPPIModel, MPPISolver
+from torchrl_warmstart.mpc.solver import SolverDivergedError
 from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_map, navigation_cost,
                                                         navigation_cost_terms, prepare_map)
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 
-__all__ = ["NavigationContext", "NavigationMPPIModel", "fast_bicycle_rollout"]
+__all__ = ["NavigationContext", "NavigationMPPIModel", "fast_bicycle_rollout", "navigation_mppi"]
 
 #: the weighted terms of the navigation cost, in the order they are reported
 COST_TERMS = ("throttle", "steer", "speed", "obstacle", "border", "goal")
@@ -158,3 +158,26 @@ class NavigationMPPIModel(MPPIModel):
 
     def describe(self, context: NavigationContext) -> dict:
         return {"num_obstacles_local": int(context.local["obstacles"].shape[0])}
+
+
+def navigation_mppi(steer_max: float = 0.6, throttle_max: float = 5.0,
+                    weights: NavCostWeights | dict | None = None,
+                    params: BicycleParams | None = None, v_ref: float = 8.0,
+                    noise_sigma=(0.3, 1.5), **solver_kwargs) -> MPPISolver:
+    """The navigation MPC: the generic :class:`~torchrl_warmstart.mpc.mppi.MPPISolver` on a
+    :class:`NavigationMPPIModel`, with the navigation defaults (``conf/solver/mppi.yaml``).
+
+    Args:
+        steer_max, throttle_max: the control bounds (rad, m/s^2).
+        weights, params, v_ref: the model's (see :class:`NavigationMPPIModel`).
+        noise_sigma: the (steer, throttle) perturbation stds.
+        **solver_kwargs: the solver's other arguments (``horizon``, ``num_samples``, ...).
+
+    Examples:
+        >>> navigation_mppi(num_samples=32).model.v_ref
+        8.0
+    """
+    model = NavigationMPPIModel(NavCostWeights() if weights is None else weights,
+                                BicycleParams() if params is None else params, v_ref)
+    return MPPISolver(model, u_max=(float(steer_max), float(throttle_max)),
+                      noise_sigma=noise_sigma, **solver_kwargs)

@@ -17,16 +17,17 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.problems.navigation.env import NavigationEnv
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.mpc.mppi import MPPISolver
+from torchrl_warmstart.mpc.portfolio import with_portfolio
+from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
+from torchrl_warmstart.problems.navigation.cost import NavCostWeights
+from torchrl_warmstart.problems.navigation.env import NavigationEnv
 from torchrl_warmstart.problems.navigation.maps.io import (MAP_SPLITS, MapFormatError, get_map,
                                                            list_maps, load_map)
 from torchrl_warmstart.problems.navigation.maps.navmap import NavMap
-from torchrl_warmstart.mpc.mppi import MPPISolver
-from torchrl_warmstart.problems.navigation.cost import NavCostWeights
-from torchrl_warmstart.mpc.portfolio import with_portfolio
-from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
-from torchrl_warmstart.problems.path_tracking.problem import bicycle_params, bicycle_records
+from torchrl_warmstart.problems.navigation.model import navigation_mppi
+from torchrl_warmstart.problems.vehicle.plant import bicycle_params, bicycle_records
 
 __all__ = ["NavigationProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "nav_cost_weights"]
 
@@ -91,6 +92,7 @@ class NavigationProblem(Problem):
                      "plan_obstacle_border")
     default_solver_group = "mppi"
     default_reward_mode = "plant"
+    control_names = ("steer", "throttle")
 
     def validate(self) -> None:
         check_keys(self.env_cfg, ENV_KEYS, "env")
@@ -148,7 +150,7 @@ class NavigationProblem(Problem):
         portfolio = s.pop("portfolio", None)
         guard = s.pop("portfolio_guard", None)
         try:
-            return with_portfolio(MPPISolver(
+            return with_portfolio(navigation_mppi(
                 horizon=int(s.get("horizon", 25)), num_samples=int(s.get("num_samples", 200)),
                 iterations=int(s.get("iterations", 1)),
                 temperature=float(s.get("temperature", 1.0)),
@@ -182,7 +184,7 @@ class NavigationProblem(Problem):
         check_keys(e, ENV_KEYS, "env")
         check_keys(e.get("reward") or {}, _REWARD_KEYS, "env.reward")
         if solver is not None:
-            weights, v_ref = solver.weights, solver.v_ref
+            weights, v_ref = solver.model.weights, solver.model.v_ref
         else:
             weights, v_ref = nav_cost_weights(self.solver_cfg, e), float(self.solver_cfg.get("v_ref", 8.0))
         reward = e.get("reward") or {}
@@ -282,10 +284,12 @@ class NavigationProblem(Problem):
     # ------------------------------------------------------------------ report
     @classmethod
     def report_spec(cls) -> ReportSpec:
-        from torchrl_warmstart.report.tables import NAV_METRICS, nav_table
-
-        return ReportSpec(title="MPPI navigation", table_prefix="mppi", table=nav_table,
-                          metrics=tuple(NAV_METRICS), compare_metrics=("steer_std", "steps", "hit_steps"),
-                          done_column="goals", cap_word="samples K",
+        # the paper's MPPI metrics: steering std, steps (to the goal or the step limit), hits
+        metrics = ("steer_std", "steps", "hit_steps", "hit_events", "solve_time_ms_mean")
+        return ReportSpec(title="MPPI navigation", table_prefix="mppi", metrics=metrics,
+                          compare_metrics=("steer_std", "steps", "hit_steps"),
+                          done_column="goals", done_key="goal_reached",
+                          digits={"steer_std": 3, "steps": 1, "hit_steps": 2, "hit_events": 2},
+                          cap_word="samples K",
                           pair_word="map x seed x spawn", split_names=("train", "test"),
                           figures="torchrl_warmstart.report.figures.discover:navigation_figures")

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.mpc.solver import Solver
+from torchrl_warmstart.problems.navigation.query import NavigationQuery
 
 __all__ = ["mppi_plan_quality"]
 
@@ -31,10 +31,10 @@ def mppi_plan_quality(solver: Solver, query: NavigationQuery, guess: np.ndarray)
 
     Examples:
         >>> from torchrl_warmstart.problems.navigation.maps import get_map
-        >>> from torchrl_warmstart.mpc.mppi import MPPISolver
+        >>> from torchrl_warmstart.problems.navigation.model import navigation_mppi
         >>> m = get_map("straight_0")
         >>> q = NavigationQuery.from_map(m, m.spawn_states(v0=0.0)[0])
-        >>> mppi_plan_quality(MPPISolver(), q, np.zeros((25, 2)))  # standing still, clear
+        >>> mppi_plan_quality(navigation_mppi(), q, np.zeros((25, 2)))  # standing still, clear
         0.0
     """
     return solver.evaluate_plan(query, guess)[1]

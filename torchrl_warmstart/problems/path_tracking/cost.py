@@ -12,10 +12,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 from torchrl_warmstart.problems.path_tracking.tracks.geometry import track_errors_window
 from torchrl_warmstart.problems.path_tracking.tracks.speed_profile import SpeedProfile
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 
 __all__ = ["CostWeights", "path_tracking_cost", "path_tracking_cost_reference", "PathTrackingCost",
            "PathTrackingObjective", "CostQuery", "CTX_SIZE"]

@@ -14,10 +14,10 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
+from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
 
 __all__ = ["PathTrackingEnv", "observation_size"]
 

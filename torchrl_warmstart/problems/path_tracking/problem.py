@@ -15,57 +15,24 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
-from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
-from torchrl_warmstart.problems.path_tracking.cost import CostWeights, PathTrackingObjective
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
+from torchrl_warmstart.problems.path_tracking.cost import CostWeights, PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 from torchrl_warmstart.problems.path_tracking.tracks.registry import get_track
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+from torchrl_warmstart.problems.vehicle.plant import bicycle_params, bicycle_records
 
-__all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "bicycle_params",
-           "bicycle_records"]
+__all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS"]
 
 ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt", "v_max",
             "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
             "lookahead_spacing", "random_start", "v0", "max_steps")
-SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "early_stop", "early_stop_xte",
-               "blocking", "rhobeg", "rhoend", "v_ref", "speed_profile", "weights", "reward_mode",
-               "portfolio", "portfolio_guard")
-EXPERT_KEYS = ("max_evals", "early_stop", "rhobeg", "gate_threshold")
-
-
-def bicycle_params(env: Mapping) -> BicycleParams:
-    """Vehicle parameters from an ``env`` group (shared by the bicycle problems).
-
-    Examples:
-        >>> bicycle_params({"wheelbase": 2.89, "dt": 0.02, "v_max": 10, "v_min": 0,
-        ...                 "noise_std": 0.01}).dt
-        0.02
-    """
-    try:
-        p = BicycleParams(wheelbase=float(env["wheelbase"]), dt=float(env["dt"]),
-                          v_max=float(env["v_max"]), v_min=float(env["v_min"]),
-                          noise_std=float(env["noise_std"]))
-    except KeyError as err:
-        raise ConfigError(f"env.{err.args[0]} is missing (vehicle parameters)") from err
-    for key, ok in (("wheelbase", p.wheelbase > 0), ("dt", p.dt > 0), ("noise_std", p.noise_std >= 0),
-                    ("v_max", p.v_max > p.v_min >= 0)):
-        if not ok:
-            raise ConfigError(f"env.{key}={env[key]} is invalid: need wheelbase > 0, dt > 0, "
-                              "noise_std >= 0 and v_max > v_min >= 0")
-    return p
-
-
-def bicycle_records(rollout: TensorDictBase) -> dict[str, np.ndarray]:
-    """The bicycle's per-step columns of a rollout: ``x, y, yaw, v`` (the state after the
-    step) and the applied ``steer, throttle`` (the solution's first control)."""
-    s = rollout.get(("next", "state")).double().numpy()
-    u = rollout.get(("next", "mpc", "solution"))[:, 0].double().numpy()
-    return {"x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
-            "steer": u[:, 0], "throttle": u[:, 1]}
+SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "blocking", "rhobeg", "rhoend",
+               "v_ref", "speed_profile", "weights", "reward_mode", "portfolio", "portfolio_guard")
+EXPERT_KEYS = ("max_evals", "stop", "rhobeg", "gate_threshold")
 
 
 class PathTrackingProblem(Problem):
@@ -90,6 +57,8 @@ class PathTrackingProblem(Problem):
                      "solve_time", "policy_time", "early_stop", "plan_xte", "progress")
     default_solver_group = "cobyla"
     default_reward_mode = "time"
+    tracking_key = "xte"
+    control_names = ("steer", "throttle")
 
     def validate(self) -> None:
         check_keys(self.env_cfg, ENV_KEYS, "env")
@@ -139,8 +108,6 @@ class PathTrackingProblem(Problem):
             blocking = s.get("blocking")
             return CobylaSolver(
                 objective, max_evals=int(s["max_evals"]), stop=s.get("stop"),
-                early_stop=bool(s.get("early_stop", True)),
-                early_stop_xte=float(s.get("early_stop_xte", 0.1)),
                 blocking=None if blocking is None else int(blocking),
                 backend=str(s["backend"]), rhobeg=float(s["rhobeg"]), rhoend=float(s["rhoend"]))
         except KeyError as err:
@@ -168,17 +135,15 @@ class PathTrackingProblem(Problem):
             raise ConfigError(str(err)) from err
 
     def make_expert(self, seed: int | None = None) -> CobylaSolver:
-        """The solver from zeros with the ``expert`` group's cap; its stop rule off unless
-        ``expert.early_stop`` (then the ``solver`` group's rule). Same formulation (move
-        blocking) as the fast solver, so that its labels are plans the MPC can represent."""
+        """The solver from zeros with the ``expert`` group's cap and stop rule (``expert.stop``,
+        ``None``: none). Same formulation (move blocking) as the fast solver, so that its
+        labels are plans the MPC can represent."""
         x = self.expert_cfg
         if "max_evals" not in x:
             raise ConfigError("expert.max_evals is missing (conf/expert/cobyla.yaml)")
         extra = {"rhobeg": float(x["rhobeg"])} if x.get("rhobeg") is not None else {}
-        return self.make_solver(max_evals=int(x["max_evals"]),
-                                early_stop=bool(x.get("early_stop", False)), portfolio=None,
-                                portfolio_guard=None,
-                                **extra)
+        return self.make_solver(max_evals=int(x["max_evals"]), stop=x.get("stop"),
+                                portfolio=None, portfolio_guard=None, **extra)
 
     def make_plant(self, scenes: Sequence[Track], seed: int | None = None, solver=None,
                    **overrides: Any) -> PathTrackingEnv:
@@ -294,12 +259,13 @@ class PathTrackingProblem(Problem):
     # ------------------------------------------------------------------ report
     @classmethod
     def report_spec(cls) -> ReportSpec:
-        from torchrl_warmstart.report.tables import COBYLA_METRICS, cobyla_table
-
-        return ReportSpec(title="COBYLA path tracking", table_prefix="cobyla", table=cobyla_table,
-                          metrics=tuple(COBYLA_METRICS),
+        # solve time = solver + policy inference (both parts shown), evaluations, tracking error
+        metrics = ("solve_time_ms_mean", "solver_time_ms_mean", "policy_time_ms_mean",
+                   "n_evals_mean", "xte_abs_mean")
+        return ReportSpec(title="COBYLA path tracking", table_prefix="cobyla", metrics=metrics,
                           compare_metrics=("solve_time_ms_mean", "n_evals_mean", "xte_abs_mean"),
-                          done_column="laps", cap_word="evaluation cap", pair_word="track x seed",
+                          done_column="laps", done_key="lap_completed",
+                          digits={"xte_abs_mean": 3, "policy_time_ms_mean": 3}, cap_word="evaluation cap", pair_word="track x seed",
                           split_names=("train", "zero-shot"),
                           figures="torchrl_warmstart.report.figures.discover:tracking_figures",
                           overview="torchrl_warmstart.report.figures.discover:tracking_overview")

@@ -22,8 +22,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from torchrl_warmstart.mpc.cobyla import SolverDivergedError
 from torchrl_warmstart.mpc.mppi import MPPIModel
+from torchrl_warmstart.mpc.solver import SolverDivergedError
 
 __all__ = ["PendulumParams", "PendulumQuery", "PendulumCostWeights", "PendulumContext",
            "PendulumMPPIModel", "upright_error", "pendulum_step"]

@@ -61,6 +61,7 @@ class PendulumProblem(Problem):
                      "solve_time", "policy_time", "plan_angle_error")
     default_solver_group = "pendulum_mppi"
     default_reward_mode = "plant"
+    control_names = ("torque",)
 
     def validate(self) -> None:
         check_keys(self.env_cfg, ENV_KEYS, "env")
@@ -144,7 +145,7 @@ class PendulumProblem(Problem):
         e = dict(self.env_cfg)
         e.update(overrides)
         check_keys(e, ENV_KEYS, "env")
-        weights = solver.weights if solver is not None else self._weights(self.solver_cfg)
+        weights = solver.model.weights if solver is not None else self._weights(self.solver_cfg)
         try:
             return PendulumEnv(
                 list(scenes), torque_max=float(e["torque_max"]), cost_weights=weights,
@@ -221,10 +222,8 @@ class PendulumProblem(Problem):
 
     @classmethod
     def report_spec(cls) -> ReportSpec:
-        from torchrl_warmstart.report.tables import episode_table
-
         metrics = ("steps", "angle_error_mean", "torque_std", "solve_time_ms_mean", "n_evals_mean")
-        return ReportSpec(title="MPPI pendulum swing-up", table_prefix="pendulum",
-                          table=episode_table(metrics, "swung_up", "upright"), metrics=metrics,
+        return ReportSpec(title="MPPI pendulum swing-up", table_prefix="pendulum", metrics=metrics,
+                          done_key="swung_up", digits={"steps": 1},
                           compare_metrics=("steps", "angle_error_mean", "solve_time_ms_mean"),
                           done_column="upright", cap_word="samples K", pair_word="scene x seed")

@@ -10,15 +10,49 @@ bicycle with Gaussian noise on every state update, seeded through ``set_seed``.
 """
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_step_np
 
-__all__ = ["BicyclePlant"]
+__all__ = ["BicyclePlant", "bicycle_params", "bicycle_records"]
+
+
+def bicycle_params(env: Mapping) -> BicycleParams:
+    """Vehicle parameters from an ``env`` group (shared by the bicycle problems).
+
+    Examples:
+        >>> bicycle_params({"wheelbase": 2.89, "dt": 0.02, "v_max": 10, "v_min": 0,
+        ...                 "noise_std": 0.01}).dt
+        0.02
+    """
+    try:
+        p = BicycleParams(wheelbase=float(env["wheelbase"]), dt=float(env["dt"]),
+                          v_max=float(env["v_max"]), v_min=float(env["v_min"]),
+                          noise_std=float(env["noise_std"]))
+    except KeyError as err:
+        raise ConfigError(f"env.{err.args[0]} is missing (vehicle parameters)") from err
+    for key, ok in (("wheelbase", p.wheelbase > 0), ("dt", p.dt > 0), ("noise_std", p.noise_std >= 0),
+                    ("v_max", p.v_max > p.v_min >= 0)):
+        if not ok:
+            raise ConfigError(f"env.{key}={env[key]} is invalid: need wheelbase > 0, dt > 0, "
+                              "noise_std >= 0 and v_max > v_min >= 0")
+    return p
+
+
+def bicycle_records(rollout: TensorDictBase) -> dict[str, np.ndarray]:
+    """The bicycle's per-step columns of a rollout: ``x, y, yaw, v`` (the state after the
+    step) and the applied ``steer, throttle`` (the solution's first control)."""
+    s = rollout.get(("next", "state")).double().numpy()
+    u = rollout.get(("next", "mpc", "solution"))[:, 0].double().numpy()
+    return {"x": s[:, 0], "y": s[:, 1], "yaw": s[:, 2], "v": s[:, 3],
+            "steer": u[:, 0], "throttle": u[:, 1]}
 
 
 class BicyclePlant(EnvBase):

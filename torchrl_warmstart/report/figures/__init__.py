@@ -38,10 +38,10 @@ Examples:
 from __future__ import annotations
 
 from torchrl_warmstart.infra.plotting import DPI, METHOD_ORDER, method_color, read_records
-from torchrl_warmstart.report.figures.discover import make_figures
 from torchrl_warmstart.problems.navigation.figures import nav_overview, nav_paths
 from torchrl_warmstart.problems.path_tracking.figures import (corner_window, evals_histograms,
                                                               segment_paths, track_overview)
+from torchrl_warmstart.report.figures.discover import make_figures
 from torchrl_warmstart.report.figures.training import DEFAULT_TRAIN_METRICS, training_curves
 
 __all__ = [

@@ -24,8 +24,8 @@ from torchrl_warmstart.infra.plotting import _records
 from torchrl_warmstart.problems.navigation.figures import nav_overview, nav_paths
 from torchrl_warmstart.problems.path_tracking.figures import (evals_histograms, segment_paths,
                                                               track_overview)
-from torchrl_warmstart.report.figures.training import _run_label, training_curves
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+from torchrl_warmstart.report.figures.training import _run_label, training_curves
 
 __all__ = ["make_figures"]
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_rollout_np
 from torchrl_warmstart.problems.path_tracking.cost import PathTrackingCost
 from torchrl_warmstart.problems.path_tracking.tracks import Track
+from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams, bicycle_rollout_np
 from tests.conftest import circle_track
 
 

@@ -1,61 +1,48 @@
-"""Stop-rule calibration: thresholds read off the expert's attainable plans on training tracks.
+"""Stop-rule calibration, for any problem: thresholds read off the expert's attainable plans.
 
-The expert (COBYLA, cap 400, zeros start, no early stop) solves at states visited in
-closed loop by the project's standard MPC (previous-solution warm start, cap 100) on the
-TRAINING tracks; the distribution of its plans' ``(cost, quality)`` gives the stop
-thresholds: a quality target that good plans meet (e.g. the median accumulated |xte|),
-and a cost target (a quantile of the expert's cost) that a plan standing still cannot
-meet (from rest its ``(v - v_ref)^2`` term alone costs ``25 * w_speed * v_ref^2``).
+The expert (the problem's ``make_expert()``: zeros start, no stop rule, a high cap) solves
+at states visited in closed loop by the fast MPC (previous-solution warm start) on the
+TRAINING scenes; the distribution of its plans' ``(cost, quality)`` gives the stop
+thresholds: a quality target that good plans meet (e.g. the median), and a cost target
+(a quantile of the expert's cost), in the problem's own units.
 
-The command line is :mod:`torchrl_warmstart.calibrate` (it builds the solvers of the
-configured problem)::
+The command line is :mod:`torchrl_warmstart.calibrate`::
 
-    python -m torchrl_warmstart.calibrate --out calibration.json
+    python -m torchrl_warmstart.calibrate --env f1tenth --out calibration.json
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
+import torch
 
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 
-__all__ = ["closed_loop_queries", "expert_plan_stats", "calibrate_stop", "TRAIN_TRACKS"]
+__all__ = ["closed_loop_queries", "expert_plan_stats", "calibrate_stop"]
 
 log = get_logger(__name__)
 
-#: the training tracks (thresholds are never read off zero-shot tracks)
-TRAIN_TRACKS = ("Zandvoort", "Sochi", "Hockenheim")
 
+def closed_loop_queries(plant, solver, n_states: int) -> tuple[list[Any], list[np.ndarray]]:
+    """MPC problems visited in closed loop on ``plant``, with the previous solution at each.
 
-def closed_loop_queries(track, solver, n_states: int, seed: int = 0, v0: float = 0.0,
-                        max_steps: int | None = None
-                        ) -> tuple[list[PathTrackingQuery], list[np.ndarray]]:
-    """MPC problems visited in closed loop on ``track``, with the previous solution at each.
-
-    Drives :class:`~torchrl_warmstart.problems.path_tracking.env.PathTrackingEnv` (plant noise on,
-    seeded) with
-    ``solver`` warm-started from its shifted previous solution, for one lap or until the
-    car leaves the track, and returns ``n_states`` of the visited problems (evenly spaced
-    over the steps driven) and the shifted previous solution at each (a realistic guess).
+    Drives ``plant`` (an env with ``mpc_query()``, e.g. a problem's ``make_plant``; seed it
+    first) with ``solver`` warm-started from its shifted previous solution for one episode,
+    and returns ``n_states`` of the visited problems (evenly spaced over the steps driven)
+    and the shifted previous solution at each (a realistic guess).
     """
-    import torch
-
-    from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
-
-    env = PathTrackingEnv(track, seed=seed, v0=v0, max_steps=max_steps)
-    td = env.reset()
-    guess = np.zeros((solver.horizon, solver.control_dim))
+    td = plant.reset()
+    guess = np.zeros((solver.horizon, int(np.asarray(solver.u_scale).reshape(-1).shape[0])))
     queries, guesses = [], []
     while True:
-        q = env.mpc_query()
+        q = plant.mpc_query()
         queries.append(q)
         guesses.append(guess.copy())
         res = solver.solve(q, guess)
         guess = np.concatenate([res.solution[1:], res.solution[-1:]])
         td.set("action", torch.as_tensor(res.solution[0], dtype=torch.float32))
-        td = env.step(td)["next"]
+        td = plant.step(td)["next"]
         if bool(td["done"]):
             break
     idx = np.unique(np.linspace(0, len(queries) - 1, min(n_states, len(queries))).astype(int))
@@ -65,7 +52,7 @@ def closed_loop_queries(track, solver, n_states: int, seed: int = 0, v0: float =
 def expert_plan_stats(queries: Sequence, expert) -> np.ndarray:
     """``(n, 2)`` array of the expert's ``(cost, quality)`` from zeros at each query."""
     out = np.empty((len(queries), 2))
-    zeros = np.zeros((expert.horizon, expert.control_dim))
+    zeros = np.zeros((expert.horizon, int(np.asarray(expert.u_scale).reshape(-1).shape[0])))
     for i, q in enumerate(queries):
         r = expert.solve(q, zeros)
         out[i] = r.cost, r.quality

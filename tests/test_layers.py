@@ -1,0 +1,90 @@
+"""The package's import structure: no cycles, no import that climbs a layer (issue 17).
+
+The figures (modules, arrows, cycles, climbing imports) print with
+``python -m torchrl_warmstart.infra.layers --verbose``.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+from torchrl_warmstart.infra.layers import LAYERS, check, import_graph, layer_of
+
+PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_warmstart"
+
+
+@pytest.fixture(scope="module")
+def report():
+    return check(import_graph(PACKAGE))
+
+
+def test_no_import_cycles(report):
+    assert report["cycles"] == [], report["cycles"]
+
+
+def test_no_import_climbs_a_layer(report):
+    assert report["climbing"] == [], report["climbing"]
+
+
+def test_problem_packages_do_not_import_each_other(report):
+    assert report["cross_problem"] == [], report["cross_problem"]
+
+
+def test_every_module_has_a_layer():
+    for module in import_graph(PACKAGE):
+        layer_of(module)  # raises KeyError naming the module otherwise
+
+
+def test_the_generic_layers_name_no_domain():
+    """mpc/, envs/ and learning/ import no problem's package (the Problem interface and its
+    runner are fine for learning/) and use no domain keys in code."""
+    graph = import_graph(PACKAGE)
+    generic = [m for m in graph if m.split(".")[1:2] in (["mpc"], ["envs"], ["learning"])]
+    assert generic
+    for m in generic:
+        domains = [d for d in graph[m] if d.split(".")[1:2] == ["problems"]
+                   and d.split(".")[2:3] not in ([], ["base"], ["registry"], ["runner"],
+                                                ["calibration"])]
+        assert not domains, (m, domains)
+    words = {"xte", "steer", "throttle", "track", "tracks", "map", "maps", "plan_xte",
+             "guess_xte", "lap", "laps"}
+    for sub in ("mpc", "envs", "learning"):
+        for path in (PACKAGE / sub).rglob("*.py"):
+            tree = ast.parse(path.read_text())
+            docs = {id(n.body[0].value) for n in ast.walk(tree)
+                    if isinstance(n, (ast.Module, ast.ClassDef, ast.FunctionDef))
+                    and n.body and isinstance(n.body[0], ast.Expr)}
+            keys = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)
+                    and isinstance(n.value, str) and id(n) not in docs and n.value in words]
+            assert not keys, (path, keys)
+
+
+def _write(root: Path, files: dict[str, str]) -> Path:
+    pkg = root / "torchrl_warmstart"
+    for name, src in files.items():
+        p = pkg / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(src)
+    return pkg
+
+
+def test_the_checker_finds_a_cycle_and_a_climbing_import(tmp_path):
+    pkg = _write(tmp_path, {
+        "__init__.py": "",
+        "mpc/__init__.py": "",
+        "mpc/a.py": "from torchrl_warmstart.mpc import b\n",
+        "mpc/b.py": "def f():\n    from torchrl_warmstart.mpc.a import x\n",  # hidden in a function
+        "mpc/c.py": "import torchrl_warmstart.learning.d\n",
+        "learning/__init__.py": "",
+        "learning/d.py": "from torchrl_warmstart.mpc.c import y\n",
+        "problems/__init__.py": "",
+        "problems/p/__init__.py": "",
+        "problems/q/__init__.py": "from torchrl_warmstart.problems.p import z\n",
+    })
+    r = check(import_graph(pkg), LAYERS)
+    assert ["torchrl_warmstart.mpc.a", "torchrl_warmstart.mpc.b"] in r["cycles"]
+    assert any(c.startswith("torchrl_warmstart.mpc.c -> torchrl_warmstart.learning.d")
+               for c in r["climbing"])
+    assert r["cross_problem"] == ["torchrl_warmstart.problems.q -> torchrl_warmstart.problems.p"]
