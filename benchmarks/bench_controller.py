@@ -88,8 +88,8 @@ def _cobyla(problem, track, backend: str, reps: int) -> dict:
 
     queries = _queries(problem, track, 16)
     zero = np.zeros((problem.make_solver().horizon, 2))
-    one = problem.make_solver(budget=1, backend=backend, early_stop=False)
-    full = problem.make_solver(budget=100, backend=backend, early_stop=False)
+    one = problem.make_solver(budget=1, backend=backend, stop={"rule": "none"})
+    full = problem.make_solver(budget=100, backend=backend, stop={"rule": "none"})
     rule = problem.make_solver(budget=100, backend=backend)
 
     def kernel_time(q):

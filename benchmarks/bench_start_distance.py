@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     solver_cfg["stop"] = OmegaConf.to_container(load_group("solver/stop", "cost"), resolve=True)
     problem = make_problem(load_group("env", "f1tenth"), solver_cfg, load_group("expert", "cobyla"))
     driver = problem.make_solver(budget=100)
-    longsolver = problem.make_solver(budget=400, early_stop=False, rhoend=1e-3)
+    longsolver = problem.make_solver(budget=400, stop={"rule": "none"}, rhoend=1e-3)
     blk, scale = longsolver.blocking, longsolver.u_scale
     policy = NumpyWarmStart(load_learned(args.checkpoint)) if args.checkpoint else None
     e = problem.env_cfg

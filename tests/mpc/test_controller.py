@@ -14,6 +14,7 @@ from torchrl_warmstart.mpc import (CobylaSolver, NoStop, PreviousSolutionWarmSta
                                    SolveStatus, available_backends)
 from torchrl_warmstart.mpc import cobyla as cobyla_mod
 from torchrl_warmstart.mpc.controller import WarmStartedMPC, shift_plan
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
 from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 from torchrl_warmstart.problems.path_tracking.io import PathTrackingIO
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
@@ -54,7 +55,7 @@ def _reference_solve(solver: CobylaSolver, query, guess):
 @pytest.mark.parametrize("blocking", [None, 5])
 @pytest.mark.parametrize("cap", [1, 3, 40])
 def test_lean_solve_equals_the_reference_loop(gen_track, blocking, cap):
-    solver = CobylaSolver(max_evals=cap, stop=QualityBelow(0.3), blocking=blocking)
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=cap, stop=QualityBelow(0.3), blocking=blocking)
     rng = np.random.default_rng(0)
     for s in (5.0, 20.0, 33.0):
         q = _query(gen_track, s, dy=float(rng.normal(0, 0.2)))
@@ -69,8 +70,8 @@ def test_lean_solve_equals_the_reference_loop(gen_track, blocking, cap):
 
 def test_a_guess_meeting_the_rule_never_starts_the_backend(gen_track, monkeypatch):
     q = _query(gen_track)
-    good = CobylaSolver(max_evals=200, stop=NoStop(), blocking=5).solve(q, np.zeros((25, 2)))
-    solver = CobylaSolver(max_evals=100, stop=QualityBelow(good.quality + 1e-6), blocking=5)
+    good = CobylaSolver(PathTrackingObjective(), max_evals=200, stop=NoStop(), blocking=5).solve(q, np.zeros((25, 2)))
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=100, stop=QualityBelow(good.quality + 1e-6), blocking=5)
 
     def boom(*_a, **_k):
         raise AssertionError("the backend was started")
@@ -78,14 +79,14 @@ def test_a_guess_meeting_the_rule_never_starts_the_backend(gen_track, monkeypatc
     monkeypatch.setattr(cobyla_mod._ScipyFortranBackend, "run", boom)
     res = solver.solve(q, good.solution)
     assert res.n_evals == 1 and res.status == SolveStatus.EARLY_STOP and res.early_stop
-    capped = CobylaSolver(max_evals=1, stop=NoStop(), blocking=5).solve(q, np.zeros((25, 2)))
+    capped = CobylaSolver(PathTrackingObjective(), max_evals=1, stop=NoStop(), blocking=5).solve(q, np.zeros((25, 2)))
     assert capped.n_evals == 1 and capped.status == SolveStatus.MAX_EVALS
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("cap", [2, 7, 30])
 def test_every_backend_stops_exactly_at_the_cap(gen_track, backend, cap):
-    solver = CobylaSolver(max_evals=cap, stop=NoStop(), blocking=5, backend=backend,
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=cap, stop=NoStop(), blocking=5, backend=backend,
                           rhoend=1e-12)
     res = solver.solve(_query(gen_track, dy=0.3), np.zeros((25, 2)))
     assert res.n_evals == cap and res.status == SolveStatus.MAX_EVALS
@@ -95,7 +96,7 @@ def test_every_backend_stops_exactly_at_the_cap(gen_track, backend, cap):
 def test_backends_stop_early_and_keep_working_after(gen_track, backend):
     """A forced stop (nlopt) or an interruption (f2py) leaves the cached backend usable."""
     q = _query(gen_track, dy=0.2)
-    solver = CobylaSolver(max_evals=60, stop=QualityBelow(1e9), blocking=5, backend=backend)
+    solver = CobylaSolver(PathTrackingObjective(), max_evals=60, stop=QualityBelow(1e9), blocking=5, backend=backend)
     assert solver.solve(q, np.zeros((25, 2))).n_evals == 1
     solver.stop = NoStop()
     solver.max_evals = 25  # a changed cap rebuilds the backend
@@ -108,7 +109,7 @@ def test_controller_drives_the_plant_exactly_as_the_torchrl_env(gen_track):
     """Same guesses, evaluations and solutions as the MPC env's rollout (previous start)."""
     steps = 25
     env = TransformedEnv(PathTrackingEnv(gen_track, seed=3),
-                         MPCTransform(CobylaSolver(max_evals=30, blocking=5)))
+                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=30, blocking=5)))
     env.set_seed(3)
     ro = rollout_episode(env, PreviousSolutionWarmStart(), steps)
 
@@ -116,7 +117,7 @@ def test_controller_drives_the_plant_exactly_as_the_torchrl_env(gen_track):
     plant.set_seed(3)
     plant.reset()
     io = PathTrackingIO(plant.lookahead_points, plant.lookahead_spacing)
-    ctrl = WarmStartedMPC(CobylaSolver(max_evals=30, blocking=5), "previous", io=io)
+    ctrl = WarmStartedMPC(CobylaSolver(PathTrackingObjective(), max_evals=30, blocking=5), "previous", io=io)
     ctrl.reset(gen_track)
     for t in range(steps):
         obs = io.observe(plant.state_np, plant._last_u)
@@ -136,20 +137,20 @@ def test_controller_runs_a_policy_function_and_checks_its_arguments(gen_track):
         calls.append(obs.shape)
         return np.zeros((25, 2))
 
-    ctrl = WarmStartedMPC(CobylaSolver(max_evals=10, blocking=5), policy,
+    ctrl = WarmStartedMPC(CobylaSolver(PathTrackingObjective(), max_evals=10, blocking=5), policy,
                           io=PathTrackingIO(track=gen_track))
     state = np.r_[gen_track.pose_at(0.0), 5.0]
     assert ctrl(state).shape == (2,) and calls == [(25,)]
     with pytest.raises(ValueError, match="warm_start"):
-        WarmStartedMPC(CobylaSolver(max_evals=10), "best")
+        WarmStartedMPC(CobylaSolver(PathTrackingObjective(), max_evals=10), "best")
     with pytest.raises(ValueError, match="io="):
-        WarmStartedMPC(CobylaSolver(max_evals=10))(state)
+        WarmStartedMPC(CobylaSolver(PathTrackingObjective(), max_evals=10))(state)
     np.testing.assert_array_equal(shift_plan(np.arange(6.0).reshape(3, 2))[-1], [4.0, 5.0])
 
 
 def test_transform_outputs_match_their_spec(gen_track):
     env = TransformedEnv(PathTrackingEnv(gen_track, seed=0),
-                         MPCTransform(CobylaSolver(max_evals=10, blocking=5), reward_mode="evals"))
+                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=10, blocking=5), reward_mode="evals"))
     ro = env.rollout(3)
     spec = env.observation_spec["mpc"]
     for key in ("solution", "solve_time", "n_evals", "early_stop", "quality", "cost"):
