@@ -109,7 +109,8 @@ def test_controller_drives_the_plant_exactly_as_the_torchrl_env(gen_track):
     """Same guesses, evaluations and solutions as the MPC env's rollout (previous start)."""
     steps = 25
     env = TransformedEnv(PathTrackingEnv(gen_track, seed=3),
-                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=30, blocking=5)))
+                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=30,
+                                                   blocking=5), tracking_key="xte"))
     env.set_seed(3)
     ro = rollout_episode(env, PreviousSolutionWarmStart(), steps)
 
@@ -150,7 +151,9 @@ def test_controller_runs_a_policy_function_and_checks_its_arguments(gen_track):
 
 def test_transform_outputs_match_their_spec(gen_track):
     env = TransformedEnv(PathTrackingEnv(gen_track, seed=0),
-                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=10, blocking=5), reward_mode="evals"))
+                         MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=10,
+                                                   blocking=5),
+                                      reward_mode="evals", tracking_key="xte"))
     ro = env.rollout(3)
     spec = env.observation_spec["mpc"]
     for key in ("solution", "solve_time", "n_evals", "early_stop", "quality", "cost"):
