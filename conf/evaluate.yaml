@@ -4,6 +4,7 @@ defaults:
   - env: f1tenth
   - solver: cobyla
   - warmstart: classical      # classical | zeros | previous | learned | all
+  - override hydra/job_logging: console   # the log file starts once the command accepts its dir
   - _self_
 
 tracks: [Zandvoort, Nuerburgring]
@@ -17,13 +18,15 @@ threads: 1                     # torch threads for the policy (a small MLP: 1 is
 fast_inference: true           # run a learned policy through its numpy twin (NumpyWarmStart)
 progress_bar: true
 save_records: true             # per-step CSV of every lap
-output_dir: ${hydra:runtime.output_dir}
+overwrite: false               # output_dir holds another evaluation: delete it first (else refused)
+output_dir: outputs/evaluate/${now:%Y-%m-%d_%H-%M-%S}  # .hydra/ and the log go here too
 
 hydra:
   run:
-    dir: outputs/evaluate/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${output_dir}
   sweep:
     dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  output_subdir: null          # .hydra/ is written by the command into its output directory

@@ -6,6 +6,7 @@ defaults:
   - env: f1tenth
   - solver: cobyla
   - warmstart: classical       # classical | all (needs warmstart.checkpoint) | ...
+  - override hydra/job_logging: console   # the log file starts once the command accepts its dir
   - _self_
 
 methods: ${warmstart.methods}
@@ -38,13 +39,14 @@ anytime:
 
 threads: 1                     # torch threads for the policy (a small MLP: 1 is fastest)
 progress_bar: true
-output_dir: ${hydra:runtime.output_dir}
+output_dir: outputs/frontier/${now:%Y-%m-%d_%H-%M-%S}  # .hydra/ and the log go here too
 
 hydra:
   run:
-    dir: outputs/frontier/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${output_dir}
   sweep:
     dir: multirun/frontier/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  output_subdir: null          # .hydra/ is written by the command into its output directory

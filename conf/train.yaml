@@ -17,6 +17,7 @@ defaults:
   - ablation: full
   - eval: default
   - data: default
+  - override hydra/job_logging: console   # the log file starts once the run is accepted
   - _self_
 
 exp_name: default
@@ -24,7 +25,6 @@ seed: 0
 resume: false               # continue the run in this run directory from its latest checkpoint
 overwrite: false            # allow starting over in a non-empty run directory
 fork: false                 # with resume=true and a changed config: start a new run beside it
-device: cpu
 threads: 1                  # torch intra-op threads (1: parallel multirun jobs don't oversubscribe)
 progress_bar: true
 
@@ -36,3 +36,9 @@ hydra:
     subdir: ${ablation.name}/seed${seed}
   job:
     chdir: false
+  # .hydra/ and the log are written by the command once it accepts the run directory
+  # (a refused re-run leaves the old run's record untouched): torchrl_warmstart/run_dirs.py
+  output_subdir: null
+  callbacks:
+    preflight:   # a -m sweep checks every job's run directory before starting any
+      _target_: torchrl_warmstart.run_dirs.MultirunPreflight

@@ -19,11 +19,15 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from torchrl_warmstart._logging import atomic_write
+from torchrl_warmstart.config.checks import check_output_location, positive_int, probability
+from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.run_dirs import report_output_dir
 from torchrl_warmstart.mpc.calibration import (TRAIN_TRACKS, calibrate_stop, closed_loop_queries,
                                                expert_plan_stats)
 
@@ -41,14 +45,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--solver", default="cobyla", help="conf/solver option")
     ap.add_argument("--expert", default="cobyla", help="conf/expert option")
     ap.add_argument("--tracks", nargs="+", default=list(TRAIN_TRACKS))
-    ap.add_argument("--states", type=int, default=100, help="states per track")
-    ap.add_argument("--expert-cap", type=int, default=None,
+    ap.add_argument("--states", type=positive_int, default=100, help="states per track (>= 1)")
+    ap.add_argument("--expert-cap", type=positive_int, default=None,
                     help="the expert's evaluation cap (default: the expert group's)")
-    ap.add_argument("--quality-quantile", type=float, default=0.5)
-    ap.add_argument("--cost-quantile", type=float, default=0.5)
+    ap.add_argument("--quality-quantile", type=probability, default=0.5,
+                    help="quantile of the expert's plan quality, in [0, 1]")
+    ap.add_argument("--cost-quantile", type=probability, default=0.5,
+                    help="quantile of the expert's plan cost, in [0, 1]")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
+    if args.out:
+        try:
+            check_output_location(args.out, "--out", is_file=True)
+        except ConfigError as err:
+            ap.error(str(err))
     t0 = time.perf_counter()
     expert_cfg = load_group("expert", args.expert)
     if args.expert_cap is not None:
@@ -76,6 +87,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"({time.perf_counter() - t0:.0f} s)")
     if args.out:
         atomic_write(args.out, lambda p: p.write_text(json.dumps(cal, indent=2, default=str)))
+        report_output_dir(Path(args.out).parent)
+    else:
+        print("nothing written (pass --out FILE to keep the calibration)")
     return 0
 
 

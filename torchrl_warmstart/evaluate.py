@@ -33,6 +33,7 @@ from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import is_pretrained, pretrained_card, resolve_checkpoint
 from torchrl_warmstart.problems import Episode, Problem, make_problem
+from torchrl_warmstart.run_dirs import accept_output_dir, cli_errors, report_output_dir
 from torchrl_warmstart.run_info import config_hash, run_metadata
 from torchrl_warmstart.runner import run_episode
 from torchrl_warmstart.warmstarts import WARMSTARTS, load_learned, make_warmstart
@@ -59,7 +60,7 @@ def episode_stem(problem: Problem, method: str, cap: int, seed: int, start: int)
     return f"{method}_cap{int(cap)}{extra}_seed{int(seed)}"
 
 
-def _positive_ints(values: Any, key: str) -> list[int]:
+def _positive_ints(values: Any, key: str, example: str = "[100]") -> list[int]:
     if isinstance(values, (int, float)) and not isinstance(values, bool):
         raise ConfigError(f"{key}={values} must be a list, e.g. {key}=[{values}]")
     try:
@@ -67,7 +68,7 @@ def _positive_ints(values: Any, key: str) -> list[int]:
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{key}={values!r} must be a list of integers") from err
     if not out:
-        raise ConfigError(f"{key} is empty; give at least one value, e.g. {key}=[100]")
+        raise ConfigError(f"{key} is empty; give at least one value, e.g. {key}={example}")
     return out
 
 
@@ -91,7 +92,7 @@ def validate_evaluation(c: Mapping, problem: Problem):
     caps = _positive_ints(c["caps"], "caps")
     if min(caps) < 1:
         raise ConfigError(f"caps={caps}: every cap (solver budget) must be >= 1")
-    seeds = _positive_ints(c["seeds"], "seeds")
+    seeds = _positive_ints(c["seeds"], "seeds", example="[0]")
     if min(seeds) < 0:
         raise ConfigError(f"seeds={seeds} must be >= 0")
     ms = c.get("max_steps")
@@ -127,7 +128,8 @@ def validate_evaluation(c: Mapping, problem: Problem):
                 f"checkpoint {c['checkpoint']} does not fit the {problem.name} env: it maps "
                 f"observation {arch['obs_dim']} -> guess ({arch['horizon']}, "
                 f"{len(arch['action_high'])}), the env has observation {obs} and guess {act}; "
-                f"use a checkpoint trained on env={problem.env_cfg.get('name')}")
+                f"use a checkpoint trained with env={problem.default_env_group} (this env), or "
+                f"evaluate this one with the env it was trained with")
     return scenes, caps, seeds, learned
 
 
@@ -186,8 +188,14 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
     return results
 
 
+def _indexed_job(i: int, *args: Any) -> tuple[int, list]:
+    """:func:`_job` in a worker process, tagged with its index (results arrive unordered)."""
+    torch.set_num_threads(1)
+    return i, _job(*args)
+
+
 def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
-             problem: Problem | None = None) -> dict:
+             problem: Problem | None = None, on_accept: Any = None) -> dict:
     """Runs every episode of the evaluation config and writes records, summary and figures.
 
     Args:
@@ -196,6 +204,14 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
             ``save_records``, ``fast_inference``.
         output_dir: where everything is written (finished episodes there are reused).
         problem: the problem (default: built from ``cfg.env`` / ``cfg.solver``).
+        on_accept: called with ``output_dir`` once everything is validated and the
+            directory is claimed (it holds no other evaluation's episodes), before any
+            episode (the entry point writes Hydra's record there).
+
+    Raises:
+        ConfigError: a bad config (:func:`validate_evaluation`), an unknown key, an
+            output directory that cannot be written, or one holding episodes of another
+            checkpoint / config (pass ``overwrite=true`` or another ``output_dir``).
 
     Returns:
         The summary (``runs``, ``aggregate``, ``config``, ``meta``).
@@ -212,6 +228,9 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     for k in ("env", "solver"):
         if hasattr(c[k], "keys") and not isinstance(c[k], dict):
             c[k] = OmegaConf.to_container(c[k], resolve=True) if isinstance(c[k], DictConfig) else dict(c[k])
+    from torchrl_warmstart.config.checks import EVALUATE_KEYS, check_known_keys
+
+    check_known_keys(c, EVALUATE_KEYS, "evaluate")
     out = Path(output_dir)
     problem = problem or make_problem(c["env"], c["solver"])
     scenes, caps, seeds, learned = validate_evaluation(c, problem)
@@ -225,15 +244,22 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     key_cfg.pop("checkpoint_sha256", None)
     key = config_hash(key_cfg)
     jobs = [(t, m, cap, s) for t in scenes for cap in caps for m in methods for s in seeds]
+    from torchrl_warmstart.eval_dirs import claim_output_dir
+
+    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")))
+    if on_accept is not None:
+        on_accept(out)
     log.info("evaluating %d job(s) on %s %s", len(jobs), problem.scene_word + "s",
              ", ".join(scenes))
     n_jobs = int(c.get("n_jobs", 1))
-    if n_jobs > 1:
-        from joblib import Parallel, delayed
+    if n_jobs > 1:  # worker processes that die with this one (kill -9 leaves no orphan)
+        from torchrl_warmstart.executors import LocalExecutor
 
-        results = Parallel(n_jobs=n_jobs)(delayed(_job)(c, problem, t, scenes[t], m, cap, s,
-                                                        learned, out, keys.get(m, key))
-                                          for t, m, cap, s in jobs)
+        with LocalExecutor(min(n_jobs, len(jobs))) as ex:
+            done = dict(ex.map_unordered(_indexed_job, [
+                (i, c, problem, t, scenes[t], m, cap, s, learned, out, keys.get(m, key))
+                for i, (t, m, cap, s) in enumerate(jobs)]))
+        results = [done[i] for i in range(len(jobs))]
     else:
         from tqdm.auto import tqdm
 
@@ -256,11 +282,18 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
 
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
+@cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from torchrl_warmstart.config.checks import check_threads
+
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    evaluate(cfg, cfg.output_dir)
+    torch.set_num_threads(check_threads(cfg.get("threads", 1)))
+    out = HydraConfig.get().runtime.output_dir  # = output_dir (a multirun: the job's dir)
+    evaluate(cfg, out, on_accept=lambda d: accept_output_dir(d, cfg))
+    report_output_dir(out)
 
 
 if __name__ == "__main__":

@@ -20,8 +20,23 @@ raw observation and gets the guess in physical units:
 The ONNX file's metadata (``metadata_props``) and the TorchScript file's extra file
 ``meta.json`` hold ``obs_dim``, ``horizon``, ``controls``, ``action_high`` and the source
 checkpoint. ``--check`` runs the exported file (ONNX Runtime / ``torch.jit.load``) and
-the torch policy on seeded observations and exits with status 1 when their largest
-absolute difference exceeds ``--atol`` (1e-5).
+the torch policy on seeded observations and exits with status 1 unless every entry
+agrees within ``|exported - torch| <= atol + rtol * |torch|`` (:func:`export_check`).
+
+The tolerance (``--atol`` 1e-4, ``--rtol`` 1e-4, in the guess's physical units): both
+sides compute in float32, and ONNX Runtime (MLAS) and torch (oneDNN / MKL) sum the
+256-wide layers in different orders and with different vector kernels on different
+CPUs, so a correct export differs from torch by a few float32 roundings of the
+pre-``tanh`` activations, scaled by the bounds: 2.3e-05 rad / m/s^2 measured for the shipped
+``f1_cobyla`` (4.6e-06 of its 5.0 throttle bound), 4.1e-06 for ``nav_mppi``; TorchScript
+matches exactly. A plain 1e-5 threshold failed correct exports. 1e-4 is still below
+what the solver resolves (COBYLA's final trust radius ``rhoend`` = 1e-4 of the bounds,
+1.2e-4 rad / 5e-4 m/s^2) and far below what a wrong export gives (another policy, a
+missing normalizer or ``tanh``: 1e-2 to 1).
+
+``--out`` must not be the checkpoint itself, and an existing file is replaced only with
+``--force``; the output location is checked before the export (a file in the path, a
+directory, a read-only place: one ``error:`` line, exit status 2).
 
 ONNX needs ``pip install -e .[export]`` (onnx, onnxscript, onnxruntime); TorchScript
 needs nothing beyond torch.
@@ -54,11 +69,13 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.config.checks import nonnegative_float, positive_int
 from torchrl_warmstart.learning.checkpoint import load_policy
 from torchrl_warmstart.learning.policy import WarmStartMLP
 
 __all__ = ["FORMATS", "INPUT_NAME", "OUTPUT_NAME", "ExportedWarmStart", "export_policy",
-           "load_exported", "check_export", "export_metadata", "main"]
+           "load_exported", "check_export", "export_check", "export_metadata", "DEFAULT_ATOL",
+           "DEFAULT_RTOL", "main"]
 
 log = get_logger(__name__)
 
@@ -66,6 +83,8 @@ FORMATS = ("onnx", "torchscript")
 INPUT_NAME = "observation"
 OUTPUT_NAME = "action"
 CONTROLS = ("steer", "throttle")
+#: ``--check``'s tolerance, ``|exported - torch| <= atol + rtol |torch|`` (module docstring)
+DEFAULT_ATOL, DEFAULT_RTOL = 1e-4, 1e-4
 #: modules each format needs for exporting / for running the file, and the pip extra
 _NEEDS = {"onnx": (("onnx", "onnxscript"), ("onnxruntime",)), "torchscript": ((), ())}
 
@@ -242,12 +261,8 @@ def _check_observations(net: WarmStartMLP, n: int, seed: int) -> torch.Tensor:
     return obs
 
 
-def check_export(path: str | os.PathLike, policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
-                 fmt: str, n: int = 256, seed: int = 0) -> float:
-    """Largest absolute difference between the exported file and the torch policy.
-
-    Runs both on ``n`` seeded observations (batched, and the first one alone as a batch of 1).
-    """
+def _outputs(path, policy, fmt: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(torch reference, exported batched, exported first-alone) on seeded observations."""
     policy, _ = _as_policy(policy)
     net = getattr(policy, "module", policy)
     run = load_exported(path, fmt)
@@ -262,7 +277,66 @@ def check_export(path: str | os.PathLike, policy: TensorDictModule | WarmStartML
     if got.shape != ref.shape or one.shape != (1, *ref.shape[1:]):
         raise ValueError(f"{path}: exported output shapes {got.shape} / {one.shape}, torch "
                          f"policy {ref.shape}")
+    return ref, got, one
+
+
+def check_export(path: str | os.PathLike, policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
+                 fmt: str, n: int = 256, seed: int = 0) -> float:
+    """Largest absolute difference between the exported file and the torch policy.
+
+    Runs both on ``n`` seeded observations (batched, and the first one alone as a batch of 1).
+    """
+    ref, got, one = _outputs(path, policy, fmt, n, seed)
     return float(max(np.abs(got - ref).max(), np.abs(one - ref[:1]).max()))
+
+
+def export_check(path: str | os.PathLike, policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
+                 fmt: str, n: int = 256, seed: int = 0, atol: float = DEFAULT_ATOL,
+                 rtol: float = DEFAULT_RTOL) -> dict[str, Any]:
+    """Whether the exported file agrees with the torch policy within ``atol + rtol |torch|``.
+
+    Returns:
+        ``{"ok", "max_abs_error", "worst_fraction", "atol", "rtol", "samples"}``;
+        ``worst_fraction`` is the largest ``|diff| / (atol + rtol |torch|)`` (ok: <= 1).
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> from torchrl_warmstart.learning.policy import make_policy
+        >>> policy = make_policy(25, 25, torch.tensor([1.2, 5.0]), hidden=(16,))
+        >>> f = export_policy(policy, pathlib.Path(tempfile.mkdtemp()) / "p.ts", "torchscript")
+        >>> export_check(f, policy, "torchscript")["ok"]
+        True
+    """
+    if atol < 0 or rtol < 0 or (atol == 0 and rtol == 0):
+        raise ValueError(f"atol={atol}, rtol={rtol}: both must be >= 0 and one > 0")
+    ref, got, one = _outputs(path, policy, fmt, n, seed)
+    allowed = atol + rtol * np.abs(ref)
+    diff = np.abs(got - ref)
+    diff1 = np.abs(one - ref[:1])
+    worst = float(max((diff / allowed).max(), (diff1 / allowed[:1]).max()))
+    return {"ok": bool(worst <= 1.0), "max_abs_error": float(max(diff.max(), diff1.max())),
+            "worst_fraction": worst, "atol": float(atol), "rtol": float(rtol), "samples": int(n)}
+
+
+def _check_out(checkpoint: str, out: str, force: bool) -> None:
+    """Refuses an ``--out`` that is the checkpoint, exists (without ``--force``) or cannot be
+    written; raises ``ValueError`` (printed as one ``error:`` line)."""
+    from torchrl_warmstart.config.checks import check_output_location
+    from torchrl_warmstart.errors import ConfigError
+    from torchrl_warmstart.learning.pretrained import resolve_checkpoint
+
+    src, dst = resolve_checkpoint(checkpoint), Path(out)
+    if dst.exists() and src.exists() and os.path.samefile(src, dst) or \
+            dst.resolve() == src.resolve():
+        raise ValueError(f"--out {out} is the checkpoint itself: exporting would replace the "
+                         "checkpoint with the exported file; choose another file, e.g. --out "
+                         f"{dst.with_suffix('.onnx' if dst.suffix != '.onnx' else '.ts')}")
+    try:
+        check_output_location(dst, "--out", is_file=True)
+    except ConfigError as err:
+        raise ValueError(str(err)) from None
+    if dst.exists() and not force:
+        raise ValueError(f"--out {out} exists; pass --force to replace it, or choose another file")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -273,35 +347,50 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("checkpoint", help="policy checkpoint (policy.pt of a training run)")
     parser.add_argument("--format", choices=FORMATS, default="onnx")
     parser.add_argument("--out", required=True, help="file to write (e.g. policy.onnx)")
+    parser.add_argument("--force", action="store_true",
+                        help="replace --out if it exists (never the checkpoint itself)")
     parser.add_argument("--check", action="store_true",
                         help="compare the exported file with the torch policy; exit 1 on mismatch")
-    parser.add_argument("--atol", type=float, default=1e-5,
-                        help="largest absolute difference --check accepts (default 1e-5)")
-    parser.add_argument("--samples", type=int, default=256, help="observations --check uses")
+    parser.add_argument("--atol", type=nonnegative_float, default=DEFAULT_ATOL,
+                        help="--check's absolute tolerance, in the guess's units (default "
+                             f"{DEFAULT_ATOL:g}; float32 across CPUs: see the module docstring)")
+    parser.add_argument("--rtol", type=nonnegative_float, default=DEFAULT_RTOL,
+                        help=f"--check's relative tolerance (default {DEFAULT_RTOL:g})")
+    parser.add_argument("--samples", type=positive_int, default=256,
+                        help="observations --check uses (>= 1)")
     parser.add_argument("--seed", type=int, default=0, help="seed of --check's observations")
     parser.add_argument("--opset", type=int, default=None, help="ONNX opset version")
     args = parser.parse_args(argv)
+    if args.atol == 0 and args.rtol == 0:
+        parser.error("--atol and --rtol are both 0: float32 exports never match exactly")
     try:
+        _check_out(args.checkpoint, args.out, args.force)
         policy = load_policy(args.checkpoint)
         out = export_policy(args.checkpoint, args.out, args.format, opset=args.opset)
     except (FileNotFoundError, ValueError, ImportError, TypeError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the output location (read-only, full): no traceback
+        print(f"error: cannot write {args.out}: {err.strerror or err}", file=sys.stderr)
         return 2
     net = policy.module
     print(f"wrote {out} ({args.format}): input {INPUT_NAME!r} float32 (batch, {net.obs_dim}) -> "
           f"output {OUTPUT_NAME!r} float32 (batch, {net.horizon}, {net.control_dim}) "
           f"[{', '.join(CONTROLS[:net.control_dim])}]")
     if not args.check:
+        print(f"output: {Path(out).resolve()}")
         return 0
     try:
-        err = check_export(out, policy, args.format, n=args.samples, seed=args.seed)
+        res = export_check(out, policy, args.format, n=args.samples, seed=args.seed,
+                           atol=args.atol, rtol=args.rtol)
     except (ImportError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    ok = err <= args.atol
-    print(f"check: max abs error {err:.3g} over {args.samples} seeded observations "
-          f"({'ok' if ok else 'MISMATCH'}, atol {args.atol:g})")
-    return 0 if ok else 1
+    print(f"check: max abs error {res['max_abs_error']:.3g} over {args.samples} seeded "
+          f"observations, {res['worst_fraction']:.2g} of the tolerance "
+          f"({'ok' if res['ok'] else 'MISMATCH'}: atol {args.atol:g} + rtol {args.rtol:g} |torch|)")
+    print(f"output: {Path(out).resolve()}")
+    return 0 if res["ok"] else 1
 
 
 def _entry() -> Any:  # pragma: no cover - the module's command line

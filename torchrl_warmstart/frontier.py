@@ -60,10 +60,11 @@ from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.runner import run_episode
 from torchrl_warmstart.warmstarts import make_warmstart
+from torchrl_warmstart.run_dirs import accept_output_dir, cli_errors, report_output_dir
 from torchrl_warmstart.run_info import run_metadata
 
 __all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
-           "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]
+           "validate_frontier", "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]
 
 log = get_logger(__name__)
 
@@ -266,17 +267,63 @@ def _write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> No
     atomic_write(path, w)
 
 
-def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path) -> dict:
-    """Runs both measurements and writes the JSON, the two CSV tables and the figure."""
+def validate_frontier(c: Mapping[str, Any]) -> None:
+    """Checks a frontier config before the first lap; raises :class:`ConfigError`.
+
+    Unknown top-level keys, the methods, caps and checkpoint (its problem and its fit to
+    the env, as :func:`~torchrl_warmstart.evaluate.validate_evaluation` checks them for
+    ``evaluate``), ``candidate`` / ``baseline`` (warm-start names), ``reference_cap`` (one
+    of ``caps``) and the anytime profile's tracks, budgets and counts.
+    """
+    from torchrl_warmstart.config.checks import FRONTIER_KEYS, check_known_keys
+    from torchrl_warmstart.evaluate import validate_evaluation
+    from torchrl_warmstart.warmstarts import WARMSTARTS
+
+    check_known_keys(c, FRONTIER_KEYS, "frontier")
+    problem = make_problem(c["env"], c["solver"])
+    validate_evaluation({"tracks": c["tracks"], "methods": c["methods"], "caps": c["caps"],
+                         "seeds": [c["seed"]], "checkpoint": c.get("checkpoint"),
+                         "max_steps": c.get("max_steps")}, problem)
+    for key in ("candidate", "baseline"):
+        if c[key] not in WARMSTARTS:
+            raise ConfigError(f"{key}={c[key]!r} is not a warm start; choose from {WARMSTARTS}")
+    caps = [int(k) for k in c["caps"]]
+    if int(c["reference_cap"]) not in caps:
+        raise ConfigError(f"reference_cap={c['reference_cap']} is not in caps={caps}: the "
+                          "headline compares the baseline at that cap; add it to caps or pick "
+                          "one of them")
+    a = c["anytime"]
+    problem.load_scenes(list(a["tracks"]))
+    evals = [int(k) for k in a["evals"]]
+    if not evals or min(evals) < 1:
+        raise ConfigError(f"anytime.evals={evals}: give at least one budget, each >= 1")
+    for key in ("states_per_track", "drive_steps", "sample_cap", "reference_cap"):
+        if int(a[key]) < 1:
+            raise ConfigError(f"anytime.{key}={a[key]} must be >= 1")
+    if int(a["skip"]) < 0:
+        raise ConfigError(f"anytime.skip={a['skip']} must be >= 0")
+
+
+def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
+                 on_accept: Any = None) -> dict:
+    """Runs both measurements and writes the JSON, the two CSV tables and the figure.
+
+    Everything is validated first (:func:`validate_frontier`); ``on_accept`` is then called
+    with ``output_dir`` (the entry point writes Hydra's record there).
+    """
     from tqdm.auto import tqdm
 
     from torchrl_warmstart.report.figures.frontier import frontier_figure
 
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     out = Path(output_dir)
+    validate_frontier(c)
+    from torchrl_warmstart.config.checks import check_output_location
+
+    check_output_location(out, "output_dir", need_bytes=1 << 20)
     caps = [int(k) for k in c["caps"]]
-    if not caps or min(caps) < 1:
-        raise ConfigError(f"caps={caps}: give at least one evaluation cap, each >= 1")
+    if on_accept is not None:
+        on_accept(out)
     policies = _policies(c)
     torch.manual_seed(int(c["seed"]))
     a = c["anytime"]
@@ -331,11 +378,18 @@ def _print_summary(result: Mapping) -> None:
 
 
 @hydra.main(config_path="../conf", config_name="frontier", version_base="1.3")
+@cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: prints both tables and the headline."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from torchrl_warmstart.config.checks import check_threads
+
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    _print_summary(run_frontier(cfg, cfg.output_dir))
+    torch.set_num_threads(check_threads(cfg.get("threads", 1)))
+    out = HydraConfig.get().runtime.output_dir  # = output_dir (a multirun: the job's dir)
+    _print_summary(run_frontier(cfg, out, on_accept=lambda d: accept_output_dir(d, cfg)))
+    report_output_dir(out)
 
 
 if __name__ == "__main__":

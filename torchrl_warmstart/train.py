@@ -31,6 +31,7 @@ from torchrl_warmstart.config import validate_structure
 from torchrl_warmstart.errors import ConfigError
 from torchrl_warmstart.loggers import log_metrics, make_logger
 from torchrl_warmstart.problems import Problem, make_problem
+from torchrl_warmstart.run_dirs import accept_output_dir, cli_errors, report_output_dir
 from torchrl_warmstart.run_info import config_hash, run_metadata
 from torchrl_warmstart.warmstarts import WARMSTARTS
 
@@ -60,6 +61,8 @@ def _flat(d: Any, prefix: str = "") -> dict:
 def results_key(c: dict) -> tuple[str, dict]:
     """The hash of a config's results-relevant part, and that part flattened (``a.b`` keys)."""
     part = {k: v for k, v in c.items() if k not in _RUN_KEY_IGNORED}
+    # the removed top-level `device` key (always "cpu") stays in the hash: older runs resume
+    part.setdefault("device", "cpu")
     flat = {k: v for k, v in _flat(part).items()
             if not any(k == n or k.startswith(n + ".") for n in _NESTED_IGNORED)}
     return config_hash(flat), flat
@@ -88,6 +91,9 @@ def validate_config(c: dict) -> Problem:
         The run's :class:`~torchrl_warmstart.problems.Problem` (which validated the
         ``env``, ``solver`` and ``expert`` groups and loaded every scene).
     """
+    from torchrl_warmstart.config.checks import check_train_values
+
+    check_train_values(c)
     problem = make_problem(c["env"], c["solver"], c["expert"])
     problem.load_scenes(problem.scene_names("train") + problem.scene_names("test"))
     for k in ("data.num_pairs", "data.shard_size", "data.n_workers", "collector.frames_per_batch",
@@ -120,6 +126,23 @@ def validate_config(c: dict) -> Problem:
     except ConfigError as err:
         raise ConfigError(f"eval: {err}") from err
     return problem
+
+
+def _check_locations(c: dict, run_dir: Path) -> None:
+    """The run directory and the expert data directory can take the run's files (before work).
+
+    The sizes are floors, not estimates of the whole run: the expert data (~0.5 KiB per
+    pair, when it is not collected yet), the replay buffer inside ``finetune_state.pt``
+    (~1 KiB per transition) and 16 MiB for checkpoints, logs and records.
+    """
+    from torchrl_warmstart.config.checks import check_output_location
+
+    buffer = min(int(c["buffer"]["capacity"]), int(c["collector"]["total_frames"]))
+    check_output_location(run_dir, "the run directory (hydra.run.dir)",
+                          need_bytes=(16 << 20) + buffer * 1024)
+    data = Path(str(c["data"]["dir"]))
+    if not data.is_dir() or not any(data.iterdir()):
+        check_output_location(data, "data.dir", need_bytes=int(c["data"]["num_pairs"]) * 512)
 
 
 def _load_state(run_dir: Path) -> dict:
@@ -201,13 +224,17 @@ def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: i
     policy.module.normalizer.fit(torch.cat(obs)[:steps])
 
 
-def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None) -> dict:
+def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None,
+                 on_accept: Any = None) -> dict:
     """Runs (or resumes) one training run in ``run_dir``; returns the final summary.
 
     Args:
         cfg: the composed train config (``conf/train.yaml`` + overrides).
         run_dir: the run directory (resolved config, state, checkpoints, logs, results).
         forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
+        on_accept: called with the run directory once the run is accepted (config valid,
+            lock held, nothing relabelled), before anything of the run is written; the
+            entry point writes Hydra's record and starts the log file there.
     """
     from torchrl_warmstart.evaluate import evaluate
     from torchrl_warmstart.finetune_builders import run_finetune
@@ -226,13 +253,15 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         make_finetune_settings(c["collector"], int(c["seed"]))
     except ValueError as err:
         raise ConfigError(str(err)) from err
+    from torchrl_warmstart.run_dirs import RunExistsError, refuse_line, start_over
+
+    _check_locations(c, run_dir)
     acquire_run_lock(run_dir)  # a second process on this run directory is refused
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
-        raise ConfigError(f"run directory {run_dir} already holds a run ({STATE_FILE}); pass "
-                          "resume=true to continue it or overwrite=true to start over")
+        raise RunExistsError(refuse_line(run_dir, f"a run ({STATE_FILE})"))
     run_key, flat = results_key(c)
-    if state and c.get("resume") and not c.get("overwrite"):
+    if state and c.get("resume"):
         old_flat = state.get("run_config")
         if state.get("run_key") not in (None, run_key):
             if old_flat is None:
@@ -248,14 +277,10 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
             fork_dir = run_dir.parent / f"{run_dir.name}-fork-{run_key[:8]}"
             log.info("config changed (%s): forking into a new run %s", ", ".join(differ), fork_dir)
             forked = dict(c, fork=False, resume=bool((fork_dir / STATE_FILE).is_file()))
-            return run_training(forked, fork_dir, forked_from=str(run_dir))
-    if c.get("overwrite") and not c.get("resume"):
+            return run_training(forked, fork_dir, forked_from=str(run_dir), on_accept=on_accept)
+    if c.get("overwrite"):  # nothing of the old run stays (its logs and dashboards included)
         state = {}
-        for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt", "summary.json"):
-            (run_dir / stale).unlink(missing_ok=True)
-        import shutil
-
-        shutil.rmtree(run_dir / "finetune_buffer", ignore_errors=True)
+        start_over(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     seed = int(c["seed"])
     meta = run_metadata(c, seed=seed)
@@ -266,6 +291,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     if c.get("resume") and state.get("eval_done") and (run_dir / "summary.json").is_file():
         log.info("run already finished with this config: %s (summary.json kept)", run_dir)
         return json.loads((run_dir / "summary.json").read_text())
+    if on_accept is not None:
+        on_accept(run_dir)
     atomic_write(run_dir / "config.yaml", lambda p: p.write_text(OmegaConf.to_yaml(c)))
     atomic_write(run_dir / "meta.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
     torch.manual_seed(seed)
@@ -366,12 +393,15 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
 
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
+@cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
     from hydra.core.hydra_config import HydraConfig
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
-    run_training(cfg, HydraConfig.get().runtime.output_dir)
+    result = run_training(cfg, HydraConfig.get().runtime.output_dir,
+                          on_accept=lambda d: accept_output_dir(d, cfg))
+    report_output_dir(result["run_dir"], "run directory")
 
 
 if __name__ == "__main__":

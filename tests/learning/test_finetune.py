@@ -105,7 +105,7 @@ def test_truncated_or_tampered_resume_point_names_the_file_and_the_fix(tmp_path)
     path = tmp_path / STATE_FILE
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2])
-    with pytest.raises(FinetuneStateError, match="resume=false") as err:
+    with pytest.raises(FinetuneStateError, match="resume=true.*overwrite=true") as err:
         _run(cfg, tmp_path, _policy())
     assert str(path) in str(err.value)
     tampered = bytearray(data)

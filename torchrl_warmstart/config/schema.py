@@ -223,7 +223,6 @@ class TrainConfig:
     resume: bool = False
     overwrite: bool = False
     fork: bool = False
-    device: str = "cpu"
     threads: int = 1
     progress_bar: bool = True
 
@@ -262,6 +261,11 @@ def validate_structure(cfg: Any) -> dict:
         ...
         torchrl_warmstart.errors.ConfigError: unknown config key 'bogus_key' ...
     """
+    from torchrl_warmstart.config.checks import REMOVED_KEYS
+
+    for key, why in REMOVED_KEYS.items():  # named with the reason, not as an unknown key
+        if key in cfg:
+            raise ConfigError(f"{key}={cfg[key]!r}: {why}")
     try:
         # plain values: a composed node keeps its own (possibly unstructured) flags
         node = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True)

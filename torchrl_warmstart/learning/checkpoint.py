@@ -158,8 +158,8 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError,
             zipfile.BadZipFile, AttributeError, TypeError, KeyError) as err:
         raise ValueError(f"policy checkpoint {path} is corrupt or not a torch checkpoint "
-                         f"({type(err).__name__}: {err}); re-create it with `{TRAIN_HINT}`"
-                         ) from err
+                         f"({_load_reason(err)}); re-create it with `{TRAIN_HINT}` or copy an "
+                         "intact one") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a torchrl_warmstart policy checkpoint (expected a dict "
                          f"with format={CHECKPOINT_FORMAT!r}); re-create it with `{TRAIN_HINT}`")
@@ -180,8 +180,25 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise ValueError(f"policy checkpoint {path} fails its sha256 check: its weights were "
                          f"modified or damaged after it was written; re-create it with "
                          f"`{TRAIN_HINT}` (or copy an intact one)")
+    bad = [k for k, v in ckpt["state_dict"].items()
+           if isinstance(v, torch.Tensor) and v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        raise ValueError(f"policy checkpoint {path} has non-finite (NaN/inf) values in {bad}: "
+                         "the policy diverged before it was saved, and its guesses would all be "
+                         f"replaced by zeros; re-train it with `{TRAIN_HINT}` (e.g. a smaller "
+                         "loss.actor_lr) or use an earlier checkpoint (bc_policy.pt)")
     ckpt.setdefault("extra", {})
     return ckpt
+
+
+def _load_reason(err: BaseException) -> str:
+    """Why ``torch.load`` failed, without torch's advice to load untrusted files unsafely."""
+    text = str(err)
+    if "WeightsUnpickler error:" in text:  # torch's weights-only refusal: keep its reason only
+        text = text.split("WeightsUnpickler error:", 1)[1].strip().split("\n")[0].strip()
+        return f"not a plain-tensor pickle: {text}" if text else "not a plain-tensor pickle"
+    first = text.strip().split("\n")[0][:200]
+    return f"{type(err).__name__}: {first}" if first else type(err).__name__
 
 
 def load_policy(path: str | os.PathLike) -> TensorDictModule:

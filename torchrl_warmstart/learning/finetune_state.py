@@ -16,7 +16,7 @@
 
 The file is an envelope ``{"format", "version", "sha256", "payload"}`` whose payload is
 the ``torch.save`` bytes of that state: a truncated or overwritten file is detected on
-load and reported with its path and the fix (delete it, or run with ``resume=false``).
+load and reported with its path and the fix (delete it and resume, or ``overwrite=true``).
 It is written atomically after a free-space check, so a full disk raises a clear
 :class:`~torchrl_warmstart._logging.DiskFullError` and leaves the previous resume point
 intact.
@@ -54,8 +54,8 @@ class FinetuneStateError(ValueError):
 
 
 def _fix(path: Path) -> str:
-    return (f"delete {path} to restart fine-tuning from the BC policy, or run with "
-            "resume=false")
+    return (f"delete {path} and run again with resume=true to redo fine-tuning from the BC "
+            "policy, or run with overwrite=true to start the whole run over")
 
 
 def rng_state() -> dict[str, Any]:

@@ -32,7 +32,8 @@ from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.errors import ConfigError
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
-           "resolve_checkpoint", "pretrained_card", "publish_pretrained", "main"]
+           "resolve_checkpoint", "pretrained_card", "check_publish_name", "publish_pretrained",
+           "main"]
 
 log = get_logger(__name__)
 
@@ -163,26 +164,57 @@ def _run_config(run_dir: Path) -> dict[str, Any]:
     return OmegaConf.to_container(OmegaConf.load(f), resolve=False) if f.is_file() else {}
 
 
+def check_publish_name(name: str, root: str | os.PathLike | None = None,
+                       force: bool = False) -> Path:
+    """The directory ``<root>/<name>`` a policy would be published to, if that is allowed.
+
+    Raises:
+        ConfigError: ``name`` is not a plain identifier (letters, digits, ``_``, not
+            starting with a digit: no path separators, no ``..``, not empty), or a policy of
+            that name exists and ``force`` is false.
+
+    Examples:
+        >>> check_publish_name("../escaped")
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.errors.ConfigError: policy name '../escaped' is not a plain identifier ...
+    """
+    if not isinstance(name, str) or not name.isidentifier() or not name.isascii():
+        raise ConfigError(f"policy name {name!r} is not a plain identifier (letters, digits and "
+                          "_, not starting with a digit, e.g. f1_cobyla_v2); it becomes the "
+                          f"directory <root>/<name> and the spec {PRETRAINED_PREFIX}<name>")
+    dest = (Path(root) if root is not None else pretrained_dir()) / name
+    if (dest / POLICY_FILE).exists() and not force:
+        raise ConfigError(f"a pretrained policy {PRETRAINED_PREFIX}{name} already exists "
+                          f"({dest}); pass --force (force=True) to replace it, or choose "
+                          "another name")
+    return dest
+
+
 def publish_pretrained(run_dir: str | os.PathLike, name: str,
                        root: str | os.PathLike | None = None,
-                       evaluation: dict[str, Any] | None = None) -> Path:
+                       evaluation: dict[str, Any] | None = None, force: bool = False) -> Path:
     """Copies a finished run's ``policy.pt`` to ``<root>/<name>/`` with its model card.
 
     The card records the run's problem, config (and its hash), seed, versions, expert
     data, training time and, when given, the evaluation it ships with. Both files are
-    written atomically; an existing policy of that name is replaced.
+    written atomically; an existing policy of that name is replaced only with ``force``.
 
     Args:
         run_dir: a finished ``torchrl_warmstart.train`` run directory.
         name: the name it is loaded by (``pretrained:<name>``).
         root: where to write (default :func:`pretrained_dir`).
         evaluation: free-form results to record in the card (e.g. laps per track).
+        force: replace an existing policy of that name.
 
     Raises:
         FileNotFoundError: ``run_dir`` has no ``policy.pt`` or ``meta.json`` (not finished).
+        ConfigError: a name that is not a plain identifier, or an existing one without
+            ``force`` (:func:`check_publish_name`); checked before anything is written.
     """
     from torchrl_warmstart.learning.checkpoint import load_checkpoint
 
+    check_publish_name(name, root, force)
     run_dir = Path(run_dir)
     src, meta_file = run_dir / POLICY_FILE, run_dir / "meta.json"
     for f in (src, meta_file):
@@ -234,6 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     pub.add_argument("--root", default=None, help="default: assets/policies")
     pub.add_argument("--evaluation", default=None,
                      help="a JSON file of results to record in the card")
+    pub.add_argument("--force", action="store_true",
+                     help="replace an existing policy of that name")
     args = parser.parse_args(argv)
     try:
         if args.cmd == "list":
@@ -244,7 +278,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  f"{card.get('config_hash')}\n")
             return 0
         evaluation = json.loads(Path(args.evaluation).read_text()) if args.evaluation else None
-        out = publish_pretrained(args.run_dir, args.name, args.root, evaluation)
+        out = publish_pretrained(args.run_dir, args.name, args.root, evaluation,
+                                 force=args.force)
         sys.stdout.write(f"{out}\n")
         return 0
     except (ConfigError, FileNotFoundError, ValueError) as err:

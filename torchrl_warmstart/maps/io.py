@@ -41,6 +41,8 @@ __all__ = [
     "map_from_dict",
     "polygon_problem",
     "validate_map",
+    "check_map_for_vehicle",
+    "DEFAULT_VEHICLE_RADIUS",
     "save_map",
     "load_map",
     "list_maps",
@@ -55,6 +57,9 @@ MAP_VERSION = 1
 MAP_SPLITS = ("train", "test")
 
 _REQUIRED = ("name", "kind", "road", "obstacles", "spawns", "goal")
+#: the vehicle disc maps are checked with at load time (``env.vehicle_radius`` of
+#: conf/env/nav.yaml; the navigation problem re-checks with its own radius when it differs)
+DEFAULT_VEHICLE_RADIUS = 1.0
 _FIX_REGEN = "regenerate the shipped maps with `python -m torchrl_warmstart.maps generate`"
 
 
@@ -178,13 +183,16 @@ def polygon_problem(poly: np.ndarray, min_area: float = 1e-6) -> str | None:
     return None
 
 
-def validate_map(nav_map: NavMap, where: str = "<map>") -> None:
+def validate_map(nav_map: NavMap, where: str = "<map>",
+                 vehicle_radius: float | None = DEFAULT_VEHICLE_RADIUS) -> None:
     """Checks a map's geometry; raises :class:`MapFormatError` naming ``where`` and the fix.
 
     Checks: known kind, a centerline of at least 2 distinct points without repeats,
     positive half-width and goal radius, finite values, simple non-degenerate polygons,
     at least one spawn, every spawn and the goal centre on the road and outside every
-    obstacle.
+    obstacle; then, unless ``vehicle_radius`` is None, the discs
+    (:func:`check_map_for_vehicle`: the vehicle at each spawn, the goal vs the spawns, a
+    path from every spawn to the goal).
     """
     if nav_map.kind not in MAP_KINDS:
         raise MapFormatError(f"{where}: unknown kind {nav_map.kind!r}; use one of {MAP_KINDS}")
@@ -227,6 +235,59 @@ def validate_map(nav_map: NavMap, where: str = "<map>") -> None:
         for i in np.flatnonzero(sdf.numpy() <= 0):
             raise MapFormatError(f"{where}: {labels[i]} is inside an obstacle; move it or the "
                                  "obstacle")
+    if vehicle_radius is not None:
+        check_map_for_vehicle(nav_map, vehicle_radius, where)
+
+
+def check_map_for_vehicle(nav_map: NavMap, vehicle_radius: float = DEFAULT_VEHICLE_RADIUS,
+                          where: str = "<map>") -> None:
+    """Checks the discs, not only the centres: the vehicle fits where it starts, the goal
+    does not already cover a start, and a path exists from every spawn to the goal.
+
+    - every spawn's vehicle disc (``vehicle_radius``) lies on the road and clear of every
+      obstacle (a spawn in contact is a collision at step 0);
+    - no spawn lies inside the goal disc (the episode would succeed before it starts);
+    - a disc of ``vehicle_radius`` can drive from every spawn to the goal disc: a flood
+      fill on a 0.5 m grid of the road shrunk by the radius, minus the obstacles inflated
+      by it (:func:`~torchrl_warmstart.maps.generate.path_exists`, no extra clearance).
+
+    Raises:
+        MapFormatError: naming ``where``, the spawn / obstacle / goal and the fix.
+
+    Examples:
+        >>> from torchrl_warmstart.maps.generate import generate_map
+        >>> check_map_for_vehicle(generate_map(0), 1.0, "straight_0")
+    """
+    from torchrl_warmstart.maps.generate import path_exists
+
+    r = float(vehicle_radius)
+    spawns = np.asarray(nav_map.spawns, dtype=np.float64).reshape(-1, 3)
+    t = nav_map.to_tensors(dtype=torch.float64)
+    pts = torch.as_tensor(spawns[:, :2])
+    lat, _ = road_offset(pts, t["centerline"], extend_ends=(False, False))
+    for i in np.flatnonzero(lat.abs().numpy() + r > nav_map.half_width):
+        raise MapFormatError(
+            f"{where}: the vehicle disc (radius {r} m) at spawn {i} {spawns[i].tolist()} sticks "
+            f"out of the road ({abs(float(lat[i])):.2f} m from the centerline, half-width "
+            f"{nav_map.half_width} m); move the spawn towards the centerline")
+    if nav_map.obstacles:
+        sdf = polygon_sdf(pts, t["obstacles"])  # (spawns, obstacles)
+        for i, k in zip(*np.nonzero(sdf.numpy() <= r)):
+            raise MapFormatError(
+                f"{where}: the vehicle disc (radius {r} m) at spawn {i} {spawns[i].tolist()} "
+                f"overlaps obstacle {k} (its centre is {float(sdf[i, k]):.2f} m from it); move "
+                "the spawn or the obstacle")
+    d_goal = np.hypot(*(spawns[:, :2] - nav_map.goal_center[None]).T)
+    for i in np.flatnonzero(d_goal <= nav_map.goal_radius):
+        raise MapFormatError(
+            f"{where}: spawn {i} {spawns[i].tolist()} lies inside the goal disc (centre "
+            f"{nav_map.goal_center.tolist()}, radius {nav_map.goal_radius} m): the episode would "
+            "end before it starts; move the goal or shrink its radius")
+    if not path_exists(nav_map, vehicle_radius=r, clearance=0.0):
+        raise MapFormatError(
+            f"{where}: no path for the vehicle disc (radius {r} m) from every spawn to the goal: "
+            "obstacles (or the road's width) close the road; move or shrink an obstacle, or "
+            f"{_FIX_REGEN}")
 
 
 def map_from_dict(data: Any, where: str = "<map>", name: str | None = None) -> NavMap:

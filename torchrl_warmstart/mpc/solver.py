@@ -138,6 +138,12 @@ class GuessSanitizer:
             log.warning("%s (occurrence %d; further ones logged every %d)", msg, c, self.log_every)
 
     def __call__(self, guess: np.ndarray) -> np.ndarray:
+        kind = np.asarray(guess).dtype.kind
+        if kind not in "fiu":  # complex would lose its imaginary part, bool read as 0/1
+            name = {"c": "complex", "b": "bool"}.get(kind, str(np.asarray(guess).dtype))
+            raise TypeError(f"initial guess has dtype {np.asarray(guess).dtype} ({name}); a "
+                            "guess is real controls in physical units (a float array of "
+                            "shape (horizon, controls))")
         g = np.array(guess, dtype=np.float64, copy=True)
         if g.ndim == 1:
             g = g.reshape(-1, self.low.shape[0])

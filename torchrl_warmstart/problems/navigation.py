@@ -92,16 +92,19 @@ class NavigationProblem(Problem):
     default_reward_mode = "plant"
 
     def validate(self) -> None:
+        # the solver groups first: another problem's solver would list all its keys as unknown
+        if self.solver_cfg.get("name", "mppi") != "mppi":
+            raise ConfigError(f"solver={self.solver_cfg['name']} does not fit the {self.name} "
+                              f"problem (env={self.default_env_group}): its solver is MPPI; use "
+                              "solver=mppi (and expert=mppi), or the env of that solver (e.g. "
+                              "env=f1tenth for solver=cobyla)")
+        if self.expert_cfg.get("name", "mppi") != "mppi":
+            raise ConfigError(f"expert={self.expert_cfg['name']} does not fit the {self.name} "
+                              "problem: its expert is MPPI (expert=mppi)")
         check_keys(self.env_cfg, ENV_KEYS, "env")
         check_keys(self.env_cfg.get("reward") or {}, _REWARD_KEYS, "env.reward")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
-        if self.solver_cfg.get("name", "mppi") != "mppi":
-            raise ConfigError(f"solver.name={self.solver_cfg['name']!r} is not a navigation "
-                              "solver; use solver=mppi")
-        if self.expert_cfg.get("name", "mppi") != "mppi":
-            raise ConfigError(f"expert.name={self.expert_cfg['name']!r}; the navigation expert "
-                              "is mppi (expert=mppi)")
         if self.reward_mode() != "plant":
             raise ConfigError(f"solver.reward_mode={self.reward_mode()!r}; the navigation env's "
                               "reward is the plant's (use 'plant')")
@@ -122,10 +125,18 @@ class NavigationProblem(Problem):
         return [str(n) for n in names]
 
     def load_scene(self, name: str) -> NavMap:
+        from torchrl_warmstart.maps.io import DEFAULT_VEHICLE_RADIUS, check_map_for_vehicle
+
         try:
             if name.endswith(".json") and Path(name).is_file():
-                return load_map(name)
-            return get_map(name, root=self.env_cfg.get("map_dir"))
+                nav_map = load_map(name)
+            else:
+                nav_map = get_map(name, root=self.env_cfg.get("map_dir"))
+            radius = float(self.env_cfg.get("vehicle_radius", DEFAULT_VEHICLE_RADIUS))
+            if radius != DEFAULT_VEHICLE_RADIUS:  # load_map checked the default disc
+                check_map_for_vehicle(nav_map, radius,
+                                      f"{nav_map.source} (env.vehicle_radius={radius})")
+            return nav_map
         except (FileNotFoundError, MapFormatError) as err:
             raise ConfigError(f"env maps: {err}") from err
 

@@ -91,12 +91,15 @@ class PathTrackingProblem(Problem):
     default_reward_mode = "time"
 
     def validate(self) -> None:
+        # the solver group first: another problem's solver would list all its keys as unknown
+        if self.solver_cfg.get("name", "cobyla") != "cobyla":
+            raise ConfigError(f"solver={self.solver_cfg['name']} does not fit the {self.name} "
+                              f"problem (env={self.default_env_group}): its solver is COBYLA; "
+                              "use solver=cobyla (and expert=cobyla), or the env of that solver "
+                              "(e.g. env=nav for solver=mppi)")
         check_keys(self.env_cfg, ENV_KEYS, "env")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
-        if self.solver_cfg.get("name", "cobyla") != "cobyla":
-            raise ConfigError(f"solver.name={self.solver_cfg['name']!r} is not a path-tracking "
-                              "solver; use solver=cobyla")
         mode = self.reward_mode()
         if mode not in ("time", "evals"):
             raise ConfigError(f"solver.reward_mode={mode!r}; use 'time' or 'evals'")
@@ -124,6 +127,18 @@ class PathTrackingProblem(Problem):
         for key in ("horizon", "max_evals"):
             if key in s and int(s[key]) < 1:
                 raise ConfigError(f"solver.{key}={s[key]} must be >= 1")
+        for key in ("rhobeg", "rhoend"):  # COBYLA's trust radii, in units of the bounds
+            v = s.get(key)
+            if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      and 0 < float(v) < float("inf")):
+                raise ConfigError(f"solver.{key}={v!r} must be a number > 0 (COBYLA's "
+                                  f"{'initial' if key == 'rhobeg' else 'final'} trust radius, "
+                                  "in units of the control bounds; rhobeg=0 stops every solve "
+                                  "at its first simplex)")
+        if s.get("rhobeg") is not None and s.get("rhoend") is not None \
+                and float(s["rhoend"]) > float(s["rhobeg"]):
+            raise ConfigError(f"solver.rhoend={s['rhoend']} must be <= solver.rhobeg="
+                              f"{s['rhobeg']} (the trust radius only shrinks)")
         weights = s.get("weights") or {}
         unknown = sorted(set(weights) - set(CostWeights.__dataclass_fields__))
         if unknown:
@@ -173,6 +188,14 @@ class PathTrackingProblem(Problem):
         x = self.expert_cfg
         if "max_evals" not in x:
             raise ConfigError("expert.max_evals is missing (conf/expert/cobyla.yaml)")
+        if isinstance(x["max_evals"], bool) or int(x["max_evals"]) < 1:
+            raise ConfigError(f"expert.max_evals={x['max_evals']} must be >= 1 (the expert's "
+                              "evaluation cap; the paper's expert uses hundreds)")
+        rb = x.get("rhobeg")
+        if rb is not None and (isinstance(rb, bool) or not isinstance(rb, (int, float))
+                               or not 0 < float(rb) < float("inf")):
+            raise ConfigError(f"expert.rhobeg={rb!r} must be a number > 0 (the expert's initial "
+                              "trust radius, in units of the control bounds)")
         extra = {"rhobeg": float(x["rhobeg"])} if x.get("rhobeg") is not None else {}
         return self.make_solver(max_evals=int(x["max_evals"]),
                                 early_stop=bool(x.get("early_stop", False)), portfolio=None,

@@ -11,7 +11,8 @@ from torchrl_warmstart._logging import get_logger
 from torchrl_warmstart.tracks.track import Track
 
 __all__ = ["TrackFormatError", "load_track", "save_track", "MIN_TRACK_POINTS",
-           "MAX_GAP_RATIO", "self_intersections"]
+           "MAX_GAP_RATIO", "self_intersections", "check_track_geometry", "MAX_COORD_M",
+           "SPACING_RANGE_M", "MIN_LENGTH_M", "MIN_HALF_WIDTH_M", "MAX_HALF_WIDTH_M"]
 
 log = get_logger(__name__)
 
@@ -22,6 +23,20 @@ MIN_TRACK_POINTS = 10
 MAX_GAP_RATIO = 10.0
 
 _HEADER = "# x_m, y_m, w_tr_right_m, w_tr_left_m"
+
+# Geometry a vehicle of the F1TENTH scale can drive (the shipped tracks: coordinates within
+# 150 m of the origin, 0.35-0.46 m spacing, 260-500 m laps, 1.1 m to each border). A file
+# outside these is a unit mix-up (km, mm), a scaled export or a corrupt row, and used to
+# "run" with |xte| 0 and progress 0.
+#: largest |x|, |y| (m): far beyond any circuit, small enough that float64 arithmetic on
+#: positions keeps millimetres (1e150 m coordinates ran with every error 0)
+MAX_COORD_M = 1e5
+#: median waypoint spacing (m): the look-ahead points and the projection use waypoints
+SPACING_RANGE_M = (0.01, 10.0)
+#: shortest lap (m): the vehicle needs room for its horizon (a 2 mm circle was accepted)
+MIN_LENGTH_M = 10.0
+#: narrowest / widest distance from the centerline to a border (m): the car is 0.3 m wide
+MIN_HALF_WIDTH_M, MAX_HALF_WIDTH_M = 0.1, 100.0
 
 
 class TrackFormatError(ValueError):
@@ -75,6 +90,57 @@ def self_intersections(xy: np.ndarray, limit: int = 5) -> list[tuple[int, int]]:
     return [(int(x), int(y)) for x, y in zip(i[hit][order], j[hit][order])][:limit]
 
 
+def check_track_geometry(data: np.ndarray, where: str | os.PathLike) -> None:
+    """Refuses a centerline a vehicle cannot drive: scale, spacing, size and width.
+
+    Args:
+        data: ``(N, 4)`` rows ``x, y, w_right, w_left`` (m).
+        where: the file (named in the error).
+
+    Raises:
+        TrackFormatError: coordinates beyond :data:`MAX_COORD_M`, a median spacing outside
+            :data:`SPACING_RANGE_M`, a lap shorter than :data:`MIN_LENGTH_M`, or a width
+            outside [:data:`MIN_HALF_WIDTH_M`, :data:`MAX_HALF_WIDTH_M`]; the message names
+            the file, the value and the likely cause.
+
+    Examples:
+        >>> th = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+        >>> check_track_geometry(np.c_[30 * np.cos(th), 30 * np.sin(th), np.ones(40), np.ones(40)],
+        ...                      "ok.csv")
+        >>> check_track_geometry(np.c_[1e-3 * np.cos(th), 1e-3 * np.sin(th), np.ones(40),
+        ...                            np.ones(40)], "tiny.csv")
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.tracks.io.TrackFormatError: tiny.csv: waypoints are 0.000157 m apart ...
+    """
+    xy = data[:, :2]
+    big = float(np.abs(xy).max())
+    if big > MAX_COORD_M:
+        raise TrackFormatError(
+            f"{where}: coordinates reach {big:.3g} m (limit {MAX_COORD_M:.0e} m); a track file "
+            "is in metres around its own origin: check the units or subtract the offset")
+    seg = np.hypot(*(np.roll(xy, -1, axis=0) - xy).T)
+    spacing = float(np.median(seg))
+    lo, hi = SPACING_RANGE_M
+    if not lo <= spacing <= hi:
+        raise TrackFormatError(
+            f"{where}: waypoints are {spacing:.3g} m apart (median; accepted {lo}-{hi} m, the "
+            "shipped tracks ~0.4 m); check the units (mm? km?) or resample the centerline")
+    length = float(seg.sum())
+    if length < MIN_LENGTH_M:
+        raise TrackFormatError(
+            f"{where}: the lap is {length:.3g} m long (at least {MIN_LENGTH_M:g} m); check the "
+            "units or the file")
+    w = data[:, 2:4]
+    if float(w.min()) < MIN_HALF_WIDTH_M or float(w.max()) > MAX_HALF_WIDTH_M:
+        row = int(np.argmin(w.min(axis=1)) if float(w.min()) < MIN_HALF_WIDTH_M
+                  else np.argmax(w.max(axis=1)))
+        raise TrackFormatError(
+            f"{where}: waypoint {row} has border distances right={w[row, 0]:.3g} m, left="
+            f"{w[row, 1]:.3g} m (accepted {MIN_HALF_WIDTH_M}-{MAX_HALF_WIDTH_M:g} m each; the "
+            "car is 0.3 m wide, the shipped tracks 1.1 m); check the width columns and units")
+
+
 def load_track(path: str | os.PathLike, name: str | None = None) -> Track:
     """Loads an F1TENTH centerline CSV (``# x_m, y_m, w_tr_right_m, w_tr_left_m``).
 
@@ -89,8 +155,9 @@ def load_track(path: str | os.PathLike, name: str | None = None) -> Track:
     Raises:
         TrackFormatError: on a missing file, a binary (non-text) file, a row with the
             wrong number of columns, non-numeric / NaN / inf values, non-positive widths,
-            too few points, coincident consecutive waypoints, or a gap (an open centerline
-            whose last point is far from its first, or missing rows).
+            too few points, coincident consecutive waypoints, a gap (an open centerline
+            whose last point is far from its first, or missing rows), or a geometry no
+            vehicle drives (:func:`check_track_geometry`: scale, spacing, size, width).
 
     Examples:
         >>> import tempfile, pathlib
@@ -154,6 +221,7 @@ def load_track(path: str | os.PathLike, name: str | None = None) -> Track:
         raise TrackFormatError(
             f"{path}: waypoints {bad} and {(bad + 1) % len(data)} coincide "
             "(zero-length segment); remove the duplicate row")
+    check_track_geometry(data, path)
     spacing = float(np.median(seg))
     if np.any(seg > MAX_GAP_RATIO * spacing):
         bad = int(np.argmax(seg))

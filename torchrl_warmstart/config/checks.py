@@ -1,0 +1,264 @@
+"""Value checks run before any work: one place per entry point, errors that name the key.
+
+The structured configs (:mod:`torchrl_warmstart.config.schema`) check keys and types;
+the problems check their own groups (``env``, ``solver``, ``expert``). What is left is
+here: ranges of the generic training values (learning rates, discount, soft-update rate,
+exploration noise, threads), flag combinations that mean nothing (``resume=true
+overwrite=true``), the top-level keys of the ``evaluate`` / ``frontier`` configs, and
+whether an output location can take the run's files at all (writable, enough room).
+
+Each check raises :class:`~torchrl_warmstart.errors.ConfigError` with the key, the value
+and the fix, so that a bad value is refused in the first second, not after an hour of
+expert data and behaviour cloning, and in this package's words, not torch's.
+
+Examples:
+    >>> check_train_values({"loss": {"gamma": 2.0}})
+    Traceback (most recent call last):
+    ...
+    torchrl_warmstart.errors.ConfigError: loss.gamma=2.0 must lie in [0, 1) ...
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from torchrl_warmstart.errors import ConfigError
+
+__all__ = ["check_train_values", "check_known_keys", "check_output_location", "check_threads",
+           "positive_int", "nonnegative_float", "probability", "REMOVED_KEYS",
+           "EVALUATE_KEYS", "FRONTIER_KEYS"]
+
+#: keys that no longer exist, and what to do instead (named when they are passed)
+REMOVED_KEYS = {
+    "device": ("the top-level `device` key was removed: it was never read. Training runs "
+               "on the CPU (the MPC solves dominate and are numpy/Fortran; the policy is a "
+               "small MLP). MPPI solves run on CUDA with solver.device=auto / "
+               "expert.device=auto (navigation); drop device=..."),
+}
+#: the top-level keys of ``conf/evaluate.yaml`` (and of the dict :func:`evaluate` takes)
+EVALUATE_KEYS = ("env", "solver", "warmstart", "tracks", "methods", "caps", "seeds",
+                 "checkpoint", "max_steps", "n_jobs", "threads", "fast_inference",
+                 "progress_bar", "save_records", "output_dir", "overwrite")
+#: the top-level keys of ``conf/frontier.yaml``
+FRONTIER_KEYS = ("env", "solver", "warmstart", "methods", "checkpoint", "fast_inference",
+                 "seed", "tracks", "caps", "max_steps", "candidate", "baseline",
+                 "reference_cap", "anytime", "threads", "progress_bar", "output_dir")
+
+
+def _get(c: Mapping, key: str) -> Any:
+    node: Any = c
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _number(c: Mapping, key: str) -> float | None:
+    v = _get(c, key)
+    if v is None:
+        return None
+    if isinstance(v, bool):
+        raise ConfigError(f"{key}={v!r} must be a number")
+    try:
+        out = float(v)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{key}={v!r} must be a number") from err
+    if not math.isfinite(out):
+        raise ConfigError(f"{key}={v!r} must be a finite number")
+    return out
+
+
+#: (key, low, high, low inclusive, high inclusive, why)
+_RANGES = (
+    ("loss.gamma", 0.0, 1.0, True, False, "the discount of the critic's TD target"),
+    ("loss.tau", 0.0, 1.0, False, True, "the soft-update rate of the target networks"),
+    ("loss.actor_lr", 0.0, math.inf, False, False, "a learning rate"),
+    ("loss.critic_lr", 0.0, math.inf, False, False, "a learning rate"),
+    ("bc.lr", 0.0, math.inf, False, False, "a learning rate"),
+    ("collector.exploration_sigma_init", 0.0, math.inf, True, False,
+     "a noise std in units of the control bounds"),
+    ("collector.exploration_sigma_end", 0.0, math.inf, True, False,
+     "a noise std in units of the control bounds"),
+    ("collector.utd_ratio", 0.0, math.inf, False, False, "gradient updates per frame"),
+    ("collector.init_random_frames", 0.0, math.inf, True, False, "a frame count"),
+    ("collector.critic_warmup_frames", 0.0, math.inf, True, False, "a frame count"),
+)
+
+
+def _interval(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+    if math.isinf(hi):
+        return f"> {lo:g}" if not lo_in else f">= {lo:g}"
+    return f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def check_train_values(c: Mapping) -> None:
+    """Ranges of the generic training values, and the run flags; raises :class:`ConfigError`.
+
+    Checked: ``loss.gamma`` in [0, 1), ``loss.tau`` in (0, 1], learning rates > 0,
+    exploration stds >= 0, ``collector.utd_ratio`` > 0, ``threads`` >= 1, the removed
+    ``device`` key, and ``resume=true`` with ``overwrite=true`` (refused: one continues
+    the run, the other deletes it).
+
+    Examples:
+        >>> check_train_values({"loss": {"gamma": 0.9, "tau": 0.005}, "threads": 1})
+        >>> check_train_values({"threads": 0})
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.errors.ConfigError: threads=0 must be an integer >= 1 ...
+    """
+    for key, msg in REMOVED_KEYS.items():
+        if key in c:
+            raise ConfigError(f"{key}={c[key]!r}: {msg}")
+    if c.get("resume") and c.get("overwrite"):
+        raise ConfigError("resume=true and overwrite=true contradict each other (resume "
+                          "continues the run in this directory, overwrite deletes it and "
+                          "starts over); pass only one of them")
+    for key, lo, hi, lo_in, hi_in, why in _RANGES:
+        v = _number(c, key)
+        if v is None:
+            continue
+        ok = (v >= lo if lo_in else v > lo) and (v <= hi if hi_in else v < hi)
+        if not ok:
+            raise ConfigError(f"{key}={_get(c, key)!r} must lie in "
+                              f"{_interval(lo, hi, lo_in, hi_in)} ({why})")
+    if "threads" in c:
+        check_threads(c["threads"])
+
+
+def check_threads(value: Any) -> int:
+    """``threads`` (torch intra-op threads) as an int >= 1, else :class:`ConfigError`.
+
+    Examples:
+        >>> check_threads(2)
+        2
+    """
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(f"threads={value!r} must be an integer >= 1 (torch intra-op threads; "
+                          "1 keeps parallel jobs from oversubscribing the cores)")
+    return value
+
+
+# ----------------------------------------------------------------------------- argparse types
+def positive_int(text: str) -> int:
+    """argparse ``type=``: an integer >= 1 (argparse names the option in its error).
+
+    Examples:
+        >>> positive_int("3")
+        3
+    """
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be >= 1")
+    return v
+
+
+def nonnegative_float(text: str) -> float:
+    """argparse ``type=``: a finite number >= 0.
+
+    Examples:
+        >>> nonnegative_float("1e-5")
+        1e-05
+    """
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number >= 0")
+    return v
+
+
+def probability(text: str) -> float:
+    """argparse ``type=``: a quantile in [0, 1].
+
+    Examples:
+        >>> probability("0.5")
+        0.5
+    """
+    import argparse
+
+    v = nonnegative_float(text)
+    if v > 1:
+        raise argparse.ArgumentTypeError(f"{text} must lie in [0, 1] (a quantile)")
+    return v
+
+
+def check_known_keys(c: Mapping, allowed: Iterable[str], command: str) -> None:
+    """Refuses top-level keys a command does not read (``evaluate +bogus=1``).
+
+    Examples:
+        >>> check_known_keys({"tracks": [], "bogus": 1}, ("tracks",), "evaluate")
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.errors.ConfigError: unknown config key(s) ['bogus'] for evaluate ...
+    """
+    allowed = tuple(allowed)
+    unknown = sorted(str(k) for k in c if k not in allowed and k != "hydra")
+    if unknown:
+        raise ConfigError(f"unknown config key(s) {unknown} for {command} (a typo, or a key "
+                          f"of another command?); {command} reads: {sorted(allowed)}")
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path
+    while not p.exists() and not p.is_symlink():
+        if p.parent == p:
+            break
+        p = p.parent
+    return p
+
+
+def check_output_location(path: str | os.PathLike, key: str, need_bytes: int = 0,
+                          is_file: bool = False) -> None:
+    """Whether ``path`` (a directory, or a file with ``is_file``) can be written, before work.
+
+    Nothing is created: the nearest existing ancestor must be a writable directory (or
+    ``path`` itself an existing writable directory / file), and its file system must have
+    ``need_bytes`` free. ``key`` names the setting in the error (``hydra.run.dir``,
+    ``output_dir``, ``--out``).
+
+    Raises:
+        ConfigError: ``path`` lies under a regular file, is a directory where a file is
+            wanted (or the reverse), is not writable (permissions, read-only file system),
+            or its file system lacks room.
+
+    Examples:
+        >>> import tempfile
+        >>> check_output_location(tempfile.mkdtemp() + "/run", "hydra.run.dir", need_bytes=1)
+    """
+    path = Path(path).expanduser()
+    if path.exists():
+        if is_file and path.is_dir():
+            raise ConfigError(f"{key}={str(path)!r} is a directory; give a file name "
+                              f"(e.g. {key}={path / 'policy.onnx'})")
+        if not is_file and not path.is_dir():
+            raise ConfigError(f"{key}={str(path)!r} is a file, not a directory; choose "
+                              "another location")
+    base = _existing_ancestor(path)
+    if base != path and not base.is_dir():
+        raise ConfigError(f"{key}={str(path)!r} cannot be created: {str(base)!r} is a file, "
+                          "not a directory; choose another location")
+    probe = base if base.is_dir() else base.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{key}={str(path)!r} is not writable ({str(probe)!r} is read-only "
+                          "or not yours); choose a writable location")
+    if need_bytes > 0:
+        try:
+            free = shutil.disk_usage(probe).free
+        except OSError:
+            return
+        if free < need_bytes:
+            raise ConfigError(f"{key}={str(path)!r}: its file system has {free / 2**20:.1f} MiB "
+                              f"free, the run writes about {need_bytes / 2**20:.1f} MiB; free "
+                              "some space or choose another location")

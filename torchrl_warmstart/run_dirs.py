@@ -1,0 +1,209 @@
+"""Where a command's files go, and what happens when its directory is not empty.
+
+Every Hydra entry point (``train``, ``evaluate``, ``frontier``, ``reproduce``) runs with
+``hydra.output_subdir: null`` and a console-only ``hydra/job_logging``, so Hydra itself
+writes nothing into the output directory. Once the command has accepted its directory
+(config valid, lock held, no run there that it would relabel), :func:`accept_output_dir`
+writes Hydra's record (``.hydra/config.yaml``, ``hydra.yaml``, ``overrides.yaml``) and
+starts the log file ``<job name>.log`` there. A refused command therefore leaves the
+record of the run it was refused from exactly as it was.
+
+- :func:`start_over` empties a run directory for ``overwrite=true`` (every file of the old
+  run, its TensorBoard / wandb / CSV logs included; the lock stays);
+- :func:`refuse_line` is the one line a refused re-run prints, naming ``resume=true``,
+  ``fork=true`` and ``overwrite=true``;
+- :func:`cli_errors` turns a :class:`~torchrl_warmstart.errors.ConfigError` (or a lock /
+  file-system error) of an entry point into ``error: ...`` on stderr and exit status 2,
+  without a traceback;
+- :class:`MultirunPreflight` (a Hydra callback of ``conf/train.yaml``) checks the run
+  directory of every job of a ``-m`` sweep before the first one starts;
+- :func:`report_output_dir` prints the last line of every command: where its files are.
+
+Example:
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> (d / "old.txt").write_text("x") and None
+    >>> start_over(d)
+    >>> sorted(p.name for p in d.iterdir())
+    []
+"""
+from __future__ import annotations
+
+import functools
+import logging
+import shutil
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+from hydra.experimental.callback import Callback
+
+from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.errors import ConfigError
+
+__all__ = ["accept_output_dir", "start_over", "refuse_line", "cli_errors",
+           "report_output_dir", "MultirunPreflight", "RunExistsError", "KEEP_ON_OVERWRITE"]
+
+log = get_logger(__name__)
+
+#: what ``overwrite=true`` keeps: the run lock (held by the process that deletes the rest)
+KEEP_ON_OVERWRITE = frozenset({".lock"})
+_LOG_FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
+_file_handler: logging.Handler | None = None
+
+
+class RunExistsError(ConfigError):
+    """The run directory already holds a run and neither resume, fork nor overwrite was given."""
+
+
+def refuse_line(run_dir: str | Path, what: str = "a run") -> str:
+    """The one line a re-run into an existing run directory prints.
+
+    Examples:
+        >>> "fork=true" in refuse_line("runs/x")
+        True
+    """
+    return (f"{run_dir} already holds {what}: pass resume=true to continue it, fork=true "
+            "(with resume=true) to start a new run beside it with a changed config, or "
+            "overwrite=true to delete it and start over")
+
+
+def start_over(run_dir: str | Path) -> None:
+    """Deletes everything in ``run_dir`` but :data:`KEEP_ON_OVERWRITE` (``overwrite=true``).
+
+    Symbolic links (the ``expert_data`` link to the shared dataset) are removed, never
+    followed: the shared expert data stays.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        return
+    for p in run_dir.iterdir():
+        if p.name in KEEP_ON_OVERWRITE:
+            continue
+        if p.is_symlink() or not p.is_dir():
+            p.unlink(missing_ok=True)
+        else:
+            shutil.rmtree(p)
+    log.info("overwrite=true: emptied %s", run_dir)
+
+
+def _hydra_cfg():
+    from hydra.core.hydra_config import HydraConfig
+
+    return HydraConfig.get() if HydraConfig.initialized() else None
+
+
+def accept_output_dir(output_dir: str | Path, task_cfg: Any = None) -> None:
+    """Writes Hydra's record and starts the log file in ``output_dir`` (inside a Hydra run).
+
+    Call it once the command has accepted the directory; outside a Hydra run (tests,
+    library use) it does nothing.
+
+    Args:
+        output_dir: the command's output directory.
+        task_cfg: the composed task config (``.hydra/config.yaml``); None: not written.
+    """
+    global _file_handler
+    from omegaconf import OmegaConf
+
+    hc = _hydra_cfg()
+    if hc is None:
+        return
+    out = Path(output_dir)
+    rec = out / ".hydra"
+    rec.mkdir(parents=True, exist_ok=True)
+    if task_cfg is not None:
+        atomic_write(rec / "config.yaml", lambda p: OmegaConf.save(task_cfg, p))
+    atomic_write(rec / "hydra.yaml", lambda p: OmegaConf.save(OmegaConf.create({"hydra": hc}), p))
+    atomic_write(rec / "overrides.yaml", lambda p: OmegaConf.save(hc.overrides.task, p))
+    root = logging.getLogger()
+    if _file_handler is not None:  # a sequential multirun: one log per job
+        root.removeHandler(_file_handler)
+        _file_handler.close()
+    _file_handler = logging.FileHandler(out / f"{hc.job.name}.log")
+    _file_handler.setFormatter(logging.Formatter(_LOG_FORMAT))
+    root.addHandler(_file_handler)
+
+
+def report_output_dir(path: str | Path, what: str = "output directory") -> None:
+    """The last line of every command: where its files are (absolute)."""
+    sys.stdout.write(f"{what}: {Path(path).resolve()}\n")
+    sys.stdout.flush()
+
+
+def cli_errors(main: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorates a task function: a refusal becomes ``error: <message>`` and exit status 2.
+
+    :class:`ConfigError` (bad config, existing run), a held run lock, and file-system
+    errors (``OSError``: read-only, full, a file in the way) are printed as one line on
+    stderr, without a traceback; anything else propagates (a bug: the traceback helps).
+    """
+    from torchrl_warmstart.run_lock import RunLockedError
+
+    @functools.wraps(main)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return main(*args, **kwargs)
+        except (ConfigError, RunLockedError, OSError) as err:
+            msg = str(err) if not isinstance(err, OSError) or isinstance(err, FileNotFoundError) \
+                else f"{err.strerror or err}: {err.filename or ''}".rstrip(": ")
+            sys.stderr.write(f"error: {msg}\n")
+            sys.stderr.flush()
+            sys.exit(2)
+
+    return wrapped
+
+
+def _job_dirs(config: Any) -> list[tuple[Path, Any]]:
+    """The (run directory, composed config) of every job of the sweep in ``config``."""
+    from hydra import compose
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from omegaconf import OmegaConf
+
+    h = config.hydra
+    params = [f"{k}={v}" for k, v in (h.sweeper.get("params") or {}).items()]
+    parsed = OverridesParser.create().parse_overrides(params + list(h.overrides.task))
+    jobs = [j for batch in BasicSweeper.split_arguments(parsed, None) for j in batch]
+    out = []
+    for i, job in enumerate(jobs):
+        cfg = compose(h.job.config_name, overrides=list(job), return_hydra_config=True)
+        OmegaConf.update(cfg, "hydra.job.num", i, force_add=True)
+        OmegaConf.update(cfg, "hydra.job.id", str(i), force_add=True)
+        sweep = cfg.hydra.sweep
+        out.append((Path(str(sweep.dir)) / str(sweep.subdir), cfg))
+    return out
+
+
+class MultirunPreflight(Callback):
+    """Before a ``-m`` sweep of ``train`` starts any job: every job's run directory.
+
+    A job whose directory holds a run (``run_state.json``) without ``resume=true`` or
+    ``overwrite=true`` would be refused only when its turn comes (after the others ran);
+    this refuses the whole sweep up front, with one line listing those directories.
+    A sweep it cannot expand (a glob over a config group, a custom sweeper) is left to the
+    per-job check.
+    """
+
+    def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
+        from torchrl_warmstart.train import STATE_FILE
+
+        try:
+            jobs = _job_dirs(config)
+        except Exception as err:  # noqa: BLE001 - the per-job check still refuses
+            log.debug("multirun preflight skipped: %s", err)
+            return
+        taken = [str(d) for d, cfg in jobs if (d / STATE_FILE).is_file()
+                 and not cfg.get("resume") and not cfg.get("overwrite")]
+        both = [str(d) for d, cfg in jobs if cfg.get("resume") and cfg.get("overwrite")]
+        if both:
+            sys.stderr.write("error: resume=true and overwrite=true contradict each other; "
+                             "pass only one of them\n")
+            sys.exit(2)
+        if taken:
+            sys.stderr.write(f"error: {len(taken)} of the {len(jobs)} jobs' run directories "
+                             f"already hold a run ({', '.join(taken)}); no job was started. "
+                             "Pass resume=true to continue them, fork=true (with resume=true) "
+                             "to start new runs beside them with a changed config, or "
+                             "overwrite=true to delete them and start over\n")
+            sys.exit(2)
