@@ -166,8 +166,10 @@ def _job_dirs(config: Any) -> list[tuple[Path, Any]]:
     parsed = OverridesParser.create().parse_overrides(params + list(h.overrides.task))
     jobs = [j for batch in BasicSweeper.split_arguments(parsed, None) for j in batch]
     out = []
+    hydra_overrides = list(h.overrides.hydra)  # hydra.sweep.dir=..., hydra/launcher=...
     for i, job in enumerate(jobs):
-        cfg = compose(h.job.config_name, overrides=list(job), return_hydra_config=True)
+        cfg = compose(h.job.config_name, overrides=hydra_overrides + list(job),
+                      return_hydra_config=True)
         OmegaConf.update(cfg, "hydra.job.num", i, force_add=True)
         OmegaConf.update(cfg, "hydra.job.id", str(i), force_add=True)
         sweep = cfg.hydra.sweep
