@@ -34,6 +34,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_warmstart._logging import atomic_write, get_logger
 from torchrl_warmstart.builders import ConfigError
 from torchrl_warmstart.executors import TaskExecutor, make_executor
+from torchrl_warmstart.run_dirs import cli_errors, report_output_dir
 from torchrl_warmstart.run_info import config_hash, run_metadata
 
 __all__ = ["Job", "LAUNCHERS", "plan_jobs", "run_jobs", "make_launcher", "reproduce", "main"]
@@ -231,10 +232,12 @@ def reproduce(cfg: DictConfig | dict) -> dict:
 
 
 @hydra.main(config_path="../conf", config_name="reproduce", version_base="1.3")
+@cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     rec = reproduce(cfg)
+    report_output_dir(cfg.out_dir)
     if any(j["status"] == "failed" for j in rec.get("jobs", [])):
         sys.exit(1)
 
