@@ -37,8 +37,8 @@ hydra:
   job:
     chdir: false
   # .hydra/ and the log are written by the command once it accepts the run directory
-  # (a refused re-run leaves the old run's record untouched): torchrl_warmstart/run_dirs.py
+  # (a refused re-run leaves the old run's record untouched): torchrl_warmstart/infra/run_dirs.py
   output_subdir: null
   callbacks:
     preflight:   # a -m sweep checks every job's run directory before starting any
-      _target_: torchrl_warmstart.run_dirs.MultirunPreflight
+      _target_: torchrl_warmstart.infra.run_dirs.MultirunPreflight

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.export import main as export_main
 from torchrl_warmstart.learning.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_warmstart.learning.policy import make_policy
@@ -157,7 +157,7 @@ def _circle_csv(path, radius=30.0, n=400, width=1.1, scale=1.0):
     ({"width": 1e-9}, r"border distances right=1e-09 m"),
 ])
 def test_tracks_no_vehicle_drives_are_refused_naming_the_file(tmp_path, kw, match):
-    from torchrl_warmstart.tracks.io import TrackFormatError, load_track
+    from torchrl_warmstart.problems.path_tracking.tracks.io import TrackFormatError, load_track
 
     f = _circle_csv(tmp_path / "bad_centerline.csv", **kw)
     with pytest.raises(TrackFormatError, match=match) as info:
@@ -166,14 +166,14 @@ def test_tracks_no_vehicle_drives_are_refused_naming_the_file(tmp_path, kw, matc
 
 
 def test_a_sane_circle_still_loads(tmp_path):
-    from torchrl_warmstart.tracks.io import load_track
+    from torchrl_warmstart.problems.path_tracking.tracks.io import load_track
 
     assert load_track(_circle_csv(tmp_path / "ok_centerline.csv")).length > 180
 
 
 # ----------------------------------------------------------------------------- maps (10)
 def _map_dict(name="straight_0"):
-    from torchrl_warmstart.maps.io import get_map, map_to_dict
+    from torchrl_warmstart.problems.navigation.maps.io import get_map, map_to_dict
 
     return map_to_dict(get_map(name))
 
@@ -185,7 +185,7 @@ def _write(tmp_path, d):
 
 
 def test_a_wall_across_the_road_is_refused(tmp_path):
-    from torchrl_warmstart.maps.io import MapFormatError, load_map
+    from torchrl_warmstart.problems.navigation.maps.io import MapFormatError, load_map
 
     d = _map_dict()
     hw = d["road"]["half_width"]
@@ -197,7 +197,7 @@ def test_a_wall_across_the_road_is_refused(tmp_path):
 
 
 def test_a_spawn_whose_vehicle_disc_touches_an_obstacle_is_refused(tmp_path):
-    from torchrl_warmstart.maps.io import MapFormatError, load_map
+    from torchrl_warmstart.problems.navigation.maps.io import MapFormatError, load_map
 
     d = _map_dict()
     x, y, _ = d["spawns"][0]
@@ -208,7 +208,7 @@ def test_a_spawn_whose_vehicle_disc_touches_an_obstacle_is_refused(tmp_path):
 
 
 def test_a_goal_disc_covering_a_spawn_is_refused(tmp_path):
-    from torchrl_warmstart.maps.io import MapFormatError, load_map
+    from torchrl_warmstart.problems.navigation.maps.io import MapFormatError, load_map
 
     d = _map_dict()
     d["goal"]["radius"] = float(np.hypot(*(np.array(d["spawns"][0][:2])
@@ -218,7 +218,7 @@ def test_a_goal_disc_covering_a_spawn_is_refused(tmp_path):
 
 
 def test_every_shipped_map_passes_the_disc_checks():
-    from torchrl_warmstart.maps.io import check_map_for_vehicle, get_map, list_maps
+    from torchrl_warmstart.problems.navigation.maps.io import check_map_for_vehicle, get_map, list_maps
 
     for name in list_maps():
         check_map_for_vehicle(get_map(name), 1.0, name)

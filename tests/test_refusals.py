@@ -13,7 +13,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from torchrl_warmstart.config import load_group
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.checkpoint import load_checkpoint, load_policy, save_checkpoint
 from torchrl_warmstart.learning.policy import make_policy
 from torchrl_warmstart.train import run_training
@@ -178,9 +178,9 @@ def test_random_bytes_checkpoint_error_has_no_torch_advice(tmp_path):
 
 # ----------------------------------------------------------------------------- solver guesses (11)
 def test_complex_and_bool_guesses_are_refused():
-    from torchrl_warmstart.mpc import PathTrackingQuery
+    from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
     from torchrl_warmstart.problems import make_problem
-    from torchrl_warmstart.tracks.registry import get_track
+    from torchrl_warmstart.problems.path_tracking.tracks.registry import get_track
 
     problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
     solver = problem.make_solver(budget=5)

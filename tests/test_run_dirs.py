@@ -14,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from torchrl_warmstart.config import load_group
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.checkpoint import save_checkpoint
 from torchrl_warmstart.learning.policy import make_policy
 from torchrl_warmstart.train import run_training
@@ -149,7 +149,7 @@ def test_overwrite_leaves_nothing_of_the_old_run_before_the_new_one_starts(tmp_p
 
 
 def test_start_over_keeps_only_the_lock(tmp_path):
-    from torchrl_warmstart.run_dirs import start_over
+    from torchrl_warmstart.infra.run_dirs import start_over
 
     (tmp_path / ".lock").write_text("")
     (tmp_path / "a" / "b").mkdir(parents=True)

@@ -2,7 +2,7 @@
 
 For every (scene, method, cap, seed) and each of the scene's starts (one lap of a track;
 every spawn of a map) one episode is driven by the one runner
-(:func:`torchrl_warmstart.runner.run_episode`). A cap is the solver's budget: COBYLA's
+(:func:`torchrl_warmstart.problems.runner.run_episode`). A cap is the solver's budget: COBYLA's
 evaluation cap, MPPI's sample count. Everything is validated before the first episode
 (scene names, method names, caps, seeds, the checkpoint and its fit to the env), each
 episode's result is written as soon as it finishes, and re-running the same command in
@@ -29,14 +29,16 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
-from torchrl_warmstart.learning.pretrained import is_pretrained, pretrained_card, resolve_checkpoint
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.learning.pretrained import (is_pretrained, pretrained_card,
+                                                   resolve_checkpoint)
 from torchrl_warmstart.problems import Episode, Problem, make_problem
-from torchrl_warmstart.run_dirs import accept_output_dir, cli_errors, report_output_dir
-from torchrl_warmstart.run_info import config_hash, run_metadata
-from torchrl_warmstart.runner import run_episode
-from torchrl_warmstart.warmstarts import WARMSTARTS, load_learned, make_warmstart
+from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
+from torchrl_warmstart.infra.run_dirs import accept_output_dir, cli_errors, report_output_dir
 
 __all__ = ["evaluate", "validate_evaluation", "episode_stem", "main"]
 
@@ -244,7 +246,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     key_cfg.pop("checkpoint_sha256", None)
     key = config_hash(key_cfg)
     jobs = [(t, m, cap, s) for t in scenes for cap in caps for m in methods for s in seeds]
-    from torchrl_warmstart.eval_dirs import claim_output_dir
+    from torchrl_warmstart.infra.eval_dirs import claim_output_dir
 
     claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")))
     if on_accept is not None:
@@ -253,7 +255,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
              ", ".join(scenes))
     n_jobs = int(c.get("n_jobs", 1))
     if n_jobs > 1:  # worker processes that die with this one (kill -9 leaves no orphan)
-        from torchrl_warmstart.executors import LocalExecutor
+        from torchrl_warmstart.infra.executors import LocalExecutor
 
         with LocalExecutor(min(n_jobs, len(jobs))) as ex:
             done = dict(ex.map_unordered(_indexed_job, [

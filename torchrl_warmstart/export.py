@@ -68,7 +68,8 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from torchrl_warmstart._logging import atomic_write, get_logger
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.config.checks import nonnegative_float, positive_int
 from torchrl_warmstart.learning.checkpoint import load_policy
 from torchrl_warmstart.learning.policy import WarmStartMLP
@@ -322,7 +323,7 @@ def _check_out(checkpoint: str, out: str, force: bool) -> None:
     """Refuses an ``--out`` that is the checkpoint, exists (without ``--force``) or cannot be
     written; raises ``ValueError`` (printed as one ``error:`` line)."""
     from torchrl_warmstart.config.checks import check_output_location
-    from torchrl_warmstart.errors import ConfigError
+    from torchrl_warmstart.infra.errors import ConfigError
     from torchrl_warmstart.learning.pretrained import resolve_checkpoint
 
     src, dst = resolve_checkpoint(checkpoint), Path(out)

@@ -7,7 +7,7 @@ exploration noise, threads), flag combinations that mean nothing (``resume=true
 overwrite=true``), the top-level keys of the ``evaluate`` / ``frontier`` configs, and
 whether an output location can take the run's files at all (writable, enough room).
 
-Each check raises :class:`~torchrl_warmstart.errors.ConfigError` with the key, the value
+Each check raises :class:`~torchrl_warmstart.infra.errors.ConfigError` with the key, the value
 and the fix, so that a bad value is refused in the first second, not after an hour of
 expert data and behaviour cloning, and in this package's words, not torch's.
 
@@ -15,7 +15,7 @@ Examples:
     >>> check_train_values({"loss": {"gamma": 2.0}})
     Traceback (most recent call last):
     ...
-    torchrl_warmstart.errors.ConfigError: loss.gamma=2.0 must lie in [0, 1) ...
+    torchrl_warmstart.infra.errors.ConfigError: loss.gamma=2.0 must lie in [0, 1) ...
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ import shutil
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["check_train_values", "check_known_keys", "check_output_location", "check_threads",
            "positive_int", "nonnegative_float", "probability", "REMOVED_KEYS",
@@ -108,7 +108,7 @@ def check_train_values(c: Mapping) -> None:
         >>> check_train_values({"threads": 0})
         Traceback (most recent call last):
         ...
-        torchrl_warmstart.errors.ConfigError: threads=0 must be an integer >= 1 ...
+        torchrl_warmstart.infra.errors.ConfigError: threads=0 must be an integer >= 1 ...
     """
     for key, msg in REMOVED_KEYS.items():
         if key in c:
@@ -201,7 +201,7 @@ def check_known_keys(c: Mapping, allowed: Iterable[str], command: str) -> None:
         >>> check_known_keys({"tracks": [], "bogus": 1}, ("tracks",), "evaluate")
         Traceback (most recent call last):
         ...
-        torchrl_warmstart.errors.ConfigError: unknown config key(s) ['bogus'] for evaluate ...
+        torchrl_warmstart.infra.errors.ConfigError: unknown config key(s) ['bogus'] for evaluate ...
     """
     allowed = tuple(allowed)
     unknown = sorted(str(k) for k in c if k not in allowed and k != "hydra")

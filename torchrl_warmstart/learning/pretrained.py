@@ -28,8 +28,9 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "check_publish_name", "publish_pretrained",
@@ -177,7 +178,7 @@ def check_publish_name(name: str, root: str | os.PathLike | None = None,
         >>> check_publish_name("../escaped")
         Traceback (most recent call last):
         ...
-        torchrl_warmstart.errors.ConfigError: policy name '../escaped' is not a plain identifier ...
+        torchrl_warmstart.infra.errors.ConfigError: policy name '../escaped' is not a plain identifier ...
     """
     if not isinstance(name, str) or not name.isidentifier() or not name.isascii():
         raise ConfigError(f"policy name {name!r} is not a plain identifier (letters, digits and "

@@ -1,6 +1,6 @@
 # Hydra's default job logging without its file handler: the entry points start the log
 # file (<output dir>/<job name>.log) themselves once the run is accepted
-# (torchrl_warmstart/run_dirs.py accept_output_dir), so a refused command writes nothing
+# (torchrl_warmstart/infra/run_dirs.py accept_output_dir), so a refused command writes nothing
 # into an existing run directory.
 version: 1
 formatters:
