@@ -139,6 +139,10 @@ def test_cli_smoke_experiment_runs(tmp_path):
     res = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600,
                          cwd=Path(CONF).parent)
     assert res.returncode == 0, res.stderr[-3000:]
+    # issue 20.4: it says where everything went, and Hydra's record is inside the run directory
+    assert res.stdout.strip().splitlines()[-1] == f"run directory: {(tmp_path / 'cli').resolve()}"
+    assert (tmp_path / "cli" / ".hydra" / "overrides.yaml").is_file()
+    assert (tmp_path / "cli" / "train.log").is_file()
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
     assert summary["ablation"] == "no_dagger"
     assert summary["rl"]["dagger_queries"] == 0  # lambda = 1: the gate never asks the expert
