@@ -38,7 +38,8 @@ from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
-from torchrl_warmstart.infra.run_dirs import accept_output_dir, cli_errors, report_output_dir
+from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
+                                              command_output_dir, report_output_dir)
 
 __all__ = ["evaluate", "validate_evaluation", "episode_stem", "main"]
 
@@ -287,13 +288,11 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 @cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
-    from hydra.core.hydra_config import HydraConfig
-
     from torchrl_warmstart.config.checks import check_threads
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     torch.set_num_threads(check_threads(cfg.get("threads", 1)))
-    out = HydraConfig.get().runtime.output_dir  # = output_dir (a multirun: the job's dir)
+    out = command_output_dir(cfg)  # output_dir, else hydra.run.dir (a multirun: the job's)
     evaluate(cfg, out, on_accept=lambda d: accept_output_dir(d, cfg))
     report_output_dir(out)
 

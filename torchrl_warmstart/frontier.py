@@ -62,7 +62,8 @@ from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.config.warmstarts import make_warmstart
 from torchrl_warmstart.infra.run_info import run_metadata
-from torchrl_warmstart.infra.run_dirs import accept_output_dir, cli_errors, report_output_dir
+from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
+                                              command_output_dir, report_output_dir)
 
 __all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
            "validate_frontier", "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]
@@ -382,13 +383,11 @@ def _print_summary(result: Mapping) -> None:
 @cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: prints both tables and the headline."""
-    from hydra.core.hydra_config import HydraConfig
-
     from torchrl_warmstart.config.checks import check_threads
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     torch.set_num_threads(check_threads(cfg.get("threads", 1)))
-    out = HydraConfig.get().runtime.output_dir  # = output_dir (a multirun: the job's dir)
+    out = command_output_dir(cfg)  # output_dir, else hydra.run.dir (a multirun: the job's)
     _print_summary(run_frontier(cfg, out, on_accept=lambda d: accept_output_dir(d, cfg)))
     report_output_dir(out)
 

@@ -42,7 +42,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 
-__all__ = ["accept_output_dir", "start_over", "refuse_line", "cli_errors",
+__all__ = ["accept_output_dir", "command_output_dir", "start_over", "refuse_line", "cli_errors",
            "report_output_dir", "MultirunPreflight", "RunExistsError", "KEEP_ON_OVERWRITE"]
 
 log = get_logger(__name__)
@@ -92,6 +92,17 @@ def _hydra_cfg():
     from hydra.core.hydra_config import HydraConfig
 
     return HydraConfig.get() if HydraConfig.initialized() else None
+
+
+def command_output_dir(cfg: Any) -> str:
+    """The output directory of an ``evaluate`` / ``frontier`` run: ``output_dir`` when it is
+    given on the command line, else Hydra's run directory (``hydra.run.dir``, whose default
+    is ``${output_dir}``; a multirun job's own directory)."""
+    hc = _hydra_cfg()
+    if hc is None:
+        return str(cfg.output_dir)
+    given = any(str(o).split("=", 1)[0].lstrip("+~") == "output_dir" for o in hc.overrides.task)
+    return str(cfg.output_dir) if given else str(hc.runtime.output_dir)
 
 
 def accept_output_dir(output_dir: str | Path, task_cfg: Any = None) -> None:

@@ -95,8 +95,9 @@ class NavigationProblem(Problem):
     def validate(self) -> None:
         # the solver groups first: another problem's solver would list all its keys as unknown
         if self.solver_cfg.get("name", "mppi") != "mppi":
-            raise ConfigError(f"solver={self.solver_cfg['name']} does not fit the {self.name} "
-                              f"problem (env={self.default_env_group}): its solver is MPPI; use "
+            raise ConfigError(f"solver={self.solver_cfg['name']} is not a navigation solver: it "
+                              f"does not fit the {self.name} problem (env="
+                              f"{self.default_env_group}), whose solver is MPPI; use "
                               "solver=mppi (and expert=mppi), or the env of that solver (e.g. "
                               "env=f1tenth for solver=cobyla)")
         if self.expert_cfg.get("name", "mppi") != "mppi":

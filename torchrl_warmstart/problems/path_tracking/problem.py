@@ -94,8 +94,9 @@ class PathTrackingProblem(Problem):
     def validate(self) -> None:
         # the solver group first: another problem's solver would list all its keys as unknown
         if self.solver_cfg.get("name", "cobyla") != "cobyla":
-            raise ConfigError(f"solver={self.solver_cfg['name']} does not fit the {self.name} "
-                              f"problem (env={self.default_env_group}): its solver is COBYLA; "
+            raise ConfigError(f"solver={self.solver_cfg['name']} is not a path-tracking solver: "
+                              f"it does not fit the {self.name} problem (env="
+                              f"{self.default_env_group}), whose solver is COBYLA; "
                               "use solver=cobyla (and expert=cobyla), or the env of that solver "
                               "(e.g. env=nav for solver=mppi)")
         check_keys(self.env_cfg, ENV_KEYS, "env")
