@@ -39,6 +39,9 @@ def test_frontier_command_writes_consistent_tables(tmp_path):
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "speed-up at equal quality" in proc.stdout
+    # issue 20.4: the last line says where it wrote, and Hydra's record is there too
+    assert proc.stdout.strip().splitlines()[-1] == f"output directory: {out.resolve()}"
+    assert (out / ".hydra" / "overrides.yaml").is_file()
 
     result = json.loads((out / "frontier.json").read_text())
     assert result["meta"]["seed"] == 0 and result["meta"]["versions"]["torchrl"]
