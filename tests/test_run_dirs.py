@@ -202,13 +202,18 @@ def test_evaluate_puts_hydra_files_in_its_output_dir_and_says_where(tmp_path):
     assert res.stdout.strip().splitlines()[-1] == f"output directory: {out.resolve()}"
 
 
-def test_reproduce_and_calibrate_say_where_they_write(tmp_path):
+def test_reproduce_says_where_it_writes(tmp_path):
     res = _cli("reproduce", f"out_dir={tmp_path / 'rep'}", "dry_run=true", cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip().splitlines()[-1] == f"output directory: {(tmp_path / 'rep').resolve()}"
+
+
+def test_calibrate_says_where_it_writes(tmp_path, capsys):
+    from torchrl_warmstart.calibrate import main
+
     out = tmp_path / "cal" / "calibration.json"
-    res = _cli("calibrate", "--tracks", "generated_0", "--states", "2", "--expert-cap", "20",
-               "--out", str(out), cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
+    assert main(["--tracks", "generated_0", "--states", "2", "--expert-cap", "20",
+                 "--out", str(out)]) == 0
     assert json.loads(out.read_text())["states_per_track"] == 2
-    assert res.stdout.strip().splitlines()[-1] == f"output directory: {out.parent.resolve()}"
+    assert capsys.readouterr().out.strip().splitlines()[-1] == \
+        f"output directory: {out.parent.resolve()}"
