@@ -58,6 +58,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.config.warmstarts import make_warmstart
@@ -116,7 +117,8 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
     for track in tracks:
         for method, policy in policies.items():
             for cap in c["caps"]:
-                solver = problem.make_solver(budget=int(cap))
+                solver = problem.make_solver(budget=int(cap), **start_solver_overrides(
+                    problem.solver_cfg.get("stop"), method))
                 env = problem.make_env([track], seed=seed, solver=solver)
                 lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),
                                   meta={"track": track.name, "method": method, "cap": int(cap),

@@ -301,6 +301,10 @@ class CobylaSolver(SymmetricBounds):
         self.backend = backend
         self.rhobeg = float(rhobeg)
         self.rhoend = float(rhoend)
+        # a rule may set the trust radii (Converge) and read per-solve settings (reset(query))
+        self.rhobeg = float(getattr(self.stop, "rhobeg", self.rhobeg))
+        self.rhoend = float(getattr(self.stop, "rhoend", self.rhoend))
+        self._rule_reset = getattr(self.stop, "reset", None)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
         # built on first use and rebuilt when the settings change (nlopt objects do not pickle)
         self._backend: _Backend | None = None
@@ -363,6 +367,8 @@ class CobylaSolver(SymmetricBounds):
         best_z[:] = z0
         cap = self.max_evals
         rule = None if isinstance(self.stop, NoStop) else self.stop
+        if self._rule_reset is not None:
+            self._rule_reset(query)
         n_evals = 0
         best = best_q = np.inf
         stopped = False

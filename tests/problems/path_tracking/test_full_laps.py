@@ -55,3 +55,29 @@ def test_default_problem_takes_the_tightest_hairpins_at_cap_100(f1tenth_dir, nam
         r = env.rollout(10_000, PreviousSolutionWarmStart(), break_when_any_done=True)
     assert r["next", "lap_completed"][-1].item()
     assert r["next", "xte"].abs().max() < 0.8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("start", ["zeros", "previous"])
+def test_every_classical_start_takes_a_0_8_m_hairpin_at_cap_100(start):
+    # issue 19 item 5: a generated track whose three hairpins are R 0.8-1.0 m (the tightest
+    # 0.8 m needs atan(2.89 / 0.8) = 1.30 rad: env.steer_max = 1.4), the default config (the
+    # converge rule with the start's trust radius), cap 100, full lap from rest, seed 0
+    import numpy as np
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.config import load_group
+    from torchrl_warmstart.mpc.stop import start_solver_overrides
+    from torchrl_warmstart.problems import make_problem
+
+    env_cfg = OmegaConf.to_container(load_group("env", "f1tenth"), resolve=True)
+    solver_cfg = OmegaConf.to_container(load_group("solver", "cobyla"), resolve=True)
+    assert env_cfg["steer_max"] >= np.arctan(2.89 / 0.8)
+    problem = make_problem(env_cfg, solver_cfg)
+    solver = problem.make_solver(budget=100, **start_solver_overrides(solver_cfg["stop"], start))
+    env = problem.make_env([get_track("hairpin_0_r0.8-1.0")], seed=0, solver=solver)
+    policy = ZerosWarmStart(25) if start == "zeros" else PreviousSolutionWarmStart()
+    with torch.no_grad():
+        r = env.rollout(10_000, policy, break_when_any_done=True)
+    assert r["next", "lap_completed"][-1].item()
+    assert r["next", "xte"].abs().mean() < 0.06
