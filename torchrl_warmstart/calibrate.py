@@ -20,6 +20,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -29,6 +30,9 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.problems import make_problem, problem_of_config
 from torchrl_warmstart.problems.calibration import (calibrate_stop, closed_loop_queries,
                                                     expert_plan_stats)
+from torchrl_warmstart.config.checks import check_output_location, positive_int, probability
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.run_dirs import report_output_dir
 
 __all__ = ["main"]
 
@@ -44,15 +48,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--expert", default=None, help="expert group option (default: the solver's)")
     ap.add_argument("--scenes", "--tracks", nargs="+", default=None, dest="scenes",
                     help="training scenes (default: the env group's train scenes)")
-    ap.add_argument("--states", type=int, default=100, help="states per scene")
-    ap.add_argument("--driver-cap", type=int, default=100, help="the closed-loop MPC's budget")
-    ap.add_argument("--expert-cap", type=int, default=None,
+    ap.add_argument("--states", type=positive_int, default=100, help="states per scene (>= 1)")
+    ap.add_argument("--driver-cap", type=positive_int, default=100, help="the closed-loop MPC's budget")
+    ap.add_argument("--expert-cap", type=positive_int, default=None,
                     help="the expert's evaluation cap (default: the expert group's)")
-    ap.add_argument("--quality-quantile", type=float, default=0.5)
-    ap.add_argument("--cost-quantile", type=float, default=0.5)
+    ap.add_argument("--quality-quantile", type=probability, default=0.5,
+                    help="quantile of the expert's plan quality, in [0, 1]")
+    ap.add_argument("--cost-quantile", type=probability, default=0.5,
+                    help="quantile of the expert's plan cost, in [0, 1]")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
+    if args.out:
+        try:
+            check_output_location(args.out, "--out", is_file=True)
+        except ConfigError as err:
+            ap.error(str(err))
     t0 = time.perf_counter()
     for d in args.config_dir:
         add_config_dir(d)
@@ -87,6 +98,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"({time.perf_counter() - t0:.0f} s)")
     if args.out:
         atomic_write(args.out, lambda p: p.write_text(json.dumps(cal, indent=2, default=str)))
+        report_output_dir(Path(args.out).parent)
+    else:
+        print("nothing written (pass --out FILE to keep the calibration)")
     return 0
 
 

@@ -36,6 +36,7 @@ from torchrl_warmstart.infra.executors import TaskExecutor, make_executor
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.infra.run_dirs import cli_errors, report_output_dir
 
 __all__ = ["Job", "LAUNCHERS", "plan_jobs", "run_jobs", "make_launcher", "reproduce", "main"]
 
@@ -232,10 +233,12 @@ def reproduce(cfg: DictConfig | dict) -> dict:
 
 
 @hydra.main(config_path="../conf", config_name="reproduce", version_base="1.3")
+@cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     rec = reproduce(cfg)
+    report_output_dir(cfg.out_dir)
     if any(j["status"] == "failed" for j in rec.get("jobs", [])):
         sys.exit(1)
 

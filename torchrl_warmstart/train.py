@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart.config import validate_structure
+from torchrl_warmstart.config.checks import check_output_location, check_train_values
 from torchrl_warmstart.config.finetune_builders import make_finetune_settings, run_finetune
 from torchrl_warmstart.config.warmstarts import WARMSTARTS
 from torchrl_warmstart.evaluate import evaluate, validate_evaluation
@@ -37,6 +37,8 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.locking import acquire_run_lock
 from torchrl_warmstart.infra.loggers import log_metrics, make_logger
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.run_dirs import (RunExistsError, accept_output_dir, cli_errors,
+                                              refuse_line, report_output_dir, start_over)
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.learning.bc import train_bc
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
@@ -72,6 +74,8 @@ def _flat(d: Any, prefix: str = "") -> dict:
 def results_key(c: dict) -> tuple[str, dict]:
     """The hash of a config's results-relevant part, and that part flattened (``a.b`` keys)."""
     part = {k: v for k, v in c.items() if k not in _RUN_KEY_IGNORED}
+    # the removed top-level `device` key (always "cpu") stays in the hash: older runs resume
+    part.setdefault("device", "cpu")
     flat = {k: v for k, v in _flat(part).items()
             if not any(k == n or k.startswith(n + ".") for n in _NESTED_IGNORED)}
     return config_hash(flat), flat
@@ -100,6 +104,7 @@ def validate_config(c: dict) -> Problem:
         The run's :class:`~torchrl_warmstart.problems.Problem` (which validated the
         ``env``, ``solver`` and ``expert`` groups and loaded every scene).
     """
+    check_train_values(c)
     problem = make_problem(c["env"], c["solver"], c["expert"])
     problem.load_scenes(problem.scene_names("train") + problem.scene_names("test"))
     for k in ("data.num_pairs", "data.shard_size", "data.n_workers", "collector.frames_per_batch",
@@ -128,6 +133,21 @@ def validate_config(c: dict) -> Problem:
     except ConfigError as err:
         raise ConfigError(f"eval: {err}") from err
     return problem
+
+
+def _check_locations(c: dict, run_dir: Path) -> None:
+    """The run directory and the expert data directory can take the run's files (before work).
+
+    The sizes are floors, not estimates of the whole run: the expert data (~0.5 KiB per
+    pair, when it is not collected yet), the replay buffer inside ``finetune_state.pt``
+    (~1 KiB per transition) and 16 MiB for checkpoints, logs and records.
+    """
+    buffer = min(int(c["buffer"]["capacity"]), int(c["collector"]["total_frames"]))
+    check_output_location(run_dir, "the run directory (hydra.run.dir)",
+                          need_bytes=(16 << 20) + buffer * 1024)
+    data = Path(str(c["data"]["dir"]))
+    if not data.is_dir() or not any(data.iterdir()):
+        check_output_location(data, "data.dir", need_bytes=int(c["data"]["num_pairs"]) * 512)
 
 
 def _load_state(run_dir: Path) -> dict:
@@ -203,20 +223,25 @@ def _fit_normalizer_without_expert(problem: Problem, policy, seed: int, steps: i
     policy.module.normalizer.fit(torch.cat(obs)[:steps])
 
 
-def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None) -> tuple[dict, dict] | Path:
+def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None,
+                  on_accept: Any = None) -> tuple[dict, dict] | Path:
     """Takes the run directory: its lock, its state (resume / overwrite / fork) and its config.
+
+    Nothing of the run is written before it is accepted (config valid, lock held, nothing
+    relabelled); then ``on_accept(run_dir)`` runs (the entry point writes Hydra's record and
+    starts the log file there).
 
     Returns:
         ``(state, meta)`` of the run to do here, or the run directory of a fork (the config
         changed and ``fork=true``) or of a finished run (``resume=true``) to return instead.
     """
+    _check_locations(c, run_dir)
     acquire_run_lock(run_dir)  # a second process on this run directory is refused
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
-        raise ConfigError(f"run directory {run_dir} already holds a run ({STATE_FILE}); pass "
-                          "resume=true to continue it or overwrite=true to start over")
+        raise RunExistsError(refuse_line(run_dir, f"a run ({STATE_FILE})"))
     run_key, flat = results_key(c)
-    if state and c.get("resume") and not c.get("overwrite"):
+    if state and c.get("resume"):
         old_flat = state.get("run_config")
         if state.get("run_key") not in (None, run_key):
             if old_flat is None:
@@ -232,11 +257,9 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None) -> tuple[dict
             fork_dir = run_dir.parent / f"{run_dir.name}-fork-{run_key[:8]}"
             log.info("config changed (%s): forking into a new run %s", ", ".join(differ), fork_dir)
             return fork_dir
-    if c.get("overwrite") and not c.get("resume"):
+    if c.get("overwrite"):  # nothing of the old run stays (its logs and dashboards included)
         state = {}
-        for stale in ("finetune_state.pt", "bc_policy.pt", "policy.pt", "summary.json"):
-            (run_dir / stale).unlink(missing_ok=True)
-        shutil.rmtree(run_dir / "finetune_buffer", ignore_errors=True)
+        start_over(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     meta = run_metadata(c, seed=int(c["seed"]))
     if forked_from:
@@ -246,6 +269,8 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None) -> tuple[dict
     if c.get("resume") and state.get("eval_done") and (run_dir / "summary.json").is_file():
         log.info("run already finished with this config: %s (summary.json kept)", run_dir)
         return run_dir
+    if on_accept is not None:
+        on_accept(run_dir)
     atomic_write(run_dir / "config.yaml", lambda p: p.write_text(OmegaConf.to_yaml(c)))
     atomic_write(run_dir / "meta.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
     return state, meta
@@ -329,13 +354,16 @@ def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
     return summary
 
 
-def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None) -> dict:
+def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str | None = None,
+                 on_accept: Any = None) -> dict:
     """Runs (or resumes) one training run in ``run_dir``; returns the final summary.
 
     Args:
         cfg: the composed train config (``conf/train.yaml`` + overrides).
         run_dir: the run directory (resolved config, state, checkpoints, logs, results).
         forked_from: the run this one was forked from (``fork=true``), recorded in its meta.
+        on_accept: called with the run directory once the run is accepted, before anything
+            of the run is written (see :func:`_open_run_dir`).
     """
     c: dict[str, Any] = validate_structure(cfg)
     run_dir = Path(run_dir)
@@ -344,10 +372,10 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         make_finetune_settings(c["collector"], int(c["seed"]))
     except ValueError as err:
         raise ConfigError(str(err)) from err
-    opened = _open_run_dir(c, run_dir, forked_from)
+    opened = _open_run_dir(c, run_dir, forked_from, on_accept)
     if isinstance(opened, Path) and opened != run_dir:  # the config changed: a new run beside
         forked = dict(c, fork=False, resume=bool((opened / STATE_FILE).is_file()))
-        return run_training(forked, opened, forked_from=str(run_dir))
+        return run_training(forked, opened, forked_from=str(run_dir), on_accept=on_accept)
     if isinstance(opened, Path):  # finished before with this config
         return json.loads((run_dir / "summary.json").read_text())
     state, meta = opened
@@ -390,12 +418,15 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
 
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
+@cli_errors
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
     from hydra.core.hydra_config import HydraConfig
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
-    run_training(cfg, HydraConfig.get().runtime.output_dir)
+    result = run_training(cfg, HydraConfig.get().runtime.output_dir,
+                          on_accept=lambda d: accept_output_dir(d, cfg))
+    report_output_dir(result["run_dir"], "run directory")
 
 
 if __name__ == "__main__":
