@@ -214,6 +214,6 @@ def test_calibrate_says_where_it_writes(tmp_path, capsys):
     out = tmp_path / "cal" / "calibration.json"
     assert main(["--tracks", "generated_0", "--states", "2", "--expert-cap", "20",
                  "--out", str(out)]) == 0
-    assert json.loads(out.read_text())["states_per_track"] == 2
+    assert json.loads(out.read_text())["states_per_scene"] == 2
     assert capsys.readouterr().out.strip().splitlines()[-1] == \
         f"output directory: {out.parent.resolve()}"

@@ -39,7 +39,7 @@ REMOVED_KEYS = {
                "expert.device=auto (navigation); drop device=..."),
 }
 #: the top-level keys of ``conf/evaluate.yaml`` (and of the dict :func:`evaluate` takes)
-EVALUATE_KEYS = ("env", "solver", "warmstart", "tracks", "methods", "caps", "seeds",
+EVALUATE_KEYS = ("env", "solver", "warmstart", "scenes", "tracks", "methods", "caps", "seeds",
                  "checkpoint", "max_steps", "n_jobs", "threads", "fast_inference",
                  "progress_bar", "save_records", "output_dir", "overwrite")
 #: the top-level keys of ``conf/frontier.yaml``
