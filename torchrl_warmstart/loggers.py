@@ -1,8 +1,10 @@
 """Experiment loggers: CSV (default, needs nothing), TensorBoard, wandb (offline by default).
 
-The CSV dashboard is a :class:`ResumableCSVLogger`: a resumed run re-logs the steps after
-its last resume point, and those rows of the interrupted process are dropped instead of
-duplicated (each scalar file holds every step once, in order).
+The CSV dashboard is a :class:`~torchrl_warmstart.dashboard.DashboardCSVLogger`: one wide
+``dashboard.csv`` per run with a header; a resumed run re-logs the steps after its last
+resume point, and those values of the interrupted process are dropped instead of
+duplicated. :class:`ResumableCSVLogger` (one header-less file per scalar) is the older
+layout, kept for code that asks for it.
 """
 from __future__ import annotations
 
@@ -98,7 +100,8 @@ def make_logger(logger_cfg: Mapping[str, Any], log_dir: str | os.PathLike, exp_n
 
     ``logger.backend``: ``csv`` | ``tensorboard`` | ``wandb`` | ``none``; ``logger.mode`` for
     wandb: ``offline`` (default; sync later with ``wandb sync``) or ``online``. The CSV
-    backend is a :class:`ResumableCSVLogger` (no duplicated rows after a resume);
+    backend is a :class:`~torchrl_warmstart.dashboard.DashboardCSVLogger` (one wide file,
+    no duplicated rows after a resume);
     ``fresh=True`` (a run started over with ``overwrite=true``) empties its files first.
 
     Examples:
@@ -126,13 +129,20 @@ def make_logger(logger_cfg: Mapping[str, Any], log_dir: str | os.PathLike, exp_n
                               wandb_kwargs={"mode": mode, "project": logger_cfg.get("project", "torchrl_warmstart"),
                                             "config": dict(config or {}), "dir": log_dir})
     if backend == "csv":
-        return ResumableCSVLogger(exp_name, log_dir=log_dir, fresh=fresh)
+        from torchrl_warmstart.dashboard import DashboardCSVLogger
+
+        return DashboardCSVLogger(exp_name, log_dir=log_dir, fresh=fresh)
     return trl_get_logger(backend, logger_name=log_dir, experiment_name=exp_name)
 
 
 def log_metrics(logger: Logger | None, metrics: Mapping[str, float], step: int) -> None:
     """Logs scalar metrics (``train/...``, ``eval/...``, ``time/...``) if a logger is set."""
     if logger is None:
+        return
+    from torchrl_warmstart.dashboard import DashboardCSVLogger
+
+    if isinstance(logger, DashboardCSVLogger):  # one row, one write
+        logger.log_metrics({k: float(v) for k, v in metrics.items()}, step)
         return
     for k, v in metrics.items():
         logger.log_scalar(k, float(v), step=step)

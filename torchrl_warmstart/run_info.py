@@ -11,7 +11,7 @@ from datetime import datetime, timezone
 from importlib import metadata
 from typing import Any, Mapping
 
-__all__ = ["package_versions", "config_hash", "run_metadata"]
+__all__ = ["package_versions", "config_hash", "run_metadata", "cpu_signature"]
 
 _PACKAGES = ("torchrl_warmstart", "torch", "torchrl", "tensordict", "numpy", "scipy", "numba",
              "hydra-core", "omegaconf", "wandb", "nlopt")
@@ -39,6 +39,35 @@ def config_hash(cfg: Mapping[str, Any]) -> str:
     return hashlib.sha256(blob).hexdigest()[:12]
 
 
+def cpu_signature() -> dict[str, Any]:
+    """The CPU model and the vector instruction sets that change floating-point results.
+
+    Closed-loop counts (evaluations, laps) are bit-for-bit reproducible on one machine, but
+    compiled kernels (numba, BLAS) round differently on CPUs with other instruction sets,
+    and a closed loop of thousands of steps amplifies one ulp into a different count: a
+    result compares exactly only with one from the same signature.
+
+    Examples:
+        >>> sorted(cpu_signature())
+        ['cpu_features', 'cpu_model']
+    """
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as feats
+    except ImportError:  # pragma: no cover - older numpy
+        feats = {}
+    wanted = ("AVX2", "FMA3", "AVX512F", "AVX512_SKX")
+    return {"cpu_model": model, "cpu_features": [f for f in wanted if feats.get(f)]}
+
+
 def run_metadata(cfg: Mapping[str, Any], seed: int | None = None) -> dict[str, Any]:
     """Config hash, versions, seed, machine and time, for a results file."""
     return {
@@ -47,6 +76,6 @@ def run_metadata(cfg: Mapping[str, Any], seed: int | None = None) -> dict[str, A
         "versions": package_versions(),
         "machine": {"hostname": socket.gethostname(), "platform": platform.platform(),
                     "processor": platform.processor() or platform.machine(),
-                    "cpu_count": os.cpu_count()},
+                    "cpu_count": os.cpu_count(), **cpu_signature()},
         "time_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

@@ -111,6 +111,12 @@ class ReportSpec:
             figures of one experiment's runs (``None``: none).
         overview: ``"module:function"`` of ``f(runs, out_dir, opts) -> [Path]``, figures of
             all the problem's runs at once (``None``: none).
+        done_key: the row entry of a success (``"lap_completed"``); a row's ``completed``
+            (a cut segment driven without failing) counts instead where present.
+        effort: the row entry the verdict compares first (``"n_evals_mean"``: evaluations
+            per solve; MPPI's are its fixed samples, so it compares ``"steps"``).
+        quality: the row entry of the episode's quality (lower is better; ``""``: none).
+        quality_label: how the summary names it ("mean |xte| (m)").
     """
 
     title: str
@@ -124,6 +130,10 @@ class ReportSpec:
     split_names: tuple[str, str] = ("train", "test")
     figures: str | None = None
     overview: str | None = None
+    done_key: str = "success"
+    effort: str = "n_evals_mean"
+    quality: str = ""
+    quality_label: str = ""
 
 
 class Problem(ABC):

@@ -264,7 +264,7 @@ class NavigationProblem(Problem):
                 "time_to_goal_s": a["time_to_goal_s_mean"] or math.nan}
 
     def log_line(self, a: Mapping) -> str:
-        return (f"{a['track']:<13} {a['method']:<9} K {a['cap']:4d}: goal {a['goal_reached']}/"
+        return (f"{a['track']:<13} {a['method']:<9} {a['cap']:4d} samples: goal {a['goal_reached']}/"
                 f"{a['episodes']}, {a['time_to_goal_s_mean'] or float('nan'):.1f} s to goal, hit "
                 f"steps {a['hit_steps_mean']:.1f}, steer std {a['steer_std']:.3f}, "
                 f"{a['solve_time_ms_mean']:.2f} ms/step")
@@ -285,6 +285,8 @@ class NavigationProblem(Problem):
 
         return ReportSpec(title="MPPI navigation", table_prefix="mppi", table=nav_table,
                           metrics=tuple(NAV_METRICS), compare_metrics=("steer_std", "steps", "hit_steps"),
-                          done_column="goals", cap_word="samples K",
+                          done_column="goals", cap_word="samples",
                           pair_word="map x seed x spawn", split_names=("train", "test"),
-                          figures="torchrl_warmstart.report.figures.discover:navigation_figures")
+                          figures="torchrl_warmstart.report.figures.discover:navigation_figures",
+                          done_key="goal_reached", effort="steps", quality="hit_steps",
+                          quality_label="hit steps")

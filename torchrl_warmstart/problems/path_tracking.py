@@ -301,4 +301,6 @@ class PathTrackingProblem(Problem):
                           done_column="laps", cap_word="evaluation cap", pair_word="track x seed",
                           split_names=("train", "zero-shot"),
                           figures="torchrl_warmstart.report.figures.discover:tracking_figures",
-                          overview="torchrl_warmstart.report.figures.discover:tracking_overview")
+                          overview="torchrl_warmstart.report.figures.discover:tracking_overview",
+                          done_key="lap_completed", effort="n_evals_mean",
+                          quality="xte_abs_mean", quality_label="mean |xte| (m)")

@@ -204,7 +204,7 @@ class PendulumProblem(Problem):
 
     def log_line(self, a: Mapping) -> str:
         t = a["time_to_upright_s_mean"]
-        return (f"{a['track']:<8} {a['method']:<9} K {a['cap']:4d}: upright {a['swung_up']}/"
+        return (f"{a['track']:<8} {a['method']:<9} {a['cap']:4d} samples: upright {a['swung_up']}/"
                 f"{a['episodes']}, {float('nan') if t is None else t:.2f} s to upright, mean "
                 f"|angle error| {a['angle_error_mean']:.3f} rad, "
                 f"{a['solve_time_ms_mean']:.2f} ms/step")
@@ -227,4 +227,6 @@ class PendulumProblem(Problem):
         return ReportSpec(title="MPPI pendulum swing-up", table_prefix="pendulum",
                           table=episode_table(metrics, "swung_up", "upright"), metrics=metrics,
                           compare_metrics=("steps", "angle_error_mean", "solve_time_ms_mean"),
-                          done_column="upright", cap_word="samples K", pair_word="scene x seed")
+                          done_column="upright", cap_word="samples", pair_word="scene x seed",
+                          done_key="swung_up", effort="steps", quality="angle_error_mean",
+                          quality_label="mean |angle error| (rad)")
