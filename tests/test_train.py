@@ -44,12 +44,17 @@ def test_smoke_pipeline_writes_a_complete_run_directory(smoke_run):
     assert result["bc"]["train/bc_val_loss"] < result["bc"]["train/bc_val_loss_initial"]
     methods = {a["method"] for a in result["eval"]}
     assert methods == {"learned", "zeros", "previous"}
-    # the CSV dashboard has train/ and eval/ scalars
-    scalars = list((run_dir / "logs").rglob("*.csv"))
-    names = {str(p.relative_to(run_dir / "logs")) for p in scalars}
-    assert any("train/bc_loss" in n for n in names)
-    assert any("train/loss_value" in n for n in names)
-    assert any("eval/" in n for n in names)
+    # the CSV dashboard: one wide file with a header of train/, eval/ and time/ scalars
+    dashboards = list((run_dir / "logs").rglob("*.csv"))
+    assert [p.name for p in dashboards] == ["dashboard.csv"]
+    header = dashboards[0].read_text().split("\n", 1)[0].split(",")
+    assert header[0] == "step"
+    assert {"train/bc_loss", "train/loss_value", "time/total_s"} <= set(header)
+    assert any(n.startswith("eval/") for n in header)
+    # the verdict: summary.md (learned vs both baselines) and the overview figure
+    md = (run_dir / "summary.md").read_text()
+    assert "Verdict" in md and "learned / baseline" in md and "| previous |" in md
+    assert (run_dir / "overview.png").stat().st_size > 10_000
 
 
 def test_fine_tuning_changed_the_bc_policy(smoke_run):

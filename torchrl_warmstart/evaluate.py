@@ -252,6 +252,10 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
                  lambda p: p.write_text(json.dumps(summary, indent=2, default=str)))
     for a in summary["aggregate"]:
         log.info("%s", problem.log_line(a))
+    if c.get("verdict", True):  # the table, summary.md and overview.png (train: its own)
+        from torchrl_warmstart.report.verdict import write_verdict
+
+        write_verdict(summary, problem, out)
     return summary
 
 

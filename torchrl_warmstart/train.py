@@ -344,7 +344,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                 "methods": ["learned", *baselines], "caps": list(ev["caps"]),
                 "seeds": list(ev["seeds"]), "checkpoint": str(run_dir / "policy.pt"),
                 "max_steps": ev.get("max_steps"), "n_jobs": 1,
-                "progress_bar": bool(c["progress_bar"]), "save_records": True}
+                "progress_bar": bool(c["progress_bar"]), "save_records": True, "verdict": False}
     t0 = time.time()
     summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
     timings["eval_s"] = time.time() - t0
@@ -361,6 +361,9 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
               "bc": state.get("bc_metrics"), "rl": state.get("rl_metrics")}
     atomic_write(run_dir / "summary.json", lambda p: p.write_text(json.dumps(result, indent=2,
                                                                              default=str)))
+    from torchrl_warmstart.report.verdict import write_verdict
+
+    write_verdict(summary, problem, run_dir, run_dir=run_dir)  # table, summary.md, overview.png
     log.info("run finished in %.1f min: %s", timings["total_s"] / 60, run_dir)
     return result
 

@@ -126,12 +126,14 @@ def _expert_data_description(run_dir: Path) -> dict[str, Any] | None:
 
 
 def _training_time(run_dir: Path) -> dict[str, float] | None:
-    """The run's phase times (``logs/*/scalars/time/*.csv``, last value of each), in s."""
+    """The run's phase times (the dashboard's ``time/*`` scalars, last value of each), in s."""
+    from torchrl_warmstart.dashboard import dashboard_names, read_dashboard
+
     out = {}
-    for f in sorted(run_dir.glob("logs/*/scalars/time/*.csv")):
-        rows = [r for r in f.read_text().splitlines() if r.strip()]
-        if rows:
-            out[f.stem] = float(rows[-1].split(",")[-1])
+    for name in dashboard_names(run_dir / "logs", "time/"):
+        data = read_dashboard(run_dir / "logs", name)
+        if len(data):
+            out[name.split("/", 1)[1]] = float(data[-1, 1])
     return out or None
 
 

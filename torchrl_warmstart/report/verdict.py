@@ -167,34 +167,41 @@ def verdict_line(entry: Mapping, spec) -> str:
         return f"no learned start in this evaluation: nothing to compare ({', '.join(methods)})"
     if not entry["ratios"]:
         return f"{me} alone: {methods[me]['done']}/{methods[me]['episodes']} {done_word}"
-    beaten, lost, unclear = [], [], []
+    ahead, fewer_done, more_effort, unclear = [], [], [], []
     for b, rs in entry["ratios"].items():
         d_me, d_b = methods[me]["done"], methods[b]["done"]
         r = rs.get("effort", {})
         ratio, p, n = r.get("ratio", math.nan), r.get("p", math.nan), r.get("n", 0)
+        sig = n < MIN_PAIRS or p < 0.05
+        detail = f"{ratio:.2f}x" + (f", {_fmt_p(p)}" if n >= MIN_PAIRS else "")
         if d_me < d_b:
-            lost.append(f"{b} ({d_me} vs {d_b} {done_word})")
-        elif math.isfinite(ratio) and ratio < 1 and (n < MIN_PAIRS or p < 0.05):
-            beaten.append(f"{b} ({ratio:.2f}x the {effort}"
-                          + (f", {_fmt_p(p)}" if n >= MIN_PAIRS else "") + ")")
-        elif math.isfinite(ratio) and ratio > 1 and (n < MIN_PAIRS or p < 0.05) and d_me == d_b:
-            lost.append(f"{b} ({ratio:.2f}x the {effort}"
-                        + (f", {_fmt_p(p)}" if n >= MIN_PAIRS else "") + ")")
+            fewer_done.append(f"{b} ({d_me} vs {d_b})")
+        elif math.isfinite(ratio) and ratio < 1 and sig:
+            ahead.append(f"{b} ({detail})")
+        elif math.isfinite(ratio) and ratio > 1 and sig:
+            more_effort.append(f"{b} ({detail})")
         else:
-            unclear.append(f"{b} ({ratio:.2f}x the {effort}, {_fmt_p(p) or 'n/a'}: not significant)")
+            unclear.append(f"{b} ({detail})")
     parts = []
-    if beaten:
-        parts.append(f"{me} beats " + " and ".join(beaten))
-    if lost:
-        parts.append(f"{me} loses to " + " and ".join(lost))
+    if ahead:
+        parts.append(f"{me} needs fewer {effort} than " + " and ".join(ahead)
+                     + f" with at least as many {done_word}")
+    if fewer_done:
+        parts.append(f"{me} completes fewer {done_word} than " + " and ".join(fewer_done))
+    if more_effort:
+        parts.append(f"{me} needs more {effort} than " + " and ".join(more_effort))
     if unclear:
-        parts.append("no clear difference from " + " and ".join(unclear))
+        parts.append(f"{me} is not significantly different in {effort} from " + " and ".join(unclear))
     n = max(r.get("effort", {}).get("n", 0) for r in entry["ratios"].values())
     line = "; ".join(parts)
     if n < MIN_PAIRS:
         line += (f" [{n} pair{'s' if n != 1 else ''}: too few for a significance test; "
                  f"run >= {MIN_PAIRS} {spec.pair_word} pairs]")
     return line
+
+
+def _md(text: str) -> str:
+    return str(text).replace("|", "\\|")
 
 
 def _num(v: float, digits: int = 1) -> str:
@@ -206,7 +213,7 @@ def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
     from torchrl_warmstart.report.figures.common import _order
 
     effort = _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
-    q = spec.quality_label or spec.quality
+    q = _md(spec.quality_label or spec.quality)
     buf = [f"# {title or spec.title}: summary\n"]
     if tables:
         t0 = next((t for t in tables if t["split"] == spec.split_names[1]), tables[0])
@@ -268,7 +275,7 @@ def _console_table(tables: Sequence[Mapping], spec) -> str:
 
 def _scalar_series(run_dir: Path, metric: str) -> np.ndarray:
     """``(n, 2)`` step/value of a training scalar from either dashboard layout."""
-    from torchrl_warmstart.loggers import read_dashboard
+    from torchrl_warmstart.dashboard import read_dashboard
 
     return read_dashboard(run_dir / "logs", f"train/{metric}")
 

@@ -71,8 +71,9 @@ def training_curves(run_dirs: Sequence[str | os.PathLike], path: str | os.PathLi
                     max_cols: int = 3) -> Path | None:
     """Saves the training scalars of several runs: one subplot per metric, one line per run.
 
-    Reads ``RUN/logs/<name>/scalars/train/<metric>.csv`` (lines ``step,value``; the step
-    is the epoch for ``bc_*`` metrics and the collected frames otherwise). Lines are
+    Reads the ``train/<metric>`` columns of ``RUN/logs/<name>/dashboard.csv`` (or, for
+    older runs, ``RUN/logs/<name>/scalars/train/<metric>.csv``); the step is the epoch for
+    ``bc_*`` metrics and the collected frames otherwise. Lines are
     labelled ``<ablation> s<seed>`` from ``RUN/config.yaml``; the colour is the ablation's,
     the line style the seed's. A run without logs or a metric absent from every run is
     skipped (with a warning for the run).
@@ -95,21 +96,20 @@ def training_curves(run_dirs: Sequence[str | os.PathLike], path: str | os.PathLi
     """
     metrics = list(metrics or DEFAULT_TRAIN_METRICS)
     series: dict[str, list[tuple[str, int | None, np.ndarray]]] = defaultdict(list)
+    from torchrl_warmstart.dashboard import dashboard_names, read_dashboard
+
     for d in map(Path, run_dirs):
-        scalar_dirs = sorted((d / "logs").glob("*/scalars/train"))
-        if not scalar_dirs:
-            log.warning("training curves: %s has no logs/*/scalars/train; skipped", d)
+        names = set(dashboard_names(d / "logs", "train/"))
+        if not names:
+            log.warning("training curves: %s has no training scalars in logs/; skipped", d)
             continue
         ablation, seed, _ = _run_label(d)
         for m in metrics:
-            parts = [_read_scalar(sd / f"{m}.csv") for sd in scalar_dirs
-                     if (sd / f"{m}.csv").is_file()]
-            data = np.vstack(parts) if parts else np.zeros((0, 2))
+            if f"train/{m}" not in names:
+                continue
+            data = read_dashboard(d / "logs", f"train/{m}")  # last value of each step
             if len(data) == 0:
                 continue
-            # a resumed run may log a step twice: keep the last value of each step
-            _, last = np.unique(data[::-1, 0], return_index=True)
-            data = data[::-1][last]
             series[m].append((ablation, seed, data))
     present = [m for m in metrics if series.get(m)]
     if not present:
