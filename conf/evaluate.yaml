@@ -4,6 +4,7 @@ defaults:
   - env: f1tenth
   - solver: cobyla
   - warmstart: classical      # classical | zeros | previous | learned | all
+  - override hydra/help: evaluate
   - _self_
 
 tracks: [Zandvoort, Nuerburgring]

@@ -6,6 +6,7 @@ defaults:
   - env: f1tenth
   - solver: cobyla
   - warmstart: classical       # classical | all (needs warmstart.checkpoint) | ...
+  - override hydra/help: frontier
   - _self_
 
 methods: ${warmstart.methods}

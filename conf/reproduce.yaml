@@ -5,6 +5,7 @@
 # the `full` runs. Rerunning continues: finished runs are skipped, interrupted ones resume.
 defaults:
   - budget: default        # default: <= 2 h on a 2-core CPU; full: the paper's scale
+  - override hydra/help: reproduce
   - _self_
 
 out_dir: runs/reproduce/${budget.name}

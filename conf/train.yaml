@@ -17,6 +17,7 @@ defaults:
   - ablation: full
   - eval: default
   - data: default
+  - override hydra/help: train
   - _self_
 
 exp_name: default

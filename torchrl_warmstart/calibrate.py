@@ -35,18 +35,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     from torchrl_warmstart.config import load_group
     from torchrl_warmstart.problems import make_problem
 
-    ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.calibrate",
-                                 description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m torchrl_warmstart.calibrate",
+        description="Stop-rule thresholds from the expert's plans: the expert solves at "
+                    "states the fast MPC visits on the training tracks; the quantiles of its "
+                    "plans' cost and quality give conf/solver/stop/*.yaml's targets.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  python -m torchrl_warmstart.calibrate --out calibration.json\n"
+               "  python -m torchrl_warmstart.calibrate --tracks Zandvoort Sochi --states 50\n"
+               "\nconfig groups it reads: --env (conf/env), --solver (conf/solver), "
+               "--expert (conf/expert)")
     ap.add_argument("--env", default="f1tenth", help="conf/env option")
     ap.add_argument("--solver", default="cobyla", help="conf/solver option")
     ap.add_argument("--expert", default="cobyla", help="conf/expert option")
-    ap.add_argument("--tracks", nargs="+", default=list(TRAIN_TRACKS))
+    ap.add_argument("--tracks", nargs="+", default=list(TRAIN_TRACKS),
+                    help="training tracks to sample states on (default: %(default)s)")
     ap.add_argument("--states", type=int, default=100, help="states per track")
     ap.add_argument("--expert-cap", type=int, default=None,
                     help="the expert's evaluation cap (default: the expert group's)")
-    ap.add_argument("--quality-quantile", type=float, default=0.5)
-    ap.add_argument("--cost-quantile", type=float, default=0.5)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quality-quantile", type=float, default=0.5,
+                    help="quantile of the expert's plan quality that becomes the quality target")
+    ap.add_argument("--cost-quantile", type=float, default=0.5,
+                    help="quantile of the expert's plan cost that becomes f_target")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sampled states")
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()

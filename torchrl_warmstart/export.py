@@ -269,9 +269,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Command line: export a checkpoint, optionally check it; returns the exit status."""
     parser = argparse.ArgumentParser(
         prog="python -m torchrl_warmstart.export",
-        description="Export a trained warm-start policy checkpoint to ONNX or TorchScript.")
-    parser.add_argument("checkpoint", help="policy checkpoint (policy.pt of a training run)")
-    parser.add_argument("--format", choices=FORMATS, default="onnx")
+        description="Export a trained warm-start policy checkpoint to ONNX or TorchScript.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  python -m torchrl_warmstart.export pretrained:f1_cobyla --out policy.onnx --check\n"
+               "  python -m torchrl_warmstart.export runs/f1_cobyla/full/seed0/policy.pt "
+               "--format torchscript --out policy.ts --check")
+    parser.add_argument("checkpoint", help="policy checkpoint: a policy.pt of a training run, "
+                                           "or pretrained:<name> (a shipped policy)")
+    parser.add_argument("--format", choices=FORMATS, default="onnx",
+                        help="onnx (needs the onnx extra; run with onnxruntime) or torchscript "
+                             "(default onnx)")
     parser.add_argument("--out", required=True, help="file to write (e.g. policy.onnx)")
     parser.add_argument("--check", action="store_true",
                         help="compare the exported file with the torch policy; exit 1 on mismatch")

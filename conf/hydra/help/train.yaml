@@ -1,0 +1,38 @@
+# `python -m torchrl_warmstart.train --help` (tests/test_help.py checks it)
+app_name: torchrl_warmstart.train
+header: |
+  python -m torchrl_warmstart.train: train a learned warm start for an MPC solver and say
+  whether it beats the classical starts. Four phases, each resumable: expert data (the
+  expert MPC drives and its plans are stored), behaviour cloning, DDPG fine-tuning with a
+  gated imitation loss, and an evaluation (learned vs zeros vs previous solution) that
+  ends with a verdict table, <run dir>/summary.md and <run dir>/overview.png.
+
+  Examples:
+    python -m torchrl_warmstart.train +exp=smoke                    # whole pipeline, ~3 min
+    python -m torchrl_warmstart.train +exp=f1_cobyla seed=1         # the main job (race tracks)
+    python -m torchrl_warmstart.train +exp=nav_mppi ablation=no_rl  # navigation, BC only
+    python -m torchrl_warmstart.train -m +exp=f1_cobyla ablation=full,no_rl seed=0,1,2 hydra/launcher=local_jobs
+
+  A run directory (default runs/<exp_name>/<ablation>/seed<seed>) that already holds a
+  run needs resume=true (continue), fork=true (with resume: a changed config starts a
+  new run beside it) or overwrite=true (start over).
+footer: |
+  Show an experiment's values: python -m torchrl_warmstart.train +exp=f1_cobyla --help
+  (or --cfg job). Hydra's own flags: --hydra-help. README.md: "Training".
+template: |
+  ${hydra.help.header}
+  == Config groups (group=option) ==
+  +exp        the experiment: f1_cobyla, nav_mppi, smoke, nav_smoke, pendulum_smoke
+  env         the plant and its scenes: f1tenth (race tracks), nav (maps), pendulum
+  solver      the fast MPC the policy warm-starts: cobyla, mppi, pendulum_mppi
+  solver/stop COBYLA's stop rule: cost (default), paper, quality, quality_and_cost
+  expert      the expert MPC (data labels): cobyla, mppi, pendulum_mppi
+  ablation    which phases run: full, no_bc, no_rl, no_dagger
+  logger      the dashboard: csv (logs/<name>/dashboard.csv), tensorboard, wandb, none
+  policy, loss, buffer, collector, bc, eval, data: one option each (their keys below;
+              types and ranges: torchrl_warmstart/config/schema.py)
+  hydra/launcher (with -m): local_jobs, slurm
+
+  == Config (override any key: key=value) ==
+  $CONFIG
+  ${hydra.help.footer}
