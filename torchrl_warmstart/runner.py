@@ -93,12 +93,19 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
     torch.manual_seed(seed)
     problem.begin_episode(env, seed, start)
     bar = tqdm(total=100, desc=desc, unit="%", leave=False, disable=not progress_bar,
-               mininterval=1.0)
+               mininterval=0.5)
     shown = [0]
 
     def on_step(td: TensorDictBase) -> None:
-        prog = td.get(("next", "progress"), None)
+        # the rollout calls back with the next step's root (after step_mdp): the env's
+        # "progress" (lap fraction) is there; an env without one advances the bar by steps
+        prog = td.get("progress", None)
         if prog is None:
+            prog = td.get(("next", "progress"), None)
+        if prog is None:
+            if bar.unit != "step":
+                bar.unit, bar.total = "step", max_steps
+            bar.update(1)
             return
         pct = int(min(max(float(prog.reshape(-1)[0]), 0.0), 1.0) * 100)
         if pct > shown[0]:

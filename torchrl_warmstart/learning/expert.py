@@ -442,10 +442,14 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         (out / COLLECTION).unlink(missing_ok=True)
     finally:
         lock.release()
+    spec = problem.report_spec()
+    done_word = spec.done_column if spec is not None else "successes"
     for name, st in manifest["expert_stats"].items():
-        log.info("expert on %-12s: %d steps, %d successes / %d episodes (%d failures, %d "
-                 "unfinished)%s", name, st["steps"], st["successes"], st["episodes"],
-                 st["failures"], st["unfinished"],
+        # an episode still driving when its shard was full is neither a success nor a failure
+        log.info("expert on %-12s: %d steps in %d episodes from random starts: %d %s "
+                 "completed, %d failed, %d still driving when the data was complete%s%s",
+                 name, st["steps"], st["episodes"], st["successes"], done_word, st["failures"],
+                 st["unfinished"], f", {st['truncated']} timed out" if st.get("truncated") else "",
                  "".join(f", {k} {v:.3f}" for k, v in st.items() if k.endswith("_abs_mean")))
     return out
 

@@ -254,14 +254,24 @@ class PathTrackingProblem(Problem):
     def log_line(self, a: Mapping) -> str:
         return (f"{a['track']:<13} {a['method']:<9} cap {a['cap']:3d}: "
                 f"{a['solve_time_ms_mean']:6.2f} ms/step (policy {a['policy_time_ms_mean']:.3f}), "
-                f"{a['n_evals_mean']:5.1f} evals, |xte| {a['xte_abs_mean']:.3f} m, laps "
-                f"{a['laps_completed']}/{a['seeds']}, early stop {100 * a['early_stop_rate']:.1f}%")
+                f"{a['n_evals_mean']:5.1f} evals, |xte| {a['xte_abs_mean']:.3f} m, "
+                f"{self._laps_text(a)}, early stop {100 * a['early_stop_rate']:.1f}%")
+
+    @staticmethod
+    def _laps_text(a: Mapping) -> str:
+        """``laps 3/3``; for ``max_steps`` segments, what the report counts: segments driven
+        without leaving the track (``completed``), with the laps beside it."""
+        n = a["episodes"]
+        if a.get("completed", a["laps_completed"]) != a["laps_completed"]:
+            return f"driven {a['completed']}/{n} segments (max_steps; laps {a['laps_completed']}/{n})"
+        return f"laps {a['laps_completed']}/{n}"
 
     def episode_figures(self, episodes: Mapping[tuple, Episode], scenes: Mapping[str, Track],
                         methods: Sequence[str], caps: Sequence[int], seeds: Sequence[int],
                         out: Path) -> list[Path]:
         """Driven paths (first seed) and evaluations per solve, per track and cap."""
         from torchrl_warmstart.plots import plot_eval_histogram, plot_paths
+        from torchrl_warmstart.problems.path_tracking_plots import plot_lap_profile
 
         written = []
         seed0 = min(seeds)
@@ -275,6 +285,9 @@ class PathTrackingProblem(Problem):
                 failed = [m for m, e in eps.items() if not e.success]
                 written.append(plot_paths(track, paths, out / f"paths_{t}_cap{cap}.png",
                                           title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
+                written.append(plot_lap_profile(  # where along the lap the starts differ
+                    track, {m: e.records for m, e in eps.items()}, out / f"lap_profile_{t}_cap{cap}.png",
+                    cap=int(cap), title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
                 hist = {m: np.concatenate([episodes[(t, m, int(cap), s, 0)].records["n_evals"]
                                            for s in seeds if (t, m, int(cap), s, 0) in episodes])
                         for m in methods}
