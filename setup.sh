@@ -22,3 +22,6 @@ if ! .venv/bin/python -m torchrl_warmstart.tracks download >/dev/null 2>&1; then
     echo "warning: could not download the race tracks (offline?); see README 'Tracks'" >&2
   fi
 fi
+echo "setup done (.venv ready, tracks installed). Next, for example:"
+echo "  .venv/bin/python -m torchrl_warmstart.train +exp=smoke      # the whole pipeline, a few minutes"
+echo "  .venv/bin/python -m torchrl_warmstart.train --help          # what it does, examples, options"
