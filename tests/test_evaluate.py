@@ -43,8 +43,19 @@ def test_evaluate_writes_records_summary_and_figures(tmp_path):
     data = np.loadtxt(csv, delimiter=",", skiprows=1)
     assert data.shape == (60, len(RECORD_FIELDS))
     assert np.all(data[:, RECORD_FIELDS.index("n_evals")] <= 40)
-    for png in ("paths_generated_0_cap40.png", "evals_hist_generated_0_cap40.png"):
+    for png in ("paths_generated_0_cap40.png", "evals_hist_generated_0_cap40.png",
+                "lap_profile_generated_0_cap40.png", "overview.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    # the verdict: no learned start here, and summary.md says so
+    md = (tmp_path / "summary.md").read_text()
+    assert "no learned start in this evaluation" in md and "| previous | 2/2 |" in md
+    # the console counts what the report counts: segments driven, not laps
+    from torchrl_warmstart.problems import make_problem
+    from torchrl_warmstart.config import load_group
+
+    line = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla")).log_line(
+        agg[("zeros", 40)])
+    assert "driven 2/2 segments (max_steps; laps 0/2)" in line
     # a 60-step segment: not a lap, but completed (the car stayed on the track)
     for r in summary["runs"]:
         assert r["steps"] == 60 and not r["lap_completed"] and not r["off_track"]
