@@ -11,8 +11,8 @@ import numpy as np
 from torchrl_warmstart.config import load_group
 from torchrl_warmstart.mpc import ZerosWarmStart
 from torchrl_warmstart.problems import make_problem
-from torchrl_warmstart.problems.path_tracking_plots import plot_lap_profile, tightest_corners
-from torchrl_warmstart.runner import run_episode
+from torchrl_warmstart.problems.path_tracking.lap_profile import plot_lap_profile, tightest_corners
+from torchrl_warmstart.problems.runner import run_episode
 
 
 def _problem():

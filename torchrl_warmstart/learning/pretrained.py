@@ -28,8 +28,9 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "publish_pretrained", "main"]
@@ -127,7 +128,7 @@ def _expert_data_description(run_dir: Path) -> dict[str, Any] | None:
 
 def _training_time(run_dir: Path) -> dict[str, float] | None:
     """The run's phase times (the dashboard's ``time/*`` scalars, last value of each), in s."""
-    from torchrl_warmstart.dashboard import dashboard_names, read_dashboard
+    from torchrl_warmstart.infra.dashboard import dashboard_names, read_dashboard
 
     out = {}
     for name in dashboard_names(run_dir / "logs", "time/"):

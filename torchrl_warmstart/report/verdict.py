@@ -29,8 +29,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.stats import paired_wilcoxon
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.report.stats import paired_wilcoxon
 
 __all__ = ["MIN_PAIRS", "BASELINES", "verdict_tables", "verdict_markdown", "verdict_line",
            "overview_figure", "write_verdict", "budget_label"]
@@ -210,7 +211,7 @@ def _num(v: float, digits: int = 1) -> str:
 
 def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
     """``summary.md``: one section per (split, budget), the verdict line first."""
-    from torchrl_warmstart.report.figures.common import _order
+    from torchrl_warmstart.infra.plotting import _order
 
     effort = _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
     q = _md(spec.quality_label or spec.quality)
@@ -256,7 +257,7 @@ def _console_table(tables: Sequence[Mapping], spec) -> str:
         lines.append(f"{t['split']}, {budget_label(spec, t['cap'])}:")
         lines.append(f"  {'method':<10} {spec.done_column:>7} {effort:>11} {'ms/step':>8} "
                      f"{'(policy)':>8} {(spec.quality_label or spec.quality or '')[:14]:>14}")
-        from torchrl_warmstart.report.figures.common import _order
+        from torchrl_warmstart.infra.plotting import _order
 
         for m in _order(list(t["methods"])):
             v = t["methods"][m]
@@ -275,7 +276,7 @@ def _console_table(tables: Sequence[Mapping], spec) -> str:
 
 def _scalar_series(run_dir: Path, metric: str) -> np.ndarray:
     """``(n, 2)`` step/value of a training scalar from either dashboard layout."""
-    from torchrl_warmstart.dashboard import read_dashboard
+    from torchrl_warmstart.infra.dashboard import read_dashboard
 
     return read_dashboard(run_dir / "logs", f"train/{metric}")
 
@@ -289,7 +290,7 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
     Returns:
         The written PNG, or ``None`` when there is nothing to draw.
     """
-    from torchrl_warmstart.report.figures.common import _order, _plt, _save, method_color
+    from torchrl_warmstart.infra.plotting import _order, _plt, _save, method_color
 
     if not rows:
         return None

@@ -17,8 +17,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from torchrl_warmstart._logging import get_logger
-from torchrl_warmstart.report.figures.common import _grid_figure, _rank, _save, method_color
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.plotting import _grid_figure, _rank, _save, method_color
 
 __all__ = ["DEFAULT_TRAIN_METRICS", "training_curves"]
 
@@ -96,7 +96,7 @@ def training_curves(run_dirs: Sequence[str | os.PathLike], path: str | os.PathLi
     """
     metrics = list(metrics or DEFAULT_TRAIN_METRICS)
     series: dict[str, list[tuple[str, int | None, np.ndarray]]] = defaultdict(list)
-    from torchrl_warmstart.dashboard import dashboard_names, read_dashboard
+    from torchrl_warmstart.infra.dashboard import dashboard_names, read_dashboard
 
     for d in map(Path, run_dirs):
         names = set(dashboard_names(d / "logs", "train/"))
