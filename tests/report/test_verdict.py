@@ -71,3 +71,19 @@ def test_write_verdict_writes_summary_md_and_the_overview_figure(tmp_path, caplo
     assert "| learned / baseline | evaluations | ms/step | mean \\|xte\\| (m) |" in md
     assert (tmp_path / "overview.png").stat().st_size > 5_000
     assert "verdict:" in caplog.text and str(path) in caplog.text
+
+
+def test_an_mppi_summary_shows_samples_and_compares_steps(tmp_path):
+    problem = make_problem(load_group("env", "nav"), load_group("solver", "mppi"))
+    rows = []
+    for i, name in enumerate(problem.scene_names("test")):
+        for spawn in (0, 1):
+            for m, steps in (("zeros", 130), ("previous", 92), ("learned", 88)):
+                rows.append({"track": name, "method": m, "cap": 200, "seed": 0, "spawn": spawn,
+                             "goal_reached": True, "steps": steps + i + spawn,
+                             "n_evals_mean": 200.0, "solve_time_ms_mean": 5.0,
+                             "policy_time_ms_mean": 0.1, "hit_steps": 0})
+    md = write_verdict({"runs": rows}, problem, tmp_path, figure=False).read_text()
+    assert "## test, 200 samples" in md and "cap" not in md
+    assert "| method | goals | samples per step | steps | ms/step (policy) | hit steps |" in md
+    assert "learned needs fewer steps than previous" in md

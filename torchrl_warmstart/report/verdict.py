@@ -126,7 +126,8 @@ def verdict_tables(rows: Sequence[Mapping], spec, splits: Mapping[str, Sequence[
                 return float(np.mean(vals)) if vals else math.nan
 
             methods[m] = {"done": int(sum(_done(r, spec) for r in mr)), "episodes": len(mr),
-                          "effort": mean(spec.effort), "ms": mean("solve_time_ms_mean"),
+                          "effort": mean(spec.effort), "evals": mean("n_evals_mean"),
+                          "ms": mean("solve_time_ms_mean"),
                           "policy_ms": mean("policy_time_ms_mean"),
                           "quality": mean(spec.quality) if spec.quality else math.nan}
         me = ours if ours in by_m else _ours(list(by_m))
@@ -222,14 +223,20 @@ def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
                    f"{t0['verdict']}.**\n")
     for t in tables:
         buf.append(f"\n## {t['split']}, {budget_label(spec, t['cap'])}\n\n")
-        head = ["method", spec.done_column, f"{effort} per step", "ms/step (policy)"]
+        head = ["method", spec.done_column, f"{_effort_name(spec)} per step"]
+        if effort != _effort_name(spec):
+            head.append(effort)
+        head.append("ms/step (policy)")
         if spec.quality:
             head.append(q)
         buf.append("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
         for m in _order(list(t["methods"])):
             v = t["methods"][m]
             cells = [f"**{m}**" if m == t["ours"] else m, f"{v['done']}/{v['episodes']}",
-                     _num(v["effort"]), f"{_num(v['ms'], 2)} ({_num(v['policy_ms'], 3)})"]
+                     _num(v["evals"])]
+            if effort != _effort_name(spec):
+                cells.append(_num(v["effort"]))
+            cells.append(f"{_num(v['ms'], 2)} ({_num(v['policy_ms'], 3)})")
             if spec.quality:
                 cells.append(_num(v["quality"], 3))
             buf.append("| " + " | ".join(cells) + " |\n")
@@ -255,14 +262,17 @@ def _console_table(tables: Sequence[Mapping], spec) -> str:
     lines = []
     for t in tables:
         lines.append(f"{t['split']}, {budget_label(spec, t['cap'])}:")
-        lines.append(f"  {'method':<10} {spec.done_column:>7} {effort:>11} {'ms/step':>8} "
+        extra = effort != _effort_name(spec)
+        lines.append(f"  {'method':<10} {spec.done_column:>7} {_effort_name(spec):>11} "
+                     + (f"{effort:>7} " if extra else "") + f"{'ms/step':>8} "
                      f"{'(policy)':>8} {(spec.quality_label or spec.quality or '')[:14]:>14}")
         from torchrl_warmstart.infra.plotting import _order
 
         for m in _order(list(t["methods"])):
             v = t["methods"][m]
             done = f"{v['done']}/{v['episodes']}"
-            lines.append(f"  {m:<10} {done:>7} {_num(v['effort']):>11} {_num(v['ms'], 2):>8} "
+            lines.append(f"  {m:<10} {done:>7} {_num(v['evals']):>11} "
+                         + (f"{_num(v['effort']):>7} " if extra else "") + f"{_num(v['ms'], 2):>8} "
                          f"{_num(v['policy_ms'], 3):>8} "
                          f"{_num(v['quality'], 3) if spec.quality else '':>14}")
         for b, rs in t["ratios"].items():
