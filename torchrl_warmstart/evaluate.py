@@ -34,6 +34,7 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import (is_pretrained, pretrained_card,
                                                    resolve_checkpoint)
+from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
@@ -149,7 +150,8 @@ def _read_records(path: Path) -> dict[str, np.ndarray]:
 
 def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
          learned, out: Path, key: str) -> list[tuple[dict, Episode, int]]:
-    solver = problem.make_solver(budget=int(cap), seed=int(seed))
+    solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_solver_overrides(
+        problem.solver_cfg.get("stop"), method))
     env = problem.make_env([scene], seed=int(seed), solver=solver)
     if method == "learned" and c.get("fast_inference", True):
         from torchrl_warmstart.learning.fast_policy import NumpyWarmStart

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
                                           available_backends)
+from torchrl_warmstart.mpc.controller import ControllerIO, WarmStartedMPC
 from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.blocking import MoveBlocking
 from torchrl_warmstart.mpc.objective import Objective
 from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
-from torchrl_warmstart.mpc.stop import (CostBelow, NoStop, QualityAndCost, QualityBelow, StopRule,
-                                        make_stop_rule)
+from torchrl_warmstart.mpc.stop import (Converge, CostBelow, NearTarget, NoStop, QualityAndCost,
+                                        QualityBelow, Stall, StopRule, make_stop_rule)
+from torchrl_warmstart.mpc.targeted import StopTargetSolver
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
                                              shift_solution)
 
@@ -26,12 +28,15 @@ __all__ = [
     "shift_solution",
     "with_portfolio",
     "CobylaSolver",
+    "ControllerIO",
+    "Converge",
     "CostBelow",
     "FunctionalMPPIModel",
     "GuessSanitizer",
     "MPPIModel",
     "MPPISolver",
     "MoveBlocking",
+    "NearTarget",
     "NoStop",
     "Objective",
     "PortfolioSolver",
@@ -42,6 +47,9 @@ __all__ = [
     "SolveStatus",
     "Solver",
     "SolverDivergedError",
+    "Stall",
     "StopRule",
+    "StopTargetSolver",
+    "WarmStartedMPC",
     "ZerosWarmStart",
 ]
