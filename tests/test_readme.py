@@ -99,3 +99,10 @@ def test_local_links_resolve(page):
         if rel in PENDING_PAGES:
             continue
         assert resolved.exists(), f"{page} links {target}, which does not exist"
+
+
+def test_the_steering_bound_named_matches_the_config():
+    steer_max = float(_conf("env", "f1tenth.yaml").steer_max)
+    for text in DOCS:
+        for found in re.findall(r"steer in\s+\[-([0-9.]+), ([0-9.]+)\] rad", text):
+            assert float(found[0]) == float(found[1]) == steer_max, (found, steer_max)
