@@ -113,6 +113,7 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
             shown[0] = pct
 
     rollout = rollout_episode(env, policy, max_steps, on_step if progress_bar else None)
+    bar.refresh()  # show where the episode ended before the bar is cleared
     bar.close()
     last = rollout[-1].get("next")
     success, failure, _timed_out = problem.outcome(last)
