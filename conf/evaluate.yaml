@@ -4,6 +4,7 @@ defaults:
   - solver: cobyla
   - warmstart: classical      # classical | zeros | previous | learned | all
   - override hydra/job_logging: console   # the log file starts once the command accepts its dir
+  - override hydra/help: evaluate
   - _self_
 
 scenes: null                   # scene names; null: the env group's test scenes

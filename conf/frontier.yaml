@@ -4,6 +4,7 @@ defaults:
   - solver: cobyla
   - warmstart: classical       # classical | all (needs warmstart.checkpoint) | ...
   - override hydra/job_logging: console   # the log file starts once the command accepts its dir
+  - override hydra/help: frontier
   - _self_
 
 methods: ${warmstart.methods}

@@ -1,6 +1,7 @@
 # python -m torchrl_warmstart.reproduce [budget=default|full] [key=value ...]
 defaults:
   - budget: default        # default: <= 2 h on a 2-core CPU; full: the paper's scale
+  - override hydra/help: reproduce
   - _self_
 
 out_dir: runs/reproduce/${budget.name}

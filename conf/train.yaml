@@ -13,6 +13,7 @@ defaults:
   - eval: default
   - data: default
   - override hydra/job_logging: console   # the log file starts once the run is accepted
+  - override hydra/help: train
   - _self_
 
 exp_name: default

@@ -39,8 +39,18 @@ __all__ = ["main"]
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point (prints the per-scene statistics and the thresholds)."""
-    ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.calibrate",
-                                 description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m torchrl_warmstart.calibrate",
+        description="Stop-rule thresholds from the expert's plans: the expert solves at "
+                    "states the fast MPC visits on the training scenes; the quantiles of its "
+                    "plans' cost and quality give conf/solver/stop/*.yaml's targets.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  python -m torchrl_warmstart.calibrate --out calibration.json\n"
+               "  python -m torchrl_warmstart.calibrate --scenes Zandvoort Sochi --states 50\n"
+               "  python -m torchrl_warmstart.calibrate --config-dir my_conf --env my_env\n"
+               "\nconfig groups it reads: --env (conf/env), --solver (conf/solver), "
+               "--expert (conf/expert)")
     ap.add_argument("--config-dir", action="append", default=[],
                     help="a config dir of your own, searched before conf/ (repeatable)")
     ap.add_argument("--env", default="f1tenth", help="env group option")
@@ -56,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="quantile of the expert's plan quality, in [0, 1]")
     ap.add_argument("--cost-quantile", type=probability, default=0.5,
                     help="quantile of the expert's plan cost, in [0, 1]")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sampled states")
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     args = ap.parse_args(argv)
     if args.out:
