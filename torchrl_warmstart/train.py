@@ -37,8 +37,9 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.locking import acquire_run_lock
 from torchrl_warmstart.infra.loggers import log_metrics, make_logger
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.infra.run_dirs import (RunExistsError, accept_output_dir, cli_errors,
-                                              refuse_line, report_output_dir, start_over)
+from torchrl_warmstart.infra.run_dirs import (STATE_FILE, RunExistsError, accept_output_dir,
+                                              cli_errors, refuse_line, report_output_dir,
+                                              start_over)
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.learning.bc import train_bc
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
@@ -51,7 +52,6 @@ from torchrl_warmstart.problems import Problem, make_problem
 __all__ = ["run_training", "validate_config", "results_key", "main"]
 
 log = get_logger(__name__)
-STATE_FILE = "run_state.json"
 
 
 # top-level keys that do not change a run's results: a finished run whose other keys match

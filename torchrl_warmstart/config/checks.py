@@ -41,7 +41,7 @@ REMOVED_KEYS = {
 #: the top-level keys of ``conf/evaluate.yaml`` (and of the dict :func:`evaluate` takes)
 EVALUATE_KEYS = ("env", "solver", "warmstart", "scenes", "tracks", "methods", "caps", "seeds",
                  "checkpoint", "max_steps", "n_jobs", "threads", "fast_inference",
-                 "progress_bar", "save_records", "output_dir", "overwrite")
+                 "progress_bar", "save_records", "output_dir", "overwrite", "verdict")
 #: the top-level keys of ``conf/frontier.yaml``
 FRONTIER_KEYS = ("env", "solver", "warmstart", "methods", "checkpoint", "fast_inference",
                  "seed", "tracks", "caps", "max_steps", "candidate", "baseline",

@@ -47,6 +47,9 @@ __all__ = ["accept_output_dir", "command_output_dir", "start_over", "refuse_line
 
 log = get_logger(__name__)
 
+#: the file that marks a run directory as holding a run (train.py writes it)
+STATE_FILE = "run_state.json"
+
 #: what ``overwrite=true`` keeps: the run lock (held by the process that deletes the rest)
 KEEP_ON_OVERWRITE = frozenset({".lock"})
 _LOG_FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
@@ -200,8 +203,6 @@ class MultirunPreflight(Callback):
     """
 
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
-        from torchrl_warmstart.train import STATE_FILE
-
         try:
             jobs = _job_dirs(config)
         except Exception as err:  # noqa: BLE001 - the per-job check still refuses

@@ -133,7 +133,6 @@ class ReportSpec:
     split_names: tuple[str, str] = ("train", "test")
     figures: str | None = None
     overview: str | None = None
-    done_key: str = "success"
     effort: str = "n_evals_mean"
     quality: str = ""
     quality_label: str = ""

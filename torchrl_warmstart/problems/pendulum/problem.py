@@ -227,5 +227,5 @@ class PendulumProblem(Problem):
                           done_key="swung_up", digits={"steps": 1},
                           compare_metrics=("steps", "angle_error_mean", "solve_time_ms_mean"),
                           done_column="upright", cap_word="samples", pair_word="scene x seed",
-                          done_key="swung_up", effort="steps", quality="angle_error_mean",
+                          effort="steps", quality="angle_error_mean",
                           quality_label="mean |angle error| (rad)")

@@ -30,6 +30,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.problems.navigation.maps.geometry import polygon_sdf, road_offset
 from torchrl_warmstart.problems.navigation.maps.navmap import MAP_KINDS, NavMap
+from torchrl_warmstart.problems.navigation.maps.reachability import path_exists
 
 __all__ = [
     "MAP_FORMAT",
@@ -259,7 +260,6 @@ def check_map_for_vehicle(nav_map: NavMap, vehicle_radius: float = DEFAULT_VEHIC
         >>> from torchrl_warmstart.problems.navigation.maps.generate import generate_map
         >>> check_map_for_vehicle(generate_map(0), 1.0, "straight_0")
     """
-    from torchrl_warmstart.problems.navigation.maps.generate import path_exists
 
     r = float(vehicle_radius)
     spawns = np.asarray(nav_map.spawns, dtype=np.float64).reshape(-1, 3)
