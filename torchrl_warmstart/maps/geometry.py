@@ -53,6 +53,11 @@ def _edge_fields(a: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
     return torch.stack([a[..., 0], a[..., 1], dx, dy, dx * inv, dy * inv, dy.abs(), dx * sgn], -1)
 
 
+def _sqrt(x: torch.Tensor) -> torch.Tensor:
+    """In-place square root, out of place where autograd needs ``x`` (a plan-cost gradient)."""
+    return x.sqrt() if x.requires_grad else x.sqrt_()
+
+
 def _sdf_core(points: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
     """Signed distance to the closed edge set(s) ``e[..., E, 8]`` (reduced over ``E``)."""
     ax, ay, dx, dy, dxn, dyn, ady, dxs = e.unbind(-1)
@@ -64,7 +69,7 @@ def _sdf_core(points: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
     t = torch.addcmul(wx * dxn, wy, dyn).clamp_(0.0, 1.0)  # projection onto each edge
     ex = torch.addcmul(wx, t, dx, value=-1.0)
     ey = torch.addcmul(wy, t, dy, value=-1.0)
-    dist = torch.addcmul(ex * ex, ey, ey).amin(-1).sqrt_()
+    dist = _sqrt(torch.addcmul(ex * ex, ey, ey).amin(-1))
     # crossing number of a ray towards +x: an edge crosses the horizontal line through p
     # when exactly one endpoint is above it (a above: wy < 0; b above: wy < dy); the
     # crossing is right of p when ((p - a) x d) sign(dy) < 0
@@ -175,7 +180,7 @@ def road_distance(points: torch.Tensor, centerline: torch.Tensor,
         >>> road_distance(torch.tensor([[-1.5, 4.0]]), torch.tensor([[0., 0.], [0., 10.]])).tolist()
         [1.5]
     """
-    return _segment_projection(points, centerline, extend_ends)[-1].amin(-1).sqrt_()
+    return _sqrt(_segment_projection(points, centerline, extend_ends)[-1].amin(-1))
 
 
 def road_offset(points: torch.Tensor, centerline: torch.Tensor,

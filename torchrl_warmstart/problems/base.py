@@ -23,7 +23,10 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
+import torch
 from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data import Composite
 from torchrl.envs import EnvBase, TransformedEnv
 
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
@@ -367,6 +370,61 @@ class Problem(ABC):
     def expert_entries(self, rollout: TensorDictBase) -> dict[str, Any]:
         """Extra per-pair entries of the expert data (``(N, 1)`` tensors), e.g. the step's xte."""
         return {}
+
+    # ------------------------------------------------------------------ plan cost
+    #: how :meth:`plan_cost` is computed: ``"twin"`` (a torch twin of the compiled kernel),
+    #: ``"model"`` (the solver's own torch model) or ``"finite_differences"`` (the kernel,
+    #: differentiated numerically in the solver's variables)
+    plan_cost_kind: ClassVar[str] = "finite_differences"
+
+    def query_spec(self) -> Composite:
+        """The spec of the ``"query"`` entries (:meth:`encode_query`) a plan cost reads."""
+        raise NotImplementedError(f"{type(self).__name__} does not describe its MPC queries "
+                                  "(query_spec / encode_query / decode_query), so it has no "
+                                  "plan cost; use loss.actor_objective=critic")
+
+    def encode_query(self, query: Any, scenes: Sequence[Any]) -> dict[str, torch.Tensor]:
+        """The solver query ``query`` (``plant.mpc_query()``) as unbatched tensors; its scene
+        as an index into ``scenes``."""
+        raise NotImplementedError(f"{type(self).__name__}.encode_query is not implemented; "
+                                  "use loss.actor_objective=critic")
+
+    def decode_query(self, row: Mapping[str, np.ndarray], scenes: Sequence[Any]) -> Any:
+        """The solver query of one row of encoded entries (the inverse of :meth:`encode_query`)."""
+        raise NotImplementedError(f"{type(self).__name__}.decode_query is not implemented; "
+                                  "use loss.actor_objective=critic")
+
+    def plan_cost(self, scene_names: Sequence[str] | None = None,
+                  dtype: torch.dtype = torch.float32) -> nn.Module:
+        """The solver's plan cost as a differentiable module: ``cost(query, plan) ->
+        (cost, quality)`` for a batch of encoded queries (scenes indexed into
+        ``scene_names``, default the training scenes) and guesses ``(B, H, m)``.
+
+        The value is exactly what the solver evaluates first from that guess. The default
+        is the finite-difference fallback
+        (:class:`~torchrl_warmstart.mpc.plan_cost.FiniteDifferencePlanCost`); problems with
+        a torch twin or a torch model override it (see :attr:`plan_cost_kind`).
+        """
+        import functools
+
+        from torchrl_warmstart.mpc.plan_cost import FiniteDifferencePlanCost
+
+        scenes = self.load_scenes(list(scene_names or self.scene_names("train")))
+        return FiniteDifferencePlanCost(self.make_solver(portfolio=None),
+                                        functools.partial(self.decode_query, scenes=scenes))
+
+    def plan_queries(self, data: TensorDictBase, scene_names: Sequence[str] | None = None
+                     ) -> TensorDictBase:
+        """The ``"query"`` entries of expert data that lack them (data collected before the
+        plant recorded queries): rebuilt from its stored entries where the problem can.
+
+        Raises:
+            KeyError: the problem cannot rebuild them (collect the data again).
+        """
+        if "query" in data.keys():
+            return data
+        raise KeyError(f"the expert data has no 'query' entries and {type(self).__name__} "
+                       "cannot rebuild them; collect the data again")
 
     # ------------------------------------------------------------------ report
     @classmethod

@@ -290,6 +290,51 @@ class PathTrackingProblem(Problem):
         n = rollout.batch_size[0]
         return {"xte": rollout.get("xte").float().reshape(n, 1)}
 
+    # ------------------------------------------------------------------ plan cost
+    plan_cost_kind = "twin"
+
+    def query_spec(self):
+        """``state`` (4, float64), ``last_control`` (2, float64), ``segment`` and ``scene``
+        (1, int64)."""
+        from torchrl_warmstart.problems.path_tracking_query import query_spec
+
+        return query_spec()
+
+    def encode_query(self, query, scenes):
+        from torchrl_warmstart.problems.path_tracking_query import encode_query
+
+        return encode_query(query, scenes)
+
+    def decode_query(self, row, scenes):
+        from torchrl_warmstart.problems.path_tracking_query import decode_query
+
+        return decode_query(row, scenes)
+
+    def plan_cost(self, scene_names=None, dtype=None):
+        """The torch twin of the compiled kernel
+        (:class:`~torchrl_warmstart.problems.path_tracking_cost.PathTrackingPlanCost`), with
+        the solver's move blocking."""
+        import torch
+
+        from torchrl_warmstart.problems.path_tracking_cost import PathTrackingPlanCost
+
+        solver = self.make_solver(portfolio=None, portfolio_guard=None)
+        tracks = self.load_scenes(list(scene_names or self.scene_names("train")))
+        b = solver.blocking
+        return PathTrackingPlanCost(solver.objective, tracks,
+                                    None if b is None else b.basis @ b._pinv,
+                                    dtype=dtype or torch.float32)
+
+    def plan_queries(self, data, scene_names=None):
+        """Rebuilds the queries of expert data collected without them (state, the last
+        control of the observation, the segment by projection, ``("episode", "track")``)."""
+        from torchrl_warmstart.problems.path_tracking_query import queries_from_expert_data
+
+        if "query" in data.keys():
+            return data
+        return queries_from_expert_data(data, self.load_scenes(
+            list(scene_names or self.scene_names("train"))))
+
     # ------------------------------------------------------------------ report
     @classmethod
     def report_spec(cls) -> ReportSpec:

@@ -219,6 +219,34 @@ class PendulumProblem(Problem):
         n = rollout.batch_size[0]
         return {"angle_error": rollout.get("angle_error").float().reshape(n, 1)}
 
+    # ------------------------------------------------------------------ plan cost
+    plan_cost_kind = "model"
+
+    def query_spec(self):
+        from torchrl_warmstart.problems.pendulum_query import query_spec
+
+        return query_spec()
+
+    def encode_query(self, query, scenes):
+        from torchrl_warmstart.problems.pendulum_query import encode_query
+
+        return encode_query(query, scenes)
+
+    def decode_query(self, row, scenes):
+        from torchrl_warmstart.problems.pendulum_query import decode_query
+
+        return decode_query(row, scenes)
+
+    def plan_cost(self, scene_names=None, dtype=None):
+        """The MPPI solver's own torch model on the guess
+        (:class:`~torchrl_warmstart.mpc.plan_cost.MPPIPlanCost`)."""
+        import functools
+
+        from torchrl_warmstart.mpc.plan_cost import MPPIPlanCost
+
+        scenes = self.load_scenes(list(scene_names or self.scene_names("train")))
+        return MPPIPlanCost(self.make_solver(), functools.partial(self.decode_query, scenes=scenes))
+
     @classmethod
     def report_spec(cls) -> ReportSpec:
         from torchrl_warmstart.report.tables import episode_table
