@@ -37,7 +37,7 @@ from torchrl_warmstart.learning.finetune import (FinetuneOptimizers, FinetuneSet
 
 __all__ = ["make_finetune_env", "make_env_factory", "make_exploration", "make_finetune_critic",
            "make_loss", "make_optimizers", "make_replay_buffer", "make_collector",
-           "make_finetune_settings", "make_finetune_parts", "run_finetune"]
+           "make_finetune_settings", "make_finetune_parts", "make_cost_loss", "run_finetune"]
 
 #: worker ``i`` builds its env (its solvers' generators) from ``seed + i * stride``; the
 #: collector then reseeds every worker's plant
@@ -50,11 +50,15 @@ def _plain(cfg: Mapping) -> dict:
     return dict(cfg)
 
 
-def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> TransformedEnv:
+def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
+                      record_query: bool = False) -> TransformedEnv:
     """The training env: random-start segments of the training scenes, the fast MPC as the
     transform, and the DAgger gate querying the expert when a guess is poor.
 
-    With ``dagger=False`` the gate never queries (threshold = inf) but keeps the keys.
+    With ``dagger=False`` the gate never queries (threshold = inf) but keeps the keys. With
+    ``record_query`` (``loss.actor_objective=cost``) a
+    :class:`~torchrl_warmstart.envs.plan_query.PlanQueryRecorder` writes each step's
+    encoded MPC query (scenes indexed into the training scenes) for the plan cost.
     """
     cfg = _plain(cfg)
     problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
@@ -65,17 +69,23 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True) -> Transform
     plant = problem.make_plant(scenes, seed=seed, solver=solver, random_start=True,
                                max_steps=int(cfg["collector"]["max_episode_steps"]))
     threshold = problem.gate_threshold() if dagger else math.inf
+    extra = []
+    if record_query:
+        from torchrl_warmstart.envs.plan_query import PlanQueryRecorder
+
+        extra.append(PlanQueryRecorder(problem, scenes))
     return TransformedEnv(plant, Compose(
         MPCTransform(solver, reward_mode=problem.reward_mode()),
         DAggerGate(expert, threshold),
+        *extra,
         InitTracker(),
         StepCounter(),
         RewardSum(),
     ))
 
 
-def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True
-                     ) -> Callable[[], TransformedEnv]:
+def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True,
+                     record_query: bool = False) -> Callable[[], TransformedEnv]:
     """A picklable factory of :func:`make_finetune_env` (a :func:`functools.partial` of a
     module-level function on the plain config), as multi-process collectors need.
 
@@ -84,7 +94,8 @@ def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True
         >>> f = make_env_factory(cfg, seed=0)  # doctest: +SKIP
         >>> env = pickle.loads(pickle.dumps(f))()  # doctest: +SKIP
     """
-    return functools.partial(make_finetune_env, _plain(cfg), seed=int(seed), dagger=bool(dagger))
+    return functools.partial(make_finetune_env, _plain(cfg), seed=int(seed), dagger=bool(dagger),
+                             record_query=bool(record_query))
 
 
 def make_exploration(policy: TensorDictModule, action_spec, collector_cfg: Mapping,
@@ -193,11 +204,16 @@ def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambd
     """
     cfg = _plain(cfg)
     torch.manual_seed(int(seed))
+    cost_objective = cfg["loss"].get("actor_objective", "critic") == "cost"
+    if cost_objective:
+        lambda_ = float(cfg["loss"].get("cost_lambda", 0.5))
     if dagger is None:
         dagger = bool(cfg["loss"].get("dagger", True)) and float(lambda_) < 1.0
     settings = make_finetune_settings(cfg["collector"], seed, extra_time_s, progress_bar)
-    factory = make_env_factory(cfg, seed=seed, dagger=dagger)
+    factory = make_env_factory(cfg, seed=seed, dagger=dagger, record_query=cost_objective)
     env = factory()
+    if cost_objective:
+        return _cost_parts(cfg, policy, env, factory, settings, seed, lambda_, dagger)
     critic = make_finetune_critic(cfg, policy, env)
     exploration = make_exploration(policy, env.action_spec, cfg["collector"],
                                    annealing_frames=settings.total_frames)
@@ -212,6 +228,49 @@ def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambd
             "loss": loss, "target_updater": updater,
             "optimizers": make_optimizers(cfg["loss"], loss),
             "replay_buffer": make_replay_buffer(cfg["buffer"]), "settings": settings,
+            "batch_metrics": make_problem(cfg["env"], cfg["solver"], cfg["expert"]).step_metrics}
+
+
+def make_cost_loss(cfg: Mapping, policy: TensorDictModule, lambda_: float,
+                   action_high: torch.Tensor):
+    """The critic-free :class:`~torchrl_warmstart.learning.plan_cost_loss.PlanCostLoss` of
+    ``loss.actor_objective=cost``: the problem's plan cost on the training scenes (the
+    scenes the env's recorded queries index), labels read from ``"next"``."""
+    from torchrl_warmstart.learning.plan_cost_loss import PlanCostLoss
+
+    cfg = _plain(cfg)
+    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
+    lc = cfg["loss"]
+    loss = PlanCostLoss(policy, problem.plan_cost(problem.scene_names("train")),
+                        lambda_=float(lambda_), action_scale=action_high,
+                        eps=float(lc.get("cost_eps", 0.01)),
+                        transform=str(lc.get("cost_transform", "log")))
+    loss.set_keys(expert_action=("next", "expert", "solution"),
+                  expert_valid=("next", "expert", "valid"))
+    return loss
+
+
+def _cost_parts(cfg: dict, policy: TensorDictModule, env: EnvBase, factory, settings,
+                seed: int, lambda_: float, dagger: bool) -> dict[str, Any]:
+    """:func:`make_finetune_parts` for ``loss.actor_objective=cost``: no critic, no target
+    networks, no critic warm-up (the cost's gradient is exact from the first update)."""
+    import dataclasses
+
+    settings = dataclasses.replace(settings, critic_warmup_frames=0)
+    exploration = make_exploration(policy, env.action_spec, cfg["collector"],
+                                   annealing_frames=settings.total_frames)
+    loss = make_cost_loss(cfg, policy, lambda_, env.action_spec.space.high[0].clone())
+    params = list(loss.actor_network_params.flatten_keys().values())
+    optimizers = FinetuneOptimizers(
+        actor=torch.optim.Adam(params, lr=float(cfg["loss"].get("cost_lr", 1e-4))), critic=None)
+    if settings.num_workers > 1:
+        env.close()
+        env = [factory] + [make_env_factory(cfg, seed=seed + _WORKER_SEED_STRIDE * i,
+                                            dagger=dagger, record_query=True)
+                           for i in range(1, settings.num_workers)]
+    return {"env": env, "exploration": exploration, "loss": loss, "target_updater": None,
+            "optimizers": optimizers, "replay_buffer": make_replay_buffer(cfg["buffer"]),
+            "settings": settings,
             "batch_metrics": make_problem(cfg["env"], cfg["solver"], cfg["expert"]).step_metrics}
 
 

@@ -100,10 +100,30 @@ class LossConfig:
     lambda_: float = 0.02
     #: query the expert on poor guesses (the gated DAgger loss); off: no labels at all
     dagger: bool = True
+    #: what the actor minimizes: ``critic`` (the paper's DDPG: -Q of the guess, the rows
+    #: above) or ``cost`` (the solver's own plan cost of the guess, differentiated through
+    #: the problem's plan cost, learning/plan_cost_loss.py; no critic is trained)
+    actor_objective: str = "critic"
+    #: cost objective: weight of the cost term against the gated imitation term (1: cost only)
+    cost_lambda: float = 0.5
+    #: cost objective: log(J + cost_eps) (``log``) or J / (J_expert + cost_eps) (``ratio``)
+    cost_transform: str = "log"
+    cost_eps: float = 0.01
+    #: cost objective: the actor's Adam step
+    cost_lr: float = 1.0e-4
 
     def __post_init__(self) -> None:
         if not 0.0 <= float(self.lambda_) <= 1.0:
             raise ConfigError(f"loss.lambda_={self.lambda_} must lie in [0, 1]")
+        if self.actor_objective not in ("critic", "cost"):
+            raise ConfigError(f"loss.actor_objective={self.actor_objective!r}; choose critic or cost")
+        if not 0.0 <= float(self.cost_lambda) <= 1.0:
+            raise ConfigError(f"loss.cost_lambda={self.cost_lambda} must lie in [0, 1]")
+        if self.cost_transform not in ("log", "ratio"):
+            raise ConfigError(f"loss.cost_transform={self.cost_transform!r}; choose log or ratio")
+        if not float(self.cost_eps) > 0 or not float(self.cost_lr) > 0:
+            raise ConfigError(f"loss.cost_eps={self.cost_eps} and loss.cost_lr={self.cost_lr} "
+                              "must be > 0")
         if self.loss_function not in ("l1", "l2", "smooth_l1"):
             raise ConfigError(f"loss.loss_function={self.loss_function!r}; choose l1, l2 or smooth_l1")
 

@@ -122,10 +122,11 @@ class FinetuneSettings:
 
 @dataclass
 class FinetuneOptimizers:
-    """The actor's and the critic's optimizers (as in ``sota-implementations/ddpg``)."""
+    """The actor's and the critic's optimizers (as in ``sota-implementations/ddpg``);
+    ``critic=None`` for a critic-free loss (``loss.actor_objective=cost``)."""
 
     actor: torch.optim.Optimizer
-    critic: torch.optim.Optimizer
+    critic: torch.optim.Optimizer | None = None
 
 
 def make_finetune_collector(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBase]],
@@ -256,7 +257,7 @@ def _restore_env(collector, snapshot: bytes) -> None:
 
 def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBase]],
              exploration: TensorDictModuleBase,
-             loss: LossModule, target_updater: SoftUpdate, optimizers: FinetuneOptimizers,
+             loss: LossModule, target_updater: SoftUpdate | None, optimizers: FinetuneOptimizers,
              replay_buffer: ReplayBuffer, settings: FinetuneSettings, run_dir: str | Path,
              *, resume: bool = True, log_fn: Callable[[dict, int], None] | None = None,
              batch_metrics: Callable[[TensorDictBase], dict[str, float]] | None = None,
@@ -310,7 +311,8 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
     if st is not None:
         loss.load_state_dict(st["loss"])
         optimizers.actor.load_state_dict(st["opt_actor"])
-        optimizers.critic.load_state_dict(st["opt_critic"])
+        if optimizers.critic is not None:
+            optimizers.critic.load_state_dict(st["opt_critic"])
         for m, sd in zip(noise, st["noise"]):
             m.load_state_dict(sd)
         load_buffer_state(replay_buffer, st["buffer"])
@@ -336,7 +338,8 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
     def save_state() -> None:
         counters["wall_s"] = wall_before + time.time() - t_start
         state = {"loss": loss.state_dict(), "opt_actor": optimizers.actor.state_dict(),
-                 "opt_critic": optimizers.critic.state_dict(),
+                 "opt_critic": (optimizers.critic.state_dict()
+                                if optimizers.critic is not None else None),
                  "noise": [m.state_dict() for m in noise],
                  "buffer": buffer_state(replay_buffer),
                  "collector": {k: v for k, v in collector.state_dict().items()
@@ -371,20 +374,27 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
         t_train = time.time()
         actor_on = counters["frames"] > s.critic_warmup_frames
         logs: dict[str, list[float]] = {"loss_value": [], "loss_actor": [], "loss_imitation": [],
-                                        "imitation_fraction": []}
+                                        "imitation_fraction": [], "plan_cost": [],
+                                        "plan_cost_median": [], "plan_quality": []}
         for _ in range(s.updates_per_batch):
             sample = replay_buffer.sample()
             out = loss(sample)
-            total = out["loss_value"]
+            # a critic-free loss (loss.actor_objective=cost) has no loss_value
+            total = out.get("loss_value", None)
             if actor_on:
-                total = total + out["loss_actor"] + out.get("loss_imitation", 0.0)
+                actor_total = out["loss_actor"] + out.get("loss_imitation", 0.0)
+                total = actor_total if total is None else total + actor_total
             optimizers.actor.zero_grad()
-            optimizers.critic.zero_grad()
-            total.backward()
-            optimizers.critic.step()
+            if optimizers.critic is not None:
+                optimizers.critic.zero_grad()
+            if total is not None:
+                total.backward()
+            if optimizers.critic is not None:
+                optimizers.critic.step()
             if actor_on:
                 optimizers.actor.step()
-            target_updater.step()
+            if target_updater is not None:
+                target_updater.step()
             counters["updates"] += 1
             for k in logs:
                 if k in out.keys():
