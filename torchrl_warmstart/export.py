@@ -108,6 +108,9 @@ class ExportedWarmStart(nn.Module):
     def __init__(self, policy: TensorDictModule | WarmStartMLP) -> None:
         super().__init__()
         net = getattr(policy, "module", policy)
+        if getattr(net, "residual", False):
+            raise TypeError("export does not support residual policies (policy.residual=true: "
+                            "they read the previous solution too); export a plain policy")
         if not isinstance(net, WarmStartMLP):
             raise TypeError(f"export needs a policy from make_policy()/load_policy() (a "
                             f"WarmStartMLP), got {type(net).__name__}")

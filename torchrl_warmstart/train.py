@@ -286,7 +286,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     obs_dim = env_probe.observation_spec["observation"].shape[-1]
     horizon = env_probe.action_spec.shape[-2]
     high = env_probe.action_spec.space.high[0].clone()
-    policy = make_policy(obs_dim, horizon, high, hidden=tuple(c["policy"]["hidden"]))
+    policy = make_policy(obs_dim, horizon, high, hidden=tuple(c["policy"]["hidden"]),
+                         residual=bool(c["policy"].get("residual", False)))
     collection_time = 0.0
     if ab["bc"] or ab["extra_rl_time_from_collection"]:
         t0 = time.time()
@@ -301,6 +302,10 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         else:
             t0 = time.time()
             data = load_expert_data(data_dir)
+            if c["policy"].get("residual"):
+                from torchrl_warmstart.learning.bc import previous_expert_plans
+
+                data = previous_expert_plans(data)
             bc = c["bc"]
             metrics = train_bc(policy, data, epochs=int(bc["epochs"]),
                                batch_size=int(bc["batch_size"]), lr=float(bc["lr"]),

@@ -71,6 +71,9 @@ class PolicyConfig:
 
     hidden: list[int] = field(default_factory=lambda: [256, 256])
     critic_hidden: list[int] = field(default_factory=lambda: [256, 256])
+    #: the policy also sees the previous MPC solution (shifted) and outputs a correction
+    #: to it (learning/policy.py WarmStartMLP(residual=True)); starts as the previous plan
+    residual: bool = False
 
 
 @dataclass

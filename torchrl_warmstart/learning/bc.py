@@ -28,7 +28,7 @@ from torchrl_warmstart._logging import get_logger
 from torchrl_warmstart.learning.checkpoint import save_checkpoint
 from torchrl_warmstart.learning.policy import WarmStartMLP
 
-__all__ = ["train_bc", "split_indices", "normalized_mse"]
+__all__ = ["previous_expert_plans", "train_bc", "split_indices", "normalized_mse"]
 
 log = get_logger(__name__)
 
@@ -97,13 +97,14 @@ def _epoch_bar(epochs: int, enabled: bool):
 
 @torch.no_grad()
 def _eval_loss(net: WarmStartMLP, obs: torch.Tensor, target: torch.Tensor, high: torch.Tensor,
-               batch_size: int) -> float:
+               batch_size: int, prev: torch.Tensor | None = None) -> float:
     if obs.shape[0] == 0:
         return float("nan")
     total = 0.0
     for i in range(0, obs.shape[0], batch_size):
         o, t = obs[i:i + batch_size], target[i:i + batch_size]
-        total += float(normalized_mse(net(o), t, high)) * o.shape[0]
+        out = net(o) if prev is None else net(o, prev[i:i + batch_size])
+        total += float(normalized_mse(out, t, high)) * o.shape[0]
     return total / obs.shape[0]
 
 
@@ -176,19 +177,29 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
     obs = data.get("observation").reshape(-1, net.obs_dim).float()
     target = data.get(("expert", "solution")).float()
     target = target.reshape(obs.shape[0], net.horizon, net.control_dim)
+    residual = bool(getattr(net, "residual", False))
+    if residual:  # the previous plan each guess corrects (see previous_expert_plans)
+        if ("mpc", "solution") not in keys:
+            raise KeyError("train_bc: a residual policy needs the previous plan ('mpc', "
+                           "'solution') in the data (learning.bc.previous_expert_plans)")
+        prev = data.get(("mpc", "solution")).float().reshape(target.shape)
+    else:
+        prev = torch.zeros(obs.shape[0], 0)
     if ("expert", "valid") in keys:
         valid = data.get(("expert", "valid")).reshape(obs.shape[0]).bool()
-        obs, target = obs[valid], target[valid]
+        obs, target, prev = obs[valid], target[valid], prev[valid]
     finite = torch.isfinite(obs).all(-1) & torch.isfinite(target).flatten(1).all(-1)
     if not bool(finite.all()):
         log.warning("train_bc: dropping %d pair(s) with non-finite values", int((~finite).sum()))
-        obs, target = obs[finite], target[finite]
+        obs, target, prev = obs[finite], target[finite], prev[finite]
     n = obs.shape[0]
     if n < 1:
         raise ValueError("train_bc: no valid pair in data")
     tr, va = split_indices(n, float(val_fraction), seed)
     obs_tr, tgt_tr = obs[tr].to(dev), target[tr].to(dev)
     obs_va, tgt_va = obs[va].to(dev), target[va].to(dev)
+    prev_tr = prev[tr].to(dev) if residual else None
+    prev_va = prev[va].to(dev) if residual else None
     high = net.action_high.to(dev)
     net.normalizer.fit(obs_tr)
     batch_size = min(int(batch_size), obs_tr.shape[0])
@@ -201,8 +212,8 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
               "n_val": int(len(va))}
 
     net.eval()
-    train0 = _eval_loss(net, obs_tr, tgt_tr, high, eval_bs)
-    val0 = _eval_loss(net, obs_va, tgt_va, high, eval_bs) if has_val else train0
+    train0 = _eval_loss(net, obs_tr, tgt_tr, high, eval_bs, prev_tr)
+    val0 = _eval_loss(net, obs_va, tgt_va, high, eval_bs, prev_va) if has_val else train0
     best, best_epoch, best_train = val0, 0, train0
     best_state = copy.deepcopy(net.state_dict())
     grad_steps = 0
@@ -229,7 +240,8 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
         total, count = 0.0, 0
         for i in range(0, perm.numel(), batch_size):
             idx = perm[i:i + batch_size]
-            loss = normalized_mse(net(obs_tr[idx]), tgt_tr[idx], high)
+            out = net(obs_tr[idx]) if not residual else net(obs_tr[idx], prev_tr[idx])
+            loss = normalized_mse(out, tgt_tr[idx], high)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -242,7 +254,7 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
                         "best weights (epoch %d)", train_loss, epoch, best_epoch)
             break
         net.eval()
-        val = _eval_loss(net, obs_va, tgt_va, high, eval_bs) if has_val else train_loss
+        val = _eval_loss(net, obs_va, tgt_va, high, eval_bs, prev_va) if has_val else train_loss
         if val < best:
             best, best_epoch, best_train = val, epoch, train_loss
             best_state = copy.deepcopy(net.state_dict())
@@ -265,3 +277,27 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
             "train/bc_val_loss_initial": val0, "train/bc_best_epoch": best_epoch,
             "train/epochs": int(epochs), "train/n_train": int(len(tr)),
             "train/n_val": int(len(va)), "train/grad_steps": grad_steps}
+
+
+def previous_expert_plans(data: TensorDictBase) -> TensorDictBase:
+    """Adds ``("mpc", "solution")``, the plan a residual policy corrects, to expert data:
+    the expert's solution of the previous step of the same episode (zeros at an episode's
+    first step, as the MPC transform's entry at a reset), so that behaviour cloning sees
+    the input the policy sees in closed loop (where it is the fast MPC's solution).
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> d = TensorDict({("expert", "solution"): torch.arange(3.).view(3, 1, 1).expand(3, 2, 2),
+        ...                 ("episode", "shard"): torch.zeros(3, 1, dtype=torch.long),
+        ...                 ("episode", "id"): torch.tensor([[0], [0], [1]]),
+        ...                 ("episode", "step"): torch.tensor([[0], [1], [0]])}, [3])
+        >>> previous_expert_plans(d)["mpc", "solution"][:, 0, 0].tolist()
+        [0.0, 0.0, 0.0]
+    """
+    sol = data.get(("expert", "solution"))
+    ep = [data.get(("episode", k)).reshape(-1) for k in ("shard", "id", "step")]
+    prev = torch.zeros_like(sol)
+    same = (ep[0][1:] == ep[0][:-1]) & (ep[1][1:] == ep[1][:-1]) & (ep[2][1:] == ep[2][:-1] + 1)
+    prev[1:][same] = sol[:-1][same]
+    data.set(("mpc", "solution"), prev)
+    return data

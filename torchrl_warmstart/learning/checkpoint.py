@@ -205,7 +205,8 @@ def load_policy(path: str | os.PathLike) -> TensorDictModule:
     try:
         policy = make_policy(int(arch["obs_dim"]), int(arch["horizon"]),
                              torch.as_tensor(arch["action_high"], dtype=torch.float32),
-                             hidden=tuple(int(h) for h in arch["hidden"]))
+                             hidden=tuple(int(h) for h in arch["hidden"]),
+                             residual=bool(arch.get("residual", False)))
         policy.module.load_state_dict(ckpt["state_dict"], strict=True)
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"policy checkpoint {path} does not match its architecture {arch}: "

@@ -55,19 +55,34 @@ class NumpyWarmStart(TensorDictModuleBase):
                          m.bias.detach().cpu().numpy().astype(f32).copy()) for m in linears]
         self._high = np.tile(net.action_high.detach().cpu().numpy().astype(f32), net.horizon)
         self._shape = (net.horizon, net.control_dim)
+        self.residual = bool(getattr(net, "residual", False))
+        if self.residual:
+            self.in_keys = ["observation", ("mpc", "solution")]
 
-    def forward_numpy(self, obs: np.ndarray) -> np.ndarray:
-        """``(..., obs_dim)`` float32 -> ``(..., H, 2)`` guesses."""
+    def forward_numpy(self, obs: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+        """``(..., obs_dim)`` float32 (and, residual, the previous ``(..., H, 2)`` solution)
+        -> ``(..., H, 2)`` guesses."""
         x = np.clip((obs - self._mean) * self._inv_std, -self._clip, self._clip)
+        if self.residual:
+            prev = np.concatenate([previous[..., 1:, :], previous[..., -1:, :]], axis=-2)
+            prev = np.clip(prev.reshape(*prev.shape[:-2], -1).astype(np.float32), -self._high,
+                           self._high)
+            x = np.concatenate([x, prev / self._high], axis=-1)
         last = len(self._layers) - 1
         for i, (w, b) in enumerate(self._layers):
             x = x @ w + b
             if i < last:
                 np.maximum(x, 0.0, out=x)
-        return (np.tanh(x) * self._high).reshape(*x.shape[:-1], *self._shape)
+        if self.residual:
+            y = np.clip(prev + 2.0 * np.tanh(x) * self._high, -self._high, self._high)
+        else:
+            y = np.tanh(x) * self._high
+        return y.reshape(*x.shape[:-1], *self._shape)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get("observation").detach().cpu().numpy().astype(np.float32, copy=False)
-        guess = torch.from_numpy(self.forward_numpy(obs))
+        prev = (tensordict.get(("mpc", "solution")).detach().cpu().numpy()
+                if self.residual else None)
+        guess = torch.from_numpy(self.forward_numpy(obs, prev))
         tensordict.set("action", guess.to(tensordict.device) if tensordict.device else guess)
         return tensordict

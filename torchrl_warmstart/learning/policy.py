@@ -95,12 +95,19 @@ class ObservationNormalizer(nn.Module):
 class WarmStartMLP(nn.Module):
     """Observation -> normalizer -> MLP (ReLU) -> ``tanh`` x bounds, reshaped to ``(..., H, 2)``.
 
+    With ``residual=True`` the policy also sees the previous MPC solution (the MPC
+    transform's ``("mpc", "solution")``, zeros at an episode's start), shifted by one step
+    as the ``previous`` warm start shifts it, and outputs a correction to it:
+    ``clip(prev + 2 tanh(mlp([x, prev / bounds])) * bounds, -bounds, bounds)``. Its last
+    layer starts at zero, so an untrained residual policy *is* the shifted previous plan.
+
     Args:
         obs_dim: length of the observation vector.
         horizon: ``H``, the number of control steps of the guess.
         action_high: per-control bound ``(2,)`` = ``[steer_max, throttle_max]`` (or
             ``(control_dim,)`` in general); the guess is ``tanh(mlp(x)) * action_high``.
         hidden: hidden layer sizes.
+        residual: see above (``forward(obs, previous)``).
 
     Examples:
         >>> net = WarmStartMLP(25, 25, torch.tensor([1.2, 5.0]), hidden=(32, 32))
@@ -110,7 +117,7 @@ class WarmStartMLP(nn.Module):
     """
 
     def __init__(self, obs_dim: int, horizon: int, action_high: torch.Tensor | Sequence[float],
-                 hidden: Sequence[int] = DEFAULT_HIDDEN) -> None:
+                 hidden: Sequence[int] = DEFAULT_HIDDEN, residual: bool = False) -> None:
         super().__init__()
         high = torch.as_tensor(action_high, dtype=torch.float32).reshape(-1).clone()
         if high.numel() < 1 or not bool(torch.isfinite(high).all()) or bool((high <= 0).any()):
@@ -124,32 +131,50 @@ class WarmStartMLP(nn.Module):
         self.horizon = int(horizon)
         self.control_dim = int(high.numel())
         self.hidden = hidden
+        self.residual = bool(residual)
         self.normalizer = ObservationNormalizer(self.obs_dim)
         layers: list[nn.Module] = []
-        d = self.obs_dim
+        d = self.obs_dim + (self.horizon * self.control_dim if self.residual else 0)
         for h in hidden:
             layers += [nn.Linear(d, h), nn.ReLU()]
             d = h
         layers.append(nn.Linear(d, self.horizon * self.control_dim))
+        if self.residual:  # an untrained residual policy is the shifted previous plan
+            nn.init.zeros_(layers[-1].weight)
+            nn.init.zeros_(layers[-1].bias)
         self.mlp = nn.Sequential(*layers)
         self.register_buffer("action_high", high)
 
     def architecture(self) -> dict:
         """The constructor arguments, as plain Python values (stored in checkpoints)."""
-        return {"obs_dim": self.obs_dim, "horizon": self.horizon,
+        arch = {"obs_dim": self.obs_dim, "horizon": self.horizon,
                 "action_high": [float(v) for v in self.action_high.tolist()],
                 "hidden": list(self.hidden)}
+        if self.residual:
+            arch["residual"] = True
+        return arch
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+    def forward(self, obs: torch.Tensor, previous: torch.Tensor | None = None) -> torch.Tensor:
         x = self.normalizer(obs)
-        y = torch.tanh(self.mlp(x))
-        y = y.reshape(*y.shape[:-1], self.horizon, self.control_dim)
-        return y * self.action_high
+        if not self.residual:
+            y = torch.tanh(self.mlp(x))
+            y = y.reshape(*y.shape[:-1], self.horizon, self.control_dim)
+            return y * self.action_high
+        if previous is None:
+            raise ValueError("a residual WarmStartMLP needs the previous solution "
+                             "(forward(obs, previous), previous = ('mpc', 'solution'))")
+        prev = torch.cat([previous[..., 1:, :], previous[..., -1:, :]], dim=-2).to(x.dtype)
+        prev = torch.maximum(torch.minimum(prev, self.action_high), -self.action_high)
+        feat = torch.cat([x, (prev / self.action_high).flatten(-2)], dim=-1)
+        y = torch.tanh(self.mlp(feat)).reshape(*prev.shape)
+        out = prev + 2.0 * y * self.action_high
+        return torch.maximum(torch.minimum(out, self.action_high), -self.action_high)
 
 
 def make_policy(obs_dim: int, horizon: int, action_high: torch.Tensor | Sequence[float],
-                hidden: Sequence[int] = DEFAULT_HIDDEN) -> TensorDictModule:
-    """The warm-start policy as a TensorDict module (``"observation"`` -> ``"action"``).
+                hidden: Sequence[int] = DEFAULT_HIDDEN, residual: bool = False) -> TensorDictModule:
+    """The warm-start policy as a TensorDict module (``"observation"`` -> ``"action"``;
+    with ``residual``, ``["observation", ("mpc", "solution")]`` -> ``"action"``).
 
     This is the actor used for behavior cloning and for TorchRL's DDPG; the MLP is
     ``policy.module`` (a :class:`WarmStartMLP`).
@@ -172,5 +197,6 @@ def make_policy(obs_dim: int, horizon: int, action_high: torch.Tensor | Sequence
             raise ValueError("action_high must be the same for every horizon step; pass a (2,) "
                              "tensor")
         high = high.reshape(-1, high.shape[-1])[0]
-    net = WarmStartMLP(obs_dim, horizon, high, hidden)
-    return TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
+    net = WarmStartMLP(obs_dim, horizon, high, hidden, residual=residual)
+    in_keys = ["observation", ("mpc", "solution")] if residual else ["observation"]
+    return TensorDictModule(net, in_keys=in_keys, out_keys=["action"])
