@@ -241,6 +241,26 @@ class CobylaSolver(SymmetricBounds):
         cost, quality = kernel(z, *args)
         return float(cost), float(quality)
 
+    def first_evaluation_plan(self, plan: np.ndarray) -> np.ndarray:
+        """The ``(H, m)`` plan (physical units) that :meth:`solve` evaluates first when started
+        from ``plan``: non-finite entries zeroed, clipped to the bounds and, with move
+        blocking, projected onto the knots and expanded back. ``evaluate_plan`` of it is
+        the value of that first evaluation (what a portfolio compares, and what the
+        problem's plan cost computes).
+
+        Examples:
+            >>> s = CobylaSolver(blocking=5)
+            >>> p = s.first_evaluation_plan(np.full((25, 2), 9.0))
+            >>> bool(np.allclose(p, s.u_scale))
+            True
+        """
+        g = np.nan_to_num(np.asarray(plan, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        g = np.clip(g.reshape(self.horizon, self.control_dim), -self.u_scale, self.u_scale)
+        if self.blocking is None:
+            return g
+        z = self.blocking.expand(self.blocking.project((g / self.u_scale).ravel()))
+        return np.clip(z, -1.0, 1.0) * self.u_scale
+
     def solve(self, query, initial_guess: np.ndarray) -> SolveResult:
         """Runs the backend from ``initial_guess`` (``(H, m)``, physical units).
 

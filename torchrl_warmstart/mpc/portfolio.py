@@ -24,6 +24,14 @@ the cheapest candidate only when it is not: a learned guess is used as it is unl
 plan is unsafe or poor in the problem's own quality unit (navigation: obstacle and border
 contact), so the portfolio changes only the solves it must.
 
+What "never worse" means. Each candidate is judged by the value of the solver's first
+evaluation from it (for COBYLA with move blocking: the candidate projected onto the knots,
+``CobylaSolver.first_evaluation_plan``), and the solver keeps the best point it evaluates,
+so with ``previous`` among the candidates a solve's cost is never above the shifted
+previous plan's first-evaluation cost, at every budget from one evaluation on: a learned
+guess can only replace ``previous`` where it is better, by construction. The price is one
+evaluation per extra candidate.
+
 Candidates whose plans are identical (e.g. the first step of an episode, where the
 guess of a zeros policy is the zeros plan) are evaluated once, under the first name.
 """
@@ -146,6 +154,12 @@ class PortfolioSolver:
         return out
 
     def _assess(self, query: Any, plans: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        # judge each candidate by what the solver would evaluate first from it (COBYLA with
+        # move blocking projects a start onto its knots), so that the chosen start's first
+        # evaluation is exactly the smallest candidate cost
+        first = getattr(self.solver, "first_evaluation_plan", None)
+        if callable(first):
+            plans = [first(p) for p in plans]
         batched = getattr(self.solver, "evaluate_plans", None)
         if callable(batched):
             cost, quality = batched(query, np.stack(plans))
