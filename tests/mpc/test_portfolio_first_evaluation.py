@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from torchrl_warmstart.mpc import CobylaSolver, PathTrackingQuery
+from torchrl_warmstart.mpc import CobylaSolver
+from torchrl_warmstart.mpc.problem import PathTrackingQuery
 from torchrl_warmstart.mpc.portfolio import PortfolioSolver
 from torchrl_warmstart.tracks import generate_track
 
