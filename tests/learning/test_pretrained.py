@@ -26,7 +26,8 @@ def test_both_domains_ship_a_policy():
 def test_pretrained_policy_reproduces_its_card(name):
     card = pretrained_card(name)
     assert card["problem"] == SHIPPED[name]
-    assert card["ablation"] == "full" and card["seed"] == 0
+    # f1_cobyla ships the cost-objective run (issue 19), nav_mppi the paper's full method
+    assert card["ablation"] in ("full", "cost") and card["seed"] == 0
     assert card["config_hash"] and card["versions"]["torch"] and card["expert_data"]["num_pairs"] > 0
     assert resolve_checkpoint(f"pretrained:{name}").stat().st_size < 1_000_000  # a few 100 KB
     policy = load_policy(f"pretrained:{name}")
