@@ -28,16 +28,16 @@ import torch
 
 
 def _solvers(samples, iterations, devices):
-    from torchrl_warmstart.mpc.mppi import MPPISolver
+    from torchrl_warmstart.problems.navigation.model import navigation_mppi
 
-    return {(d, k): MPPISolver(horizon=25, num_samples=k, iterations=iterations, seed=0,
+    return {(d, k): navigation_mppi(horizon=25, num_samples=k, iterations=iterations, seed=0,
                                device=d)
             for d in devices for k in samples}
 
 
 def _query():
-    from torchrl_warmstart.maps import get_map
-    from torchrl_warmstart.mpc.nav_problem import NavigationQuery
+    from torchrl_warmstart.problems.navigation.maps import get_map
+    from torchrl_warmstart.problems.navigation.query import NavigationQuery
 
     sys.path.insert(0, __file__.rsplit("/", 1)[0])
     from bench_mppi import _scenes  # the same scene as the MPPI speed benchmark

@@ -31,7 +31,7 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
     """One closed-loop lap with the ``start`` warm start (``previous`` | ``zeros``)."""
     import torch
 
-    from torchrl_warmstart.envs import PathTrackingEnv
+    from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 
     env = PathTrackingEnv(track, seed=seed, v0=0.0)
     td = env.reset()
@@ -56,7 +56,8 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
 
 def main(argv=None) -> int:
     from torchrl_warmstart.mpc import CobylaSolver, make_stop_rule
-    from torchrl_warmstart.tracks import get_track
+    from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+    from torchrl_warmstart.problems.path_tracking.tracks import get_track
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--tracks", nargs="+", default=["Zandvoort", "Sochi", "Hockenheim"])
@@ -73,7 +74,8 @@ def main(argv=None) -> int:
         track = get_track(name)
         for k in args.blocking:
             for r, rule in rules.items():
-                solver = CobylaSolver(max_evals=args.cap, stop=rule, blocking=k or None)
+                solver = CobylaSolver(PathTrackingObjective(),
+                                      max_evals=args.cap, stop=rule, blocking=k or None)
                 for s in args.starts:
                     d = rows.setdefault((k, r, s), {})[name] = run_lap(track, solver, s)
                     print(f"  {name} k={k} {r} {s}: {d}", flush=True)

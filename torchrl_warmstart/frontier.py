@@ -54,13 +54,15 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
-from torchrl_warmstart._logging import atomic_write, get_logger
-from torchrl_warmstart.errors import ConfigError
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
+from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import make_problem
-from torchrl_warmstart.runner import run_episode
-from torchrl_warmstart.warmstarts import make_warmstart
-from torchrl_warmstart.run_info import run_metadata
+from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.config.warmstarts import make_warmstart
+from torchrl_warmstart.infra.run_info import run_metadata
 
 __all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
            "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]
@@ -113,7 +115,8 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
     for track in tracks:
         for method, policy in policies.items():
             for cap in c["caps"]:
-                solver = problem.make_solver(budget=int(cap))
+                solver = problem.make_solver(budget=int(cap), **start_solver_overrides(
+                    problem.solver_cfg.get("stop"), method))
                 env = problem.make_env([track], seed=seed, solver=solver)
                 lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),
                                   meta={"track": track.name, "method": method, "cap": int(cap),
@@ -225,8 +228,8 @@ def anytime_profile(c: Mapping, samples: Sequence[tuple[TensorDictBase, PathTrac
     a = c["anytime"]
     problem = make_problem(c["env"], c["solver"])
     budgets = sorted(int(k) for k in a["evals"])
-    solvers = {k: problem.make_solver(budget=k, early_stop=False) for k in budgets}
-    expert = problem.make_solver(budget=int(a["reference_cap"]), early_stop=False)
+    solvers = {k: problem.make_solver(budget=k, stop=None) for k in budgets}
+    expert = problem.make_solver(budget=int(a["reference_cap"]), stop=None)
     horizon = int(c["solver"]["horizon"])
     best = {m: np.empty((len(samples), len(budgets))) for m in policies}
     n_max = {m: np.zeros(len(budgets), dtype=np.int64) for m in policies}

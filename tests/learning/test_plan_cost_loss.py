@@ -6,7 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from torchrl_warmstart import finetune_builders as fb
+from torchrl_warmstart.config import finetune_builders as fb
 from torchrl_warmstart.config import load_group
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
 from torchrl_warmstart.learning.fast_policy import NumpyWarmStart

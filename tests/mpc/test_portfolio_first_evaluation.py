@@ -5,15 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 from torchrl_warmstart.mpc import CobylaSolver
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.portfolio import PortfolioSolver
-from torchrl_warmstart.tracks import generate_track
+from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+from torchrl_warmstart.problems.path_tracking.tracks import generate_track
 
 
 def test_first_evaluation_plan_is_what_cobyla_evaluates_first():
     track = generate_track(0)
     q = PathTrackingQuery(track, np.r_[track.pose_at(3.0), 6.0], np.zeros(2))
-    s = CobylaSolver(max_evals=1, blocking=5)
+    s = CobylaSolver(PathTrackingObjective(), max_evals=1, blocking=5)
     guess = np.random.default_rng(0).uniform(-1, 1, (25, 2)) * s.u_scale
     first = s.first_evaluation_plan(guess)
     assert not np.allclose(first, guess)  # the knots' projection changes a random plan
@@ -22,7 +23,7 @@ def test_first_evaluation_plan_is_what_cobyla_evaluates_first():
 
 def test_guess_previous_portfolio_never_worse_than_previous_first_evaluation():
     track = generate_track(1)
-    inner = CobylaSolver(max_evals=8, blocking=5)
+    inner = CobylaSolver(PathTrackingObjective(), max_evals=8, blocking=5)
     port = PortfolioSolver(inner, ["guess", "previous"])
     rng = np.random.default_rng(1)
     state = np.r_[track.pose_at(0.0), 5.0]

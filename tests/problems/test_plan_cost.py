@@ -12,7 +12,7 @@ from torchrl_warmstart.config import load_group
 from torchrl_warmstart.envs.plan_query import PlanQueryRecorder
 from torchrl_warmstart.mpc.mppi import MPPISolver
 from torchrl_warmstart.mpc.plan_cost import FiniteDifferencePlanCost, MPPIPlanCost
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
+from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems import make_problem
 
 

@@ -1,19 +1,20 @@
 """The MPC transform: the policy's initial guess in, a solve, the first control out.
 
 This is the piece that turns "learn a warm start" into an ordinary RL problem: the
-transformed env's action is the initial guess ``U0`` (``H x 2``), the reward is the
-negative solve effort plus the tracking error, and any TorchRL policy, loss or
+transformed env's action is the initial guess ``U0`` (``H x m``), the reward is the
+negative solve effort plus the problem's tracking term, and any TorchRL policy, loss or
 collector works on it unchanged.
 """
 from __future__ import annotations
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import Transform
 
+from torchrl_warmstart.mpc.controller import WarmStartedMPC
 from torchrl_warmstart.mpc.solver import SolveResult, Solver
 
 __all__ = ["MPCTransform", "REWARD_MODES", "MPC_KEYS"]
@@ -26,56 +27,82 @@ MPC_KEYS = ("solution", "solve_time", "n_evals", "early_stop", "quality", "cost"
 class MPCTransform(Transform):
     """Wraps a plant env whose action is a control so that the action is the MPC's initial guess.
 
-    At every step it reads the guess (``action``, ``H x 2``), runs ``solver`` warm-started
+    At every step it reads the guess (``action``, ``H x m``), runs ``solver`` warm-started
     from it on the base env's current problem (``base_env.mpc_query()``), writes the
     solve's outputs under ``"mpc"`` (``solution``, ``solve_time``, ``n_evals``,
-    ``early_stop``, ``quality`` -- the problem's plan-quality measure --, ``cost``), applies ``solution[0]`` to the base env, and
-    sets ``reward = -effort - |xte|`` with ``effort`` the solve time in seconds
-    (``reward_mode="time"``, the paper's) or ``n_evals / max_evals``
-    (``reward_mode="evals"``, deterministic, for reproducible runs). With
-    ``reward_mode="plant"`` the base env's own reward is kept (the navigation domain: MPPI's
-    samples run in parallel, so the paper's reward there has no solve-time term).
+    ``early_stop``, ``quality`` -- the problem's plan-quality measure --, ``cost``),
+    applies ``solution[0]`` to the base env, and sets ``reward = -effort - tracking``:
+    ``effort`` is the solve time in seconds (``reward_mode="time"``, the paper's) or
+    ``n_evals / max_evals`` (``reward_mode="evals"``, deterministic, for reproducible
+    runs); ``tracking`` is ``tracking_scale * |next[tracking_key]|``, the problem's
+    tracking term (none when ``tracking_key`` is ``None``). With ``reward_mode="plant"``
+    the base env's own reward is kept (e.g. when a problem's reward has no solve-effort
+    term).
 
     The solver knows nothing of TorchRL and this transform nothing of the solver's
     algorithm: any :class:`~torchrl_warmstart.mpc.solver.Solver` fits. A solver that keeps
     state across solves (a portfolio start remembering the previous solution) is told of
     every new episode through its optional ``reset()``.
 
+    The solve goes through a :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC`
+    (:attr:`controller`, the object a deployment uses without TorchRL); the ``"mpc"``
+    entries are written from tensors built once per step (no spec is rebuilt or zeroed
+    per step; the specs are built once per device).
+
     Args:
         solver: the MPC solver.
         reward_mode: ``"time"``, ``"evals"`` or ``"plant"``.
-        xte_key: the base env's cross-track-error entry used in the reward.
+        tracking_key: the base env's entry whose magnitude is the reward's tracking term
+            (the problem's :attr:`~torchrl_warmstart.problems.base.Problem.tracking_key`);
+            ``None``: the reward is the effort alone.
         time_scale: multiplies the solve time (s) in the reward.
-        xte_scale: multiplies ``|xte|`` (m) in the reward.
+        tracking_scale: multiplies ``|next[tracking_key]|`` in the reward.
         action_key: the action entry (guess outside, control inside).
 
     Examples:
         >>> from torchrl.envs import TransformedEnv
         >>> from torchrl.envs.utils import check_env_specs
-        >>> from torchrl_warmstart.envs.path_tracking import PathTrackingEnv
+        >>> from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
         >>> from torchrl_warmstart.mpc import CobylaSolver
-        >>> from torchrl_warmstart.tracks import generate_track
+        >>> from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> env = TransformedEnv(PathTrackingEnv(generate_track(0), seed=0),
-        ...                      MPCTransform(CobylaSolver(max_evals=20)))
+        ...                      MPCTransform(CobylaSolver(PathTrackingObjective(), max_evals=20),
+        ...                                   tracking_key="xte"))
         >>> check_env_specs(env)
         >>> env.rollout(3)["next", "mpc", "solution"].shape
         torch.Size([3, 25, 2])
     """
 
-    def __init__(self, solver: Solver, reward_mode: str = "time", xte_key: NestedKey = "xte",
-                 time_scale: float = 1.0, xte_scale: float = 1.0,
-                 action_key: NestedKey = "action") -> None:
+    def __init__(self, solver: Solver, reward_mode: str = "time",
+                 tracking_key: NestedKey | None = None, time_scale: float = 1.0,
+                 tracking_scale: float = 1.0, action_key: NestedKey = "action") -> None:
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         super().__init__(in_keys=[], out_keys=[], in_keys_inv=[action_key],
                          out_keys_inv=[action_key])
-        self.solver = solver
+        self.controller = WarmStartedMPC(solver, warm_start="zeros")
         self.reward_mode = reward_mode
-        self.xte_key = xte_key
+        self.tracking_key = tracking_key
         self.time_scale = float(time_scale)
-        self.xte_scale = float(xte_scale)
+        self.tracking_scale = float(tracking_scale)
         self.action_key = action_key
-        self.last_result: SolveResult | None = None
+        self._specs: dict = {}
+        self._zero_mpc: dict = {}
+
+    @property
+    def solver(self) -> Solver:
+        """The MPC solver (the controller's)."""
+        return self.controller.solver
+
+    @solver.setter
+    def solver(self, solver: Solver) -> None:
+        self.controller.solver = solver
+
+    @property
+    def last_result(self) -> SolveResult | None:
+        """The last solve's result."""
+        return self.controller.last_result
 
     # ------------------------------------------------------------------ specs
     @property
@@ -100,6 +127,12 @@ class MPCTransform(Transform):
         return input_spec
 
     def _mpc_spec(self, device) -> Composite:
+        spec = self._specs.get(device)
+        if spec is None:
+            spec = self._specs[device] = self._build_mpc_spec(device)
+        return spec.clone()
+
+    def _build_mpc_spec(self, device) -> Composite:
         h = self.horizon
         return Composite(
             solution=Unbounded(shape=(h, self.control_dim), dtype=torch.float32, device=device),
@@ -128,21 +161,32 @@ class MPCTransform(Transform):
                             "the plant env to describe its MPC problem")
         return env
 
+    def _mpc_td(self, result: SolveResult, sol: torch.Tensor, device) -> TensorDictBase:
+        """The ``"mpc"`` entry of one step (built directly: its values match its spec)."""
+        f32 = torch.tensor([result.solve_time, result.quality, result.cost], device=device)
+        source = {"solution": sol, "solve_time": f32[0:1], "n_evals":
+                  torch.tensor([result.n_evals], device=device), "early_stop":
+                  torch.tensor([result.early_stop], device=device), "quality": f32[1:2],
+                  "cost": f32[2:3]}
+        # _new_unsafe: no per-entry validation (TorchRL's own envs build their outputs so)
+        return TensorDict._new_unsafe(source, batch_size=torch.Size([]), device=device)
+
+    def _zero_mpc_td(self, device) -> TensorDictBase:
+        zero = self._zero_mpc.get(device)
+        if zero is None:
+            zero = self._zero_mpc[device] = self._mpc_spec(device).zero()
+        return zero.clone()
+
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         guess = tensordict.get(self.action_key)
         query = self._base_env().mpc_query()
-        result = self.solver.solve(query, guess.detach().cpu().double().numpy())
-        self.last_result = result
+        g = guess.detach()
+        result = self.controller.solve(query, g.numpy() if g.device.type == "cpu"
+                                       else g.cpu().numpy())
         dev = guess.device
         sol = torch.as_tensor(result.solution, dtype=guess.dtype, device=dev)
         tensordict.set(self.action_key, sol[0])
-        tensordict.set("mpc", self._mpc_spec(dev).zero())
-        tensordict.set(("mpc", "solution"), sol)
-        tensordict.set(("mpc", "solve_time"), torch.tensor([result.solve_time], device=dev))
-        tensordict.set(("mpc", "n_evals"), torch.tensor([result.n_evals], device=dev))
-        tensordict.set(("mpc", "early_stop"), torch.tensor([result.early_stop], device=dev))
-        tensordict.set(("mpc", "quality"), torch.tensor([result.quality], device=dev))
-        tensordict.set(("mpc", "cost"), torch.tensor([result.cost], device=dev))
+        tensordict.set("mpc", self._mpc_td(result, sol, dev))
         return tensordict
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
@@ -151,19 +195,41 @@ class MPCTransform(Transform):
         next_tensordict.set("mpc", mpc)
         if self.reward_mode == "plant":
             return next_tensordict
+        tracking = None
+        if self.tracking_key is not None:
+            tracking = next_tensordict.get(self.tracking_key, None)
+            if tracking is None:
+                raise KeyError(f"MPCTransform(tracking_key={self.tracking_key!r}): the plant "
+                               f"wrote no {self.tracking_key!r} entry; set tracking_key to the "
+                               "plant's tracking-error entry, or None for an effort-only reward")
+            if tracking.device.type != "cpu" or tracking.numel() != 1:
+                return self._step_batched(mpc, next_tensordict, tracking)
+        # float32 scalar arithmetic, as the tensors' (the same IEEE operations, one tensor)
+        f32 = np.float32
+        if self.reward_mode == "time":
+            effort = f32(self.time_scale) * mpc.get("solve_time").numpy()[0]
+        else:
+            effort = f32(mpc.get("n_evals").numpy()[0]) / f32(self.solver.max_evals)
+        if tracking is None:
+            reward = -effort
+        else:
+            reward = -(effort + f32(self.tracking_scale) * abs(tracking.numpy().reshape(-1)[0]))
+        dtype = next_tensordict.get("reward").dtype
+        next_tensordict.set("reward", torch.tensor([reward], dtype=torch.float32).to(dtype))
+        return next_tensordict
+
+    def _step_batched(self, mpc: TensorDictBase, next_tensordict: TensorDictBase,
+                      tracking: torch.Tensor) -> TensorDictBase:
         if self.reward_mode == "time":
             effort = self.time_scale * mpc.get("solve_time").float()
         else:
             effort = mpc.get("n_evals").float() / float(self.solver.max_evals)
-        xte = next_tensordict.get(self.xte_key).abs()
-        reward = -(effort + self.xte_scale * xte)
+        reward = -(effort + self.tracking_scale * tracking.abs())
         next_tensordict.set("reward", reward.to(next_tensordict.get("reward").dtype))
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
                ) -> TensorDictBase:
-        reset = getattr(self.solver, "reset", None)  # Solver protocol: optional episode reset
-        if reset is not None:
-            reset()
-        tensordict_reset.set("mpc", self._mpc_spec(tensordict_reset.device).zero())
+        self.controller.reset()  # and the solver's optional reset() (Solver protocol)
+        tensordict_reset.set("mpc", self._zero_mpc_td(tensordict_reset.device))
         return tensordict_reset

@@ -2,25 +2,21 @@
 
 The solvers know nothing of TorchRL nor of any domain: COBYLA minimizes an objective
 ``z -> (cost, quality)``, MPPI samples an :class:`MPPIModel`; the problem-specific
-models (path-tracking cost, navigation model) live beside them until a problem builds them.
+models (path-tracking cost, navigation model) live in their problem's package.
 """
 from __future__ import annotations
 
-from torchrl_warmstart.mpc.cobyla import (COBYLA_BACKENDS, CobylaSolver, SolverDivergedError,
-                                          available_backends)
-from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
-from torchrl_warmstart.mpc.nav_model import (NavigationContext, NavigationMPPIModel,
-                                             fast_bicycle_rollout)
-from torchrl_warmstart.mpc.nav_problem import NavigationQuery
-from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.blocking import MoveBlocking
-from torchrl_warmstart.mpc.costs import (CostWeights, PathTrackingCost, PathTrackingObjective,
-                                         path_tracking_cost)
+from torchrl_warmstart.mpc.cobyla import COBYLA_BACKENDS, CobylaSolver, available_backends
+from torchrl_warmstart.mpc.controller import ControllerIO, WarmStartedMPC
+from torchrl_warmstart.mpc.mppi import FunctionalMPPIModel, MPPIModel, MPPISolver
 from torchrl_warmstart.mpc.objective import Objective
-from torchrl_warmstart.mpc.problem import PathTrackingQuery
-from torchrl_warmstart.mpc.solver import GuessSanitizer, SolveResult, SolveStatus, Solver
-from torchrl_warmstart.mpc.stop import (CostBelow, NoStop, QualityAndCost, QualityBelow, StopRule,
-                                        make_stop_rule)
+from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
+from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDivergedError,
+                                          SolveStatus, Solver)
+from torchrl_warmstart.mpc.stop import (Converge, CostBelow, NearTarget, NoStop, QualityAndCost,
+                                        QualityBelow, Stall, StopRule, make_stop_rule)
+from torchrl_warmstart.mpc.targeted import StopTargetSolver
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
                                              shift_solution)
 
@@ -28,27 +24,21 @@ __all__ = [
     "COBYLA_BACKENDS",
     "PORTFOLIO_CANDIDATES",
     "available_backends",
-    "fast_bicycle_rollout",
     "make_stop_rule",
-    "path_tracking_cost",
     "shift_solution",
     "with_portfolio",
     "CobylaSolver",
+    "ControllerIO",
+    "Converge",
     "CostBelow",
-    "CostWeights",
     "FunctionalMPPIModel",
     "GuessSanitizer",
     "MPPIModel",
     "MPPISolver",
     "MoveBlocking",
-    "NavigationContext",
-    "NavigationMPPIModel",
-    "NavigationQuery",
+    "NearTarget",
     "NoStop",
     "Objective",
-    "PathTrackingCost",
-    "PathTrackingObjective",
-    "PathTrackingQuery",
     "PortfolioSolver",
     "PreviousSolutionWarmStart",
     "QualityAndCost",
@@ -57,6 +47,9 @@ __all__ = [
     "SolveStatus",
     "Solver",
     "SolverDivergedError",
+    "Stall",
     "StopRule",
+    "StopTargetSolver",
+    "WarmStartedMPC",
     "ZerosWarmStart",
 ]

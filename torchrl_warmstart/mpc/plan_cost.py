@@ -7,7 +7,7 @@ solver computes for that guess at its first evaluation. Problems return one from
 :meth:`Problem.plan_cost <torchrl_warmstart.problems.base.Problem.plan_cost>`:
 
 - a torch twin of the compiled kernel (path tracking:
-  :class:`~torchrl_warmstart.problems.path_tracking_cost.PathTrackingPlanCost`);
+  :class:`~torchrl_warmstart.problems.path_tracking.plan_cost.PathTrackingPlanCost`);
 - :class:`MPPIPlanCost` for MPPI problems, whose model *is* torch code: the solver's own
   ``model.rollout`` and ``model.cost`` on the clipped guess, with gradients on
   (navigation with its obstacles, the pendulum);

@@ -4,13 +4,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
+import numba
 import numpy as np
 
-from torchrl_warmstart._logging import get_logger
+from torchrl_warmstart.infra.logging import get_logger
 
-__all__ = ["SolveStatus", "SolveResult", "Solver", "SymmetricBounds", "GuessSanitizer"]
+__all__ = ["SolveStatus", "SolveResult", "Solver", "SymmetricBounds", "GuessSanitizer",
+           "SolverDivergedError"]
 
 log = get_logger(__name__)
+
+
+class SolverDivergedError(RuntimeError):
+    """The cost became non-finite for every evaluated plan (a state far off the model)."""
 
 
 class SolveStatus:
@@ -29,7 +35,7 @@ class SolveResult:
     """What every solver returns.
 
     Attributes:
-        solution: ``(H, 2)`` controls, within the control bounds.
+        solution: ``(H, m)`` controls, within the control bounds.
         cost: cost of ``solution``.
         n_evals: number of cost evaluations (COBYLA) or sampled trajectories (MPPI).
         solve_time: wall time of the solve in seconds (the solver only; the policy's
@@ -37,9 +43,8 @@ class SolveResult:
         early_stop: whether the stop rule fired.
         status: one of :class:`SolveStatus`.
         quality: the problem's plan-quality measure of ``solution`` (lower is better, in
-            the problem's own unit: accumulated |xte| in m for path tracking, the
-            unweighted obstacle + border cost for navigation). Stop rules and the DAgger
-            gate compare it with a threshold.
+            the problem's own unit). Stop rules and the DAgger gate compare it with a
+            threshold.
         info: backend-specific extras.
     """
 
@@ -51,11 +56,6 @@ class SolveResult:
     status: str
     quality: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def plan_xte(self) -> float:
-        """Deprecated alias of :attr:`quality` (kept while callers migrate)."""
-        return self.quality
 
 
 @runtime_checkable
@@ -97,13 +97,33 @@ class SymmetricBounds:
 
     @property
     def u_low(self) -> np.ndarray:
-        """Lower control bounds ``[steer, throttle]``."""
+        """Lower control bounds ``[m]``."""
         return -self.u_scale
 
     @property
     def u_high(self) -> np.ndarray:
-        """Upper control bounds ``[steer, throttle]``."""
+        """Upper control bounds ``[m]``."""
         return self.u_scale
+
+
+@numba.njit(cache=True)
+def _sanitize_into(g, low, high, tol, scale, out):
+    """Writes ``clip(nan_to_0(g), low, high) / scale`` into ``out`` (flat, row-major);
+    returns the counts of non-finite and of out-of-bound (beyond ``tol``) entries."""
+    rows, m = g.shape
+    n_bad = 0
+    n_out = 0
+    for h in range(rows):
+        for j in range(m):
+            v = np.float64(g[h, j])
+            if not np.isfinite(v):
+                v = 0.0
+                n_bad += 1
+            if v < low[j] - tol[j] or v > high[j] + tol[j]:
+                n_out += 1
+            v = min(max(v, low[j]), high[j])
+            out[h * m + j] = v / scale[j]
+    return n_bad, n_out
 
 
 class GuessSanitizer:
@@ -130,6 +150,8 @@ class GuessSanitizer:
         self.horizon = horizon
         self.log_every = log_every
         self.counts = {"nonfinite": 0, "out_of_bounds": 0}
+        # float32 round-off of a solution at the bound is not worth a warning
+        self._tol = 1e-5 * np.maximum(np.abs(self.high - self.low), 1.0)
 
     def _warn(self, kind: str, msg: str) -> None:
         self.counts[kind] += 1
@@ -143,7 +165,7 @@ class GuessSanitizer:
             g = g.reshape(-1, self.low.shape[0])
         if self.horizon is not None and g.shape != (self.horizon, self.low.shape[0]):
             raise ValueError(f"initial guess has shape {tuple(np.shape(guess))}, expected "
-                             f"({self.horizon}, {self.low.shape[0]}) = (horizon, [steer, throttle])")
+                             f"({self.horizon}, {self.low.shape[0]}) = (horizon, controls)")
         bad = ~np.isfinite(g)
         if bad.any():
             self._warn("nonfinite", f"initial guess has {int(bad.sum())} NaN/inf entries; "
@@ -157,3 +179,27 @@ class GuessSanitizer:
                        f"control bounds [{self.low.tolist()}, {self.high.tolist()}]; clipped")
         np.clip(g, self.low, self.high, out=g)
         return g
+
+    def normalized(self, guess: np.ndarray, scale: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The sanitized guess divided by ``scale``, flattened into ``out`` (``(H m,)``).
+
+        Same values and warnings as ``self(guess) / scale``, in one compiled pass without
+        allocation (the solvers' per-solve path).
+        """
+        g = guess if isinstance(guess, np.ndarray) else np.asarray(guess, dtype=np.float64)
+        m = self.low.shape[0]
+        if g.ndim == 1 and g.shape[0] % m == 0:
+            g = g.reshape(-1, m)
+        if g.ndim != 2 or (self.horizon is not None and g.shape != (self.horizon, m)) \
+                or g.dtype.kind != "f" or g.shape[0] * m != out.shape[0]:
+            g = self(guess)  # the general path (and its errors)
+            np.divide(g.reshape(-1), np.tile(scale, g.shape[0]), out=out)
+            return out
+        n_bad, n_out = _sanitize_into(g, self.low, self.high, self._tol, scale, out)
+        if n_bad:
+            self._warn("nonfinite", f"initial guess has {n_bad} NaN/inf entries; "
+                       "replaced by 0 (check the warm-start policy for divergence)")
+        if n_out:
+            self._warn("out_of_bounds", f"initial guess has {n_out} entries outside the "
+                       f"control bounds [{self.low.tolist()}, {self.high.tolist()}]; clipped")
+        return out

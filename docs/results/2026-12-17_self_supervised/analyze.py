@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_warmstart.stats import paired_wilcoxon
+from torchrl_warmstart.report.stats import paired_wilcoxon
 
 ZERO_SHOT = ["Nuerburgring", "BrandsHatch", "Oschersleben", "Shanghai", "Melbourne",
              "Catalunya", "IMS"]
