@@ -295,6 +295,10 @@ def _behaviour_cloning(c: dict, problem: Problem, policy, run_dir: Path, state: 
         else:
             t0 = time.time()
             data = load_expert_data(data_dir)
+            if c["policy"].get("residual"):
+                from torchrl_warmstart.learning.bc import previous_expert_plans
+
+                data = previous_expert_plans(data)
             bc = c["bc"]
             metrics = train_bc(policy, data, epochs=int(bc["epochs"]),
                                batch_size=int(bc["batch_size"]), lr=float(bc["lr"]),
@@ -395,7 +399,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     probe = problem.make_env(problem.load_scenes(problem.scene_names("train")[:1]))
     policy = make_policy(probe.observation_spec["observation"].shape[-1],
                          probe.action_spec.shape[-2], probe.action_spec.space.high[0].clone(),
-                         hidden=tuple(c["policy"]["hidden"]))
+                         hidden=tuple(c["policy"]["hidden"]),
+                         residual=bool(c["policy"].get("residual", False)))
 
     policy, collection_time = _behaviour_cloning(c, problem, policy, run_dir, state, meta,
                                                  timings, log_fn)
