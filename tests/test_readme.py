@@ -74,7 +74,9 @@ def test_every_experiment_and_config_option_named_exists():
         for exp in set(re.findall(r"\+exp=([A-Za-z0-9_<]+)", text)):
             if exp.startswith("<"):
                 continue
-            assert (CONF / "exp" / f"{exp}.yaml").is_file(), f"+exp={exp} does not exist"
+            found = [CONF / "exp" / f"{exp}.yaml",
+                     *CONF.parent.glob(f"examples/*/conf/exp/{exp}.yaml")]
+            assert any(f.is_file() for f in found), f"+exp={exp} does not exist"
         for group in ("env", "solver", "expert", "ablation", "warmstart", "budget", "solver/stop"):
             for opt in set(re.findall(rf"(?<![\w./]){re.escape(group)}=([a-z_0-9]+)", text)):
                 assert (CONF / group / f"{opt}.yaml").is_file(), f"{group}={opt} does not exist"
