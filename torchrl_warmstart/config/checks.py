@@ -20,12 +20,10 @@ Examples:
 from __future__ import annotations
 
 import math
-import os
-import shutil
-from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.io import check_output_location
 
 __all__ = ["check_train_values", "check_known_keys", "check_output_location", "check_threads",
            "positive_int", "nonnegative_float", "probability", "REMOVED_KEYS",
@@ -210,55 +208,3 @@ def check_known_keys(c: Mapping, allowed: Iterable[str], command: str) -> None:
                           f"of another command?); {command} reads: {sorted(allowed)}")
 
 
-def _existing_ancestor(path: Path) -> Path:
-    p = path
-    while not p.exists() and not p.is_symlink():
-        if p.parent == p:
-            break
-        p = p.parent
-    return p
-
-
-def check_output_location(path: str | os.PathLike, key: str, need_bytes: int = 0,
-                          is_file: bool = False) -> None:
-    """Whether ``path`` (a directory, or a file with ``is_file``) can be written, before work.
-
-    Nothing is created: the nearest existing ancestor must be a writable directory (or
-    ``path`` itself an existing writable directory / file), and its file system must have
-    ``need_bytes`` free. ``key`` names the setting in the error (``hydra.run.dir``,
-    ``output_dir``, ``--out``).
-
-    Raises:
-        ConfigError: ``path`` lies under a regular file, is a directory where a file is
-            wanted (or the reverse), is not writable (permissions, read-only file system),
-            or its file system lacks room.
-
-    Examples:
-        >>> import tempfile
-        >>> check_output_location(tempfile.mkdtemp() + "/run", "hydra.run.dir", need_bytes=1)
-    """
-    path = Path(path).expanduser()
-    if path.exists():
-        if is_file and path.is_dir():
-            raise ConfigError(f"{key}={str(path)!r} is a directory; give a file name "
-                              f"(e.g. {key}={path / 'policy.onnx'})")
-        if not is_file and not path.is_dir():
-            raise ConfigError(f"{key}={str(path)!r} is a file, not a directory; choose "
-                              "another location")
-    base = _existing_ancestor(path)
-    if base != path and not base.is_dir():
-        raise ConfigError(f"{key}={str(path)!r} cannot be created: {str(base)!r} is a file, "
-                          "not a directory; choose another location")
-    probe = base if base.is_dir() else base.parent
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError(f"{key}={str(path)!r} is not writable ({str(probe)!r} is read-only "
-                          "or not yours); choose a writable location")
-    if need_bytes > 0:
-        try:
-            free = shutil.disk_usage(probe).free
-        except OSError:
-            return
-        if free < need_bytes:
-            raise ConfigError(f"{key}={str(path)!r}: its file system has {free / 2**20:.1f} MiB "
-                              f"free, the run writes about {need_bytes / 2**20:.1f} MiB; free "
-                              "some space or choose another location")

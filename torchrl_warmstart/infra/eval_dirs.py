@@ -42,7 +42,7 @@ def claim_output_dir(out: str | os.PathLike, records_dir: str,
         ConfigError: ``out`` cannot be written, or holds another evaluation's episodes
             (naming one of its files) and ``overwrite`` is false.
     """
-    from torchrl_warmstart.config.checks import check_output_location
+    from torchrl_warmstart.infra.io import check_output_location
     from torchrl_warmstart.infra.run_dirs import start_over
 
     out = Path(out)

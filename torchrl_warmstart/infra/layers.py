@@ -42,7 +42,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("learning", ("learning",)),
     ("report", ("report",)),
     ("entry points", ("", "train", "evaluate", "frontier", "reproduce", "export", "calibrate",
-                      "tracks", "maps", "testing", "config.builders", "config.finetune_builders",
+                      "tracks", "maps", "testing", "fit_value_head", "config.builders", "config.finetune_builders",
                       "config.warmstarts")),
 )
 #: problem packages every problem may import (the shared kinematic bicycle)

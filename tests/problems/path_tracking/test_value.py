@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.fit_value_head import main
 from torchrl_warmstart.problems.path_tracking.value import (fit_value_head, load_value_head,
-                                                            main, query_observation,
+                                                            query_observation,
                                                             save_value_head)
 
 
@@ -49,7 +50,7 @@ def test_fit_learns_the_quantile_and_round_trips(tmp_path):
 
 
 def test_missing_or_wrong_value_head_names_the_fix(tmp_path):
-    with pytest.raises(ConfigError, match="path_tracking.value --out"):
+    with pytest.raises(ConfigError, match="fit_value_head --out"):
         load_value_head(tmp_path / "none.pt")
     torch.save({"weights": 1}, tmp_path / "bad.pt")
     with pytest.raises(ConfigError, match="not a value head"):

@@ -144,7 +144,7 @@ class PathTrackingProblem(Problem):
         path = (stop or {}).get("value_head") if isinstance(stop, Mapping) else None
         if not path:
             raise ConfigError("solver.stop.rule=near_target needs solver.stop.value_head=PATH "
-                              "(fit one: python -m torchrl_warmstart.problems.path_tracking.value "
+                              "(fit one: python -m torchrl_warmstart.fit_value_head "
                               "--out PATH)")
         p = Path(str(path)).expanduser()
         if not p.is_absolute() and not p.is_file():

@@ -13,15 +13,12 @@ of the states.
 Command line (collects the data, fits, saves; the path goes into
 ``solver.stop.value_head``)::
 
-    python -m torchrl_warmstart.problems.path_tracking.value --out assets/value_heads/f1_cobyla.pt
+    python -m torchrl_warmstart.fit_value_head --out assets/value_heads/f1_cobyla.pt
 """
 from __future__ import annotations
 
-import argparse
 import io
 import math
-import sys
-import time
 from pathlib import Path
 from typing import Sequence
 
@@ -211,7 +208,7 @@ def load_value_head(path: str | Path) -> ValueHead:
     p = Path(path).expanduser()
     if not p.is_file():
         raise ConfigError(f"value head {p} not found; fit one with `python -m "
-                          "torchrl_warmstart.problems.path_tracking.value --out PATH` and set "
+                          "torchrl_warmstart.fit_value_head --out PATH` and set "
                           "solver.stop.value_head=PATH")
     blob = torch.load(p, map_location="cpu", weights_only=True)
     if not isinstance(blob, dict) or "config" not in blob or "state_dict" not in blob:
@@ -224,22 +221,18 @@ def load_value_head(path: str | Path) -> ValueHead:
 
 
 def collect_value_data(problem, tracks: Sequence[str], states_per_track: int, seed: int = 0,
-                       budget: int = 100) -> tuple[np.ndarray, np.ndarray, list[str]]:
+                       budget: int = 100, stop_rule: dict | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """``(observations, expert costs, track of each)`` at states of closed-loop laps.
 
     A cap-``budget`` MPC with the previous-solution start (the problem's solver with the
-    ``cost`` stop rule of ``conf/solver/stop/cost.yaml``, so that the data does not depend
-    on the rule being fitted) laps each track once (plant noise seeded); at
+    ``stop_rule`` given, e.g. ``conf/solver/stop/cost.yaml``'s, so that the data does not
+    depend on the rule being fitted) laps each track once (plant noise seeded); at
     ``states_per_track`` of its steps (evenly spaced) the problem's expert solves from
     zeros and its cost is the label.
     """
-    from omegaconf import OmegaConf
-
-    from torchrl_warmstart.config import load_group
-
-    cost_rule = OmegaConf.to_container(load_group("solver/stop", "cost"), resolve=True)
     driver = problem.make_solver(budget=budget, portfolio=None, portfolio_guard=None,
-                                 stop=cost_rule)
+                                 stop=stop_rule)
     expert = problem.make_expert()
     e = problem.env_cfg
     lp, sp = int(e["lookahead_points"]), float(e["lookahead_spacing"])
@@ -267,58 +260,3 @@ def collect_value_data(problem, tracks: Sequence[str], states_per_track: int, se
             names.append(name)
         log.info("%s: %d steps driven, %d expert labels", name, len(queries), len(idx))
     return np.asarray(obs_all, dtype=np.float32), np.asarray(cost_all), names
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Collects expert costs on the training tracks, fits a value head, saves it."""
-    from torchrl_warmstart.config import load_group
-    from torchrl_warmstart.problems import make_problem
-
-    ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.problems.path_tracking.value",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", required=True, help="where to write the value head (.pt)")
-    ap.add_argument("--tracks", nargs="+", default=list(VALUE_TRACKS),
-                    help="TRAINING tracks only (never zero-shot ones)")
-    ap.add_argument("--states", type=int, default=500, help="expert labels per track")
-    ap.add_argument("--quantile", type=float, default=0.5)
-    ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64])
-    ap.add_argument("--epochs", type=int, default=500)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--data", default=None, help="reuse (or write) the collected data here (.npz)")
-    ap.add_argument("--env-override", nargs="*", default=[], help="env key=value pairs")
-    args = ap.parse_args(argv)
-    from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
-
-    bad = [t for t in args.tracks if t in ZERO_SHOT_TRACKS]
-    if bad:
-        raise ConfigError(f"--tracks {bad} are zero-shot tracks; fit the value head on training "
-                          "tracks only (Zandvoort, Sochi, Hockenheim, generated_*)")
-    t0 = time.perf_counter()
-    if args.data and Path(args.data).is_file():
-        d = np.load(args.data)
-        obs, cost = d["obs"], d["cost"]
-    else:
-        env_cfg = load_group("env", "f1tenth")
-        for kv in args.env_override:
-            k, v = kv.split("=", 1)
-            env_cfg[k] = type(env_cfg[k])(v) if env_cfg.get(k) is not None else v
-        problem = make_problem(env_cfg, load_group("solver", "cobyla"), load_group("expert", "cobyla"))
-        obs, cost, names = collect_value_data(problem, args.tracks, args.states, seed=args.seed)
-        if args.data:
-            def w(tmp):
-                with open(tmp, "wb") as fh:
-                    np.savez(fh, obs=obs, cost=cost, tracks=np.asarray(names))
-            from torchrl_warmstart.infra.io import atomic_write
-            atomic_write(args.data, w)
-    head, report = fit_value_head(obs, cost, quantile=args.quantile, hidden=args.hidden,
-                                  epochs=args.epochs, seed=args.seed)
-    report.update(tracks=list(args.tracks), n_labels=int(len(cost)),
-                  cost_quantiles={str(q): float(np.quantile(cost, q)) for q in (0.25, 0.5, 0.75, 0.9)})
-    save_value_head(head, args.out, report)
-    print(report)
-    print(f"({time.perf_counter() - t0:.0f} s) -> {args.out}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,81 @@
+"""Fits the value head of the ``near_target`` stop rule on the TRAINING tracks.
+
+Collects expert costs at states of closed-loop laps (a cap-100 MPC with the previous-solution
+start under the ``cost`` rule), fits the quantile value head
+(:mod:`torchrl_warmstart.problems.path_tracking.value`) and saves it.
+
+Examples:
+    python -m torchrl_warmstart.fit_value_head --out assets/value_heads/f1_cobyla.pt
+    python -m torchrl_warmstart.fit_value_head --out head.pt --quantile 0.8 --data data.npz
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from torchrl_warmstart.config import load_group
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.problems import make_problem
+from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
+from torchrl_warmstart.problems.path_tracking.value import (VALUE_TRACKS, collect_value_data,
+                                                            fit_value_head, save_value_head)
+
+__all__ = ["main"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Collects expert costs on the training tracks, fits a value head, saves it."""
+    ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.fit_value_head",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", required=True, help="where to write the value head (.pt)")
+    ap.add_argument("--tracks", nargs="+", default=list(VALUE_TRACKS),
+                    help="TRAINING tracks only (never zero-shot ones)")
+    ap.add_argument("--states", type=int, default=500, help="expert labels per track")
+    ap.add_argument("--quantile", type=float, default=0.5)
+    ap.add_argument("--hidden", type=int, nargs="+", default=[64, 64])
+    ap.add_argument("--epochs", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--data", default=None, help="reuse (or write) the collected data here (.npz)")
+    ap.add_argument("--env-override", nargs="*", default=[], help="env key=value pairs")
+    args = ap.parse_args(argv)
+    bad = [t for t in args.tracks if t in ZERO_SHOT_TRACKS]
+    if bad:
+        raise ConfigError(f"--tracks {bad} are zero-shot tracks; fit the value head on training "
+                          "tracks only (Zandvoort, Sochi, Hockenheim, generated_*)")
+    t0 = time.perf_counter()
+    if args.data and Path(args.data).is_file():
+        d = np.load(args.data)
+        obs, cost = d["obs"], d["cost"]
+    else:
+        env_cfg = load_group("env", "f1tenth")
+        for kv in args.env_override:
+            k, v = kv.split("=", 1)
+            env_cfg[k] = type(env_cfg[k])(v) if env_cfg.get(k) is not None else v
+        problem = make_problem(env_cfg, load_group("solver", "cobyla"), load_group("expert", "cobyla"))
+        cost_rule = OmegaConf.to_container(load_group("solver/stop", "cost"), resolve=True)
+        obs, cost, names = collect_value_data(problem, args.tracks, args.states, seed=args.seed,
+                                              stop_rule=cost_rule)
+        if args.data:
+            def w(tmp):
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, obs=obs, cost=cost, tracks=np.asarray(names))
+            atomic_write(args.data, w)
+    head, report = fit_value_head(obs, cost, quantile=args.quantile, hidden=args.hidden,
+                                  epochs=args.epochs, seed=args.seed)
+    report.update(tracks=list(args.tracks), n_labels=int(len(cost)),
+                  cost_quantiles={str(q): float(np.quantile(cost, q)) for q in (0.25, 0.5, 0.75, 0.9)})
+    save_value_head(head, args.out, report)
+    print(report)
+    print(f"({time.perf_counter() - t0:.0f} s) -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
