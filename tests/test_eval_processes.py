@@ -21,7 +21,7 @@ def test_kill_9_of_evaluate_takes_its_workers_with_it(tmp_path):
     # the paper's 25 x 2 COBYLA at cap 400 on three tracks: the workers stay busy for minutes
     cmd = [sys.executable, "-m", "torchrl_warmstart.evaluate", "n_jobs=2", "progress_bar=false",
            "tracks=[generated_0,generated_1,generated_2]", "methods=[zeros]", "caps=[400]",
-           "seeds=[0]", "solver.blocking=null", "solver.early_stop=false",
+           "seeds=[0]", "solver.blocking=null", "~solver/stop",
            f"output_dir={tmp_path / 'eval'}"]
     env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
     parent = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.DEVNULL,

@@ -28,7 +28,8 @@ template: |
   solver/stop COBYLA's stop rule: converge (default), cost, near_target, stall, paper,
             quality, quality_and_cost (docs/stop_rules.md)
   expert      the expert MPC (data labels): cobyla, mppi, pendulum_mppi
-  ablation    which phases run: full, no_bc, no_rl, no_dagger
+  ablation    which phases run: full, no_bc, no_rl, no_dagger, cost (the solver's own cost
+              as the actor objective), self_supervised (cost objective, no BC, no DAgger)
   logger      the dashboard: csv (logs/<name>/dashboard.csv), tensorboard, wandb, none
   policy, loss, buffer, collector, bc, eval, data: one option each (their keys below;
               types and ranges: torchrl_warmstart/config/schema.py)
