@@ -12,14 +12,14 @@ configuration and start, the median ms per solve, the mean evaluations, and the 
 cost relative to the cap-1000 reference (25 x 2, scipy_fortran, from the previous
 solution). A second table gives the evaluations to reach a stop rule. All configurations
 run interleaved state by state, so the machine's load is shared evenly: compare ratios,
-not absolute times. With ``--baseline /work/main`` the ``main`` branch's solver
+not absolute times. With ``--baseline ../torchrl_warmstart-main`` the ``main`` branch's solver
 (``blocking=None``, cap 100) is timed in the same loop (before/after ratio).
 
 Usage::
 
     python benchmarks/bench_warm.py                    # 30 states per training track
     python benchmarks/bench_warm.py --states 10 --quick
-    python benchmarks/bench_warm.py --baseline /work/main --json out.json
+    python benchmarks/bench_warm.py --baseline ../torchrl_warmstart-main --json out.json
 """
 from __future__ import annotations
 
