@@ -1,7 +1,6 @@
 # COBYLA path-tracking MPC (Domain A).
 defaults:
-  - stop: converge         # conf/solver/stop/{converge,cost,paper,stall,near_target,quality,quality_and_cost}.yaml:
-                           # solver/stop=cost (the previous default), solver/stop=paper (the paper's)
+  - stop: cost             # solver/stop=converge|stall|near_target|paper|quality|quality_and_cost (docs/stop_rules.md)
   - _self_
 
 name: cobyla

@@ -25,7 +25,7 @@ template: |
   +exp        the experiment: f1_cobyla, nav_mppi, smoke, nav_smoke, pendulum_smoke
   env         the plant and its scenes: f1tenth (race tracks), nav (maps), pendulum
   solver      the fast MPC the policy warm-starts: cobyla, mppi, pendulum_mppi
-  solver/stop COBYLA's stop rule: converge (default), cost, near_target, stall, paper,
+  solver/stop COBYLA's stop rule: cost (default), converge, near_target, stall, paper,
             quality, quality_and_cost (docs/stop_rules.md)
   expert      the expert MPC (data labels): cobyla, mppi, pendulum_mppi
   ablation    which phases run: full, no_bc, no_rl, no_dagger, cost (the solver's own cost

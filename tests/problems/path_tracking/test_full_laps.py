@@ -65,8 +65,9 @@ def test_default_problem_takes_the_tightest_hairpins_at_cap_100(f1tenth_dir, nam
 @pytest.mark.parametrize("start", ["zeros", "previous"])
 def test_every_classical_start_takes_a_0_8_m_hairpin_at_cap_100(start):
     # issue 19 item 5: a generated track whose three hairpins are R 0.8-1.0 m (the tightest
-    # 0.8 m needs atan(2.89 / 0.8) = 1.30 rad: env.steer_max = 1.4), the default config (the
-    # converge rule with the start's trust radius), cap 100, full lap from rest, seed 0
+    # 0.8 m needs atan(2.89 / 0.8) = 1.30 rad: env.steer_max = 1.4), the converge rule with the
+    # start's trust radius (under the default cost rule zeros leaves it: docs/stop_rules.md),
+    # cap 100, full lap from rest, seed 0
     import numpy as np
     from omegaconf import OmegaConf
 
@@ -76,6 +77,7 @@ def test_every_classical_start_takes_a_0_8_m_hairpin_at_cap_100(start):
 
     env_cfg = OmegaConf.to_container(load_group("env", "f1tenth"), resolve=True)
     solver_cfg = OmegaConf.to_container(load_group("solver", "cobyla"), resolve=True)
+    solver_cfg["stop"] = OmegaConf.to_container(load_group("solver/stop", "converge"), resolve=True)
     assert env_cfg["steer_max"] >= np.arctan(2.89 / 0.8)
     problem = make_problem(env_cfg, solver_cfg)
     solver = problem.make_solver(budget=100, **start_solver_overrides(solver_cfg["stop"], start))
