@@ -38,12 +38,11 @@ def test_zeros_leave_the_nuerburgring_at_cap_100(f1tenth_dir):
 
 
 def _default_env(track, seed=0, **solver_overrides):
-    from omegaconf import OmegaConf
-
+    from torchrl_warmstart.config import load_group
     from torchrl_warmstart.config.builders import make_env, make_solver
 
-    env_cfg = OmegaConf.load("conf/env/f1tenth.yaml")
-    solver_cfg = OmegaConf.load("conf/solver/cobyla.yaml")
+    env_cfg = load_group("env", "f1tenth")  # composed with its defaults (the stop rule)
+    solver_cfg = load_group("solver", "cobyla")
     solver = make_solver(solver_cfg, env_cfg, **solver_overrides)
     return make_env(env_cfg, solver_cfg, [track], seed=seed, solver=solver)
 
