@@ -149,8 +149,9 @@ def _cycles(graph: Mapping[str, set[str]]) -> list[list[str]]:
 
 def _problem_package(module: str) -> str | None:
     parts = module.split(".")
+    # the generic modules of problems/ (files beside the problem packages)
     if len(parts) >= 3 and parts[1] == "problems" and parts[2] not in ("base", "registry",
-                                                                       "runner"):
+                                                                       "runner", "calibration"):
         return parts[2]
     return None
 

@@ -29,6 +29,7 @@ from torch import nn
 from torchrl_warmstart.infra.io import atomic_write_bytes
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.problems.calibration import closed_loop_queries
 
 __all__ = ["query_observation", "ValueHead", "fit_value_head", "save_value_head",
            "load_value_head", "collect_value_data", "main"]
@@ -239,24 +240,11 @@ def collect_value_data(problem, tracks: Sequence[str], states_per_track: int, se
     obs_all, cost_all, names = [], [], []
     for name, track in zip(tracks, problem.load_scenes(list(tracks))):
         env = problem.make_plant([track], seed=seed)
-        td = env.reset()
-        guess = np.zeros((driver.horizon, driver.control_dim))
-        queries = []
-        while True:
-            q = env.mpc_query()
-            queries.append(q)
-            res = driver.solve(q, guess)
-            guess = np.concatenate([res.solution[1:], res.solution[-1:]])
-            td.set("action", torch.as_tensor(res.solution[0], dtype=torch.float32))
-            td = env.step(td)["next"]
-            if bool(td["done"]):
-                break
-        idx = np.unique(np.linspace(0, len(queries) - 1, min(states_per_track, len(queries))).astype(int))
+        queries, _ = closed_loop_queries(env, driver, states_per_track)
         zeros = np.zeros((expert.horizon, expert.control_dim))
-        for i in idx:
-            q = queries[i]
+        for q in queries:
             obs_all.append(query_observation(q, lp, sp))
             cost_all.append(expert.solve(q, zeros).cost)
             names.append(name)
-        log.info("%s: %d steps driven, %d expert labels", name, len(queries), len(idx))
+        log.info("%s: %d expert labels", name, len(queries))
     return np.asarray(obs_all, dtype=np.float32), np.asarray(cost_all), names

@@ -31,20 +31,6 @@ DEFAULT_TRAIN_METRICS = ("bc_val_loss", "reward", "n_evals", "solve_time_ms", "x
 _SEED_STYLES = ("-", "--", ":", "-.")
 
 
-def _read_scalar(path: Path) -> np.ndarray:
-    """``(n, 2)`` of ``step,value`` lines; bad lines (a header, a torn last line) skipped."""
-    out = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        parts = line.strip().split(",")
-        if len(parts) != 2:
-            continue
-        try:
-            out.append((float(parts[0]), float(parts[1])))
-        except ValueError:
-            continue
-    return np.array(out, dtype=np.float64).reshape(-1, 2)
-
-
 def _run_label(run_dir: Path) -> tuple[str, int | None, str]:
     """``(ablation, seed, exp_name)`` from ``config.yaml``, falling back to the directory names."""
     ablation, seed, exp = None, None, None
