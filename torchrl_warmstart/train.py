@@ -167,7 +167,10 @@ def _save_state(run_dir: Path, state: dict) -> None:
 
 
 def _data_dir(c: dict, problem: Problem) -> Path:
-    key = {"env": c["env"], "solver": c["solver"], "expert": c["expert"],
+    # the fast solver's stop rule never reaches the expert (its own rule is expert.stop), so
+    # it is not part of the data's identity: changing solver.stop reuses the expert data
+    solver = {k: v for k, v in c["solver"].items() if k != "stop"}
+    key = {"env": c["env"], "solver": solver, "expert": c["expert"],
            "tracks": problem.scene_names("train"), "num_pairs": c["data"]["num_pairs"],
            "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"],
            "format": DATA_FORMAT_VERSION}

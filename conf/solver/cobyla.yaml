@@ -1,6 +1,6 @@
 # COBYLA path-tracking MPC (Domain A).
 defaults:
-  - stop: cost             # solver/stop=converge|stall|near_target|paper|quality|quality_and_cost (docs/stop_rules.md)
+  - stop: cost_or_converge # solver/stop=cost|converge|stall|near_target|paper|quality|quality_and_cost (docs/stop_rules.md)
   - _self_
 
 name: cobyla

@@ -112,12 +112,30 @@ def test_identical_candidates_are_evaluated_once(case):
         p.solve(case.query, np.zeros((10, 2)))
 
 
-def test_cobyla_early_stop_counts_the_candidates(gen_track):
-    # a stop rule every plan meets: COBYLA stops at its first evaluation (the chosen start)
+def test_a_candidate_that_meets_the_stop_rule_is_the_answer_at_once(gen_track):
+    # a stop rule every plan meets: the guess, evaluated first, is returned after one evaluation
     solver = CobylaSolver(PathTrackingObjective(), max_evals=60, stop=QualityBelow(1e9))
     q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(0.0), 8.0], np.zeros(2))
-    res = PortfolioSolver(solver).solve(q, np.full((25, 2), 0.1))
-    assert res.early_stop and res.n_evals == 2 + 1
+    p = PortfolioSolver(solver)
+    guess = np.full((25, 2), 0.1)
+    res = p.solve(q, guess)
+    plain = solver.solve(q, guess)
+    assert res.early_stop and res.n_evals == 1 == plain.n_evals
+    assert res.info["portfolio_choice"] == "guess" and p.counts["guess"] == 1
+    assert np.array_equal(res.solution, plain.solution) and res.cost == plain.cost
+    # a rule only the zeros plan meets (quality: accumulated |xte| of a plan on the line):
+    # guess, then zeros evaluated; zeros returned after two evaluations, and remembered
+    zeros_q = solver.evaluate_plan(q, np.zeros((25, 2)))[1]
+    assert solver.evaluate_plan(q, np.full((25, 2), 0.9))[1] > zeros_q
+    strict = CobylaSolver(PathTrackingObjective(), max_evals=60, stop=QualityBelow(zeros_q + 1e-9))
+    p2 = PortfolioSolver(strict, ["guess", "zeros"])
+    res2 = p2.solve(q, np.full((25, 2), 0.9))
+    assert res2.n_evals == 2 and res2.info["portfolio_choice"] == "zeros" and res2.early_stop
+    assert set(res2.info["portfolio_costs"]) == {"guess", "zeros"}
+    # no candidate meets the rule: the inner solver runs from the cheapest, counted as before
+    never = CobylaSolver(PathTrackingObjective(), max_evals=60, stop=QualityBelow(-1.0))
+    res3 = PortfolioSolver(never, ["guess", "zeros"]).solve(q, guess)
+    assert not res3.early_stop and res3.n_evals == 60 + 2
 
 
 @pytest.fixture(scope="module", params=["cobyla", "mppi"])

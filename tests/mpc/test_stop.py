@@ -248,3 +248,26 @@ def test_near_target_slack():
     assert rule(3.1, 0.0, 1) and not rule(3.2, 0.0, 1)
     with pytest.raises(ValueError, match="rel_tol"):
         NearTarget(rel_tol=-0.1, abs_tol=0.0)
+
+
+def test_cost_or_converge_stops_at_the_target_or_at_convergence(gen_track):
+    from torchrl_warmstart.mpc.stop import CostOrConverge
+    q = PathTrackingQuery(gen_track, np.r_[gen_track.pose_at(12.0), 8.0], np.zeros(2))
+    u0 = np.zeros((25, 2))
+    full = CobylaSolver(PathTrackingObjective(), max_evals=400, blocking=5).solve(q, u0)
+    # a target the zeros guess already meets: one evaluation
+    first = CobylaSolver(PathTrackingObjective(), max_evals=1, blocking=5).solve(q, u0)
+    meets = CobylaSolver(PathTrackingObjective(), max_evals=400, blocking=5,
+                         stop=CostOrConverge(first.cost * 1.01, 0.1, 0.005)).solve(q, u0)
+    assert meets.n_evals == 1 and meets.early_stop
+    # an unreachable target: the solve ends by convergence, before the cap, with the radii
+    # read off the rule (one config for every start)
+    s = CobylaSolver(PathTrackingObjective(), max_evals=400, blocking=5, rhobeg=0.5, rhoend=1e-4,
+                     stop={"rule": "cost_or_converge", "f_target": -1.0, "rhobeg": 0.1,
+                           "rhoend": 0.005})
+    assert (s.rhobeg, s.rhoend) == (0.1, 0.005)
+    res = s.solve(q, u0)
+    assert res.status == SolveStatus.CONVERGED and not res.early_stop and res.n_evals < 400
+    assert res.cost <= first.cost and res.cost <= full.cost * 2 + 1e-6
+    with pytest.raises(ValueError, match="rhoend"):
+        CostOrConverge(f_target=1.0, rhobeg=0.01, rhoend=0.1)

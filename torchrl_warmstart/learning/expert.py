@@ -389,7 +389,10 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
     if isinstance(executor, str):
         check_executor(executor)
     config = {"format_version": DATA_FORMAT_VERSION, "problem": problem.name,
-              "env": problem.env_cfg, "solver": problem.solver_cfg, "expert": problem.expert_cfg,
+              "env": problem.env_cfg,
+              # without its stop rule: the expert uses expert.stop, never the solver's
+              "solver": {k: v for k, v in dict(problem.solver_cfg).items() if k != "stop"},
+              "expert": problem.expert_cfg,
               "scenes": names, "seed": int(seed), "shard_size": shard_size,
               "warm_start": "zeros"}
     config = json.loads(json.dumps(config, default=str))

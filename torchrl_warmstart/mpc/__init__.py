@@ -14,8 +14,9 @@ from torchrl_warmstart.mpc.objective import Objective
 from torchrl_warmstart.mpc.portfolio import PORTFOLIO_CANDIDATES, PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDivergedError,
                                           SolveStatus, Solver)
-from torchrl_warmstart.mpc.stop import (Converge, CostBelow, NearTarget, NoStop, QualityAndCost,
-                                        QualityBelow, Stall, StopRule, make_stop_rule)
+from torchrl_warmstart.mpc.stop import (Converge, CostBelow, CostOrConverge, NearTarget, NoStop,
+                                        QualityAndCost, QualityBelow, Stall, StopRule,
+                                        make_stop_rule)
 from torchrl_warmstart.mpc.targeted import StopTargetSolver
 from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
                                              shift_solution)
@@ -30,6 +31,7 @@ __all__ = [
     "CobylaSolver",
     "ControllerIO",
     "Converge",
+    "CostOrConverge",
     "CostBelow",
     "FunctionalMPPIModel",
     "GuessSanitizer",

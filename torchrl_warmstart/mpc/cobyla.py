@@ -327,6 +327,39 @@ class CobylaSolver(SymmetricBounds):
         cost, quality = kernel(z, *args)
         return float(cost), float(quality)
 
+    def first_evaluations(self, query, plans, rule=None) -> tuple[np.ndarray, np.ndarray, list]:
+        """The first evaluation of a solve from each of ``plans``, in order, with one bind.
+
+        For each plan: ``(cost, quality)`` of the point :meth:`solve` evaluates first from it,
+        and the solution a solve capped at one evaluation returns (the plan sanitized,
+        projected onto the knots, expanded and clipped), exactly as :meth:`solve` computes
+        them. With ``rule`` (``rule(cost, quality, 1) -> bool``) the evaluation stops after the
+        first plan that meets it, so the arrays may be shorter than ``plans``. What a
+        portfolio of starts costs per candidate: one kernel call, no per-candidate setup.
+
+        Returns:
+            ``(costs, qualities, solutions)``; a non-finite cost is returned as ``inf``.
+        """
+        kernel, args = self.objective.bind(query)
+        blocking = self.blocking
+        if blocking is not None:
+            kernel, args = blocking.bind(kernel, args)
+        costs, quals, sols = [], [], []
+        for plan in plans:
+            z0 = self.sanitizer.normalized(plan, self.u_scale, np.empty_like(self._z_full))
+            if blocking is not None:
+                z0 = blocking.project(z0)
+            c, q = kernel(z0, *args)
+            c = float(c) if np.isfinite(c) else np.inf
+            q = float(q) if np.isfinite(q) else np.inf
+            z = z0 if blocking is None else blocking.expand(z0)
+            costs.append(c)
+            quals.append(q)
+            sols.append(np.clip(z, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale)
+            if rule is not None and c < np.inf and rule(c, q, 1):
+                break
+        return np.asarray(costs), np.asarray(quals), sols
+
     def first_evaluation_plan(self, plan: np.ndarray) -> np.ndarray:
         """The ``(H, m)`` plan (physical units) that :meth:`solve` evaluates first when started
         from ``plan``: non-finite entries zeroed, clipped to the bounds and, with move

@@ -17,6 +17,10 @@ Accounting, so that a portfolio is compared honestly with a plain solver:
 - ``solve_time`` is the inner solve's time plus the wall time of the candidate
   evaluations and the choice.
 - ``max_evals`` is the inner cap plus the number of candidates (the most a solve reports).
+- With a stop rule (COBYLA's ``stop``), the candidates are evaluated in order and the
+  first that meets the rule is the answer at once: the solve from it would stop at its
+  first evaluation and return it. A guess that meets the rule therefore costs one
+  evaluation, as without a portfolio; the inner solver runs only when none does.
 
 A *guarded* portfolio (``guard`` set: ``solver.portfolio_guard``) keeps the first
 candidate (the guess) whenever its plan quality is at most ``guard`` and falls back to
@@ -44,7 +48,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.mpc.solver import SolveResult, Solver
+from torchrl_warmstart.mpc.solver import SolveResult, SolveStatus, Solver
+from torchrl_warmstart.mpc.stop import NoStop
 
 __all__ = ["PORTFOLIO_CANDIDATES", "PortfolioSolver", "with_portfolio"]
 
@@ -171,6 +176,35 @@ class PortfolioSolver:
         return (np.where(np.isfinite(costs), costs, np.inf),
                 np.where(np.isfinite(quality), quality, np.inf))
 
+    def _stop_rule(self, query: Any) -> Any:
+        """The wrapped solver's stop rule, ready for this query, or ``None`` (no rule, or a
+        rule that cannot judge a plan here, e.g. a per-state target the query lacks)."""
+        rule = getattr(self.solver, "stop", None)
+        if rule is None or isinstance(rule, NoStop) or not callable(rule):
+            return None
+        reset = getattr(rule, "reset", None)
+        if callable(reset):
+            try:
+                reset(query)
+            except ValueError:
+                return None
+        return rule
+
+    def _accepted(self, named: list[tuple[str, np.ndarray]], costs: np.ndarray,
+                  quality: np.ndarray, plan: np.ndarray, t0: float) -> SolveResult:
+        """The result of a solve whose last evaluated candidate met the stop rule at once
+        (``plan``: what a solve from it returns after its first evaluation)."""
+        name = named[-1][0]
+        plan = np.array(plan, dtype=np.float64, copy=True)
+        self._previous = plan.copy()
+        self.counts[name] += 1
+        n = len(named)
+        return SolveResult(solution=plan, cost=float(costs[n - 1]), n_evals=n,
+                           solve_time=time.perf_counter() - t0, early_stop=True,
+                           status=SolveStatus.EARLY_STOP, quality=float(quality[n - 1]),
+                           info={"portfolio_choice": name, "portfolio_evals": n,
+                                 "portfolio_costs": {m: float(c) for (m, _), c in zip(named, costs)}})
+
     def solve(self, query: Any, initial_guess: np.ndarray) -> SolveResult:
         """Evaluates the candidates, solves from the cheapest and remembers the solution.
 
@@ -179,7 +213,26 @@ class PortfolioSolver:
         """
         t0 = time.perf_counter()
         named = self.candidate_plans(initial_guess)
-        costs, quality = self._assess(query, [p for _, p in named])
+        rule = self._stop_rule(query)
+        lean = getattr(self.solver, "first_evaluations", None)
+        if callable(lean):
+            # in order, one bind; with a stop rule the first candidate that meets it is the
+            # answer: the solve from it would stop at its first evaluation and return it
+            costs, quality, firsts = lean(query, [p for _, p in named], rule)
+            if len(costs) < len(named) or (rule is not None and costs[-1] < np.inf
+                                           and rule(float(costs[-1]), float(quality[-1]), 1)):
+                return self._accepted(named[: len(costs)], costs, quality, firsts[-1], t0)
+        elif rule is None:
+            costs, quality = self._assess(query, [p for _, p in named])
+        else:
+            costs, quality = np.full(len(named), np.inf), np.full(len(named), np.inf)
+            for i, (name, plan) in enumerate(named):
+                c, q = self._assess(query, [plan])
+                costs[i], quality[i] = c[0], q[0]
+                if np.isfinite(c[0]) and rule(float(c[0]), float(q[0]), 1):
+                    first = getattr(self.solver, "first_evaluation_plan", None)
+                    return self._accepted(named[: i + 1], costs[: i + 1], quality[: i + 1],
+                                          first(plan) if callable(first) else plan, t0)
         if self.guard is not None and quality[0] <= self.guard:
             best = 0  # the first candidate's plan is good enough: keep it
         else:

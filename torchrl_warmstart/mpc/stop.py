@@ -15,6 +15,10 @@ exactly one evaluation. ``quality`` is the problem's plan-quality measure (accum
 - :class:`Converge`: no early stop; the backend runs until its trust radius reaches
   ``rhoend``, from an initial radius ``rhobeg`` matched to the start (the solver reads
   both off the rule).
+- :class:`CostOrConverge`: ``cost <= f_target``, and the backend's own convergence at
+  trust radius ``rhoend`` (from one ``rhobeg`` for every start) ends a solve that cannot
+  meet the target: a good guess stops at its first evaluation, and a state whose target is
+  out of reach stops when the solver has converged instead of at the cap.
 - :class:`NearTarget`: ``cost <= (1 + rel_tol) * target + abs_tol`` with a per-state
   ``target`` that the query carries (``query.stop_target``, e.g. a value head's prediction
   of the cost attainable at the state, set by
@@ -34,7 +38,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Mapping, Protocol, runtime_checkable
 
 __all__ = ["StopRule", "NoStop", "QualityBelow", "CostBelow", "QualityAndCost", "Stall",
-           "Converge", "NearTarget", "MissingStopTargetError", "STOP_RULES", "make_stop_rule",
+           "Converge", "CostOrConverge", "NearTarget", "MissingStopTargetError", "STOP_RULES", "make_stop_rule",
            "stop_rule_config", "start_solver_overrides"]
 
 
@@ -177,6 +181,33 @@ class Converge:
         return False
 
 
+@dataclass(frozen=True)
+class CostOrConverge:
+    """Stops at ``cost <= f_target``, or when the trust radius reaches ``rhoend``.
+
+    The absolute target of :class:`CostBelow` and the convergence of :class:`Converge` in
+    one rule with one ``rhobeg`` for every start (no per-start radius, so every start runs
+    the same solver config): the solver takes ``rhobeg`` and ``rhoend`` from the rule.
+
+    Examples:
+        >>> rule = CostOrConverge(f_target=0.5, rhobeg=0.1, rhoend=0.005)
+        >>> rule(0.4, 0.0, 1), rule(0.6, 0.0, 1)
+        (True, False)
+    """
+
+    f_target: float
+    rhobeg: float
+    rhoend: float
+
+    def __post_init__(self) -> None:
+        if not 0 < self.rhoend <= self.rhobeg:
+            raise ValueError(f"cost_or_converge: need 0 < rhoend <= rhobeg, got "
+                             f"rhobeg={self.rhobeg}, rhoend={self.rhoend}")
+
+    def __call__(self, cost: float, quality: float, n_evals: int) -> bool:
+        return cost <= self.f_target
+
+
 class MissingStopTargetError(ValueError):
     """A :class:`NearTarget` rule solved a query without a per-state target."""
 
@@ -232,7 +263,7 @@ class NearTarget:
 #: config name (``rule:``) -> class
 STOP_RULES = {"none": NoStop, "quality_below": QualityBelow, "cost_below": CostBelow,
               "quality_and_cost": QualityAndCost, "stall": Stall, "converge": Converge,
-              "near_target": NearTarget}
+              "cost_or_converge": CostOrConverge, "near_target": NearTarget}
 #: config keys that describe how a rule is used, not the rule itself (kept out of the rule)
 _DOC_KEYS = ("calibration", "note", "rhobeg_by_start", "value_head")
 
