@@ -155,5 +155,95 @@ def test_mppi_plan_cost_matches_solver(env_group, solver_group, expert_group):
     np.testing.assert_allclose(quality.numpy(), ref[:, 1], rtol=1e-6, atol=1e-12)
     cost.sum().backward()
     assert torch.isfinite(plans.grad).all() and plans.grad.abs().sum() > 0
-    # the problem's own module is the same computation
+    # the problem's own module is the same computation (navigation's model batches it)
     assert isinstance(problem.plan_cost(names), MPPIPlanCost)
+    assert problem.plan_cost(names).is_batched is (env_group == "nav")
+
+
+def _nav_queries(problem, scenes, n, seed=0):
+    """Encoded navigation queries on several maps, interleaved: half the states beside an
+    obstacle (within ~2.5 m of its centre, some inside it), a quarter along the road, a
+    quarter at the first spawn; random headings about the road's,
+    speeds in [0, 10] m/s."""
+    from torchrl_warmstart.problems.navigation.query import NavigationQuery
+
+    rng = np.random.default_rng(seed)
+    rows, queries = [], []
+    for j in range(n):
+        m = scenes[int(rng.integers(len(scenes)))]
+        cl = m.centerline
+        if j % 4 == 3:  # the first spawn (few obstacles within the horizon's reach)
+            s0 = m.spawn_states(rng.uniform(0, 10))[0]
+            q = NavigationQuery.from_map(m, s0, rng.uniform(-1, 1, 2) * [0.6, 5.0])
+            queries.append(q)
+            rows.append(problem.encode_query(q, scenes))
+            continue
+        if j % 2 == 0 and m.obstacles:
+            xy = m.obstacles[int(rng.integers(len(m.obstacles)))].mean(0) + rng.normal(0, 2.5, 2)
+        else:
+            k = int(rng.integers(len(cl) - 1))
+            xy = cl[k] + rng.random() * (cl[k + 1] - cl[k]) + rng.normal(0, 1.5, 2)
+        k = int(np.argmin(((cl[:-1] - xy) ** 2).sum(-1)))
+        d = cl[k + 1] - cl[k]
+        state = np.r_[xy, np.arctan2(d[1], d[0]) + rng.normal(0, 0.3), rng.uniform(0, 10)]
+        q = NavigationQuery.from_map(m, state, rng.uniform(-1, 1, 2) * [0.6, 5.0])
+        queries.append(q)
+        rows.append(problem.encode_query(q, scenes))
+    return TensorDict({k: torch.stack([r[k] for r in rows]) for k in rows[0]}, [n]), queries
+
+
+def test_navigation_batched_plan_cost_matches_per_row():
+    problem = make_problem(load_group("env", "nav"), load_group("solver", "mppi"),
+                           load_group("expert", "mppi"))
+    names = problem.scene_names("train")
+    scenes = problem.load_scenes(names)
+    td, queries = _nav_queries(problem, scenes, 64)
+    solver = _float64_mppi(problem.make_solver())
+    local = [solver.model.describe(solver.prepare(q))["num_obstacles_local"] for q in queries]
+    # obstacles near and far in one batch: many crops drop some of their map's obstacles
+    # (beyond the horizon's reach: the full map must add exactly 0 for them) ...
+    total = [q.map_tensors["obstacles"].shape[0] for q in queries]
+    assert np.mean([n_loc < n for n_loc, n in zip(local, total)]) >= 0.25
+    assert len(set(td["scene"].reshape(-1).tolist())) == len(names)
+    rng = np.random.default_rng(1)
+    plans = torch.tensor(rng.uniform(-1.2, 1.2, (64, solver.horizon, 2)) * solver.u_scale)
+    decode = lambda r: problem.decode_query(r, scenes)  # noqa: E731
+    out = {}
+    for batched in (False, True):
+        fn = MPPIPlanCost(solver, decode, batched=batched)
+        assert fn.is_batched is batched
+        x = plans.clone().requires_grad_(True)
+        cost, quality = fn(td, x)
+        cost.sum().backward()
+        out[batched] = (cost.detach().numpy(), quality.numpy(), x.grad.numpy())
+    (c0, q0, g0), (c1, q1, g1) = out[False], out[True]
+    # ... and plans in contact with one as well as clear of every margin
+    assert (q0 > 100).any() and (q0 == 0).any()
+    np.testing.assert_allclose(c1, c0, rtol=1e-6)
+    np.testing.assert_allclose(q1, q0, rtol=1e-6, atol=1e-9)
+    # clipped entries get no gradient on either path; the others agree to 1e-6
+    clipped = (np.abs(plans.numpy()) >= solver.u_scale)
+    assert clipped.any() and np.all(g1[clipped] == 0)
+    assert np.abs(g0).max() > 0
+    np.testing.assert_allclose(g1, g0, rtol=1e-6, atol=1e-6 * np.abs(g0).max())
+    # and both are the solver's own evaluation of the clipped guess
+    ref = np.array([solver.evaluate_plan(q, p)[0] for q, p in zip(queries[:8], plans.numpy())])
+    np.testing.assert_allclose(c1[:8], ref, rtol=1e-6)
+    assert problem.plan_cost(names).is_batched  # the problem's plan cost is this path
+
+
+def test_navigation_assess_batch_rejects_bad_input():
+    from torchrl_warmstart.mpc.solver import SolverDivergedError
+    from torchrl_warmstart.problems.navigation.model import NavigationMPPIModel
+    from torchrl_warmstart.problems.navigation.query import NavigationQuery
+
+    problem = make_problem(load_group("env", "nav"), load_group("solver", "mppi"),
+                           load_group("expert", "mppi"))
+    scenes = problem.load_scenes(problem.scene_names("train")[:1])
+    model = NavigationMPPIModel()
+    q = NavigationQuery.from_map(scenes[0], scenes[0].spawn_states(5.0)[0])
+    with pytest.raises(ValueError, match=r"\[B=2, H, 2\]"):
+        model.assess_batch([q, q], torch.zeros(3, 25, 2))
+    bad = NavigationQuery.from_map(scenes[0], [np.nan, 0.0, 0.0, 1.0])
+    with pytest.raises(SolverDivergedError, match="query 1"):
+        model.assess_batch([q, bad], torch.zeros(2, 25, 2))

@@ -10,7 +10,8 @@ solver computes for that guess at its first evaluation. Problems return one from
   :class:`~torchrl_warmstart.problems.path_tracking.plan_cost.PathTrackingPlanCost`);
 - :class:`MPPIPlanCost` for MPPI problems, whose model *is* torch code: the solver's own
   ``model.rollout`` and ``model.cost`` on the clipped guess, with gradients on
-  (navigation with its obstacles, the pendulum);
+  (navigation with its obstacles, batched over the queries by its model's
+  ``assess_batch``; the pendulum row by row);
 - :class:`FiniteDifferencePlanCost`, the fallback for a problem without a twin: the
   solver's ``evaluate_plan`` forward, central finite differences backward (``2 n``
   evaluations per sample, ``n`` the solver's decision variables: the move-blocking knots
@@ -128,31 +129,50 @@ class FiniteDifferencePlanCost(nn.Module):
 class MPPIPlanCost(nn.Module):
     """The plan cost of an MPPI problem: the solver's own torch model on the guess.
 
-    For every sample: ``ctx = solver.prepare(query)``, the guess clipped to the bounds (as
-    ``solver.evaluate_plans`` does), ``model.assess(ctx, model.rollout(ctx, u), u)``, with
-    gradients enabled. The solver's ``dtype`` and ``device`` are used.
+    The guess is clipped to the bounds first (as ``solver.evaluate_plans`` does; no
+    gradient through a clipped entry). Then, when the model has an
+    ``assess_batch(queries, controls) -> (cost, quality)`` (navigation:
+    :meth:`NavigationMPPIModel.assess_batch
+    <torchrl_warmstart.problems.navigation.model.NavigationMPPIModel.assess_batch>`, one
+    rollout and cost per map for the whole batch), that; otherwise, row by row,
+    ``ctx = solver.prepare(query)`` and ``model.assess(ctx, model.rollout(ctx, u), u)``.
+    Both give the value the solver computes for the guess, with gradients enabled. The
+    solver's ``dtype`` and ``device`` are used.
 
     Args:
         solver: an :class:`~torchrl_warmstart.mpc.mppi.MPPISolver` (or a portfolio of one).
         decode: ``decode(row) -> solver query``.
+        batched: use the model's ``assess_batch`` when it has one (``False``: always the
+            per-row loop, the reference the batched path is tested against).
 
     Examples:
         >>> from torchrl_warmstart.problems import make_problem  # doctest: +SKIP
         >>> cost = MPPIPlanCost(p.make_solver(), p.decode_query)  # doctest: +SKIP
+        >>> c, quality = cost(td["query"], guesses)  # doctest: +SKIP
     """
 
-    def __init__(self, solver: Any, decode: Callable[[dict], Any]) -> None:
+    def __init__(self, solver: Any, decode: Callable[[dict], Any], batched: bool = True) -> None:
         super().__init__()
         self.solver = getattr(solver, "solver", solver)  # unwrap a portfolio
         self.decode = decode
+        self.batched = bool(batched)
+
+    @property
+    def is_batched(self) -> bool:
+        """Whether :meth:`forward` takes the model's batched path."""
+        return self.batched and callable(getattr(self.solver.model, "assess_batch", None))
 
     def forward(self, query: TensorDictBase, plan: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(cost, quality)``, each ``(B,)`` in ``plan``'s dtype; the cost is differentiable."""
         s = self.solver
         u_max = torch.as_tensor(s.u_scale, dtype=s.dtype, device=s.device)
         rows = query_rows(query)
-        costs, quals = [], []
         u_all = plan.to(s.device, s.dtype)
         u_all = torch.maximum(torch.minimum(u_all, u_max), -u_max)
+        if self.is_batched:
+            c, q = s.model.assess_batch([self.decode(r) for r in rows], u_all)
+            return c.to(plan.dtype), q.detach().to(plan.dtype)
+        costs, quals = [], []
         for i, r in enumerate(rows):
             ctx = s.prepare(self.decode(r))
             u = u_all[i:i + 1]

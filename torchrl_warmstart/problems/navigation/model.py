@@ -11,7 +11,7 @@ vehicle disc beyond every margin, at least ``weights.collision`` per step in con
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -109,6 +109,8 @@ class NavigationMPPIModel(MPPIModel):
         self.params = params
         self.v_ref = float(v_ref)
         self._map_cache: tuple[int, torch.device, torch.dtype, dict] | None = None
+        #: full prepared maps of :meth:`assess_batch`, by (map, device, dtype)
+        self._full_maps: dict[tuple[int, torch.device, torch.dtype], tuple[dict, dict]] = {}
 
     def _on_device(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
         cached = self._map_cache
@@ -155,6 +157,99 @@ class NavigationMPPIModel(MPPIModel):
         terms = {k: getattr(self.weights, k) * v for k, v in sums.items()}
         cost = torch.stack(list(terms.values())).sum(0)
         return cost, sums["obstacle"] + sums["border"], terms
+
+    def full_map(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
+        """The whole map, prepared for the cost (every obstacle, the whole road).
+
+        :func:`~torchrl_warmstart.problems.navigation.cost.prepare_map` on ``device`` /
+        ``dtype``, with the flattened ``edge_table`` when the obstacles are pairwise
+        disjoint (as :func:`~torchrl_warmstart.problems.navigation.cost.local_map` keeps it)
+        and the road's own ends extended. Its cost equals that of the
+        :meth:`prepare` crop of any state (the crop drops only what adds exactly 0, or
+        what is farther than a kept part); cached per map.
+        """
+        key = (id(map_tensors), torch.device(device), dtype)
+        hit = self._full_maps.get(key)
+        if hit is not None and hit[0] is map_tensors:
+            return hit[1]
+        full = dict(prepare_map({k: (v.to(device, dtype) if v.is_floating_point() else v.to(device))
+                                 if torch.is_tensor(v) else v for k, v in map_tensors.items()}))
+        if full["obstacles"].shape[0] > 0 and full["obstacles_disjoint"]:
+            full["edge_table"] = full["all_edges"]
+        full["extend_ends"] = (True, True)
+        if len(self._full_maps) >= 64:  # a bounded cache (a handful of maps in practice)
+            self._full_maps.clear()
+        self._full_maps[key] = (map_tensors, full)  # holds the map: its id stays unique
+        return full
+
+    def assess_batch(self, queries: Sequence[NavigationQuery], controls: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cost and quality ``(B,)`` of one plan per query, all at once, differentiable.
+
+        The batched equivalent of ``assess(prepare(q), rollout(prepare(q), u), u)`` row by
+        row (the value the solver computes for the plan): the rows are grouped by map,
+        and every group is rolled out in one call (``[b, 4]`` states, ``[b, H, 2]``
+        controls) and scored on the :meth:`full_map`, whose cost is exactly the local
+        crop's. ``controls`` are used as given (clip them to the bounds first, as
+        :meth:`~torchrl_warmstart.mpc.mppi.MPPISolver.evaluate_plans` does); device and
+        dtype are theirs.
+
+        Args:
+            queries: ``B`` navigation queries (any mix of maps).
+            controls: ``[B, H, 2]`` plans (steer, throttle).
+
+        Returns:
+            ``(cost, quality)``, each ``[B]``, in the order of ``queries``; the cost
+            carries the gradient w.r.t. ``controls``.
+
+        Raises:
+            ValueError: if ``controls`` is not ``[len(queries), H, 2]``.
+            SolverDivergedError: if a query's state is not finite.
+
+        Examples:
+            >>> from torchrl_warmstart.problems.navigation.maps import generate_map
+            >>> maps = [generate_map(0), generate_map(2, "curved")]
+            >>> qs = [NavigationQuery.from_map(m, s) for m in maps for s in m.spawn_states(5.0)[:2]]
+            >>> model = NavigationMPPIModel()
+            >>> u = torch.zeros(len(qs), 25, 2, dtype=torch.float64, requires_grad=True)
+            >>> cost, quality = model.assess_batch(qs, u)
+            >>> ctx = model.prepare(qs[2], 25, torch.device("cpu"), torch.float64)
+            >>> ref = model.assess(ctx, model.rollout(ctx, u[2].detach()), u[2].detach())[0]
+            >>> cost.shape, bool(torch.allclose(cost[2], ref, rtol=1e-12))
+            (torch.Size([4]), True)
+        """
+        n = len(queries)
+        if controls.dim() != 3 or controls.shape[0] != n or controls.shape[-1] != 2:
+            raise ValueError(f"controls must be [B={n}, H, 2] (one plan per query), got "
+                             f"{tuple(controls.shape)}")
+        if n == 0:
+            empty = controls.new_zeros(0)
+            return empty, empty
+        device, dtype = controls.device, controls.dtype
+        states = np.stack([q.state for q in queries])
+        bad = ~np.isfinite(states).all(-1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise SolverDivergedError(
+                f"the vehicle state {states[i].tolist()} (query {i}) is non-finite; every plan "
+                "from it would have a non-finite cost (check the simulator / state estimate)")
+        groups: dict[int, list[int]] = {}
+        for i, q in enumerate(queries):
+            groups.setdefault(id(q.map_tensors), []).append(i)
+        s0 = torch.as_tensor(states, device=device, dtype=dtype)
+        costs, quals, order = [], [], []
+        for rows in groups.values():
+            full = self.full_map(queries[rows[0]].map_tensors, device, dtype)
+            idx = torch.as_tensor(rows, device=device)
+            u = controls.index_select(0, idx)
+            ctx = NavigationContext(s0.index_select(0, idx), full)
+            c, q, _ = self.assess(ctx, self.rollout(ctx, u), u)
+            costs.append(c)
+            quals.append(q)
+            order.extend(rows)
+        inverse = torch.empty(n, dtype=torch.long, device=device)
+        inverse[torch.as_tensor(order, device=device)] = torch.arange(n, device=device)
+        return torch.cat(costs)[inverse], torch.cat(quals)[inverse]
 
     def describe(self, context: NavigationContext) -> dict:
         return {"num_obstacles_local": int(context.local["obstacles"].shape[0])}
