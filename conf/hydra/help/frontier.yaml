@@ -17,8 +17,8 @@ template: |
   == Config groups (group=option) ==
   env         the race-track plant: f1tenth
   solver      the MPC: cobyla
-  solver/stop COBYLA's stop rule: cost (default), converge, near_target, stall, paper,
-            quality, quality_and_cost (docs/stop_rules.md)
+  solver/stop COBYLA's stop rule: cost_or_converge (default), cost, converge, near_target,
+            stall, paper, quality, quality_and_cost (docs/stop_rules.md)
   warmstart   the starts compared: classical (zeros, previous), all (+ learned: needs
               warmstart.checkpoint=PATH or pretrained:NAME)
 

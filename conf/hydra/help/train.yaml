@@ -25,8 +25,8 @@ template: |
   +exp        the experiment: f1_cobyla, nav_mppi, smoke, nav_smoke, pendulum_smoke
   env         the plant and its scenes: f1tenth (race tracks), nav (maps), pendulum
   solver      the fast MPC the policy warm-starts: cobyla, mppi, pendulum_mppi
-  solver/stop COBYLA's stop rule: cost (default), converge, near_target, stall, paper,
-            quality, quality_and_cost (docs/stop_rules.md)
+  solver/stop COBYLA's stop rule: cost_or_converge (default), cost, converge, near_target,
+            stall, paper, quality, quality_and_cost (docs/stop_rules.md)
   expert      the expert MPC (data labels): cobyla, mppi, pendulum_mppi
   ablation    which phases run: full, no_bc, no_rl, no_dagger, cost (the solver's own cost
               as the actor objective), self_supervised (cost objective, no BC, no DAgger)
