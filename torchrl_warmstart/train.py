@@ -342,10 +342,17 @@ def _fine_tune(c: dict, policy, run_dir: Path, state: dict, meta: dict, timings:
     return policy
 
 
+#: ablations whose evaluation also drives the baselines (zeros, previous) by default
+_BASELINE_ABLATIONS = ("full", "cost")
+
+
 def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
     """The evaluation on the training and zero-shot scenes (learned, and the baselines)."""
     ev, ab = c["eval"], c["ablation"]
-    with_baselines = ab["eval_baselines"] if ab.get("eval_baselines") is not None else ab["name"] == "full"
+    # the baselines come with the methods a default run trains (the paper's full, ours cost);
+    # ablation.eval_baselines=true|false decides for any other
+    with_baselines = ab["eval_baselines"] if ab.get("eval_baselines") is not None \
+        else ab["name"] in _BASELINE_ABLATIONS
     baselines = list(ev.get("baselines") or []) if with_baselines else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
                 "tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
