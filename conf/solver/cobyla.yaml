@@ -9,7 +9,7 @@ horizon: 25
 max_evals: 100             # the paper's caps: 100 and 200
 # Move blocking: k control knots over the horizon (null: every step a variable)
 blocking: 5
-rhobeg: 0.1                # initial trust radius, in units of the control bounds (stop: converge sets its own)
+rhobeg: 0.1                # initial trust radius (control-bound units); a rule with rhobeg/rhoend sets its own
 rhoend: 1.0e-4
 v_ref: 10.0                # m/s: the speed reference's cap
 # Curvature-limited speed reference: v(s) = min(v_ref, sqrt(a_lat_max R(s))), braking ahead
