@@ -32,6 +32,7 @@ from torchrl_warmstart.config.paths import load_group  # noqa: E402
 from torchrl_warmstart.config.warmstarts import load_learned, make_warmstart  # noqa: E402
 from torchrl_warmstart.learning.fast_policy import NumpyWarmStart  # noqa: E402
 from torchrl_warmstart.mpc.portfolio import with_portfolio  # noqa: E402
+from torchrl_warmstart.mpc.stop import start_solver_overrides  # noqa: E402
 from torchrl_warmstart.problems import make_problem  # noqa: E402
 from torchrl_warmstart.problems.runner import run_episode  # noqa: E402
 
@@ -40,7 +41,9 @@ METHODS = ("zeros", "previous", "learned", "learned+portfolio")
 
 def lap(problem, scene, method: str, learned, cap: int, seed: int) -> dict:
     """One full lap of ``method``; its mean ms per step (solve + policy) and evaluations."""
-    solver = problem.make_solver(budget=cap, seed=seed)
+    # the same solver as evaluate's (a converge rule's radius follows the start)
+    solver = problem.make_solver(budget=cap, seed=seed, **start_solver_overrides(
+        problem.solver_cfg.get("stop"), method.split("+")[0]))
     if method.endswith("+portfolio"):
         solver = with_portfolio(solver, ["guess", "previous"])
     env = problem.make_env([scene], seed=seed, solver=solver)

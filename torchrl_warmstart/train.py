@@ -44,7 +44,7 @@ from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.learning.bc import train_bc
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
 from torchrl_warmstart.learning.expert import (DATA_FORMAT_VERSION, collect_expert_data,
-                                               load_expert_data)
+                                               expert_solver_key, load_expert_data)
 from torchrl_warmstart.learning.policy import make_policy
 from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
 from torchrl_warmstart.problems import Problem, make_problem
@@ -167,10 +167,7 @@ def _save_state(run_dir: Path, state: dict) -> None:
 
 
 def _data_dir(c: dict, problem: Problem) -> Path:
-    # the fast solver's stop rule never reaches the expert (its own rule is expert.stop), so
-    # it is not part of the data's identity: changing solver.stop reuses the expert data
-    solver = {k: v for k, v in c["solver"].items() if k != "stop"}
-    key = {"env": c["env"], "solver": solver, "expert": c["expert"],
+    key = {"env": c["env"], "solver": expert_solver_key(c["solver"]), "expert": c["expert"],
            "tracks": problem.scene_names("train"), "num_pairs": c["data"]["num_pairs"],
            "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"],
            "format": DATA_FORMAT_VERSION}

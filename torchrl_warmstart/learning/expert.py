@@ -65,8 +65,8 @@ from torchrl_warmstart.infra.locking import DirectoryLock
 if TYPE_CHECKING:  # pragma: no cover
     from torchrl_warmstart.problems import Problem
 
-__all__ = ["collect_expert_data", "load_expert_data", "shard_name", "MANIFEST", "COLLECTION",
-           "DATA_FORMAT_VERSION"]
+__all__ = ["expert_solver_key", "collect_expert_data", "load_expert_data", "shard_name",
+           "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
 
 log = get_logger(__name__)
 
@@ -317,6 +317,18 @@ def _scan_shards(out: Path, sizes: Sequence[int], names: Sequence[str]
     return stats, todo
 
 
+def expert_solver_key(solver_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of the solver config that expert data depends on: all of it but the fast
+    solver's stop rule (the expert uses ``expert.stop``, never ``solver.stop``), so that
+    changing ``solver.stop`` reuses the data.
+
+    Examples:
+        >>> expert_solver_key({"max_evals": 100, "stop": {"rule": "cost_below"}})
+        {'max_evals': 100}
+    """
+    return {k: v for k, v in dict(solver_cfg).items() if k != "stop"}
+
+
 def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pairs: int,
                         out_dir: str | os.PathLike, seed: int, n_workers: int = 1,
                         shard_size: int = 500, progress_bar: bool = True,
@@ -365,7 +377,7 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         DirectoryLockedError: another collection holds ``out_dir`` past ``lock_timeout_s``.
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group  # doctest: +SKIP
+        >>> from torchrl_warmstart.config import load_group
         >>> from torchrl_warmstart.problems import make_problem
         >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
         ...                  {"max_evals": 60})
@@ -390,8 +402,7 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         check_executor(executor)
     config = {"format_version": DATA_FORMAT_VERSION, "problem": problem.name,
               "env": problem.env_cfg,
-              # without its stop rule: the expert uses expert.stop, never the solver's
-              "solver": {k: v for k, v in dict(problem.solver_cfg).items() if k != "stop"},
+              "solver": expert_solver_key(problem.solver_cfg),
               "expert": problem.expert_cfg,
               "scenes": names, "seed": int(seed), "shard_size": shard_size,
               "warm_start": "zeros"}

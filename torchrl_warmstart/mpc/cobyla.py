@@ -327,7 +327,8 @@ class CobylaSolver(SymmetricBounds):
         cost, quality = kernel(z, *args)
         return float(cost), float(quality)
 
-    def first_evaluations(self, query, plans, rule=None) -> tuple[np.ndarray, np.ndarray, list]:
+    def first_evaluations(self, query, plans, rule=None
+                          ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], bool]:
         """The first evaluation of a solve from each of ``plans``, in order, with one bind.
 
         For each plan: ``(cost, quality)`` of the point :meth:`solve` evaluates first from it,
@@ -338,7 +339,8 @@ class CobylaSolver(SymmetricBounds):
         portfolio of starts costs per candidate: one kernel call, no per-candidate setup.
 
         Returns:
-            ``(costs, qualities, solutions)``; a non-finite cost is returned as ``inf``.
+            ``(costs, qualities, solutions, met)``: a non-finite cost is returned as ``inf``;
+            ``met`` tells whether the last evaluated plan met ``rule``.
         """
         kernel, args = self.objective.bind(query)
         blocking = self.blocking
@@ -352,13 +354,17 @@ class CobylaSolver(SymmetricBounds):
             c, q = kernel(z0, *args)
             c = float(c) if np.isfinite(c) else np.inf
             q = float(q) if np.isfinite(q) else np.inf
-            z = z0 if blocking is None else blocking.expand(z0)
             costs.append(c)
             quals.append(q)
-            sols.append(np.clip(z, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale)
+            sols.append(self._solution(z0))
             if rule is not None and c < np.inf and rule(c, q, 1):
-                break
-        return np.asarray(costs), np.asarray(quals), sols
+                return np.asarray(costs), np.asarray(quals), sols, True
+        return np.asarray(costs), np.asarray(quals), sols, False
+
+    def _solution(self, z: np.ndarray) -> np.ndarray:
+        """The ``(H, m)`` plan (physical units) of the solver's variables ``z``."""
+        plan = z if self.blocking is None else self.blocking.expand(z)
+        return np.clip(plan, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale
 
     def first_evaluation_plan(self, plan: np.ndarray) -> np.ndarray:
         """The ``(H, m)`` plan (physical units) that :meth:`solve` evaluates first when started
@@ -475,8 +481,6 @@ class CobylaSolver(SymmetricBounds):
                 f"every plan evaluated from state {np.asarray(getattr(query, 'state', query)).tolist()} "
                 "had a non-finite cost; the state is invalid or the model diverged (check for "
                 "NaN in the state or an unbounded control)")
-        plan = best_z if blocking is None else blocking.expand(best_z)
-        solution = np.clip(plan, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale
-        return SolveResult(solution=solution, cost=float(best), n_evals=n_evals,
+        return SolveResult(solution=self._solution(best_z), cost=float(best), n_evals=n_evals,
                            solve_time=time.perf_counter() - t0,
                            early_stop=stopped, status=status, quality=float(best_q))

@@ -86,10 +86,12 @@ class WarmStartedMPC:
 
     Examples:
         >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
         >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
         >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> track = generate_track(0)
-        >>> ctrl = WarmStartedMPC(CobylaSolver(max_evals=50, blocking=5), "previous")
+        >>> ctrl = WarmStartedMPC(CobylaSolver(PathTrackingObjective(), max_evals=50, blocking=5),
+        ...                       "previous")
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 8.0], np.zeros(2), 0)
         >>> u = ctrl.step(q)
         >>> u.shape, ctrl.last_result.n_evals <= 50

@@ -17,8 +17,9 @@ Accounting, so that a portfolio is compared honestly with a plain solver:
 - ``solve_time`` is the inner solve's time plus the wall time of the candidate
   evaluations and the choice.
 - ``max_evals`` is the inner cap plus the number of candidates (the most a solve reports).
-- With a stop rule (COBYLA's ``stop``), the candidates are evaluated in order and the
-  first that meets the rule is the answer at once: the solve from it would stop at its
+- With a solver that evaluates starts in order under its stop rule
+  (``first_evaluations``: COBYLA), the first candidate that meets the rule is the answer
+  at once: the solve from it would stop at its
   first evaluation and return it. A guess that meets the rule therefore costs one
   evaluation, as without a portfolio; the inner solver runs only when none does.
 
@@ -48,7 +49,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.mpc.solver import SolveResult, SolveStatus, Solver
+from torchrl_warmstart.mpc.solver import SolveResult, SolveStatus, Solver, SolverWrapper
 from torchrl_warmstart.mpc.stop import NoStop
 
 __all__ = ["PORTFOLIO_CANDIDATES", "PortfolioSolver", "with_portfolio"]
@@ -59,7 +60,7 @@ log = get_logger(__name__)
 PORTFOLIO_CANDIDATES = ("guess", "previous", "zeros")
 
 
-class PortfolioSolver:
+class PortfolioSolver(SolverWrapper):
     """A :class:`~torchrl_warmstart.mpc.solver.Solver` that starts from the best of a few starts.
 
     Each solve evaluates the candidate starts once (``solver.evaluate_plan``, or
@@ -102,24 +103,10 @@ class PortfolioSolver:
             if not hasattr(solver, attr):
                 raise TypeError(f"PortfolioSolver needs a solver with {attr!r} (the Solver "
                                 f"protocol and u_scale); got {type(solver).__name__}")
-        self.solver = solver
+        super().__init__(solver)
         self.candidates = candidates
         self.counts = {c: 0 for c in candidates}
         self._previous: np.ndarray | None = None
-
-    def __getattr__(self, name: str) -> Any:
-        # only called when normal lookup fails: forward public names to the wrapped solver
-        if name.startswith("_") or name == "solver":
-            raise AttributeError(name)
-        try:
-            return getattr(self.__dict__["solver"], name)
-        except (KeyError, AttributeError):
-            raise AttributeError(f"PortfolioSolver (and its solver) has no attribute "
-                                 f"{name!r}") from None
-
-    @property
-    def horizon(self) -> int:
-        return int(self.solver.horizon)
 
     @property
     def max_evals(self) -> int:
@@ -133,9 +120,7 @@ class PortfolioSolver:
     def reset(self) -> None:
         """Forgets the previous solution (and resets the wrapped solver when it can)."""
         self._previous = None
-        inner = getattr(self.solver, "reset", None)
-        if callable(inner):
-            inner()
+        super().reset()
 
     def evaluate_plan(self, query: Any, plan: np.ndarray) -> tuple[float, float]:
         """The wrapped solver's ``(cost, quality)`` of ``plan``."""
@@ -195,8 +180,7 @@ class PortfolioSolver:
         """The result of a solve whose last evaluated candidate met the stop rule at once
         (``plan``: what a solve from it returns after its first evaluation)."""
         name = named[-1][0]
-        plan = np.array(plan, dtype=np.float64, copy=True)
-        self._previous = plan.copy()
+        self._previous = np.array(plan, dtype=np.float64, copy=True)
         self.counts[name] += 1
         n = len(named)
         return SolveResult(solution=plan, cost=float(costs[n - 1]), n_evals=n,
@@ -213,26 +197,15 @@ class PortfolioSolver:
         """
         t0 = time.perf_counter()
         named = self.candidate_plans(initial_guess)
-        rule = self._stop_rule(query)
         lean = getattr(self.solver, "first_evaluations", None)
         if callable(lean):
-            # in order, one bind; with a stop rule the first candidate that meets it is the
-            # answer: the solve from it would stop at its first evaluation and return it
-            costs, quality, firsts = lean(query, [p for _, p in named], rule)
-            if len(costs) < len(named) or (rule is not None and costs[-1] < np.inf
-                                           and rule(float(costs[-1]), float(quality[-1]), 1)):
+            # in order, one bind; the first candidate that meets the stop rule is the answer
+            # (the solve from it would stop at its first evaluation and return it)
+            costs, quality, firsts, met = lean(query, [p for _, p in named], self._stop_rule(query))
+            if met:
                 return self._accepted(named[: len(costs)], costs, quality, firsts[-1], t0)
-        elif rule is None:
-            costs, quality = self._assess(query, [p for _, p in named])
         else:
-            costs, quality = np.full(len(named), np.inf), np.full(len(named), np.inf)
-            for i, (name, plan) in enumerate(named):
-                c, q = self._assess(query, [plan])
-                costs[i], quality[i] = c[0], q[0]
-                if np.isfinite(c[0]) and rule(float(c[0]), float(q[0]), 1):
-                    first = getattr(self.solver, "first_evaluation_plan", None)
-                    return self._accepted(named[: i + 1], costs[: i + 1], quality[: i + 1],
-                                          first(plan) if callable(first) else plan, t0)
+            costs, quality = self._assess(query, [p for _, p in named])
         if self.guard is not None and quality[0] <= self.guard:
             best = 0  # the first candidate's plan is good enough: keep it
         else:

@@ -9,7 +9,7 @@ import numpy as np
 
 from torchrl_warmstart.infra.logging import get_logger
 
-__all__ = ["SolveStatus", "SolveResult", "Solver", "SymmetricBounds", "GuessSanitizer",
+__all__ = ["SolveStatus", "SolveResult", "Solver", "SolverWrapper", "SymmetricBounds", "GuessSanitizer",
            "SolverDivergedError"]
 
 log = get_logger(__name__)
@@ -81,6 +81,47 @@ class Solver(Protocol):
         Non-finite entries count as 0 and out-of-bound ones are clipped, as in ``solve``.
         """
         ...
+
+
+class SolverWrapper:
+    """Base of a solver that wraps another: public names it does not define are the inner
+    solver's (``horizon``, ``max_evals``, ``u_scale``, ``evaluate_plan``, ...), and
+    :meth:`reset` resets the inner solver when it can. Subclasses override what they change.
+
+    Examples:
+        >>> class Inner:
+        ...     horizon, max_evals, u_scale = 25, 100, np.ones(2)
+        >>> w = SolverWrapper(Inner())
+        >>> w.horizon, w.max_evals, w.u_scale.shape
+        (25, 100, (2,))
+    """
+
+    def __init__(self, solver: Any) -> None:
+        self.solver = solver
+
+    def __getattr__(self, name: str) -> Any:
+        # only called when normal lookup fails: forward public names to the wrapped solver
+        if name.startswith("_") or name == "solver":
+            raise AttributeError(name)
+        try:
+            return getattr(self.__dict__["solver"], name)
+        except (KeyError, AttributeError):
+            raise AttributeError(f"{type(self).__name__} (and its solver) has no attribute "
+                                 f"{name!r}") from None
+
+    @property
+    def horizon(self) -> int:
+        return int(self.solver.horizon)
+
+    @property
+    def max_evals(self) -> int:
+        return int(self.solver.max_evals)
+
+    def reset(self) -> None:
+        """Resets the wrapped solver when it can (the start of an episode)."""
+        inner = getattr(self.solver, "reset", None)
+        if callable(inner):
+            inner()
 
 
 class SymmetricBounds:

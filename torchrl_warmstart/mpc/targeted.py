@@ -16,12 +16,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from torchrl_warmstart.mpc.solver import SolveResult, Solver
+from torchrl_warmstart.mpc.solver import SolveResult, Solver, SolverWrapper
 
 __all__ = ["StopTargetSolver"]
 
 
-class StopTargetSolver:
+class StopTargetSolver(SolverWrapper):
     """Sets ``query.stop_target = target_fn(query)`` and solves with the wrapped solver.
 
     Attributes it does not have are looked up on the wrapped solver (``horizon``,
@@ -34,11 +34,12 @@ class StopTargetSolver:
 
     Examples:
         >>> from torchrl_warmstart.mpc import CobylaSolver
+        >>> from torchrl_warmstart.problems.path_tracking.cost import PathTrackingObjective
         >>> from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
         >>> from torchrl_warmstart.problems.path_tracking.tracks import generate_track
         >>> track = generate_track(0)
         >>> q = PathTrackingQuery(track, np.r_[track.pose_at(0.0), 10.0], np.zeros(2))
-        >>> inner = CobylaSolver(max_evals=100, blocking=5,
+        >>> inner = CobylaSolver(PathTrackingObjective(), max_evals=100, blocking=5,
         ...                      stop={"rule": "near_target", "rel_tol": 0.0, "abs_tol": 0.0})
         >>> res = StopTargetSolver(inner, lambda query: 1e9).solve(q, np.zeros((25, 2)))
         >>> res.n_evals, res.early_stop  # any plan beats a target of 1e9
@@ -48,31 +49,8 @@ class StopTargetSolver:
     def __init__(self, solver: Solver, target_fn: Callable[[Any], float]) -> None:
         if not callable(target_fn):
             raise TypeError(f"target_fn must be callable (query -> float), got {type(target_fn).__name__}")
-        self.solver = solver
+        super().__init__(solver)
         self.target_fn = target_fn
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("_") or name == "solver":
-            raise AttributeError(name)
-        try:
-            return getattr(self.__dict__["solver"], name)
-        except (KeyError, AttributeError):
-            raise AttributeError(f"StopTargetSolver (and its solver) has no attribute "
-                                 f"{name!r}") from None
-
-    @property
-    def horizon(self) -> int:
-        return int(self.solver.horizon)
-
-    @property
-    def max_evals(self) -> int:
-        return int(self.solver.max_evals)
-
-    def reset(self) -> None:
-        """Resets the wrapped solver when it can (the start of an episode)."""
-        inner = getattr(self.solver, "reset", None)
-        if callable(inner):
-            inner()
 
     def evaluate_plan(self, query: Any, plan: np.ndarray) -> tuple[float, float]:
         """The wrapped solver's ``(cost, quality)`` of ``plan``."""

@@ -58,8 +58,8 @@ def track_overview(train_tracks: Sequence[str | Track], test_tracks: Sequence[st
         The written path, or ``None`` when no track could be loaded.
 
     Examples:
-        >>> from torchrl_warmstart.problems.path_tracking.tracks import TRAIN_TRACKS,
-        ZERO_SHOT_TRACKS
+        >>> from torchrl_warmstart.problems.path_tracking.tracks import (TRAIN_TRACKS,
+        ...                                                              ZERO_SHOT_TRACKS)
         >>> track_overview(TRAIN_TRACKS, ZERO_SHOT_TRACKS, "/tmp/tracks.png")  # doctest: +SKIP
         PosixPath('/tmp/tracks.png')
     """
