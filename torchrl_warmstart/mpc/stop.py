@@ -154,6 +154,11 @@ class Stall:
         return n_evals > self.window and old - self._best <= self.rel_tol * abs(old)
 
 
+def _check_radii(rule: str, rhobeg: float, rhoend: float) -> None:
+    if not 0 < rhoend <= rhobeg:
+        raise ValueError(f"{rule}: need 0 < rhoend <= rhobeg, got rhobeg={rhobeg}, rhoend={rhoend}")
+
+
 @dataclass(frozen=True)
 class Converge:
     """No early stop: the backend's own convergence at trust radius ``rhoend`` ends the solve.
@@ -173,9 +178,7 @@ class Converge:
     rhoend: float
 
     def __post_init__(self) -> None:
-        if not 0 < self.rhoend <= self.rhobeg:
-            raise ValueError(f"converge: need 0 < rhoend <= rhobeg, got rhobeg={self.rhobeg}, "
-                             f"rhoend={self.rhoend}")
+        _check_radii("converge", self.rhobeg, self.rhoend)
 
     def __call__(self, cost: float, quality: float, n_evals: int) -> bool:
         return False
@@ -200,9 +203,7 @@ class CostOrConverge:
     rhoend: float
 
     def __post_init__(self) -> None:
-        if not 0 < self.rhoend <= self.rhobeg:
-            raise ValueError(f"cost_or_converge: need 0 < rhoend <= rhobeg, got "
-                             f"rhobeg={self.rhobeg}, rhoend={self.rhoend}")
+        _check_radii("cost_or_converge", self.rhobeg, self.rhoend)
 
     def __call__(self, cost: float, quality: float, n_evals: int) -> bool:
         return cost <= self.f_target

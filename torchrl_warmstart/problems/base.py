@@ -17,6 +17,8 @@ processes.
 """
 from __future__ import annotations
 
+import importlib
+
 import math
 from abc import ABC, abstractmethod
 from collections import defaultdict
@@ -406,22 +408,31 @@ class Problem(ABC):
     #: differentiated numerically in the solver's variables)
     plan_cost_kind: ClassVar[str] = "finite_differences"
 
+    #: the module (dotted path) holding this problem's ``query_spec()``,
+    #: ``encode_query(query, scenes)`` and ``decode_query(row, scenes)``; ``None``: the
+    #: problem does not describe its queries (override the three methods, or no plan cost)
+    query_codec: ClassVar[str | None] = None
+
+    def _codec(self, what: str) -> Any:
+        if self.query_codec is None:
+            raise NotImplementedError(f"{type(self).__name__} does not describe its MPC queries "
+                                      f"({what}: set query_codec or override query_spec / "
+                                      "encode_query / decode_query), so it has no plan cost; "
+                                      "use loss.actor_objective=critic")
+        return importlib.import_module(self.query_codec)
+
     def query_spec(self) -> Composite:
         """The spec of the ``"query"`` entries (:meth:`encode_query`) a plan cost reads."""
-        raise NotImplementedError(f"{type(self).__name__} does not describe its MPC queries "
-                                  "(query_spec / encode_query / decode_query), so it has no "
-                                  "plan cost; use loss.actor_objective=critic")
+        return self._codec("query_spec").query_spec()
 
     def encode_query(self, query: Any, scenes: Sequence[Any]) -> dict[str, torch.Tensor]:
         """The solver query ``query`` (``plant.mpc_query()``) as unbatched tensors; its scene
         as an index into ``scenes``."""
-        raise NotImplementedError(f"{type(self).__name__}.encode_query is not implemented; "
-                                  "use loss.actor_objective=critic")
+        return self._codec("encode_query").encode_query(query, scenes)
 
     def decode_query(self, row: Mapping[str, np.ndarray], scenes: Sequence[Any]) -> Any:
         """The solver query of one row of encoded entries (the inverse of :meth:`encode_query`)."""
-        raise NotImplementedError(f"{type(self).__name__}.decode_query is not implemented; "
-                                  "use loss.actor_objective=critic")
+        return self._codec("decode_query").decode_query(row, scenes)
 
     def plan_cost(self, scene_names: Sequence[str] | None = None,
                   dtype: torch.dtype = torch.float32) -> nn.Module:

@@ -320,22 +320,7 @@ class PathTrackingProblem(Problem):
     # ------------------------------------------------------------------ plan cost
     plan_cost_kind = "twin"
 
-    def query_spec(self):
-        """``state`` (4, float64), ``last_control`` (2, float64), ``segment`` and ``scene``
-        (1, int64)."""
-        from torchrl_warmstart.problems.path_tracking.query_codec import query_spec
-
-        return query_spec()
-
-    def encode_query(self, query, scenes):
-        from torchrl_warmstart.problems.path_tracking.query_codec import encode_query
-
-        return encode_query(query, scenes)
-
-    def decode_query(self, row, scenes):
-        from torchrl_warmstart.problems.path_tracking.query_codec import decode_query
-
-        return decode_query(row, scenes)
+    query_codec = "torchrl_warmstart.problems.path_tracking.query_codec"
 
     def plan_cost(self, scene_names=None, dtype=None):
         """The torch twin of the compiled kernel

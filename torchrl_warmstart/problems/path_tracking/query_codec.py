@@ -23,7 +23,8 @@ __all__ = ["query_spec", "encode_query", "decode_query", "queries_from_expert_da
 
 
 def query_spec() -> Composite:
-    """The spec of the encoded query entries."""
+    """The spec of the encoded query entries: ``state`` (4, float64), ``last_control`` (2,
+    float64), ``segment`` and ``scene`` (1, int64)."""
     return Composite(
         state=Unbounded(shape=(4,), dtype=torch.float64),
         last_control=Unbounded(shape=(2,), dtype=torch.float64),

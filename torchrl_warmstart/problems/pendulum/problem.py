@@ -223,20 +223,7 @@ class PendulumProblem(Problem):
     # ------------------------------------------------------------------ plan cost
     plan_cost_kind = "model"
 
-    def query_spec(self):
-        from torchrl_warmstart.problems.pendulum.query_codec import query_spec
-
-        return query_spec()
-
-    def encode_query(self, query, scenes):
-        from torchrl_warmstart.problems.pendulum.query_codec import encode_query
-
-        return encode_query(query, scenes)
-
-    def decode_query(self, row, scenes):
-        from torchrl_warmstart.problems.pendulum.query_codec import decode_query
-
-        return decode_query(row, scenes)
+    query_codec = "torchrl_warmstart.problems.pendulum.query_codec"
 
     def plan_cost(self, scene_names=None, dtype=None):
         """The MPPI solver's own torch model on the guess
