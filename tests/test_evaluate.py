@@ -120,15 +120,20 @@ def test_missing_checkpoint_names_the_path(tmp_path):
         evaluate_laps(_cfg(methods=["learned"], checkpoint=str(tmp_path / "nope.pt")), tmp_path)
 
 
-def test_reported_solve_time_includes_policy_inference():
+def test_reported_step_time_is_the_controllers_whole_step():
     n = 4
     rec = {k: np.zeros(n) for k in RECORD_FIELDS}
     rec["solve_time"] = np.full(n, 0.004)
     rec["policy_time"] = np.full(n, 0.001)
+    rec["step_time"] = np.full(n, 0.006)  # observation + warm start + query + solve
     s = _problem().summarize(Episode(rec, True, False, False))
-    assert s["solve_time_ms_mean"] == pytest.approx(5.0)
+    assert s["solve_time_ms_mean"] == pytest.approx(6.0)
     assert s["solver_time_ms_mean"] == pytest.approx(4.0)
     assert s["policy_time_ms_mean"] == pytest.approx(1.0)
+    # records saved before the whole step was recorded: solve + inference
+    del rec["step_time"]
+    assert _problem().summarize(Episode(rec, True, False, False))["solve_time_ms_mean"] \
+        == pytest.approx(5.0)
 
 
 def test_warmstart_group_selects_methods_and_requires_a_checkpoint(tmp_path):

@@ -144,7 +144,7 @@ def check_same_seed_same_episode(case: ConformanceCase) -> None:
         policy = ZerosWarmStart(*env.action_spec.shape[-2:])
         runs.append(run_episode(case.problem, env, policy, seed=3, max_steps=3).records)
     for k in case.problem.record_fields:
-        if k not in ("solve_time", "policy_time"):
+        if k not in ("solve_time", "policy_time", "step_time"):
             np.testing.assert_allclose(runs[0][k], runs[1][k], err_msg=k)
 
 

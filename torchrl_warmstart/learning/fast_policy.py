@@ -19,6 +19,19 @@ from torchrl_warmstart.learning.policy import WarmStartMLP
 __all__ = ["NumpyWarmStart"]
 
 
+class _ResidualGuess:
+    """``guess(obs, previous)`` of a residual :class:`NumpyWarmStart` (``previous``: the
+    last solution, unshifted, as the TorchRL env keeps it)."""
+
+    needs_previous = True
+
+    def __init__(self, policy: "NumpyWarmStart") -> None:
+        self.policy = policy
+
+    def __call__(self, obs: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        return self.policy.forward_numpy(obs, previous)
+
+
 class NumpyWarmStart(TensorDictModuleBase):
     """Inference-only numpy twin of a :class:`WarmStartMLP` policy (``"observation"`` -> ``"action"``).
 
@@ -99,6 +112,14 @@ class NumpyWarmStart(TensorDictModuleBase):
         out = np.tanh(x)
         np.multiply(out, self._high, out=out)
         return out.reshape(self._shape)
+
+    def controller_warm_start(self):
+        """This policy as a :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC` warm
+        start: :meth:`guess`, or (residual) a function of the observation and the previous
+        solution (``needs_previous``)."""
+        if not self.residual:
+            return self.guess
+        return _ResidualGuess(self)
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in ("_bufs", "_x0")}

@@ -133,6 +133,13 @@ class MoveBlocking:
         return (self._pinv @ np.asarray(plan, dtype=np.float64).reshape(
             self.horizon, self.control_dim)).ravel()
 
+    def project_into(self, plan: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """:meth:`project` of a float64 ``(H m,)`` plan into ``out`` (``(k m,)``, no
+        allocation; the same product)."""
+        np.matmul(self._pinv, plan.reshape(self.horizon, self.control_dim),
+                  out=out.reshape(self.knots, self.control_dim))
+        return out
+
     def expand(self, y: np.ndarray) -> np.ndarray:
         """The ``(H, m)`` plan of the knots ``y`` (``(k m,)``)."""
         return self.basis @ np.asarray(y, dtype=np.float64).reshape(self.knots, self.control_dim)

@@ -295,12 +295,44 @@ class CobylaSolver(SymmetricBounds):
         self._backend_key: tuple = ()
         self._best_z = np.zeros(0)
         self._z_full = np.zeros(self.horizon * self.control_dim)
+        self._z_knots = np.zeros(0 if self.blocking is None else self.blocking.n_vars)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_backend"] = None
         state["_backend_key"] = ()
         return state
+
+    @staticmethod
+    def _diverged(query) -> None:
+        raise SolverDivergedError(
+            f"every plan evaluated from state {np.asarray(getattr(query, 'state', query)).tolist()} "
+            "had a non-finite cost; the state is invalid or the model diverged (check for "
+            "NaN in the state or an unbounded control)")
+
+    @property
+    def _first_at_x0(self) -> bool:
+        """Whether the backend's first evaluation is at the start exactly (served from the
+        evaluation made before it runs)."""
+        return self._backend_traits()[0]
+
+    @property
+    def _bounded_start(self) -> bool:
+        """Whether the backend starts from the guess clipped to the box (nlopt's bounded)."""
+        return self._backend_traits()[1]
+
+    def _backend_traits(self) -> tuple[bool, bool]:
+        traits = self.__dict__.get("_traits")
+        if traits is None or traits[0] != self.backend:
+            b = self._get_backend(self.horizon * self.control_dim if self.blocking is None
+                                  else self.blocking.n_vars)
+            traits = self._traits = (self.backend, (bool(b.first_at_x0), isinstance(
+                b, _NloptBackend) and bool(b.bounded)))
+        return traits[1]
+
+    @property
+    def _rule(self) -> StopRule | None:
+        return None if isinstance(self.stop, NoStop) else self.stop
 
     def _get_backend(self, n: int) -> _Backend:
         key = (self.backend, n, self.rhobeg, self.rhoend, self.max_evals)
@@ -362,9 +394,16 @@ class CobylaSolver(SymmetricBounds):
         return np.asarray(costs), np.asarray(quals), sols, False
 
     def _solution(self, z: np.ndarray) -> np.ndarray:
-        """The ``(H, m)`` plan (physical units) of the solver's variables ``z``."""
-        plan = z if self.blocking is None else self.blocking.expand(z)
-        return np.clip(plan, -1.0, 1.0).reshape(self.horizon, self.control_dim) * self.u_scale
+        """The ``(H, m)`` plan (physical units) of the solver's variables ``z``: the same
+        operations as ``clip(expand(z), -1, 1) * u_scale``, into one new array."""
+        if self.blocking is None:
+            plan = z.reshape(self.horizon, self.control_dim).copy()
+        else:
+            b = self.blocking
+            plan = np.matmul(b.basis, z.reshape(b.knots, b.control_dim))
+        np.clip(plan, -1.0, 1.0, out=plan)
+        np.multiply(plan, self.u_scale, out=plan)
+        return plan
 
     def first_evaluation_plan(self, plan: np.ndarray) -> np.ndarray:
         """The ``(H, m)`` plan (physical units) that :meth:`solve` evaluates first when started
@@ -415,21 +454,22 @@ class CobylaSolver(SymmetricBounds):
         blocking = self.blocking
         if blocking is not None:
             kernel, args = blocking.bind(kernel, args)
-            z0 = blocking.project(z0)
-        backend = self._get_backend(z0.shape[0])
-        if isinstance(backend, _NloptBackend) and backend.bounded:
+            z0 = blocking.project_into(z0, self._z_knots)
+        if self._bounded_start:
             z0 = np.clip(z0, -1.0, 1.0)  # where these backends evaluate first
         best_z = self._best_z
+        if best_z.shape[0] != z0.shape[0]:
+            best_z = self._best_z = np.zeros(z0.shape[0])
         best_z[:] = z0
         cap = self.max_evals
-        rule = None if isinstance(self.stop, NoStop) else self.stop
+        rule = self._rule
         if self._rule_reset is not None:
             self._rule_reset(query)
         n_evals = 0
         best = best_q = np.inf
         stopped = False
         first: list[float] = []
-        if backend.first_at_x0:
+        if self._first_at_x0:
             # the first evaluation before the backend: a guess that meets the rule ends here;
             # otherwise the backend's first evaluation (at z0) is served from it
             c0, q0 = kernel(z0, *args)
@@ -437,7 +477,15 @@ class CobylaSolver(SymmetricBounds):
             if c0 < best:
                 best, best_q = c0, q0
             stopped = rule is not None and rule(c0, q0, 1)
+            if stopped or cap == 1:
+                if not best < np.inf:
+                    self._diverged(query)
+                return SolveResult(self._solution(best_z), float(best), 1,
+                                   time.perf_counter() - t0, stopped,
+                                   SolveStatus.EARLY_STOP if stopped else SolveStatus.MAX_EVALS,
+                                   float(best_q))
             first.append(c0 if c0 < 1e20 else 1e20)
+        backend = self._get_backend(z0.shape[0])
         status = SolveStatus.EARLY_STOP if stopped else SolveStatus.MAX_EVALS
         if not stopped and n_evals < cap:
             request_stop = backend.stop
@@ -477,10 +525,7 @@ class CobylaSolver(SymmetricBounds):
             elif n_evals < cap:
                 status = SolveStatus.CONVERGED
         if not best < np.inf:
-            raise SolverDivergedError(
-                f"every plan evaluated from state {np.asarray(getattr(query, 'state', query)).tolist()} "
-                "had a non-finite cost; the state is invalid or the model diverged (check for "
-                "NaN in the state or an unbounded control)")
+            self._diverged(query)
         return SolveResult(solution=self._solution(best_z), cost=float(best), n_evals=n_evals,
                            solve_time=time.perf_counter() - t0,
                            early_stop=stopped, status=status, quality=float(best_q))

@@ -114,15 +114,19 @@ class WarmStartedMPC:
         self._prev = np.zeros((self.horizon, self.control_dim), dtype=previous_dtype)
         self._shifted = np.zeros_like(self._prev)
         self._zeros = np.zeros((self.horizon, self.control_dim))
+        #: the warm start reads the previous solution too (a residual policy)
+        self.needs_previous = bool(getattr(warm_start, "needs_previous", False))
+        self._mode = warm_start if isinstance(warm_start, str) else "policy"
         self.last_result: SolveResult | None = None
         self.last_guess: np.ndarray | None = None
         self.policy_time = 0.0
         self.last_control = np.zeros(self.control_dim)
+        self._state_dim = getattr(io, "state_dim", None)
 
     @property
     def needs_observation(self) -> bool:
         """Whether the warm start reads the observation (a policy)."""
-        return not isinstance(self.warm_start, str)
+        return self._mode == "policy"
 
     def reset(self, scene: Any = None) -> None:
         """Starts an episode (on ``scene``, passed to the io): forgets the previous solution."""
@@ -138,15 +142,15 @@ class WarmStartedMPC:
     def guess(self, obs: np.ndarray | None = None) -> np.ndarray:
         """The warm start's initial guess ``(H, m)`` (timed into :attr:`policy_time`)."""
         t0 = time.perf_counter()
-        ws = self.warm_start
-        if ws == "previous":
+        mode = self._mode
+        if mode == "previous":
             g = shift_plan(self._prev, self._shifted)
-        elif ws == "zeros":
+        elif mode == "zeros":
             g = self._zeros
         else:
             if obs is None:
                 raise ValueError("a policy warm start needs the observation")
-            g = ws(obs)
+            g = self.warm_start(obs, self._prev) if self.needs_previous else self.warm_start(obs)
         self.policy_time = time.perf_counter() - t0
         return g
 
@@ -164,14 +168,45 @@ class WarmStartedMPC:
         self.last_control = result.solution[0]
         return self.last_control
 
+    def _checked_state(self, state: Any) -> np.ndarray:
+        """``state`` as a float64 ``(n,)`` array, or a clear error."""
+        if isinstance(state, (str, bytes)):
+            raise TypeError(f"WarmStartedMPC(state): got the string {state!r}; pass the state "
+                            "as numbers (a float array)")
+        try:
+            arr = np.asarray(state, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise TypeError(f"WarmStartedMPC(state): {type(state).__name__} is not a numeric "
+                            f"state ({err}); pass a float array") from err
+        n = self._state_dim
+        if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
+            raise ValueError(f"WarmStartedMPC(state): shape {arr.shape}, expected "
+                             f"({n if n is not None else 'n'},) (one state, e.g. x, y, yaw, v)")
+        if not np.isfinite(arr).all():
+            raise ValueError(f"WarmStartedMPC(state): non-finite entries in {arr.tolist()}; the "
+                             "state estimate diverged (check the sensors / estimator)")
+        return arr
+
     def __call__(self, state: np.ndarray, last_control: np.ndarray | None = None) -> np.ndarray:
         """The control for ``state`` (the problem's io assembles observation and query).
 
         ``last_control`` defaults to the control this controller returned last.
+
+        Raises:
+            ValueError: no io, a state of the wrong shape or with NaN/inf entries, a residual
+                warm start before any solve, or what the io refuses (a state far from the
+                scene, a step before ``reset(scene)``).
+            TypeError: a state that is not numbers.
         """
-        if self.io is None:
+        io = self.io
+        if io is None:
             raise ValueError("WarmStartedMPC(...) needs io= (the problem's ControllerIO) to be "
                              "called on a state; use step(query) with a ready query")
+        if type(state) is not np.ndarray or state.dtype != np.float64 or state.ndim != 1 \
+                or (self._state_dim is not None and state.shape[0] != self._state_dim):
+            state = self._checked_state(state)
         u_prev = self.last_control if last_control is None else last_control
-        obs = self.io.observe(state, u_prev) if self.needs_observation else None
-        return self.step(self.io.query(state, u_prev), obs)
+        obs = io.observe(state, u_prev) if self._mode == "policy" else None
+        result = self.solve(io.query(state, u_prev), self.guess(obs))
+        self.last_control = result.solution[0]
+        return self.last_control

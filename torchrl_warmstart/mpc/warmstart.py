@@ -51,6 +51,11 @@ class ZerosWarmStart(TensorDictModuleBase):
         tensordict.set(self.out_keys[0], guess)
         return tensordict
 
+    @staticmethod
+    def controller_warm_start() -> str:
+        """This warm start as a :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC` one."""
+        return "zeros"
+
 
 class PreviousSolutionWarmStart(TensorDictModuleBase):
     """Initial guess = the previous MPC solution shifted by one step, last step repeated.
@@ -77,3 +82,8 @@ class PreviousSolutionWarmStart(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict.set(self.out_keys[0], shift_solution(tensordict.get(self.in_keys[0])))
         return tensordict
+
+    @staticmethod
+    def controller_warm_start() -> str:
+        """This warm start as a :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC` one."""
+        return "previous"

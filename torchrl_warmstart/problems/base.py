@@ -23,7 +23,7 @@ import math
 from abc import ABC, abstractmethod
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -304,6 +304,19 @@ class Problem(ABC):
         """Figures of an evaluation (``episodes`` keyed by (scene, method, cap, seed, start))."""
         return []
 
+    def controller_episode(self, env: TransformedEnv, warm_start: Any, max_steps: int | None,
+                           progress: Callable[[float], None] | None, meta: dict | None
+                           ) -> Episode | None:
+        """The episode driven by the deployed
+        :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC` instead of the TorchRL loop
+        (the same records, bit for bit, and the controller's whole step as ``step_time``), or
+        ``None`` where the problem has no such loop (then the runner uses the env).
+
+        ``env`` is seeded already (:meth:`begin_episode`); ``warm_start`` is the policy's
+        ``controller_warm_start()``.
+        """
+        return None
+
     def outcome(self, last_next: TensorDictBase) -> tuple[bool, bool, bool]:
         """``(success, failure, truncated_by_env)`` from the ``next`` entries of the last step."""
         success = bool(last_next.get(self.success_key))
@@ -330,20 +343,30 @@ class Problem(ABC):
     def solver_records(cls, rollout: TensorDictBase, quality_field: str = "quality"
                        ) -> dict[str, np.ndarray]:
         """The columns every problem records: ``step``, ``n_evals``, ``solve_time``,
-        ``policy_time`` and the plan quality (under ``quality_field``)."""
+        ``policy_time``, ``step_time`` (the step's reported time) and the plan quality
+        (under ``quality_field``)."""
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
+        solve = cls.column(nxt, ("mpc", "solve_time"), n)
+        policy = cls.column(rollout, "policy_time", n)
         return {"step": np.arange(n, dtype=np.float64),
                 "n_evals": cls.column(nxt, ("mpc", "n_evals"), n),
-                "solve_time": cls.column(nxt, ("mpc", "solve_time"), n),
-                "policy_time": cls.column(rollout, "policy_time", n),
+                "solve_time": solve, "policy_time": policy,
+                # the env's loop cannot time the controller's observation and query apart
+                # from the plant's: its step is solve + inference
+                "step_time": solve + policy,
                 quality_field: cls.column(nxt, ("mpc", "quality"), n)}
 
     @staticmethod
     def timing_summary(records: Mapping[str, np.ndarray]) -> dict[str, float]:
-        """Mean ms per step of solve + inference (what is reported), of each part, and the
-        mean evaluations per solve."""
-        total = records["solve_time"] + records["policy_time"]
+        """Mean ms per step of the controller's whole step (what is reported: observation,
+        warm start, query and solve, as a deployment pays it; where the episode ran through
+        the TorchRL env, solve + inference), of each part, and the mean evaluations per
+        solve."""
+        if "step_time" in records:
+            total = records["step_time"]
+        else:  # records written before the controller's step was recorded
+            total = records["solve_time"] + records["policy_time"]
         return {"solve_time_ms_mean": float(total.mean() * 1e3),
                 "solver_time_ms_mean": float(records["solve_time"].mean() * 1e3),
                 "policy_time_ms_mean": float(records["policy_time"].mean() * 1e3),

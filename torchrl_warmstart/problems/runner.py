@@ -12,14 +12,14 @@ import time
 from typing import Callable
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase, is_tensor_collection
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs import EnvBase
 
 from torchrl_warmstart.problems.base import Episode, Problem
 
-__all__ = ["TimedPolicy", "rollout_episode", "run_episode"]
+__all__ = ["TimedPolicy", "lean_rollout", "rollout_episode", "run_episode"]
 
 _NO_LIMIT = 10**9
 
@@ -50,8 +50,79 @@ class TimedPolicy(TensorDictModuleBase):
         return out
 
 
+def _lean_parts(env: EnvBase):
+    """``(base_env, mpc_transform)`` when ``env`` is a plant under exactly one
+    :class:`~torchrl_warmstart.envs.mpc_transform.MPCTransform` (what ``Problem.make_env``
+    builds), else ``None``."""
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_warmstart.envs.mpc_transform import MPCTransform
+
+    if type(env) is not TransformedEnv or not isinstance(env.transform, MPCTransform):
+        return None
+    if env.base_env.batch_size != torch.Size([]) or getattr(env.base_env, "run_type_checks", False):
+        return None
+    return env.base_env, env.transform
+
+
+def lean_rollout(env: EnvBase, policy: TensorDictModuleBase, max_steps: int,
+                 on_step: Callable[[TensorDictBase], None] | None = None) -> TensorDictBase:
+    """``env.rollout(max_steps, policy, break_when_any_done=True)`` without TorchRL's
+    per-step machinery, for a plant under an :class:`~torchrl_warmstart.envs.mpc_transform.
+    MPCTransform`.
+
+    Each step runs the same code as the TorchRL loop -- the policy, the transform's
+    ``_inv_call`` (the solve) and ``_step`` (the reward), the plant's ``_step`` -- and
+    skips what only costs time on this env: spec and device handling, the transform
+    chain's dispatch and ``step_mdp``'s key bookkeeping (the next root is the ``next``
+    entry without the reward). The stacked rollout has the entries of ``env.rollout``'s
+    (``tests/test_lean_rollout.py`` checks the records of every shipped problem bit for
+    bit), at a fraction of its cost per step (``benchmarks/bench_controller.py``).
+
+    Examples:
+        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.mpc import ZerosWarmStart
+        >>> from torchrl_warmstart.problems import make_problem
+        >>> problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
+        >>> env = problem.make_env(problem.load_scenes(["generated_0"]), seed=0,
+        ...                        solver=problem.make_solver(budget=5))
+        >>> ro = lean_rollout(env, TimedPolicy(ZerosWarmStart(25)), 4)
+        >>> ro.batch_size, ro["next", "mpc", "n_evals"].shape
+        (torch.Size([4]), torch.Size([4, 1]))
+    """
+    base, transform = _lean_parts(env)
+    td = env.reset()
+    steps = []
+    for _ in range(int(max_steps)):
+        td = policy(td)
+        td_in = transform._inv_call(td.copy())
+        nxt = transform._step(td_in, base._step(td_in))
+        td.set("next", nxt)
+        steps.append(td)
+        td = nxt.exclude("reward")
+        if on_step is not None:
+            on_step(td)
+        if bool(nxt.get("done").any()):
+            break
+    return _stack_steps(steps)
+
+
+def _stack_steps(steps: list[TensorDictBase]) -> TensorDictBase:
+    """``torch.stack(steps)`` for tensordicts of one structure, one ``torch.stack`` per leaf
+    (tensordict's generic stack checks every step's every entry: ~0.3 ms per step here)."""
+    first = steps[0]
+    out = {}
+    for key, value in first.items():
+        if is_tensor_collection(value):
+            out[key] = _stack_steps([s.get(key) for s in steps])
+        else:
+            out[key] = torch.stack([s.get(key) for s in steps])
+    return TensorDict(out, batch_size=[len(steps), *first.batch_size], device=first.device)
+
+
 def rollout_episode(env: EnvBase, policy: TensorDictModuleBase, max_steps: int | None = None,
-                    on_step: Callable[[TensorDictBase], None] | None = None) -> TensorDictBase:
+                    on_step: Callable[[TensorDictBase], None] | None = None,
+                    lean: bool = True) -> TensorDictBase:
     """One episode of ``env`` (reset included) with ``policy`` timed at every step.
 
     Args:
@@ -59,6 +130,9 @@ def rollout_episode(env: EnvBase, policy: TensorDictModuleBase, max_steps: int |
         policy: the warm-start policy.
         max_steps: hard stop (``None``: until the env is done).
         on_step: called with each step's tensordict (progress bars).
+        lean: run an MPC env (``Problem.make_env``'s) through :func:`lean_rollout` (same
+            entries, a fraction of the per-step cost); ``False``, or any other env: TorchRL's
+            ``env.rollout``.
 
     Returns:
         The stacked rollout (``[T]``), ``"policy_time"`` at the root of every step.
@@ -67,14 +141,17 @@ def rollout_episode(env: EnvBase, policy: TensorDictModuleBase, max_steps: int |
         if on_step is not None:
             on_step(td)
 
+    steps = _NO_LIMIT if max_steps is None else int(max_steps)
     with torch.no_grad():
-        return env.rollout(_NO_LIMIT if max_steps is None else int(max_steps), TimedPolicy(policy),
-                           break_when_any_done=True, callback=callback if on_step else None)
+        if lean and _lean_parts(env) is not None:
+            return lean_rollout(env, TimedPolicy(policy), steps, on_step)
+        return env.rollout(steps, TimedPolicy(policy), break_when_any_done=True,
+                           callback=callback if on_step else None)
 
 
 def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, seed: int,
                 start: int = 0, max_steps: int | None = None, progress_bar: bool = False,
-                desc: str = "episode", meta: dict | None = None) -> Episode:
+                desc: str = "episode", meta: dict | None = None, lean: bool = True) -> Episode:
     """Seeds torch and the problem's episode, drives it, and returns its :class:`Episode`.
 
     Args:
@@ -87,6 +164,8 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
         progress_bar: a tqdm bar of the env's ``"progress"`` entry when it has one.
         desc: the bar's label.
         meta: copied into ``Episode.meta``.
+        lean: drive an MPC env through :func:`lean_rollout` (the same records; ``False``:
+            TorchRL's ``env.rollout``).
     """
     from tqdm.auto import tqdm
 
@@ -112,7 +191,22 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
             bar.update(pct - shown[0])
             shown[0] = pct
 
-    rollout = rollout_episode(env, policy, max_steps, on_step if progress_bar else None)
+    ws = getattr(policy, "controller_warm_start", None) if lean else None
+    if ws is not None and _lean_parts(env) is not None:
+        # the deployed controller drives the episode (the same records, its cost per step)
+        def progress(frac: float) -> None:
+            pct = int(min(max(frac, 0.0), 1.0) * 100)
+            if pct > shown[0]:
+                bar.update(pct - shown[0])
+                shown[0] = pct
+
+        ep = problem.controller_episode(env, ws(), max_steps,
+                                        progress if progress_bar else None, meta)
+        if ep is not None:
+            bar.close()
+            return ep
+    rollout = rollout_episode(env, policy, max_steps, on_step if progress_bar else None,
+                              lean=lean)
     bar.refresh()  # show where the episode ended before the bar is cleared
     bar.close()
     last = rollout[-1].get("next")

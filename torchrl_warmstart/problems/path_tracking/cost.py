@@ -238,6 +238,7 @@ class PathTrackingObjective:
                                 throttle_max=float(throttle_max), weights=weights,
                                 params=params, v_ref=float(v_ref), speed_profile=speed_profile)
         self._costs: dict[int, PathTrackingCost] = {}
+        self._bound: dict[int, tuple] = {}
 
     def cost_for(self, track: Track) -> PathTrackingCost:
         """The (cached) cost object of ``track``."""
@@ -249,8 +250,28 @@ class PathTrackingObjective:
 
     def bind(self, query) -> tuple:
         """``(kernel, args)`` of ``query``: ``kernel(z, *args) -> (cost, accumulated |xte|)``."""
-        cq = self.cost_for(query.track).query(query.state, query.last_control, query.segment)
-        return cq.kernel_args()
+        track = query.track
+        hit = self._bound.get(id(track))
+        if hit is None or hit[0] is not track:
+            cost = self.cost_for(track)
+            hit = self._bound[id(track)] = (track, cost._static, (
+                track.xy, track.seg_d, track.seg_inv_len2, track.seg_heading, cost.v_ref_seg))
+        segment = query.segment
+        if segment is None:
+            segment = track.frame(query.state).segment
+        ctx = np.empty(CTX_SIZE, dtype=np.float64)
+        _fill_ctx(ctx, query.state, query.last_control, hit[1])
+        return path_tracking_cost, (ctx, int(segment), *hit[2])
+
+
+@numba.njit(cache=True)
+def _fill_ctx(ctx, state, last_control, static):
+    for i in range(4):
+        ctx[i] = state[i]
+    ctx[4] = last_control[0]
+    ctx[5] = last_control[1]
+    for i in range(static.shape[0]):
+        ctx[6 + i] = static[i]
 
 
 def path_tracking_cost_reference(controls: np.ndarray, state: np.ndarray, last_control: np.ndarray,

@@ -14,9 +14,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 
-from torchrl_warmstart.problems.path_tracking.io import path_tracking_observation
+from torchrl_warmstart.problems.path_tracking.io import frame_observation
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
-from torchrl_warmstart.problems.path_tracking.tracks.track import Track
+from torchrl_warmstart.problems.path_tracking.tracks.track import Track, TrackFrame
 from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 from torchrl_warmstart.problems.vehicle.plant import BicyclePlant
 
@@ -108,45 +108,70 @@ class PathTrackingEnv(BicyclePlant):
         return int(math.ceil(3.0 * self.track.length / (self.params.v_max * self.params.dt)))
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        self.track = self.tracks[int(self._rng.integers(len(self.tracks)))] if len(self.tracks) > 1 \
-            else self.tracks[0]
-        s0 = float(self._rng.uniform(0, self.track.length)) if self.random_start else 0.0
-        pose = self.track.pose_at(s0)
-        self._state = np.array([pose[0], pose[1], pose[2], self.v0])
-        self._last_u = np.zeros(2)
-        self._frame = self.track.frame(self._state)
-        self._segment = self._frame.segment
-        self._s = self._frame.s
-        self._progress = 0.0
-        self._steps = 0
+        self.begin_lap()
         out = self._observe(lap_completed=False)
         out.update(self.full_done_spec.zero())
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         self._apply_control(tensordict)
-        self._frame = self.track.frame(self._state, hint=self._segment)
-        self._segment = self._frame.segment
-        self._progress += self.track.progress_delta(self._s, self._frame.s)
-        self._s = self._frame.s
-        lap = self._progress >= self.track.length
-        off = self._frame.off_track
-        truncated = (not lap and not off) and self._steps >= self._max_steps()
+        lap, off, truncated = self.track_step()
         out = self._observe(lap_completed=lap)
         out.set("reward", torch.tensor([-abs(self._frame.xte)], dtype=torch.float32,
                                         device=self.device))
         self._done_entries(out, bool(lap or off), bool(truncated))
         return out
 
+    # ------------------------------------------------------------------ numpy core
+    def begin_lap(self) -> None:
+        """The numpy half of a reset: picks the track and start, puts the car there."""
+        self.track = self.tracks[int(self._rng.integers(len(self.tracks)))] if len(self.tracks) > 1 \
+            else self.tracks[0]
+        s0 = float(self._rng.uniform(0, self.track.length)) if self.random_start else 0.0
+        pose = self.track.pose_at(s0)
+        self._state = np.array([pose[0], pose[1], pose[2], self.v0])
+        self._last_u = np.zeros(2)
+        self._project(None)
+        self._s = self._frame.s
+        self._progress = 0.0
+        self._steps = 0
+
+    def track_step(self, observe: bool = True) -> tuple[bool, bool, bool]:
+        """The numpy half of a step after :meth:`advance`: the car's track frame, lap
+        progress and ending. Returns ``(lap_completed, off_track, truncated)``.
+
+        ``observe=False`` skips the observation (a controller loop computes its own).
+        """
+        self._project(self._segment, observe)
+        self._progress += self.track.progress_delta(self._s, self._frame.s)
+        self._s = self._frame.s
+        lap = self._progress >= self.track.length
+        off = self._frame.off_track
+        truncated = (not lap and not off) and self._steps >= self._max_steps()
+        return bool(lap), bool(off), bool(truncated)
+
+    @property
+    def progress(self) -> float:
+        """The lap fraction driven so far."""
+        return self._progress / self.track.length
+
+    def _project(self, hint: int | None, observe: bool = True) -> None:
+        """The track frame of the current state (and its float32 observation), one call."""
+        obs = np.empty(observation_size(self.lookahead_points) if observe else 0, dtype=np.float32)
+        seg, t, s, xte, eth, off = frame_observation(self.track, self._state, self._last_u,
+                                                     self._offsets, obs, hint)
+        self._frame = TrackFrame(int(seg), float(t), float(s), float(xte), float(eth), bool(off))
+        self._segment = self._frame.segment
+        self._obs = obs
+
     # ------------------------------------------------------------------ helpers
     def _observe(self, lap_completed: bool) -> TensorDict:
         f = self._frame
-        obs = path_tracking_observation(self.track, self._state, f, self._last_u, self._offsets)
         dev = self.device
         f32 = torch.tensor([f.xte, self._progress / self.track.length], dtype=torch.float32,
                            device=dev)
         source = {
-            "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
+            "observation": torch.from_numpy(self._obs).to(dev),
             "state": torch.as_tensor(self._state, dtype=torch.float32, device=dev),
             "xte": f32[0:1],
             "progress": f32[1:2],

@@ -54,7 +54,7 @@ class PathTrackingProblem(Problem):
     success_key = "lap_completed"
     records_dir = "laps"
     record_fields = ("step", "x", "y", "yaw", "v", "xte", "steer", "throttle", "n_evals",
-                     "solve_time", "policy_time", "early_stop", "plan_xte", "progress")
+                     "solve_time", "policy_time", "step_time", "early_stop", "plan_xte", "progress")
     default_solver_group = "cobyla"
     default_reward_mode = "time"
     tracking_key = "xte"
@@ -209,6 +209,11 @@ class PathTrackingProblem(Problem):
             raise ConfigError(f"env.{err.args[0]} is missing (conf/env/f1tenth.yaml)") from err
 
     # ------------------------------------------------------------------ episodes
+    def controller_episode(self, env, warm_start, max_steps, progress, meta) -> Episode:
+        from torchrl_warmstart.problems.path_tracking.episode import controller_episode
+
+        return controller_episode(env, warm_start, max_steps, progress, meta)
+
     def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
@@ -219,7 +224,7 @@ class PathTrackingProblem(Problem):
 
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
-        total = r["solve_time"] + r["policy_time"]
+        total = r["step_time"] if "step_time" in r else r["solve_time"] + r["policy_time"]
         return {
             **episode.meta,
             "steps": episode.steps,

@@ -119,11 +119,18 @@ class BicyclePlant(EnvBase):
         returns the control applied."""
         a = tensordict.get("action").detach()
         u = (a.numpy() if a.device.type == "cpu" else a.cpu().numpy()).astype(np.float64).reshape(2)
-        _clean_control(u, self.u_high)
-        self._state = bicycle_step_np(self._state, u, self.params, rng=self._rng)
-        self._last_u = u
-        self._steps += 1
+        self.advance(u)
         return u
+
+    def advance(self, control: np.ndarray) -> np.ndarray:
+        """Applies ``control`` (float64 ``(2,)``, cleaned in place: NaN -> 0, clipped to the
+        bounds) to the noisy bicycle: the plant half of a step, without TensorDicts (the
+        TorchRL ``_step`` and a controller loop share it)."""
+        _clean_control(control, self.u_high)
+        self._state = bicycle_step_np(self._state, control, self.params, rng=self._rng)
+        self._last_u = control
+        self._steps += 1
+        return control
 
     def _done_entries(self, out: TensorDictBase, terminated: bool, truncated: bool) -> None:
         terminated, truncated = bool(terminated), bool(truncated)
