@@ -92,6 +92,30 @@ def test_path_tracking_twin_gradient_matches_finite_differences():
     assert g1 @ g2 / (np.linalg.norm(g1) * np.linalg.norm(g2)) > 0.99
 
 
+@pytest.mark.parametrize("blocking", [5, None])
+def test_compiled_twin_matches_the_torch_twin_in_value_and_gradient(blocking):
+    """The compiled rollout and its hand-written adjoint give the torch form's cost and
+    autograd gradient (float64), bound ties and out-of-bound guesses included."""
+    problem = _path_problem(blocking=blocking)
+    names = ["Zandvoort", "Sochi", "Hockenheim"]
+    td, plans, _ = _random_queries(problem, names, 40, seed=5)
+    plans[:4, :3] = torch.tensor([1.2, 5.0], dtype=plans.dtype)  # exactly at the bounds
+    twin = problem.plan_cost(names, dtype=torch.float64)
+    grads, values = [], []
+    for compiled in (False, True):
+        twin.compiled = compiled
+        p = plans.clone().requires_grad_(True)
+        cost, quality = twin(td, p)
+        (cost * torch.linspace(0.5, 1.5, len(cost), dtype=cost.dtype)).sum().backward()
+        grads.append(p.grad.numpy())
+        values.append((cost.detach().numpy(), quality.detach().numpy()))
+    np.testing.assert_allclose(values[1][0], values[0][0], rtol=1e-10)
+    np.testing.assert_allclose(values[1][1], values[0][1], rtol=1e-10)
+    scale = np.abs(grads[0]).max()
+    assert scale > 0
+    np.testing.assert_allclose(grads[1], grads[0], rtol=1e-8, atol=1e-10 * scale)
+
+
 def test_query_recorder_rollout_scores_like_the_solver():
     problem = _path_problem()
     names = ["Zandvoort", "Sochi"]

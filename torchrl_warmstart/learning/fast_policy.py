@@ -8,6 +8,7 @@ microseconds), with the same inputs and outputs as the torch policy.
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -17,6 +18,30 @@ from torch import nn
 from torchrl_warmstart.learning.policy import WarmStartMLP
 
 __all__ = ["NumpyWarmStart"]
+
+
+@numba.njit(cache=True)
+def _normalize(obs, mean, inv_std, clip, out):
+    """``clip((obs - mean) * inv_std, -clip, clip)`` in float32 (numpy's order of operations;
+    NaN passes through as in ``np.clip``)."""
+    lo = -clip
+    for i in range(out.shape[0]):
+        v = (obs[i] - mean[i]) * inv_std[i]
+        if v < lo:
+            v = lo
+        elif v > clip:
+            v = clip
+        out[i] = v
+
+
+@numba.njit(cache=True)
+def _bias_relu(y, b, relu):
+    """``y += b`` and, with ``relu``, ``np.maximum(y, 0)`` in place (float32)."""
+    for i in range(y.shape[0]):
+        v = y[i] + b[i]
+        if relu and v < 0:
+            v = 0.0
+        y[i] = v
 
 
 class _ResidualGuess:
@@ -96,18 +121,15 @@ class NumpyWarmStart(TensorDictModuleBase):
 
     def guess(self, obs: np.ndarray) -> np.ndarray:
         """One observation ``(obs_dim,)`` -> ``(H, 2)``: :meth:`forward_numpy`'s values
-        (the same operations) with its intermediate buffers allocated once."""
+        (the same float32 operations, bit for bit) with the matrix products as numpy's and
+        the element-wise steps fused into compiled calls on buffers allocated once."""
         x = self._x0
-        np.subtract(obs, self._mean, out=x)
-        np.multiply(x, self._inv_std, out=x)
-        np.clip(x, -self._clip, self._clip, out=x)
+        _normalize(obs, self._mean, self._inv_std, self._clip, x)
         last = len(self._layers) - 1
         for i, (w, b) in enumerate(self._layers):
             y = self._bufs[i]
             np.matmul(x, w, out=y)
-            np.add(y, b, out=y)
-            if i < last:
-                np.maximum(y, 0.0, out=y)
+            _bias_relu(y, b, i < last)
             x = y
         out = np.tanh(x)
         np.multiply(out, self._high, out=out)

@@ -60,8 +60,11 @@ class PathTrackingPlanCost(nn.Module):
     """
 
     def __init__(self, objective: PathTrackingObjective, tracks: Sequence[Track],
-                 basis: np.ndarray | None = None, dtype: torch.dtype = torch.float32) -> None:
+                 basis: np.ndarray | None = None, dtype: torch.dtype = torch.float32,
+                 compiled: bool = True) -> None:
         super().__init__()
+        #: the rollout and its gradient as compiled calls (``False``: torch operations)
+        self.compiled = bool(compiled)
         if not tracks:
             raise ValueError("PathTrackingPlanCost needs at least one track")
         self.horizon = int(objective.horizon)
@@ -90,6 +93,22 @@ class PathTrackingPlanCost(nn.Module):
                                                        dtype=torch.long))
         proj = None if basis is None else torch.tensor(np.asarray(basis), **f)
         self.register_buffer("projector", proj)
+        f64 = np.float64
+        self._kernel_args = {
+            "tracks": (np.ascontiguousarray(np.concatenate([t.xy for t in tracks]), dtype=f64),
+                       np.ascontiguousarray(np.concatenate([t.seg_d for t in tracks]), dtype=f64),
+                       np.concatenate([t.seg_inv_len2 for t in tracks]).astype(f64),
+                       np.concatenate([t.seg_heading for t in tracks]).astype(f64),
+                       np.concatenate([c.v_ref_seg for c in costs]).astype(f64),
+                       np.asarray(n, dtype=np.int64), np.asarray(off, dtype=np.int64),
+                       np.asarray([self.back + w + 1 for w in fwd], dtype=np.int64)),
+            "back": self.back,
+            "params": np.array([self.wheelbase, self.dt, self.v_min, self.v_max]),
+            "weights": np.array(self.weights, dtype=f64),
+            # the bounds as this twin's dtype holds them (the clip's ties are those of torch)
+            "u_scale_t": self.u_scale.double().numpy().copy(),
+            "projector": (np.zeros((0, 0)) if proj is None
+                          else proj.double().numpy().copy())}
 
     def normalized_plan(self, plan: torch.Tensor) -> torch.Tensor:
         """The ``(B, H, 2)`` normalized plan the solver evaluates first for the guess ``plan``
@@ -123,10 +142,16 @@ class PathTrackingPlanCost(nn.Module):
             plan: ``(B, H, 2)`` the guesses (physical units).
         """
         dt_ = self.u_scale.dtype
-        z = self.normalized_plan(plan)
-        z = z.clamp(-1.0, 1.0)
         scene = scene.reshape(-1).long()
         seg = segment.reshape(-1).long()
+        if self.compiled and plan.device.type == "cpu":
+            from torchrl_warmstart.problems.path_tracking.plan_cost_kernel import CompiledPlanCost
+
+            return CompiledPlanCost.apply(plan, self, state, last_control,
+                                          seg.numpy().astype(np.int64),
+                                          scene.numpy().astype(np.int64))
+        z = self.normalized_plan(plan)
+        z = z.clamp(-1.0, 1.0)
         state = state.to(dt_)
         x, y, yaw, v = state.unbind(-1)
         prev = last_control.to(dt_)
