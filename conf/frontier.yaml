@@ -47,3 +47,6 @@ hydra:
   job:
     chdir: false
   output_subdir: null          # .hydra/ is written by the command into its output directory
+  callbacks:
+    preflight:   # a -m sweep whose jobs share one output_dir is refused before any job
+      _target_: torchrl_warmstart.infra.run_dirs.MultirunPreflight

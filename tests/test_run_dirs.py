@@ -143,19 +143,23 @@ def test_overwrite_leaves_nothing_of_the_old_run_before_the_new_one_starts(tmp_p
 
     with pytest.raises(Accepted):
         run_training(_train_cfg(tmp_path, "overwrite=true"), run, on_accept=on_accept)
-    assert seen["left"] == [".lock", "run_state.json"]  # the new run's first state only
+    # the new run's first state and its marker only (a run of a version before the marker:
+    # run_state.json and nothing but a run's files, so it may be emptied)
+    assert seen["left"] == [".lock", ".torchrl_warmstart.json", "run_state.json"]
     assert json.loads((run / "run_state.json").read_text()).get("bc_done") is None
     assert (shared / "shard_0.pt").read_text() == "shared expert data"  # links not followed
 
 
-def test_start_over_keeps_only_the_lock(tmp_path):
+def test_start_over_keeps_only_the_lock_and_the_marker(tmp_path):
+    from torchrl_warmstart.infra.ownership import write_marker
     from torchrl_warmstart.infra.run_dirs import start_over
 
     (tmp_path / ".lock").write_text("")
+    write_marker(tmp_path, "evaluate")
     (tmp_path / "a" / "b").mkdir(parents=True)
     (tmp_path / "a" / "b" / "c").write_text("x")
     start_over(tmp_path)
-    assert [p.name for p in tmp_path.iterdir()] == [".lock"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".lock", ".torchrl_warmstart.json"]
 
 
 # ----------------------------------------------------------------------------- the CLI (5, 20.4)

@@ -6,13 +6,17 @@ every spawn of a map) one episode is driven by the one runner
 evaluation cap, MPPI's sample count. Everything is validated before the first episode
 (scene names, method names, caps, seeds, the checkpoint and its fit to the env), each
 episode's result is written as soon as it finishes, and re-running the same command in
-the same output directory skips the finished episodes (``resume``).
+the same output directory skips the finished episodes (``resume``): an episode is keyed
+by the config, the checkpoint's bytes and the scene's *content*
+(:func:`~torchrl_warmstart.problems.scene_keys.scene_digest`), never by its name alone.
 
 Writes into the output directory:
 
-- ``<records_dir>/<scene>/<method>_cap<cap>[_spawn<i>]_seed<seed>.csv``: per-step records
+- ``<records_dir>/<scene id>/<method>_cap<cap>[_spawn<i>]_seed<seed>.csv``: per-step records
   (``laps/`` for path tracking, ``episodes/`` for navigation), and next to it a ``.json``
-  with the episode's summary row;
+  with the episode's summary row; the scene id is the scene's name, or for a scene named
+  by a path its stem and a hash (:func:`~torchrl_warmstart.problems.scene_keys.scene_id`:
+  nothing is written outside the output directory);
 - ``summary.json``: every row, aggregates per (scene, method, cap), the config, package
   versions and machine;
 - the problem's figures (path tracking: driven paths and evaluations per solve).
@@ -38,6 +42,7 @@ from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.problems.scene_keys import scene_digest, scene_id
 from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
@@ -169,7 +174,7 @@ def _read_records(path: Path) -> dict[str, np.ndarray]:
 
 
 def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
-         learned, out: Path, key: str) -> list[tuple[dict, Episode, int]]:
+         learned, out: Path, key: str, digest: str = "") -> list[tuple[dict, Episode, int]]:
     solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_solver_overrides(
         problem.solver_cfg.get("stop"), method))
     env = problem.make_env([scene], seed=int(seed), solver=solver)
@@ -183,7 +188,7 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
     results = []
     for start in range(problem.num_starts(scene)):
         stem = episode_stem(problem, method, cap, seed, start)
-        base = out / problem.records_dir / scene_name / stem
+        base = out / problem.records_dir / scene_id(scene_name) / stem
         row_file = base.with_suffix(".json")
         if row_file.is_file() and base.with_suffix(".csv").is_file():
             try:
@@ -204,7 +209,8 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
         if c.get("save_records", True):
             _write_records(base.with_suffix(".csv"), ep, problem.record_fields)
             atomic_write(row_file, lambda p, r=row, e=ep: p.write_text(json.dumps(
-                {"eval_key": key, "row": r, "meta": e.meta, "_success": e.success,
+                {"eval_key": key, "scene_sha256": digest, "row": r, "meta": e.meta,
+                 "_success": e.success,
                  "_failure": e.failure, "_truncated": e.truncated}, default=str)))
         results.append((row, ep, start))
     return results
@@ -267,9 +273,11 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     key_cfg.pop("checkpoint_sha256", None)
     key = config_hash(key_cfg)
     jobs = [(t, m, cap, s) for t in scenes for cap in caps for m in methods for s in seeds]
-    from torchrl_warmstart.infra.eval_dirs import claim_output_dir
+    from torchrl_warmstart.infra.eval_dirs import claim_output_dir, episode_key
 
-    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")))
+    digests = {t: scene_digest(scenes[t]) for t in scenes}  # the episodes' key: the content
+    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")),
+                     scene_digests=digests)
     if on_accept is not None:
         on_accept(out)
     log.info("evaluating %d job(s) on %s %s", len(jobs), problem.scene_word + "s",
@@ -280,13 +288,15 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
         with LocalExecutor(min(n_jobs, len(jobs))) as ex:
             done = dict(ex.map_unordered(_indexed_job, [
-                (i, c, problem, t, scenes[t], m, cap, s, learned, out, keys.get(m, key))
+                (i, c, problem, t, scenes[t], m, cap, s, learned, out,
+                 episode_key(keys.get(m, key), digests[t]), digests[t])
                 for i, (t, m, cap, s) in enumerate(jobs)]))
         results = [done[i] for i in range(len(jobs))]
     else:
         from tqdm.auto import tqdm
 
-        results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out, keys.get(m, key))
+        results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out,
+                        episode_key(keys.get(m, key), digests[t]), digests[t])
                    for t, m, cap, s in tqdm(jobs, desc="episodes", disable=not c.get("progress_bar", True))]
     rows, episodes = [], {}
     for job in results:

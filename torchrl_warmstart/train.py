@@ -37,6 +37,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.locking import acquire_run_lock
 from torchrl_warmstart.infra.loggers import log_metrics, make_logger
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.ownership import check_dir_owned, claim_scratch_dir, write_marker
 from torchrl_warmstart.infra.run_dirs import (STATE_FILE, RunExistsError, accept_output_dir,
                                               cli_errors, refuse_line, report_output_dir,
                                               start_over)
@@ -236,6 +237,8 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None,
         changed and ``fork=true``) or of a finished run (``resume=true``) to return instead.
     """
     _check_locations(c, run_dir)
+    # only a run directory a command of this package made is re-used or emptied
+    check_dir_owned(run_dir, "train", "hydra.run.dir", overwrite=bool(c.get("overwrite")))
     acquire_run_lock(run_dir)  # a second process on this run directory is refused
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
@@ -261,6 +264,10 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None,
         state = {}
         start_over(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    write_marker(run_dir, "train")
+    scratch = c["buffer"].get("scratch_dir")
+    if scratch and c["ablation"]["rl"]:  # one run's replay buffer: a second run is refused now
+        claim_scratch_dir(scratch, owner=str(run_dir))
     meta = run_metadata(c, seed=int(c["seed"]))
     if forked_from:
         meta["forked_from"] = forked_from

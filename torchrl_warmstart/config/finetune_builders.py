@@ -146,9 +146,14 @@ def make_optimizers(loss_cfg: Mapping, loss: DAggerDDPGLoss) -> FinetuneOptimize
 
 def make_replay_buffer(buffer_cfg: Mapping) -> ReplayBuffer:
     """The gated replay buffer from the ``buffer`` group (``capacity``, ``batch_size``,
-    ``scratch_dir``)."""
+    ``scratch_dir``: its memory-mapped files go to ``<scratch_dir>/replay_buffer``, emptied
+    first, the directory held by this process:
+    :func:`~torchrl_warmstart.infra.ownership.claim_scratch_dir`)."""
+    from torchrl_warmstart.infra.ownership import claim_scratch_dir
+
+    scratch = buffer_cfg.get("scratch_dir")
     return make_gated_replay_buffer(int(buffer_cfg["capacity"]), int(buffer_cfg["batch_size"]),
-                                    scratch_dir=buffer_cfg.get("scratch_dir"))
+                                    scratch_dir=claim_scratch_dir(scratch) if scratch else None)
 
 
 def make_collector(collector_cfg: Mapping, env: EnvBase | Callable[[], EnvBase],

@@ -9,7 +9,9 @@ starts the log file ``<job name>.log`` there. A refused command therefore leaves
 record of the run it was refused from exactly as it was.
 
 - :func:`start_over` empties a run directory for ``overwrite=true`` (every file of the old
-  run, its TensorBoard / wandb / CSV logs included; the lock stays);
+  run, its TensorBoard / wandb / CSV logs included; the lock and the marker stay), and
+  only a directory a command of this package made (its marker,
+  :mod:`~torchrl_warmstart.infra.ownership`): anything else is refused, nothing deleted;
 - :func:`refuse_line` is the one line a refused re-run prints, naming ``resume=true``,
   ``fork=true`` and ``overwrite=true``;
 - :func:`cli_errors` turns a :class:`~torchrl_warmstart.infra.errors.ConfigError` (or a lock /
@@ -21,16 +23,19 @@ record of the run it was refused from exactly as it was.
 
 Example:
     >>> import tempfile, pathlib
+    >>> from torchrl_warmstart.infra.ownership import write_marker
     >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = write_marker(d, "evaluate")
     >>> (d / "old.txt").write_text("x") and None
     >>> start_over(d)
     >>> sorted(p.name for p in d.iterdir())
-    []
+    ['.torchrl_warmstart.json']
 """
 from __future__ import annotations
 
 import functools
 import logging
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -43,7 +48,8 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["accept_output_dir", "command_output_dir", "start_over", "refuse_line", "cli_errors",
-           "report_output_dir", "MultirunPreflight", "RunExistsError", "KEEP_ON_OVERWRITE"]
+           "report_output_dir", "MultirunPreflight", "shared_job_dirs", "RunExistsError",
+           "KEEP_ON_OVERWRITE"]
 
 log = get_logger(__name__)
 
@@ -51,7 +57,8 @@ log = get_logger(__name__)
 STATE_FILE = "run_state.json"
 
 #: what ``overwrite=true`` keeps: the run lock (held by the process that deletes the rest)
-KEEP_ON_OVERWRITE = frozenset({".lock"})
+#: and the marker saying which command made the directory
+KEEP_ON_OVERWRITE = frozenset({".lock", ".torchrl_warmstart.json"})
 _LOG_FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
 _file_handler: logging.Handler | None = None
 
@@ -77,10 +84,19 @@ def start_over(run_dir: str | Path) -> None:
 
     Symbolic links (the ``expert_data`` link to the shared dataset) are removed, never
     followed: the shared expert data stays.
+
+    Raises:
+        ConfigError: ``run_dir`` was not made by a command of this package (no marker, not
+            a legacy run or evaluation: e.g. a git work tree or a folder of user files);
+            nothing is deleted.
     """
+    from torchrl_warmstart.infra.ownership import check_dir_owned
+
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         return
+    check_dir_owned(run_dir, None, "", overwrite=True,
+                    fix="choose a new or empty directory, or delete it yourself")
     for p in run_dir.iterdir():
         if p.name in KEEP_ON_OVERWRITE:
             continue
@@ -169,8 +185,18 @@ def cli_errors(main: Callable[..., Any]) -> Callable[..., Any]:
     return wrapped
 
 
+def _job_dir(cfg: Any) -> Path:
+    """Where one composed multirun job writes: ``output_dir`` when the job's overrides give
+    it (``evaluate`` / ``frontier``), else its sweep directory."""
+    task = [str(o) for o in cfg.hydra.overrides.task]
+    if "output_dir" in cfg and any(o.split("=", 1)[0].lstrip("+~") == "output_dir" for o in task):
+        return Path(str(cfg.output_dir))
+    sweep = cfg.hydra.sweep
+    return Path(str(sweep.dir)) / str(sweep.subdir)
+
+
 def _job_dirs(config: Any) -> list[tuple[Path, Any]]:
-    """The (run directory, composed config) of every job of the sweep in ``config``."""
+    """The (output directory, composed config) of every job of the sweep in ``config``."""
     from hydra import compose
     from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -187,19 +213,35 @@ def _job_dirs(config: Any) -> list[tuple[Path, Any]]:
                       return_hydra_config=True)
         OmegaConf.update(cfg, "hydra.job.num", i, force_add=True)
         OmegaConf.update(cfg, "hydra.job.id", str(i), force_add=True)
-        sweep = cfg.hydra.sweep
-        out.append((Path(str(sweep.dir)) / str(sweep.subdir), cfg))
+        OmegaConf.update(cfg, "hydra.overrides.task", list(job), force_add=True)
+        out.append((_job_dir(cfg), cfg))
     return out
 
 
-class MultirunPreflight(Callback):
-    """Before a ``-m`` sweep of ``train`` starts any job: every job's run directory.
+def shared_job_dirs(jobs: list[tuple[Path, Any]]) -> dict[Path, list[int]]:
+    """The directories that several jobs of a sweep would write into, with the job numbers.
 
-    A job whose directory holds a run (``run_state.json``) without ``resume=true`` or
-    ``overwrite=true`` would be refused only when its turn comes (after the others ran);
-    this refuses the whole sweep up front, with one line listing those directories.
-    A sweep it cannot expand (a glob over a config group, a custom sweeper) is left to the
-    per-job check.
+    Examples:
+        >>> shared_job_dirs([(Path("runs/a"), None), (Path("runs/b"), None),
+        ...                  (Path("runs/a"), None)])
+        {PosixPath('runs/a'): [0, 2]}
+    """
+    by_dir: dict[Path, list[int]] = {}
+    for i, (d, _) in enumerate(jobs):
+        by_dir.setdefault(Path(os.path.normpath(d)), []).append(i)
+    return {d: js for d, js in by_dir.items() if len(js) > 1}
+
+
+class MultirunPreflight(Callback):
+    """Before a ``-m`` sweep starts any job: every job's output directory.
+
+    Two jobs whose directory is the same (a swept key that is not in the directory's
+    name, e.g. ``loss.gamma=0.9,0.8`` under ``hydra.sweep.subdir: ${ablation.name}/seed${seed}``)
+    would overwrite each other: the sweep is refused. A job whose directory holds a run
+    (``run_state.json``) without ``resume=true`` or ``overwrite=true`` would be refused
+    only when its turn comes (after the others ran); this refuses the whole sweep up
+    front, with one line listing those directories. A sweep it cannot expand (a glob over
+    a config group, a custom sweeper) is left to the per-job check.
     """
 
     def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
@@ -208,6 +250,15 @@ class MultirunPreflight(Callback):
         except Exception as err:  # noqa: BLE001 - the per-job check still refuses
             log.debug("multirun preflight skipped: %s", err)
             return
+        shared = shared_job_dirs(jobs)
+        if shared:
+            d, js = next(iter(shared.items()))
+            sys.stderr.write(f"error: jobs {', '.join(map(str, js))} of the {len(jobs)} would all "
+                             f"write into {d} (the swept values are not in its name); no job "
+                             "was started. Put them in the directory name, e.g. "
+                             "'hydra.sweep.subdir=${hydra.job.override_dirname}' (or "
+                             "output_dir=.../${hydra.job.num}), or run the jobs one by one\n")
+            sys.exit(2)
         taken = [str(d) for d, cfg in jobs if (d / STATE_FILE).is_file()
                  and not cfg.get("resume") and not cfg.get("overwrite")]
         both = [str(d) for d, cfg in jobs if cfg.get("resume") and cfg.get("overwrite")]
