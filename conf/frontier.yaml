@@ -36,6 +36,7 @@ anytime:
 
 threads: 1                     # torch threads for the policy (a small MLP: 1 is fastest)
 progress_bar: true
+overwrite: false               # output_dir holds an earlier frontier: replace it (else refused)
 output_dir: outputs/frontier/${now:%Y-%m-%d_%H-%M-%S}  # .hydra/ and the log go here too
 
 hydra:

@@ -27,6 +27,7 @@ import numpy as np
 
 from torchrl_warmstart.config import add_config_dir, load_group
 from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.ownership import check_out_file
 from torchrl_warmstart.problems import make_problem, problem_of_config
 from torchrl_warmstart.problems.calibration import (calibrate_stop, closed_loop_queries,
                                                     expert_plan_stats)
@@ -35,6 +36,15 @@ from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.run_dirs import report_output_dir
 
 __all__ = ["main"]
+
+
+def _is_calibration(path: str | Path) -> bool:
+    """Whether ``path`` holds a calibration this command wrote (it may be replaced)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(data, dict) and {"problem", "quality_unit", "states_per_scene"} <= set(data)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -68,12 +78,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="quantile of the expert's plan cost, in [0, 1]")
     ap.add_argument("--seed", type=int, default=0, help="seed of the sampled states")
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --out file that is not a calibration")
     args = ap.parse_args(argv)
     if args.out:
         try:
             check_output_location(args.out, "--out", is_file=True)
         except ConfigError as err:
             ap.error(str(err))
+        try:  # never replace someone's file (a checkpoint, a config) with a calibration
+            check_out_file(args.out, "--out", args.force, "calibrate",
+                           is_ours=_is_calibration(args.out))
+        except ConfigError as err:
+            ap.exit(2, f"error: {err}\n")
     t0 = time.perf_counter()
     for d in args.config_dir:
         add_config_dir(d)

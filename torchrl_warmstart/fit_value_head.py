@@ -22,12 +22,25 @@ from omegaconf import OmegaConf
 from torchrl_warmstart.config import load_group
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.ownership import check_out_file
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
 from torchrl_warmstart.problems.path_tracking.value import (VALUE_TRACKS, collect_value_data,
-                                                            fit_value_head, save_value_head)
+                                                            fit_value_head, load_value_head,
+                                                            save_value_head)
 
 __all__ = ["main"]
+
+
+def _is_value_head(path: str | Path) -> bool:
+    """Whether ``path`` holds a value head this command wrote (it may be replaced)."""
+    if not Path(path).is_file():
+        return False
+    try:
+        load_value_head(path)
+    except Exception:  # noqa: BLE001 - anything else is not ours
+        return False
+    return True
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -44,7 +57,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--data", default=None, help="reuse (or write) the collected data here (.npz)")
     ap.add_argument("--env-override", nargs="*", default=[], help="env key=value pairs")
+    ap.add_argument("--force", action="store_true",
+                    help="replace an existing --out file that is not a value head")
     args = ap.parse_args(argv)
+    try:  # never replace someone's file (a checkpoint, a config) with a value head
+        check_out_file(args.out, "--out", args.force, "fit_value_head",
+                       is_ours=_is_value_head(args.out))
+    except ConfigError as err:
+        ap.exit(2, f"error: {err}\n")
     bad = [t for t in args.tracks if t in ZERO_SHOT_TRACKS]
     if bad:
         raise ConfigError(f"--tracks {bad} are zero-shot tracks; fit the value head on training "

@@ -308,12 +308,28 @@ def validate_frontier(c: Mapping[str, Any]) -> None:
         raise ConfigError(f"anytime.skip={a['skip']} must be >= 0")
 
 
+def _take_output_dir(out: Path, overwrite: bool) -> None:
+    """Only a frontier's own directory, and an earlier frontier's results only with
+    ``overwrite=true`` (a frontier does not resume: it would replace them)."""
+    from torchrl_warmstart.infra.ownership import check_dir_owned, take_output_dir
+
+    fix = "choose another output_dir= (a new or empty directory)"
+    found = check_dir_owned(out, "frontier", "output_dir", overwrite, fix=fix)
+    if found and not overwrite and (out / "frontier.json").is_file():
+        raise ConfigError(f"output_dir {out} holds an earlier frontier ({out / 'frontier.json'}); "
+                          f"re-running would replace it: {fix}, or pass overwrite=true to "
+                          "replace it")
+    take_output_dir(out, "frontier", "output_dir", overwrite, fix=fix)
+
+
 def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
                  on_accept: Any = None) -> dict:
     """Runs both measurements and writes the JSON, the two CSV tables and the figure.
 
-    Everything is validated first (:func:`validate_frontier`); ``on_accept`` is then called
-    with ``output_dir`` (the entry point writes Hydra's record there).
+    Everything is validated first (:func:`validate_frontier`), then ``output_dir`` is taken:
+    a new or empty directory, or an earlier frontier's with ``overwrite=true`` (anything
+    else is refused: :mod:`~torchrl_warmstart.infra.ownership`); ``on_accept`` is then
+    called with ``output_dir`` (the entry point writes Hydra's record there).
     """
     from tqdm.auto import tqdm
 
@@ -326,6 +342,7 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
     check_output_location(out, "output_dir", need_bytes=1 << 20)
     caps = [int(k) for k in c["caps"]]
+    _take_output_dir(out, bool(c.get("overwrite")))
     if on_accept is not None:
         on_accept(out)
     policies = _policies(c)

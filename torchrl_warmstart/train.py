@@ -45,7 +45,8 @@ from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.learning.bc import train_bc
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
 from torchrl_warmstart.learning.expert import (DATA_FORMAT_VERSION, collect_expert_data,
-                                               expert_solver_key, load_expert_data)
+                                               expert_solver_key, load_expert_data,
+                                               scene_digests)
 from torchrl_warmstart.learning.policy import make_policy
 from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
 from torchrl_warmstart.problems import Problem, make_problem
@@ -168,8 +169,10 @@ def _save_state(run_dir: Path, state: dict) -> None:
 
 
 def _data_dir(c: dict, problem: Problem) -> Path:
+    names = problem.scene_names("train")
     key = {"env": c["env"], "solver": expert_solver_key(c["solver"]), "expert": c["expert"],
-           "tracks": problem.scene_names("train"), "num_pairs": c["data"]["num_pairs"],
+           "tracks": names, "scene_sha256": scene_digests(problem, names),  # content, not names
+           "num_pairs": c["data"]["num_pairs"],
            "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"],
            "format": DATA_FORMAT_VERSION}
     return Path(c["data"]["dir"]) / f"{c['exp_name']}_{config_hash(key)}"

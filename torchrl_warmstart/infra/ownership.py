@@ -191,14 +191,20 @@ def check_dir_owned(path: str | os.PathLike, kind: str | None, key: str, overwri
 
 
 def take_output_dir(path: str | os.PathLike, kind: str, key: str, overwrite: bool = False,
-                    fix: str | None = None) -> str | None:
+                    fix: str | None = None, force: bool = False) -> str | None:
     """Checks (:func:`check_dir_owned`), locks, empties when asked, and marks ``path``.
 
     The lock (``path/.lock``) is held for the rest of the process (a second process
     writing into the same directory is refused, naming the holder).
 
+    Args:
+        path, kind, key, overwrite, fix: as for :func:`check_dir_owned`.
+        force: write into a directory that is not ``kind``'s anyway (``--force``): it is
+            locked but neither emptied nor marked (so it never becomes deletable).
+
     Returns:
-        What :func:`check_dir_owned` returned (the directory as it was found).
+        What :func:`check_dir_owned` returned (the directory as it was found), or
+        ``"foreign"`` for a directory taken with ``force``.
 
     Raises:
         ConfigError: see :func:`check_dir_owned`; or another process holds the directory.
@@ -207,11 +213,18 @@ def take_output_dir(path: str | os.PathLike, kind: str, key: str, overwrite: boo
     from torchrl_warmstart.infra.run_dirs import start_over
 
     path = Path(path).expanduser()
-    found = check_dir_owned(path, kind, key, overwrite, fix)
+    try:
+        found = check_dir_owned(path, kind, key, overwrite, fix)
+    except ConfigError:
+        if not force:
+            raise
+        found = "foreign"
     try:
         acquire_run_lock(path)
     except RunLockedError as err:
         raise ConfigError(f"{key}={path}: {err}") from None
+    if found == "foreign":
+        return found
     if overwrite and found is not None:
         start_over(path)
     write_marker(path, kind)

@@ -66,7 +66,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from torchrl_warmstart.problems import Problem
 
 __all__ = ["expert_solver_key", "collect_expert_data", "load_expert_data", "shard_name",
-           "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
+           "scene_digests", "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
 
 log = get_logger(__name__)
 
@@ -253,6 +253,44 @@ def _read_json(path: Path) -> dict:
                          f"{path.parent} or choose another out_dir") from err
 
 
+def scene_digests(problem: "Problem", names: Sequence[str]) -> list[str]:
+    """The content hash of each scene (:func:`~torchrl_warmstart.problems.scene_keys.scene_digest`):
+    expert data is keyed by what the scenes are, not by their names."""
+    from torchrl_warmstart.problems.scene_keys import scene_digest
+
+    return [scene_digest(s) for s in problem.load_scenes(list(names))]
+
+
+def _redefined(config: dict, old: dict) -> list[str]:
+    """The scenes of ``config`` that ``old`` (same settings otherwise) had other content for."""
+    rest = {k: v for k, v in config.items() if k != "scene_sha256"}
+    if {k: v for k, v in old.items() if k != "scene_sha256"} != rest:
+        return []
+    before = old.get("scene_sha256") or [None] * len(config["scenes"])
+    return [n for n, a, b in zip(config["scenes"], config["scene_sha256"], before) if a != b]
+
+
+def _say_if_redefined(out: Path, config: dict) -> None:
+    """Logs a warning when a dataset beside ``out`` has these settings on other scene content."""
+    try:
+        siblings = sorted(out.parent.glob("*/" + MANIFEST))
+    except OSError:
+        return
+    for f in siblings:
+        try:
+            old = json.loads(f.read_text()).get("config") or {}
+        except (OSError, ValueError, UnicodeDecodeError, AttributeError):
+            continue
+        changed = _redefined(config, old)
+        if changed:
+            log.warning("%s: the same settings, but %s now mean%s other content (%s); that data "
+                        "is not reused: collecting anew into %s", f.parent, ", ".join(changed),
+                        "s" if len(changed) == 1 else "",
+                        "it was keyed by name only" if not old.get("scene_sha256")
+                        else "other geometry", out)
+            return
+
+
 def _check_settings(out: Path, config: dict) -> None:
     """Refuses a directory whose manifest (or unfinished collection) has other settings."""
     for name in (MANIFEST, COLLECTION):
@@ -260,6 +298,13 @@ def _check_settings(out: Path, config: dict) -> None:
         if not path.is_file():
             continue
         old = _read_json(path).get("config", {})
+        changed = _redefined(config, old) if "scene_sha256" in config else []
+        if changed:
+            how = ("keyed by name only: it cannot be told from other geometry" if not
+                   old.get("scene_sha256") else "the name now means other geometry")
+            raise ValueError(f"{out} holds expert data of {', '.join(changed)} collected on "
+                             f"other content ({how}); reusing it would train on the other "
+                             "geometry: use another out_dir or delete this one to start over")
         if old != config:
             diff = sorted(k for k in set(config) | set(old) if config.get(k) != old.get(k))
             raise ValueError(f"{out} holds expert data collected with other settings (differing: "
@@ -408,11 +453,13 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
               "warm_start": "zeros"}
     config = json.loads(json.dumps(config, default=str))
     # fail fast (in this process) on bad scenes or expert settings
-    problem.load_scenes(names)
+    config["scene_sha256"] = scene_digests(problem, names)  # keyed by content, not by name
     problem.make_expert()
 
     out = Path(out_dir)
     sizes = _shard_sizes(num_pairs, shard_size)
+    if not out.exists():
+        _say_if_redefined(out, config)
     if _is_complete(out, config, num_pairs, sizes):
         log.info("expert data in %s is complete (%d pairs, %d shards)", out, num_pairs, len(sizes))
         return out

@@ -5,7 +5,9 @@ Each argument is a run directory (training or evaluation run) or a folder above 
 ``report.md`` (every table), ``report.json`` (tables, comparisons, notes and the runs'
 config hashes, versions, seeds and machines), ``<domain>_cap<K>.csv`` per table, and the
 figures of :mod:`torchrl_warmstart.report.figures` (``--no-figures`` to skip them). A
-missing, failed or partial run becomes a note in the report, never a crash.
+failed or partial run becomes a note in the report, never a crash; a path that does not
+exist, or paths without any finished run, are refused before anything is written, and
+``--out`` must be new, empty or an earlier report's (``--force`` to write elsewhere).
 
 Example:
     python -m torchrl_warmstart.report runs/reproduce/default --out runs/reproduce/default/report
@@ -74,11 +76,40 @@ def _csv_text(table: list[dict], cols: Sequence[str]) -> str:
 
 
 def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence[int] | None = None,
-                 ours: str = "full", figures: bool = True) -> dict:
-    """Writes the report of ``run_dirs`` into ``out``; returns its JSON content."""
+                 ours: str = "full", figures: bool = True, force: bool = False,
+                 require_runs: bool = False) -> dict:
+    """Writes the report of ``run_dirs`` into ``out``; returns its JSON content.
+
+    ``out`` must be new, empty or an earlier report's (``force``: any directory, written
+    into but never emptied); it is locked against a second writer.
+
+    Args:
+        run_dirs: run directories, or folders above some.
+        out: the report's directory.
+        caps: the caps to tabulate (default: every one found).
+        ours: the method the comparison rows are about.
+        figures: also draw the figures.
+        force: write into an ``out`` that is not a report's.
+        require_runs: refuse (before writing) when no run has an evaluation summary,
+            instead of a report of notes only.
+
+    Raises:
+        ConfigError: ``out`` is not a report's directory (without ``force``) or is in use;
+            with ``require_runs``, no run was found.
+    """
+    from torchrl_warmstart.infra.errors import ConfigError
+    from torchrl_warmstart.infra.ownership import take_output_dir
+
     dirs = find_run_dirs(run_dirs)
     rows, notes = collect_rows(dirs)
+    if require_runs and not rows:
+        why = notes[0] if notes else "no rows"
+        raise ConfigError(f"no finished run in {', '.join(map(str, run_dirs))} ({why}); nothing "
+                          "was written: name run directories (or folders above them) that hold "
+                          "eval/summary.json")
     out = Path(out)
+    take_output_dir(out, "report", "--out", force=force,
+                    fix="choose another --out, or pass --force to write into it")
     md = io.StringIO()
     md.write("# Results\n")
     result: dict = {"notes": notes, "tables": {}, "comparisons": {},
@@ -141,9 +172,21 @@ def main(argv: list[str] | None = None) -> int:
                     help="evaluation caps / MPPI sample counts (default: every one found)")
     ap.add_argument("--ours", default="full", help="the method the comparison rows are about")
     ap.add_argument("--no-figures", action="store_true", help="tables only")
+    ap.add_argument("--force", action="store_true",
+                    help="write into an --out directory that is not an earlier report's")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    result = build_report(args.runs, args.out, caps=args.caps, ours=args.ours,
-                          figures=not args.no_figures)
+    from torchrl_warmstart.infra.errors import ConfigError
+
+    try:
+        missing = [p for p in args.runs if not Path(p).exists()]
+        if missing:
+            raise ConfigError(f"{missing[0]} does not exist; nothing was written: name run "
+                              "directories (or folders above them)")
+        result = build_report(args.runs, args.out, caps=args.caps, ours=args.ours,
+                              figures=not args.no_figures, force=args.force, require_runs=True)
+    except ConfigError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
     sys.stdout.write(result["markdown"])
     return 0

@@ -109,6 +109,10 @@ class NavigationProblem(Problem):
         check_keys(self.env_cfg.get("reward") or {}, _REWARD_KEYS, "env.reward")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
+        map_dir = self.env_cfg.get("map_dir")
+        if map_dir and not Path(str(map_dir)).expanduser().is_dir():
+            raise ConfigError(f"env.map_dir={map_dir}: not a directory (does it exist?); fix the "
+                              "path, or unset it (null) to use the shipped maps")
         if self.reward_mode() != "plant":
             raise ConfigError(f"solver.reward_mode={self.reward_mode()!r}; the navigation env's "
                               "reward is the plant's (use 'plant')")

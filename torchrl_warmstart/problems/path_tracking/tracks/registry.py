@@ -50,7 +50,12 @@ def assets_track_dir() -> Path:
 
 
 def search_dirs(track_dir: str | os.PathLike | None = None) -> list[tuple[Path, str]]:
-    """Directories searched for track files, in order, with a label for each."""
+    """Directories searched for track files, in order, with a label for each.
+
+    Raises:
+        TrackNotFoundError: ``track_dir`` or a directory of ``$TORCHRL_WARMSTART_TRACKS``
+            does not exist (a typo would silently give the shipped tracks of that name).
+    """
     dirs: list[tuple[Path, str]] = []
     if track_dir:
         dirs.append((Path(track_dir).expanduser(), "configured track_dir"))
@@ -59,6 +64,12 @@ def search_dirs(track_dir: str | os.PathLike | None = None) -> list[tuple[Path, 
         for p in env.split(os.pathsep):
             if p:
                 dirs.append((Path(p).expanduser(), f"${TRACKS_ENV_VAR}"))
+    for d, origin in dirs:
+        if not d.is_dir():
+            what = f"env.track_dir={d}" if origin == "configured track_dir" else \
+                f"{TRACKS_ENV_VAR}={os.environ.get(TRACKS_ENV_VAR)}"
+            raise TrackNotFoundError(f"{what}: {d} is not a directory (does it exist?); fix the "
+                                     "path, or unset it to use the downloaded and shipped tracks")
     dirs.append((user_cache_dir(), "user cache"))
     dirs.append((assets_track_dir(), "shipped assets"))
     return dirs
@@ -106,7 +117,8 @@ _HAIRPIN = re.compile(r"hairpin_(\d+)(?:_r(\d+(?:\.\d+)?)-(\d+(?:\.\d+)?))?")
 
 
 def get_track(name: str, track_dir: str | os.PathLike | None = None) -> Track:
-    """Loads a track by name; ``hairpin_<seed>`` (no file of that name found) is generated.
+    """Loads a track by name; ``hairpin_<seed>`` (no file of that name found) is generated;
+    a name ending in ``.csv`` that is a file is loaded from that path.
 
     Examples:
         >>> get_track("generated_0").name  # a generated track that ships in assets/tracks
@@ -116,6 +128,8 @@ def get_track(name: str, track_dir: str | os.PathLike | None = None) -> Track:
         >>> round(float(get_track("hairpin_5_r0.9-1.0").curvature_radius(1).min()), 1)
         0.9
     """
+    if name.endswith(".csv") and Path(name).expanduser().is_file():  # a track file by its path
+        return load_track(Path(name).expanduser(), name=name)
     match = _HAIRPIN.fullmatch(name)
     if match:
         try:
