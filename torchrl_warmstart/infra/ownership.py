@@ -21,8 +21,8 @@ buffer's ``buffer.scratch_dir`` one run's at a time.
 Example:
     >>> import tempfile, pathlib
     >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> take_output_dir(d / "eval", "evaluate", "output_dir")
-    'evaluate'
+    >>> take_output_dir(d / "eval", "evaluate", "output_dir") is None  # a new directory
+    True
     >>> read_marker(d / "eval")["made_by"]
     'evaluate'
     >>> (d / "mine").mkdir(); (d / "mine" / "notes.txt").write_text("x") and None
