@@ -298,15 +298,16 @@ class PathTrackingProblem(Problem):
                     continue
                 paths = {m: np.c_[e.records["x"], e.records["y"]] for m, e in eps.items()}
                 failed = [m for m, e in eps.items() if not e.success]
-                written.append(plot_paths(track, paths, out / f"paths_{scene_id(t)}_cap{cap}.png",
+                sid = scene_id(t)  # a scene named by a path: a plain file name
+                written.append(plot_paths(track, paths, out / f"paths_{sid}_cap{cap}.png",
                                           title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
                 written.append(plot_lap_profile(  # where along the lap the starts differ
-                    track, {m: e.records for m, e in eps.items()}, out / f"lap_profile_{scene_id(t)}_cap{cap}.png",
+                    track, {m: e.records for m, e in eps.items()}, out / f"lap_profile_{sid}_cap{cap}.png",
                     cap=int(cap), title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
                 hist = {m: np.concatenate([episodes[(t, m, int(cap), s, 0)].records["n_evals"]
                                            for s in seeds if (t, m, int(cap), s, 0) in episodes])
                         for m in methods}
-                written.append(plot_eval_histogram(hist, out / f"evals_hist_{scene_id(t)}_cap{cap}.png",
+                written.append(plot_eval_histogram(hist, out / f"evals_hist_{sid}_cap{cap}.png",
                                                    int(cap), title=f"{t}: evaluations per solve, cap {cap}"))
         return [p for p in written if p is not None]
 
