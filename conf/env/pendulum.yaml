@@ -1,8 +1,8 @@
 # Pendulum swing-up: theta'' = -g/l sin(theta) - b theta' + u/(m l^2), theta = 0 down
 name: pendulum
-dt: 0.05                   # s: the control period and the MPPI model's step (H dt = 1.25 s)
+dt: 0.05                   # s: the control period and the model's step (H dt = 1.25 s)
 gravity: 9.81              # m/s^2
-torque_max: 4.0            # N m: below m g l = 9.81 N m, so the swing-up needs pumping
+u_max: [4.0]               # N m of torque: below m g l = 9.81 N m, so the swing-up needs pumping
 noise_std: 0.01            # rad/s of Gaussian noise on theta_dot per step (plant only)
 upright_tol: 0.1           # rad: |angle error| that counts as upright ...
 hold_steps: 20             # ... for this many consecutive steps (1 s): success

@@ -1,8 +1,4 @@
-"""Pendulum swing-up: the small "bring your own problem" example on the generic MPPI.
-
-``model`` (dynamics + cost, the MPPI model), ``env`` (the plant), ``problem`` (the
-:class:`PendulumProblem`).
-"""
+"""Pendulum swing-up: the small MPPI problem, written on the state-space base."""
 from __future__ import annotations
 
 from torchrl_warmstart.problems.pendulum.problem import PendulumProblem
