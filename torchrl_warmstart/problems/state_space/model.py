@@ -115,19 +115,22 @@ class StateSpaceMPPIModel(MPPIModel):
 
     def rollout(self, context: tuple[torch.Tensor, Any], controls: torch.Tensor) -> torch.Tensor:
         x0, p = context
-        lead, horizon = controls.shape[:-2], controls.shape[-2]
-        states = controls.new_empty(*lead, horizon, x0.shape[-1])
-        x = x0.expand(*lead, x0.shape[-1])
-        for t in range(horizon):
-            x = self.fns.step(x, controls[..., t, :], p)
-            states[..., t, :] = x
-        return states
+        step, x = self.fns.step, x0.expand(*controls.shape[:-2], x0.shape[-1])
+        xs = []
+        for u in controls.unbind(-2):
+            x = step(x, u, p)
+            xs.append(x)
+        return torch.stack(xs, -2)
 
-    def _assess(self, states, controls, p, costs, qualities):
+    def _cost(self, states, p, costs):
         f = self.fns
         cost, terms = _total(costs, f.weights, lambda v: v.sum(-1))
         if f.terminal_cost is not None:
             cost = cost + f.terminal_cost(states[..., -1, :], p)
+        return cost, terms
+
+    def _assess(self, states, controls, p, costs, qualities):
+        cost, terms = self._cost(states, p, costs)
         quality = cost if qualities is None else qualities.mean(-1)
         return cost, quality, {self.term_names[i]: v for i, v in terms.items()}
 
@@ -136,8 +139,9 @@ class StateSpaceMPPIModel(MPPIModel):
         q = None if self.fns.quality is None else self.fns.quality(states, controls, p)
         return self._assess(states, controls, p, self.fns.running_cost(states, controls, p), q)
 
-    def cost(self, context, states, controls):
-        return self.assess(context, states, controls)[0]
+    def cost(self, context, states, controls):  # the hot path: no quality
+        p = context[1]
+        return self._cost(states, p, self.fns.running_cost(states, controls, p))[0]
 
     def quality(self, context, states, controls):
         return self.assess(context, states, controls)[1]

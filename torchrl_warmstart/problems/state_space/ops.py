@@ -88,6 +88,9 @@ def stack(parts):
 
     Broadcasts the parts (a constant component may be a scalar) and keeps torch's autograd.
     """
+    if torch.is_tensor(parts[0]) and all(torch.is_tensor(p) and p.shape == parts[0].shape
+                                         for p in parts):
+        return torch.stack(parts, -1)
     if any(torch.is_tensor(p) for p in parts):
         ref = next(p for p in parts if torch.is_tensor(p))
         parts = [p if torch.is_tensor(p) else torch.as_tensor(p, dtype=ref.dtype, device=ref.device)
