@@ -7,8 +7,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -21,8 +23,8 @@ from point_mass import PointMassProblem
 CONF = Path(__file__).resolve().parent / "conf"
 
 
-def _group(group: str, **overrides) -> dict:
-    return {**OmegaConf.to_container(OmegaConf.load(CONF / group / "point_mass.yaml")),
+def _group(group: str, option: str = "point_mass", **overrides) -> dict:
+    return {**OmegaConf.to_container(OmegaConf.load(CONF / group / f"{option}.yaml")),
             **overrides}
 
 
@@ -40,6 +42,34 @@ class TestPointMassConformance(ProblemConformance):
         problem = PointMassProblem(_group("env"), _group("solver", max_evals=20),
                                    _group("expert", max_evals=40))
         return ConformanceCase(problem, scene="circle")
+
+
+class TestPointMassMPPIConformance(ProblemConformance):
+    """The same callables under MPPI: only the solver and expert groups differ."""
+
+    @pytest.fixture(scope="class")
+    def case(self):
+        problem = PointMassProblem(_group("env"), _group("solver", "point_mass_mppi", num_samples=16),
+                                   _group("expert", "point_mass_mppi", num_samples=32))
+        return ConformanceCase(problem, scene="circle")
+
+
+def test_cobyla_and_mppi_evaluate_a_plan_alike():
+    """One definition, three backends: the compiled COBYLA kernel, the torch MPPI model and
+    the plan cost agree on the cost of the same plan."""
+    cobyla = PointMassProblem(_group("env"), _group("solver", blocking=None))
+    mppi = PointMassProblem(_group("env"), _group("solver", "point_mass_mppi"))
+    env = cobyla.make_env(cobyla.load_scenes(["eight"]), seed=0)
+    env.reset()
+    query = env.base_env.mpc_query()
+    plan = np.random.default_rng(0).uniform(-4, 4, (15, 2))
+    c_cobyla = cobyla.make_solver().evaluate_plan(query, plan)
+    c_mppi = mppi.make_solver().evaluate_plan(query, plan)
+    np.testing.assert_allclose(c_cobyla, c_mppi, rtol=1e-5)
+    scenes = cobyla.load_scenes(["eight"])
+    td = TensorDict(cobyla.encode_query(query, scenes), []).unsqueeze(0)
+    cost, quality = cobyla.plan_cost(["eight"])(td, torch.as_tensor(plan)[None])  # torch twin
+    np.testing.assert_allclose([cost.item(), quality.item()], c_cobyla, rtol=1e-10)
 
 
 def test_trains_end_to_end(tmp_path):
