@@ -228,7 +228,7 @@ def _at_rest(states, u):
 
 
 def test_generic_solver_solves_a_problem_without_navigation_code():
-    solver = MPPISolver(dynamics=_double_integrator, running_cost=_to_target,
+    solver = MPPISolver(rollout=_double_integrator, running_cost=_to_target,
                         terminal_cost=_at_rest, horizon=30, num_samples=256, iterations=10,
                         u_max=[2.0], noise_sigma=[1.0], temperature=0.5, seed=0)
     x0 = np.array([0.0, 0.0])
@@ -287,18 +287,68 @@ def test_mppi_module_imports_nothing_navigation_specific():
 
 
 def test_model_arguments_are_checked_and_the_model_is_required():
-    kw = dict(dynamics=_double_integrator, running_cost=_to_target)
+    kw = dict(rollout=_double_integrator, running_cost=_to_target)
     with pytest.raises(ValueError, match="u_max"):
         MPPISolver(**kw, noise_sigma=[1.0])
     with pytest.raises(TypeError):
         MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0], steer_max=0.5)  # no domain keywords
     with pytest.raises(ValueError, match="1 positive stds"):
         MPPISolver(**kw, u_max=[1.0], noise_sigma=[1.0, 2.0])
-    with pytest.raises(ValueError, match="both dynamics and running_cost"):
-        MPPISolver(dynamics=_double_integrator, u_max=[1.0], noise_sigma=[1.0])
+    with pytest.raises(ValueError, match="running_cost with exactly one of"):
+        MPPISolver(rollout=_double_integrator, u_max=[1.0], noise_sigma=[1.0])
     with pytest.raises(TypeError, match="needs the problem"):
         MPPISolver(u_max=[1.0], noise_sigma=[1.0])  # no navigation default any more
     nav = navigation_mppi(v_ref=6.0, steer_max=0.5)
     assert nav.model.v_ref == 6.0 and nav.u_scale.tolist() == [0.5, 5.0]
     with pytest.raises(AttributeError):
         nav.v_ref  # no forwarding to the model
+
+
+def _pm_step(x, u):
+    """pytorch_mppi's per-step double integrator: ``x[K, 2]``, ``u[K, 1]`` -> ``x_next[K, 2]``."""
+    v = x[:, 1] + DT * u[:, 0]
+    return torch.stack([x[:, 0] + DT * v, v], -1)
+
+
+def _pm_cost(x, u):
+    return (x[:, 0] - 1.0) ** 2 + 10.0 * x[:, 1] ** 2 + 0.01 * u[:, 0] ** 2
+
+
+def _stepped_cost(x0, plan):
+    """The pytorch_mppi semantics written out: step, then the cost at the new state."""
+    x, total = torch.as_tensor(x0, dtype=torch.float64)[None], 0.0
+    for u in torch.as_tensor(plan, dtype=torch.float64):
+        x = _pm_step(x, u[None])
+        total += float(_pm_cost(x, u[None]))
+    return total
+
+
+def test_per_step_dynamics_run_step_by_step_as_in_pytorch_mppi():
+    """The issue-28 trap: a per-step f(x[K, n], u[K, m]) given as dynamics= used to broadcast
+    over the horizon and compute every step from the start state. Now it is stepped."""
+    x0 = np.array([0.3, -0.5])
+    solver = MPPISolver(dynamics=_pm_step, running_cost=_pm_cost, horizon=20, u_max=[2.0],
+                        noise_sigma=[1.0], num_samples=64, seed=0, dtype=torch.float64)
+    plans = [np.zeros((20, 1)), np.random.default_rng(0).uniform(-2, 2, (20, 1))]
+    for plan in plans:
+        expected = _stepped_cost(x0, plan)
+        # what the old whole-horizon reading computed: every step from x0
+        x0t = torch.as_tensor(x0)[None]
+        wrong = sum(float(_pm_cost(_pm_step(x0t, torch.as_tensor(u)[None]), torch.as_tensor(u)[None]))
+                    for u in plan)
+        assert abs(expected - wrong) > 1e-3  # the test can tell the two apart
+        assert solver.evaluate_plan(x0, plan)[0] == pytest.approx(expected, rel=1e-12)
+    res = solver.solve(x0, plans[0])
+    assert res.cost == pytest.approx(_stepped_cost(x0, res.solution), rel=1e-9)
+    assert res.cost < _stepped_cost(x0, plans[0])
+
+
+def test_a_whole_horizon_function_given_as_per_step_dynamics_is_refused():
+    wrong = MPPISolver(dynamics=lambda x0, u: x0 + torch.cumsum(u, -2),  # n = 2, m = 3
+                       running_cost=lambda x, u: (x ** 2).sum(-1), horizon=5,
+                       u_max=[1.0, 1.0, 1.0], noise_sigma=[1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="give a whole-horizon .* as rollout="):
+        wrong.evaluate_plan(np.zeros(2), np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="exactly one of dynamics="):
+        MPPISolver(dynamics=_pm_step, rollout=_double_integrator, running_cost=_pm_cost,
+                   u_max=[1.0], noise_sigma=[1.0])

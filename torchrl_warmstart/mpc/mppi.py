@@ -159,13 +159,31 @@ class FunctionalMPPIModel(MPPIModel):
         return self._quality(states, controls)
 
 
+def _functional_model(model, dynamics, rollout, running_cost, terminal_cost, prepare,
+                      quality) -> MPPIModel:
+    """The model of ``MPPISolver``'s function arguments (per-step ``dynamics`` or
+    whole-horizon ``rollout``), refusing ambiguous combinations."""
+    if model is not None or running_cost is None or (dynamics is None) == (rollout is None):
+        raise ValueError("give either a model, or running_cost with exactly one of dynamics= "
+                         "(per step, as pytorch_mppi: x_next = f(x[K, n], u[K, m])) and rollout= "
+                         "(the whole horizon: X[..., H, n] = F(x0[n], U[..., H, m]))")
+    if rollout is not None:
+        return FunctionalMPPIModel(rollout, running_cost, terminal_cost, prepare, quality)
+    from torchrl_warmstart.mpc.stepwise import StepwiseMPPIModel
+
+    return StepwiseMPPIModel(dynamics, running_cost, terminal_cost, prepare, quality)
+
+
 class MPPISolver(SymmetricBounds):
     """Sampling-based MPC (MPPI) of an :class:`MPPIModel` whose nominal sequence is the guess.
 
     Args:
-        model: the problem (an :class:`MPPIModel`); or give ``dynamics`` and
-            ``running_cost`` (and optionally ``terminal_cost``, ``prepare``, ``quality``)
-            for a :class:`FunctionalMPPIModel`.
+        model: the problem (an :class:`MPPIModel`); or, as in ``pytorch_mppi``, the
+            per-step ``dynamics(x[K, n], u[K, m]) -> x_next`` and ``running_cost(x_next,
+            u) -> [K]`` (optionally ``terminal_cost(states, controls)``, ``prepare``,
+            ``quality``: a :class:`~torchrl_warmstart.mpc.stepwise.StepwiseMPPIModel`);
+            or the whole-horizon ``rollout(x0[n], U[..., H, m]) -> X[..., H, n]`` with
+            ``running_cost(X, U) -> [..., H]`` (a :class:`FunctionalMPPIModel`).
         horizon: number of control steps ``H``.
         num_samples: sampled trajectories ``K`` per iteration.
         iterations: MPPI updates per solve (each samples ``K`` new trajectories).
@@ -180,7 +198,7 @@ class MPPISolver(SymmetricBounds):
         dtype: compute dtype.
 
     Examples:
-        >>> solver = MPPISolver(dynamics=lambda x0, u: x0 + 0.1 * torch.cumsum(u, -2),
+        >>> solver = MPPISolver(dynamics=lambda x, u: x + 0.1 * u,  # per step, as pytorch_mppi
         ...                     running_cost=lambda x, u: ((x - 1.0) ** 2).sum(-1),
         ...                     horizon=10, u_max=[1.0], noise_sigma=[0.5], num_samples=64,
         ...                     seed=0)
@@ -190,7 +208,7 @@ class MPPISolver(SymmetricBounds):
     """
 
     def __init__(self, model: MPPIModel | None = None, *, dynamics: Callable | None = None,
-                 running_cost: Callable | None = None, terminal_cost: Callable | None = None,
+                 rollout: Callable | None = None, running_cost: Callable | None = None, terminal_cost: Callable | None = None,
                  prepare: Callable | None = None, quality: Callable | None = None,
                  horizon: int = 25, num_samples: int = 200, iterations: int = 1,
                  temperature: float = 1.0, noise_sigma: Sequence[float] = (0.3, 1.5),
@@ -202,10 +220,9 @@ class MPPISolver(SymmetricBounds):
                              f"{horizon}, {num_samples}, {iterations}")
         if not temperature > 0:
             raise ValueError(f"temperature must be positive, got {temperature}")
-        if dynamics is not None or running_cost is not None:
-            if model is not None or dynamics is None or running_cost is None:
-                raise ValueError("give either a model or both dynamics and running_cost")
-            model = FunctionalMPPIModel(dynamics, running_cost, terminal_cost, prepare, quality)
+        if dynamics is not None or rollout is not None or running_cost is not None:
+            model = _functional_model(model, dynamics, rollout, running_cost, terminal_cost,
+                                      prepare, quality)
         if model is None:
             raise TypeError("MPPISolver needs the problem: a model (an MPPIModel) or "
                             "dynamics= and running_cost=")

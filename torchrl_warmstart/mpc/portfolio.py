@@ -80,7 +80,7 @@ class PortfolioSolver(SolverWrapper):
     Examples:
         >>> import torch
         >>> from torchrl_warmstart.mpc.mppi import MPPISolver
-        >>> mppi = MPPISolver(dynamics=lambda x0, u: x0 + torch.cumsum(u, -2),  # hold x at 0
+        >>> mppi = MPPISolver(rollout=lambda x0, u: x0 + torch.cumsum(u, -2),  # hold x at 0
         ...                   running_cost=lambda x, u: (x ** 2).sum(-1), horizon=5,
         ...                   u_max=[1.0], noise_sigma=[0.1], num_samples=16, seed=0)
         >>> solver = PortfolioSolver(mppi)
@@ -231,7 +231,7 @@ def with_portfolio(solver: Solver, candidates: Sequence[str] | None,
 
     Examples:
         >>> from torchrl_warmstart.mpc.mppi import MPPISolver
-        >>> mppi = MPPISolver(dynamics=lambda x0, u: x0 + u.cumsum(-2),
+        >>> mppi = MPPISolver(rollout=lambda x0, u: x0 + u.cumsum(-2),
         ...                   running_cost=lambda x, u: (x ** 2).sum(-1), u_max=[1.0],
         ...                   noise_sigma=[0.1])
         >>> type(with_portfolio(mppi, ["guess", "zeros"])).__name__

@@ -250,8 +250,8 @@ class StateSpaceObjective:
         >>> fns = Callables(lambda x, u, p: x + p.dt * u, lambda x, u, p: x[..., 0] ** 2)
         >>> obj = StateSpaceObjective(fns, horizon=5, u_max=[1.0])
         >>> kernel, args = obj.bind(StateSpaceQuery(np.ones(1), Scene("a", P(0.1))))
-        >>> kernel(np.zeros(5), *args)
-        (5.0, 1.0)
+        >>> kernel(np.zeros(5), *args)  # cost; quality (no quality callable: the cost)
+        (5.0, 5.0)
     """
 
     def __init__(self, fns: Callables, horizon: int, u_max: Sequence[float],
