@@ -151,7 +151,8 @@ def _problem_package(module: str) -> str | None:
     parts = module.split(".")
     # the generic modules of problems/ (files beside the problem packages)
     if len(parts) >= 3 and parts[1] == "problems" and parts[2] not in ("base", "registry",
-                                                                       "runner", "calibration"):
+                                                                       "runner", "calibration",
+                                                                       "state_space"):
         return parts[2]
     return None
 
