@@ -157,7 +157,7 @@ def test_mppi_plan_cost_matches_solver(env_group, solver_group, expert_group):
     assert torch.isfinite(plans.grad).all() and plans.grad.abs().sum() > 0
     # the problem's own module is the same computation (navigation's model batches it)
     assert isinstance(problem.plan_cost(names), MPPIPlanCost)
-    assert problem.plan_cost(names).is_batched is (env_group == "nav")
+    assert problem.plan_cost(names).is_batched  # navigation and the state-space problems batch it
 
 
 def _nav_queries(problem, scenes, n, seed=0):
