@@ -144,8 +144,33 @@ def check_same_seed_same_episode(case: ConformanceCase) -> None:
         policy = ZerosWarmStart(*env.action_spec.shape[-2:])
         runs.append(run_episode(case.problem, env, policy, seed=3, max_steps=3).records)
     for k in case.problem.record_fields:
-        if k not in ("solve_time", "policy_time", "step_time"):
+        if k not in TIMING_FIELDS:
             np.testing.assert_allclose(runs[0][k], runs[1][k], err_msg=k)
+
+
+#: record columns that are wall times (the only ones two drives of one seed may differ in)
+TIMING_FIELDS = ("solve_time", "policy_time", "step_time")
+
+
+def check_lean_loop_matches_torchrl(case: ConformanceCase, steps: int = 6) -> None:
+    """The loops the library drives episodes with (the lean rollout and, where the problem
+    has one, the controller's own loop) record what TorchRL's ``env.rollout`` records, bit
+    for bit (timings aside), from zeros and from the previous solution."""
+    from torchrl_warmstart.mpc.warmstart import PreviousSolutionWarmStart
+
+    for make_policy in (lambda env: ZerosWarmStart(*env.action_spec.shape[-2:]),
+                        lambda env: PreviousSolutionWarmStart()):
+        eps = []
+        for lean in (False, True):
+            env = case.env(seed=5)
+            eps.append(run_episode(case.problem, env, make_policy(env), seed=5, max_steps=steps,
+                                   lean=lean))
+        ref, got = eps
+        assert (ref.success, ref.failure, ref.truncated) == (got.success, got.failure,
+                                                             got.truncated)
+        for k in case.problem.record_fields:
+            if k not in TIMING_FIELDS:
+                np.testing.assert_array_equal(got.records[k], ref.records[k], err_msg=k)
 
 
 def check_expert_data(case: ConformanceCase, out_dir: str | Path | None = None) -> None:
@@ -173,6 +198,7 @@ CHECKS: dict[str, Callable[[ConformanceCase], None]] = {
     "evaluate_plan": check_evaluate_plan,
     "records_and_summary": check_records_and_summary,
     "same_seed_same_episode": check_same_seed_same_episode,
+    "lean_loop_matches_torchrl": check_lean_loop_matches_torchrl,
     "expert_data": check_expert_data,
 }
 
@@ -208,6 +234,9 @@ class ProblemConformance:
 
     def test_same_seed_same_episode(self, case):
         check_same_seed_same_episode(case)
+
+    def test_lean_loop_matches_torchrl(self, case):
+        check_lean_loop_matches_torchrl(case)
 
     def test_expert_data_loads(self, case, tmp_path):
         check_expert_data(case, tmp_path)
