@@ -124,6 +124,9 @@ class ReportSpec:
             per solve; MPPI's are its fixed samples, so it compares ``"steps"``).
         quality: the row entry of the episode's quality (lower is better; ``""``: none).
         quality_label: how the summary names it ("mean |xte| (m)").
+        hits: the row entry of an episode's collisions (``"hit_steps"``; ``""``: none): the
+            verdict weighs it right after the successes (hit-free episodes, then hit steps),
+            and a start with more hits is never called better.
     """
 
     title: str
@@ -141,6 +144,7 @@ class ReportSpec:
     effort: str = "n_evals_mean"
     quality: str = ""
     quality_label: str = ""
+    hits: str = ""
 
 
 class Problem(ABC):

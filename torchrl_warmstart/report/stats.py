@@ -5,7 +5,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["paired_wilcoxon", "stars", "relative_improvement"]
+__all__ = ["paired_wilcoxon", "paired_sign_test", "stars", "relative_improvement"]
 
 
 def stars(p: float) -> str:
@@ -49,3 +49,27 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> dict:
 def relative_improvement(ours: float, baseline: float) -> float:
     """``(baseline - ours) / baseline``: positive when ours is lower (better for costs)."""
     return float((baseline - ours) / baseline) if baseline else float("nan")
+
+
+def paired_sign_test(a: Sequence[bool], b: Sequence[bool]) -> dict:
+    """Exact McNemar test of paired successes: is ``a`` a success more (or less) often than
+    ``b`` over the same episodes? Two-sided binomial test on the discordant pairs.
+
+    Returns ``{"n", "a_only", "b_only", "p"}``; ``p`` is 1.0 when no pair differs.
+
+    Examples:
+        >>> r = paired_sign_test([True] * 13, [False] * 13)
+        >>> r["a_only"], r["b_only"], r["p"] < 0.001
+        (13, 0, True)
+        >>> paired_sign_test([True, False], [True, False])["p"]
+        1.0
+    """
+    from scipy.stats import binomtest
+
+    a = np.asarray(a, dtype=bool)
+    b = np.asarray(b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"paired samples differ in length: {a.shape} vs {b.shape}")
+    a_only, b_only = int(np.sum(a & ~b)), int(np.sum(b & ~a))
+    p = float(binomtest(a_only, a_only + b_only, 0.5).pvalue) if a_only + b_only else 1.0
+    return {"n": int(a.size), "a_only": a_only, "b_only": b_only, "p": p}

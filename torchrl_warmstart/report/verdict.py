@@ -1,13 +1,20 @@
 """The verdict after a run: a short table, ``summary.md`` and one overview figure.
 
-``train`` and ``evaluate`` end with :func:`write_verdict` (one line each): for every split
-(training / zero-shot scenes) and budget it tabulates each method's successes (laps,
-goals), evaluations per solve (MPPI: samples per step), ms per step with the policy's
-share, and the problem's quality measure; then the ratios of the learned start to each
-baseline (``previous``, ``zeros``) with paired Wilcoxon p-values when there are at least
-:data:`MIN_PAIRS` (scene, seed[, start]) pairs, and a one-line verdict. Everything is read
-from the problem's :class:`~torchrl_warmstart.problems.ReportSpec` and the evaluation
-rows, so a new problem gets its verdict without code here.
+``train`` and ``evaluate`` end with :func:`write_verdict`: for every split (training /
+zero-shot scenes) and budget it tabulates each method's successes (laps, goals; a lap cut
+by ``max_steps`` is a *segment*), hits where the problem has them (hit-free episodes, hit
+steps), effort (evaluations per solve; MPPI: steps), ms per step with the policy's share,
+and the problem's quality measure; then the ratios of the learned start to each baseline
+(``previous``, ``zeros``) over paired (scene, seed[, start]) episodes, and one verdict.
+
+The verdict ranks what decides first: successes, then hits, then effort, then quality. The
+first of these where the learned start differs significantly from a baseline (p < 0.05:
+exact McNemar test for counts, paired Wilcoxon for means, over at least :data:`MIN_PAIRS`
+pairs) decides "more"/"fewer"; a start that has fewer successes or more hits than the
+baseline (even not significantly) is never called better on a later criterion. With too few
+pairs the verdict gives the plain numbers and says once that there was no test. Everything
+is read from the problem's :class:`~torchrl_warmstart.problems.ReportSpec` and the rows, so
+a new problem gets its verdict without code here.
 
 Examples:
     >>> from torchrl_warmstart.problems import get_problem_class
@@ -18,28 +25,33 @@ Examples:
     >>> v = verdict_tables(rows, spec, {"train": ["Sochi"], "zero-shot": []})
     >>> v[0]["ratios"]["previous"]["effort"]["ratio"]
     0.8333333333333334
+    >>> v[0]["verdict"]
+    'learned vs previous: 0.83x evaluations (1 pair: no test; run >= 6 track x seed pairs)'
 """
 from __future__ import annotations
 
 import math
 import os
+import re
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.report.stats import paired_wilcoxon
+from torchrl_warmstart.report.stats import paired_sign_test, paired_wilcoxon
 
-__all__ = ["MIN_PAIRS", "BASELINES", "verdict_tables", "verdict_markdown", "verdict_line",
-           "overview_figure", "write_verdict", "budget_label"]
+__all__ = ["MIN_PAIRS", "ALPHA", "BASELINES", "verdict_tables", "verdict_markdown",
+           "verdict_line", "overview_figure", "write_verdict", "budget_label", "done_word"]
 
 log = get_logger(__name__)
 
-#: fewest paired episodes for which a Wilcoxon p-value is shown
+#: fewest paired episodes for which a significance test is run
 MIN_PAIRS = 6
+#: the significance level of "more" / "fewer"
+ALPHA = 0.05
 #: the baselines the learned start is compared with, in this order
 BASELINES = ("previous", "zeros")
 _LEARNED = ("learned", "full")
@@ -63,11 +75,40 @@ def _effort_name(spec) -> str:
     return "samples" if "sample" in str(spec.cap_word) else "evaluations"
 
 
+def _effort_word(spec) -> str:
+    """What the verdict compares as effort: evaluations, or the effort entry (steps)."""
+    return _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
+
+
+def _quality_word(spec) -> str:
+    """The quality's name in a sentence: its label without the unit."""
+    return re.sub(r"\s*\([^)]*\)\s*$", "", spec.quality_label or spec.quality)
+
+
+def _is_segment(row: Mapping, spec) -> bool:
+    """A lap cut by ``max_steps`` and driven without failing: a segment, not a lap."""
+    return bool(row.get("truncated")) or (bool(row.get("completed"))
+                                          and not bool(row.get(spec.done_key, False)))
+
+
+def done_word(rows: Sequence[Mapping], spec) -> str:
+    """``spec.done_column`` ("laps"), or "segments" when an episode was cut by ``max_steps``.
+
+    Examples:
+        >>> from torchrl_warmstart.problems import get_problem_class
+        >>> spec = get_problem_class("path_tracking").report_spec()
+        >>> done_word([{"lap_completed": False, "completed": True}], spec)
+        'segments'
+        >>> done_word([{"lap_completed": True, "completed": True}], spec)
+        'laps'
+    """
+    return "segments" if any(_is_segment(r, spec) for r in rows) else spec.done_column
+
+
 def _done(row: Mapping, spec) -> bool:
-    key = spec.done_key
     if "completed" in row and row.get("completed") is not None:
         return bool(row["completed"])
-    return bool(row.get(key, False))
+    return bool(row.get(spec.done_key, False))
 
 
 def _pair(row: Mapping) -> tuple:
@@ -81,22 +122,202 @@ def _ours(methods: Sequence[str]) -> str | None:
     return None
 
 
+def _paired(rows_ours: Sequence[Mapping], rows_base: Sequence[Mapping],
+            value: Callable[[Mapping], Any]) -> tuple[np.ndarray, np.ndarray]:
+    a_idx = {_pair(r): value(r) for r in rows_ours}
+    b_idx = {_pair(r): value(r) for r in rows_base}
+    common = sorted((k for k in set(a_idx) & set(b_idx)
+                     if a_idx[k] is not None and b_idx[k] is not None), key=str)
+    return (np.array([float(a_idx[k]) for k in common]),
+            np.array([float(b_idx[k]) for k in common]))
+
+
 def _ratio(rows_ours: Sequence[Mapping], rows_base: Sequence[Mapping], key: str) -> dict:
-    a_idx = {_pair(r): r.get(key) for r in rows_ours if r.get(key) is not None}
-    b_idx = {_pair(r): r.get(key) for r in rows_base if r.get(key) is not None}
-    common = sorted(set(a_idx) & set(b_idx), key=str)
-    if not common:
-        return {"n": 0, "ratio": math.nan, "p": math.nan}
-    a = np.array([float(a_idx[k]) for k in common])
-    b = np.array([float(b_idx[k]) for k in common])
-    ratio = float(a.mean() / b.mean()) if b.mean() else math.nan
-    p = paired_wilcoxon(a, b)["p"] if len(common) >= MIN_PAIRS else math.nan
-    return {"n": len(common), "ratio": ratio, "p": float(p)}
+    """Paired means of ``key``: ``n``, ``ours``, ``base``, ``ratio`` and the Wilcoxon ``p``
+    (NaN with fewer than :data:`MIN_PAIRS` pairs or fewer than two differing pairs)."""
+    a, b = _paired(rows_ours, rows_base, lambda r: r.get(key))
+    if not a.size:
+        return {"n": 0, "ratio": math.nan, "p": math.nan, "ours": math.nan, "base": math.nan}
+    ratio = float(a.mean() / b.mean()) if b.mean() else (1.0 if not a.mean() else math.inf)
+    p = paired_wilcoxon(a, b)["p"] if a.size >= MIN_PAIRS else math.nan
+    return {"n": int(a.size), "ratio": ratio, "p": float(p), "ours": float(a.mean()),
+            "base": float(b.mean()), "differ": int(np.count_nonzero(a != b))}
+
+
+def _counts(rows_ours: Sequence[Mapping], rows_base: Sequence[Mapping],
+            success: Callable[[Mapping], bool]) -> dict:
+    """Paired successes: ``n``, ``ours``, ``base`` (counts) and the McNemar ``p``."""
+    a, b = _paired(rows_ours, rows_base, lambda r: float(success(r)))
+    if not a.size:
+        return {"n": 0, "ours": 0, "base": 0, "p": math.nan}
+    p = paired_sign_test(a > 0.5, b > 0.5)["p"] if a.size >= MIN_PAIRS else math.nan
+    return {"n": int(a.size), "ours": int(a.sum()), "base": int(b.sum()), "p": float(p)}
+
+
+def _fmt_p(p: float) -> str:
+    if not math.isfinite(p):
+        return ""
+    return f"p = {p:.0e}" if p < 1e-3 else f"p = {p:.3f}"
+
+
+def _sign(ours: float, base: float, higher_is_better: bool) -> int:
+    """+1: ours is better, -1: worse, 0: equal (or not comparable)."""
+    if not (math.isfinite(ours) and math.isfinite(base)) or ours == base:
+        return 0
+    return 1 if (ours > base) == higher_is_better else -1
+
+
+def _state(sign: int, p: float, n: int) -> str:
+    if n < MIN_PAIRS:
+        return "untested"
+    if sign and math.isfinite(p) and p < ALPHA:
+        return "better" if sign > 0 else "worse"
+    return "same"
+
+
+def _criteria(me: str, b: str, by_m: Mapping[str, Sequence[Mapping]], spec,
+              dword: str) -> list[dict]:
+    """The comparisons of ``me`` with ``b`` in the order that decides: successes, hits,
+    effort, quality. Each: ``key``, ``state`` (better / worse / same / untested), ``sign``
+    (+1: ours is better in the raw numbers), ``n``, ``p``, ``name`` and ``value`` (the
+    numbers: ``"13/13 vs 0/13"``, ``"0.83x"``) and ``fact`` (both)."""
+    ours, base = by_m[me], by_m[b]
+    out = []
+
+    def add(key: str, n: int, p: float, sign: int, state: str, name: str, value: str,
+            fact: str | None = None) -> None:
+        out.append({"key": key, "n": n, "p": p, "sign": sign, "state": state, "name": name,
+                    "value": value, "fact": fact or f"{name} {value}"})
+
+    c = _counts(ours, base, lambda r: _done(r, spec))
+    sign = _sign(c["ours"], c["base"], True)
+    add("done", c["n"], c["p"], sign, _state(sign, c["p"], c["n"]), dword,
+        f"{c['ours']}/{c['n']} vs {c['base']}/{c['n']}")
+    if spec.hits:
+        free = _counts(ours, base, lambda r: r.get(spec.hits) is not None
+                       and float(r[spec.hits]) == 0)
+        steps = _ratio(ours, base, spec.hits)
+        s_free = _sign(free["ours"], free["base"], True)
+        s_steps = _sign(steps["ours"], steps["base"], False)
+        states = {_state(s_free, free["p"], free["n"]), _state(s_steps, steps["p"], steps["n"])}
+        state = ("untested" if "untested" in states else "worse" if "worse" in states
+                 else "better" if "better" in states else "same")
+        sign = -1 if -1 in (s_free, s_steps) else 1 if 1 in (s_free, s_steps) else 0
+        ps = [p for p in (free["p"], steps["p"]) if math.isfinite(p)]
+        value = (f"hit-free {free['ours']}/{free['n']} vs {free['base']}/{free['n']}, "
+                 f"hit steps {steps['ours']:.2f} vs {steps['base']:.2f} per episode")
+        add("hits", free["n"], min(ps) if ps else math.nan, sign, state, "hits", value, value)
+    for key, name in (("effort", _effort_word(spec)), ("quality", _quality_word(spec))):
+        entry = spec.effort if key == "effort" else spec.quality
+        if not entry:
+            continue
+        r = _ratio(ours, base, entry)
+        if not r["n"]:
+            continue
+        sign = _sign(r["ours"], r["base"], False)
+        value = f"{r['ratio']:.2f}x" if math.isfinite(r["ratio"]) else "n/a"
+        if r["n"] >= MIN_PAIRS and not r.get("differ"):
+            value += " (identical)"
+        add(key, r["n"], r["p"], sign, _state(sign, r["p"], r["n"]), name, value,
+            f"{value} {name}")
+    return out
+
+
+_PHRASES = {("done", "better"): "completes more {done} than",
+            ("done", "worse"): "completes fewer {done} than",
+            ("hits", "better"): "has fewer hits than",
+            ("hits", "worse"): "has more hits than",
+            ("effort", "better"): "needs fewer {effort} than",
+            ("effort", "worse"): "needs more {effort} than",
+            ("quality", "better"): "has a lower {quality} than",
+            ("quality", "worse"): "has a higher {quality} than"}
+
+
+def _with_p(text: str, p: float) -> str:
+    return f"{text}, {_fmt_p(p)}" if math.isfinite(p) else text
+
+
+def _named(c: Mapping) -> str:
+    """``"laps: 7/7 vs 6/7, p = 1.000"``: a criterion with its name and p-value."""
+    return _with_p(f"{c['name']}: {c['value']}" if c["key"] != "hits" else c["value"], c["p"])
+
+
+def _clause(crit: Sequence[Mapping]) -> tuple[tuple, str]:
+    """``(phrase key, detail)`` of one baseline. The first criterion that differs
+    significantly decides; the earlier ones that differ in the raw numbers are named as
+    not significant, and one where ours is worse keeps a later "better" from reading as a
+    win ("but ..."); a later criterion that goes the other way significantly is named
+    ("though ...")."""
+    for i, c in enumerate(crit):
+        if c["state"] not in ("better", "worse"):
+            continue
+        detail = _with_p(c["value"], c["p"])
+        but = [e for e in crit[:i] if e["sign"] < 0] if c["state"] == "better" else []
+        if but:
+            detail += "; but " + "; ".join(f"{_named(e)}, not significant" for e in but)
+        other = [e for e in crit[:i] if e["sign"] and e not in but]
+        if other:
+            detail += "; no significant difference in " + "; ".join(map(_named, other))
+        opposite = "worse" if c["state"] == "better" else "better"
+        after = [e for e in crit[i + 1:] if e["state"] == opposite]
+        if after:
+            detail += "; though " + "; ".join(map(_named, after))
+        return (c["key"], c["state"]), detail
+    shown = [e for e in crit if e["sign"] or e["key"] == "effort"] or crit[:1]
+    return ("none", "same"), "; ".join(map(_named, shown))
+
+
+def _join(items: Sequence[str]) -> str:
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def verdict_line(entry: Mapping, spec) -> str:
+    """One sentence per table: what decides first (successes, hits, effort, quality).
+
+    Examples:
+        >>> from torchrl_warmstart.problems import get_problem_class
+        >>> spec = get_problem_class("path_tracking").report_spec()
+        >>> rows = [{"track": f"T{i}", "method": m, "cap": 1, "seed": 0, "lap_completed": ok,
+        ...          "n_evals_mean": 1.0} for i in range(13)
+        ...         for m, ok in (("learned", True), ("previous", False))]
+        >>> verdict_tables(rows, spec, {"train": [], "zero-shot": []})[0]["verdict"]
+        'learned completes more laps than previous (laps 13/13 vs 0/13, p = 2e-04)'
+    """
+    me, methods = entry["ours"], entry["methods"]
+    dword = entry.get("done_word", spec.done_column)
+    if me is None:
+        return f"no learned start in this evaluation: nothing to compare ({', '.join(methods)})"
+    if not entry.get("criteria"):
+        return f"{me} alone: {dword} {methods[me]['done']}/{methods[me]['episodes']}"
+    words = {"done": dword, "effort": _effort_word(spec), "quality": _quality_word(spec)}
+    n = max(c[0]["n"] for c in entry["criteria"].values())
+    if n < MIN_PAIRS:  # the plain numbers, one note on the missing test
+        parts = []
+        for b, crit in entry["criteria"].items():
+            facts = [c["fact"] for c in crit if c["key"] == "effort" or c["sign"]]
+            parts.append(f"{me} vs {b}: " + ", ".join(facts or [crit[0]["fact"]]))
+        return ("; ".join(parts) + f" ({n} pair{'s' if n != 1 else ''}: no test; "
+                f"run >= {MIN_PAIRS} {spec.pair_word} pairs)")
+    groups: dict[tuple, list[str]] = defaultdict(list)
+    for b, crit in entry["criteria"].items():
+        key, detail = _clause(crit)
+        groups[key].append(f"{b} ({detail})")
+    order = [(k, s) for k in ("done", "hits", "effort", "quality") for s in ("better", "worse")]
+    parts = []
+    for key in sorted(groups, key=lambda k: order.index(k) if k in order else len(order)):
+        if key == ("none", "same"):
+            what = ", ".join(w for w in (dword, "hits" if spec.hits else "", words["effort"],
+                                         words["quality"]) if w)
+            parts.append(f"{me} shows no significant difference in {what} from "
+                         + _join(groups[key]))
+        else:
+            parts.append(f"{me} " + _PHRASES[key].format(**words) + " " + _join(groups[key]))
+    return "; ".join(parts)
 
 
 def verdict_tables(rows: Sequence[Mapping], spec, splits: Mapping[str, Sequence[str]],
                    ours: str | None = None) -> list[dict]:
-    """Per (split, budget): each method's numbers, and ours' ratios to each baseline.
+    """Per (split, budget): each method's numbers, and ours' comparisons with each baseline.
 
     Args:
         rows: the evaluation's per-episode rows (``summary.json``'s ``runs``).
@@ -105,9 +326,11 @@ def verdict_tables(rows: Sequence[Mapping], spec, splits: Mapping[str, Sequence[
         ours: the method the verdict is about (default: ``learned`` / ``full`` if present).
 
     Returns:
-        One dict per (split, cap): ``split``, ``cap``, ``methods`` (name -> ``done``,
-        ``episodes``, ``effort``, ``ms``, ``policy_ms``, ``quality``), ``ours`` and
-        ``ratios`` (baseline -> metric -> ``{"n", "ratio", "p"}``) and ``verdict``.
+        One dict per (split, cap): ``split``, ``cap``, ``done_word`` ("laps", or "segments"
+        for laps cut by ``max_steps``), ``methods`` (name -> ``done``, ``episodes``,
+        ``hit_free``, ``hits``, ``effort``, ``evals``, ``ms``, ``policy_ms``, ``quality``),
+        ``ours``, ``ratios`` (baseline -> metric -> ``{"n", "ratio", "p"}``), ``criteria``
+        (baseline -> the ranked comparisons) and ``verdict``.
     """
     scene_split = {s: name for name, scenes in splits.items() for s in scenes}
     groups: dict[tuple, list[Mapping]] = defaultdict(list)
@@ -130,76 +353,31 @@ def verdict_tables(rows: Sequence[Mapping], spec, splits: Mapping[str, Sequence[
                           "ms": mean("solve_time_ms_mean"),
                           "policy_ms": mean("policy_time_ms_mean"),
                           "quality": mean(spec.quality) if spec.quality else math.nan}
+            if spec.hits:
+                methods[m]["hit_free"] = int(sum(r.get(spec.hits) is not None
+                                                 and float(r[spec.hits]) == 0 for r in mr))
+                methods[m]["hits"] = mean(spec.hits)
+        dword = done_word(rs, spec)
         me = ours if ours in by_m else _ours(list(by_m))
-        ratios = {}
+        ratios, criteria = {}, {}
         if me is not None:
-            for b in [b for b in BASELINES if b in by_m]:
+            for b in [b for b in BASELINES if b in by_m and b != me]:
                 ratios[b] = {name: _ratio(by_m[me], by_m[b], key) for name, key in
                              (("effort", spec.effort), ("ms", "solve_time_ms_mean"),
-                              ("quality", spec.quality)) if key}
-        entry = {"split": split, "cap": cap, "methods": methods, "ours": me, "ratios": ratios}
+                              ("quality", spec.quality), ("hits", spec.hits)) if key}
+                criteria[b] = _criteria(me, b, by_m, spec, dword)
+        entry = {"split": split, "cap": cap, "done_word": dword, "methods": methods, "ours": me,
+                 "ratios": ratios, "criteria": criteria}
         entry["verdict"] = verdict_line(entry, spec)
         out.append(entry)
     return out
 
 
-def _fmt_p(p: float) -> str:
-    if not math.isfinite(p):
-        return ""
-    return f"p = {p:.0e}" if p < 1e-3 else f"p = {p:.3f}"
-
-
-def _fmt_ratio(r: Mapping) -> str:
+def _fmt_ratio(r: Mapping | None) -> str:
     if not r or not math.isfinite(r.get("ratio", math.nan)):
         return "n/a"
     p = _fmt_p(r["p"])
     return f"{r['ratio']:.3f}x" + (f" ({p})" if p else "")
-
-
-def verdict_line(entry: Mapping, spec) -> str:
-    """One sentence: does ours beat each baseline here (successes first, then effort)?
-
-    A baseline is beaten when ours has at least its successes and needs less effort; with
-    :data:`MIN_PAIRS` pairs or more the difference must also be significant (p < 0.05).
-    """
-    me, methods = entry["ours"], entry["methods"]
-    done_word = spec.done_column
-    effort = _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
-    if me is None:
-        return f"no learned start in this evaluation: nothing to compare ({', '.join(methods)})"
-    if not entry["ratios"]:
-        return f"{me} alone: {methods[me]['done']}/{methods[me]['episodes']} {done_word}"
-    ahead, fewer_done, more_effort, unclear = [], [], [], []
-    for b, rs in entry["ratios"].items():
-        d_me, d_b = methods[me]["done"], methods[b]["done"]
-        r = rs.get("effort", {})
-        ratio, p, n = r.get("ratio", math.nan), r.get("p", math.nan), r.get("n", 0)
-        sig = n < MIN_PAIRS or p < 0.05
-        detail = f"{ratio:.2f}x" + (f", {_fmt_p(p)}" if n >= MIN_PAIRS else "")
-        if d_me < d_b:
-            fewer_done.append(f"{b} ({d_me} vs {d_b})")
-        elif math.isfinite(ratio) and ratio < 1 and sig:
-            ahead.append(f"{b} ({detail})")
-        elif math.isfinite(ratio) and ratio > 1 and sig:
-            more_effort.append(f"{b} ({detail})")
-        else:
-            unclear.append(f"{b} ({detail})")
-    parts = []
-    if ahead:
-        parts.append(f"{me} needs fewer {effort} than " + " and ".join(ahead)
-                     + f" with at least as many {done_word}")
-    if fewer_done:
-        parts.append(f"{me} completes fewer {done_word} than " + " and ".join(fewer_done))
-    if more_effort:
-        parts.append(f"{me} needs more {effort} than " + " and ".join(more_effort))
-    if unclear:
-        parts.append(f"{me} is not significantly different in {effort} from " + " and ".join(unclear))
-    n = max(r.get("effort", {}).get("n", 0) for r in entry["ratios"].values())
-    line = "; ".join(parts)
-    if n < MIN_PAIRS:
-        line += (f" [{n} pair{'s' if n != 1 else ''}: too few for a significance test; "
-                 f"run >= {MIN_PAIRS} {spec.pair_word} pairs]")
-    return line
 
 
 def _md(text: str) -> str:
@@ -210,76 +388,104 @@ def _num(v: float, digits: int = 1) -> str:
     return f"{v:.{digits}f}" if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
 
 
-def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
-    """``summary.md``: one section per (split, budget), the verdict line first."""
+def _method_rows(t: Mapping, spec) -> tuple[list[str], list[list[str]]]:
+    """The per-method table of one (split, budget): header and cells."""
     from torchrl_warmstart.infra.plotting import _order
 
-    effort = _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
-    q = _md(spec.quality_label or spec.quality)
-    buf = [f"# {title or spec.title}: summary\n"]
-    if tables:
-        t0 = next((t for t in tables if t["split"] == spec.split_names[1]), tables[0])
-        buf.append(f"\n**Verdict ({t0['split']}, {budget_label(spec, t0['cap'])}): "
-                   f"{t0['verdict']}.**\n")
-    for t in tables:
-        buf.append(f"\n## {t['split']}, {budget_label(spec, t['cap'])}\n\n")
-        head = ["method", spec.done_column, f"{_effort_name(spec)} per step"]
+    effort = _effort_word(spec)
+    head = ["method", t.get("done_word", spec.done_column)]
+    if spec.hits:
+        head += ["hit-free", "hit steps"]
+    head.append(f"{_effort_name(spec)} per step")
+    if effort != _effort_name(spec):
+        head.append(effort)
+    head += ["ms/step", "(policy)"]
+    if spec.quality:
+        head.append(spec.quality_label or spec.quality)
+    cells = []
+    for m in _order(list(t["methods"])):
+        v = t["methods"][m]
+        row = [m, f"{v['done']}/{v['episodes']}"]
+        if spec.hits:
+            row += [f"{v['hit_free']}/{v['episodes']}", _num(v["hits"], 2)]
+        row.append(_num(v["evals"]))
         if effort != _effort_name(spec):
-            head.append(effort)
-        head.append("ms/step (policy)")
+            row.append(_num(v["effort"]))
+        row += [_num(v["ms"], 2), _num(v["policy_ms"], 3)]
         if spec.quality:
-            head.append(q)
-        buf.append("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
-        for m in _order(list(t["methods"])):
-            v = t["methods"][m]
-            cells = [f"**{m}**" if m == t["ours"] else m, f"{v['done']}/{v['episodes']}",
-                     _num(v["evals"])]
-            if effort != _effort_name(spec):
-                cells.append(_num(v["effort"]))
-            cells.append(f"{_num(v['ms'], 2)} ({_num(v['policy_ms'], 3)})")
-            if spec.quality:
-                cells.append(_num(v["quality"], 3))
-            buf.append("| " + " | ".join(cells) + " |\n")
+            row.append(_num(v["quality"], 3))
+        cells.append(row)
+    return head, cells
+
+
+def _ratio_rows(t: Mapping, spec) -> tuple[list[str], list[list[str]]]:
+    head = [f"{t['ours']} / baseline", "pairs", _effort_word(spec), "ms/step"]
+    if spec.hits:
+        head.append("hit steps")
+    if spec.quality:
+        head.append(spec.quality_label or spec.quality)
+    cells = []
+    for b, rs in t["ratios"].items():
+        row = [b, str(rs.get("effort", {}).get("n", 0)), _fmt_ratio(rs.get("effort")),
+               _fmt_ratio(rs.get("ms"))]
+        if spec.hits:
+            row.append(_fmt_ratio(rs.get("hits")))
+        if spec.quality:
+            row.append(_fmt_ratio(rs.get("quality")))
+        cells.append(row)
+    return head, cells
+
+
+def _md_table(head: Sequence[str], cells: Sequence[Sequence[str]], bold: str | None = None) -> str:
+    out = "| " + " | ".join(_md(h) for h in head) + " |\n|" + "---|" * len(head) + "\n"
+    for row in cells:
+        row = [f"**{row[0]}**" if row[0] == bold else row[0], *row[1:]]
+        out += "| " + " | ".join(_md(c) for c in row) + " |\n"
+    return out
+
+
+def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
+    """``summary.md``: the verdicts first (one line per split and budget, each once), then
+    one section per (split, budget) with the methods' numbers and the ratios.
+
+    Examples:
+        >>> from torchrl_warmstart.problems import get_problem_class
+        >>> spec = get_problem_class("pendulum").report_spec()
+        >>> rows = [{"track": "long", "method": m, "cap": 64, "seed": 0, "swung_up": True,
+        ...          "steps": 90, "angle_error_mean": 0.5} for m in ("previous", "learned")]
+        >>> md = verdict_markdown(verdict_tables(rows, spec, {"train": [], "test": []}), spec)
+        >>> md.count("learned vs previous"), "| mean \\\\|angle error\\\\| (rad) |" in md
+        (1, True)
+    """
+    buf = [f"# {title or spec.title}: summary\n\n"]
+    test = spec.split_names[1]
+    lead = sorted(tables, key=lambda t: (t["split"] != test,))
+    for t in lead:
+        buf.append(f"**Verdict ({t['split']}, {budget_label(spec, t['cap'])}):** "
+                   f"{_md(t['verdict'])}.\n\n")
+    for t in tables:
+        buf.append(f"## {t['split']}, {budget_label(spec, t['cap'])}\n\n")
+        buf.append(_md_table(*_method_rows(t, spec), bold=t["ours"]))
         if t["ratios"]:
-            head = [f"{t['ours']} / baseline", effort, "ms/step"] + ([q] if spec.quality else [])
-            buf.append(f"\nRatios (lower is better; paired Wilcoxon over {spec.pair_word} when "
-                       f">= {MIN_PAIRS} pairs):\n\n")
-            buf.append("| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n")
-            for b, rs in t["ratios"].items():
-                cells = [b, _fmt_ratio(rs.get("effort")), _fmt_ratio(rs.get("ms"))]
-                if spec.quality:
-                    cells.append(_fmt_ratio(rs.get("quality")))
-                n = rs.get("effort", {}).get("n", 0)
-                buf.append("| " + " | ".join(cells) + f" |\n")
-            buf.append(f"\n({n} pairs.) Verdict: {t['verdict']}.\n")
-        else:
-            buf.append(f"\nVerdict: {t['verdict']}.\n")
+            buf.append(f"\nRatios (lower is better; p: paired Wilcoxon over {spec.pair_word} "
+                       f"pairs, when >= {MIN_PAIRS}):\n\n")
+            buf.append(_md_table(*_ratio_rows(t, spec)))
+        buf.append("\n")
     return "".join(buf)
 
 
 def _console_table(tables: Sequence[Mapping], spec) -> str:
-    effort = _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
+    """The verdict tables as aligned text (no header is ever cut)."""
     lines = []
     for t in tables:
         lines.append(f"{t['split']}, {budget_label(spec, t['cap'])}:")
-        extra = effort != _effort_name(spec)
-        lines.append(f"  {'method':<10} {spec.done_column:>7} {_effort_name(spec):>11} "
-                     + (f"{effort:>7} " if extra else "") + f"{'ms/step':>8} "
-                     f"{'(policy)':>8} {(spec.quality_label or spec.quality or '')[:14]:>14}")
-        from torchrl_warmstart.infra.plotting import _order
-
-        for m in _order(list(t["methods"])):
-            v = t["methods"][m]
-            done = f"{v['done']}/{v['episodes']}"
-            lines.append(f"  {m:<10} {done:>7} {_num(v['evals']):>11} "
-                         + (f"{_num(v['effort']):>7} " if extra else "") + f"{_num(v['ms'], 2):>8} "
-                         f"{_num(v['policy_ms'], 3):>8} "
-                         f"{_num(v['quality'], 3) if spec.quality else '':>14}")
-        for b, rs in t["ratios"].items():
-            lines.append(f"  {t['ours']}/{b}: {effort} {_fmt_ratio(rs.get('effort'))}, ms "
-                         f"{_fmt_ratio(rs.get('ms'))}"
-                         + (f", {spec.quality_label or spec.quality} {_fmt_ratio(rs.get('quality'))}"
-                            if spec.quality else ""))
+        for head, cells in (_method_rows(t, spec), _ratio_rows(t, spec) if t["ratios"] else ([], [])):
+            if not head:
+                continue
+            widths = [max(len(str(x)) for x in col) for col in zip(head, *cells)]
+            for row in (head, *cells):
+                lines.append("  " + " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}"
+                                             for i, (c, w) in enumerate(zip(row, widths))))
         lines.append(f"  verdict: {t['verdict']}")
     return "\n".join(lines)
 

@@ -321,5 +321,5 @@ class NavigationProblem(Problem):
                           cap_word="samples",
                           pair_word="map x seed x spawn", split_names=("train", "test"),
                           figures="torchrl_warmstart.report.figures.discover:navigation_figures",
-                          done_key="goal_reached", effort="steps", quality="hit_steps",
-                          quality_label="hit steps")
+                          done_key="goal_reached", effort="steps", hits="hit_steps",
+                          quality="steer_std", quality_label="steering std")
