@@ -6,7 +6,7 @@ defaults:
 
 out_dir: runs/reproduce/${budget.name}
 domains: [f1_cobyla, nav_mppi]
-ablations: [no_bc, full, no_dagger, no_rl]   # longest first: better packing of the jobs
+ablations: [no_bc, full, cost, no_dagger, no_rl]   # cost: f1_cobyla's default; longest first
 seeds: [0, 1, 2]
 n_jobs: 2                  # parallel training jobs (each one single-threaded)
 data_job_ablation: no_rl   # per domain, this ablation's seed-0 job runs first, alone

@@ -24,10 +24,10 @@ def _cfg(*overrides):
 def test_default_plan_covers_both_domains_every_ablation_and_seed():
     c = _cfg("out_dir=/tmp/r")
     jobs = plan_jobs(c)
-    assert len(jobs) == 2 * 4 * 3
+    assert len(jobs) == 2 * 5 * 3
     assert {(j.domain, j.ablation, j.seed) for j in jobs} == {
-        (d, a, s) for d in ("f1_cobyla", "nav_mppi") for a in ("full", "no_bc", "no_dagger", "no_rl")
-        for s in (0, 1, 2)}
+        (d, a, s) for d in ("f1_cobyla", "nav_mppi")
+        for a in ("full", "cost", "no_bc", "no_dagger", "no_rl") for s in (0, 1, 2)}
     first = [j for j in jobs if j.first]
     assert [(j.domain, j.ablation, j.seed) for j in first] == [("f1_cobyla", "no_rl", 0),
                                                                ("nav_mppi", "no_rl", 0)]
@@ -37,6 +37,14 @@ def test_default_plan_covers_both_domains_every_ablation_and_seed():
     # the default budget drives full laps (no step limit) and the experiment's fine-tuning
     assert not any(o.startswith(("eval.max_steps", "collector.total_frames")) for o in cmd)
     assert f"hydra.run.dir={Path('/tmp/r') / 'f1_cobyla' / f1.ablation / f'seed{f1.seed}'}" in cmd
+
+
+def test_the_grid_holds_every_domains_default_ablation():
+    from torchrl_warmstart.report.rows import default_ablation
+
+    ablations = {j.ablation for j in plan_jobs(_cfg("out_dir=/tmp/r"))}
+    for exp in _cfg("out_dir=/tmp/r")["domains"]:
+        assert default_ablation(exp) in ablations, exp
 
 
 def test_full_budget_uses_the_paper_scale_expert():

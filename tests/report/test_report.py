@@ -80,6 +80,21 @@ def test_navigation_tables_pair_spawns_and_mark_failures(tmp_path):
     assert "MPPI navigation" in md and "Failed (1/6)" in md and "hit_steps" in md
 
 
+def test_report_compares_what_the_run_used_its_own_ablation(tmp_path):
+    d = _run(tmp_path, "cost0", "cost", 0, [
+        ("Zandvoort", "learned", 5.0, True), ("Zandvoort", "previous", 6.0, True),
+        ("Zandvoort", "zeros", 7.0, True)])
+    res = build_report([d], tmp_path / "rep", figures=False)
+    assert not any("rows to compare" in n for n in res["notes"]), res["notes"]
+    comps = res["comparisons"]["cobyla_cap100"]
+    assert {c["ours"] for c in comps} == {"cost"} and {c["baseline"] for c in comps} == {
+        "previous", "zeros"}
+    assert "Compared with (ours = cost;" in res["markdown"]
+    # an explicit --ours that the runs lack is a note, not a crash
+    res = build_report([d], tmp_path / "rep2", figures=False, ours="full")
+    assert any("no 'full' rows to compare" in n for n in res["notes"])
+
+
 def test_report_notes_a_broken_run_without_crashing(tmp_path):
     good = _nav_run(tmp_path, "ok", "full", 0, [("straight_0", "learned", 0, True, 90, 0.2, 0)])
     bad = tmp_path / "bad"

@@ -25,7 +25,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.problems import get_problem_class
-from torchrl_warmstart.report.rows import collect_rows, run_splits
+from torchrl_warmstart.report.rows import collect_rows, learned_methods, run_splits
 from torchrl_warmstart.report.tables import comparisons, markdown, spec_table
 
 __all__ = ["main", "find_run_dirs", "build_report"]
@@ -74,8 +74,18 @@ def _csv_text(table: list[dict], cols: Sequence[str]) -> str:
 
 
 def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence[int] | None = None,
-                 ours: str = "full", figures: bool = True) -> dict:
-    """Writes the report of ``run_dirs`` into ``out``; returns its JSON content."""
+                 ours: str | None = None, figures: bool = True) -> dict:
+    """Writes the report of ``run_dirs`` into ``out``; returns its JSON content.
+
+    Args:
+        run_dirs: run directories, or folders above them.
+        out: the report's directory.
+        caps: the budgets to tabulate (default: every one found).
+        ours: the method the "compared with" rows are about; default: what the runs used,
+            per domain (a training run's ablation, e.g. ``cost``; the experiment's default
+            ablation first when the runs hold several; ``learned`` for ``evaluate`` runs).
+        figures: also draw the figures.
+    """
     dirs = find_run_dirs(run_dirs)
     rows, notes = collect_rows(dirs)
     out = Path(out)
@@ -99,14 +109,17 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
                 continue
             cols = ["split", "track", "method", spec.done_column, "status", *spec.metrics]
             md.write(f"\n## {title}, {spec.cap_word} {cap}\n\n" + markdown(table, cols))
-            comps = comparisons(drows, cap, ours, splits, spec.compare_metrics)
+            me = ours or next(iter(learned_methods(r for r in drows if r["cap"] == cap)), None)
+            comps = comparisons(drows, cap, me, splits, spec.compare_metrics) if me else []
             if comps:
-                md.write(f"\nCompared with (ours = {ours}; ratio = ours / baseline, lower is "
+                md.write(f"\nCompared with (ours = {me}; ratio = ours / baseline, lower is "
                          f"better; paired Wilcoxon over {spec.pair_word}):\n\n")
                 md.write(markdown(comps, ["split", "baseline", "metric", "n", "ours_mean",
                                           "baseline_mean", "ratio", "improvement", "p", "stars"]))
+            elif me is None:
+                notes.append(f"{title}, cap {cap}: no learned start to compare")
             else:
-                notes.append(f"{title}, cap {cap}: no '{ours}' rows to compare")
+                notes.append(f"{title}, cap {cap}: no '{me}' rows to compare")
             result["tables"][name] = table
             result["comparisons"][name] = comps
             atomic_write(out / f"{name}.csv", lambda p, t=_csv_text(table, cols): p.write_text(t))
@@ -139,7 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="report", help="output directory (default: ./report)")
     ap.add_argument("--caps", type=int, nargs="+", default=None,
                     help="evaluation caps / MPPI sample counts (default: every one found)")
-    ap.add_argument("--ours", default="full", help="the method the comparison rows are about")
+    ap.add_argument("--ours", default=None,
+                    help="the method the comparison rows are about (default: the runs' own "
+                         "ablation, e.g. cost; the experiment's default first)")
     ap.add_argument("--no-figures", action="store_true", help="tables only")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")

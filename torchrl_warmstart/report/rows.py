@@ -5,11 +5,11 @@ import json
 from pathlib import Path
 from typing import Iterable
 
-from torchrl_warmstart.config.paths import load_group
+from torchrl_warmstart.config.paths import config_dirs, load_group
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class
 
-__all__ = ["collect_rows", "run_splits", "domain_of"]
+__all__ = ["collect_rows", "run_splits", "domain_of", "default_ablation", "learned_methods"]
 
 log = get_logger(__name__)
 
@@ -55,6 +55,55 @@ def run_splits(domain: str, configs: Iterable[dict] = ()) -> tuple[list[str], li
         return [], []
 
 
+def _defaults_choice(path: Path, group: str) -> str | None:
+    """The option a config file's ``defaults`` list picks for ``group`` (plain or override)."""
+    for item in _load_yaml(path).get("defaults") or []:
+        if isinstance(item, dict):
+            for k, v in item.items():
+                if str(k).split()[-1].lstrip("/") == group:
+                    return str(v)
+    return None
+
+
+def default_ablation(exp_name: str | None = None) -> str:
+    """The ablation ``train`` runs by default for ``+exp=<exp_name>`` (its ``override
+    /ablation``), else ``train.yaml``'s.
+
+    Examples:
+        >>> default_ablation("f1_cobyla"), default_ablation("smoke"), default_ablation()
+        ('cost', 'full', 'full')
+    """
+    for d in config_dirs():
+        f = d / "exp" / f"{exp_name}.yaml"
+        if exp_name and f.is_file():
+            choice = _defaults_choice(f, "ablation")
+            if choice:
+                return choice
+            break
+    for d in config_dirs():
+        if (d / "train.yaml").is_file():
+            return _defaults_choice(d / "train.yaml", "ablation") or "full"
+    return "full"
+
+
+def learned_methods(rows: Iterable[dict]) -> list[str]:
+    """The methods of ``rows`` that are learned starts: a training run's (named after its
+    ablation by :func:`collect_rows`), else ``learned`` (an ``evaluate`` run); the exps'
+    default ablation first.
+
+    Examples:
+        >>> learned_methods([{"method": "zeros"}, {"method": "no_rl", "ablation": "no_rl"},
+        ...                  {"method": "cost", "ablation": "cost", "exp": "f1_cobyla"}])
+        ['cost', 'no_rl']
+    """
+    rows = list(rows)
+    found = list(dict.fromkeys(r["method"] for r in rows if r.get("ablation")))
+    if not found:
+        return ["learned"] if any(r["method"] == "learned" for r in rows) else []
+    defaults = {default_ablation(e) for e in {r.get("exp") for r in rows if r.get("ablation")}}
+    return sorted(found, key=lambda m: (m not in defaults, found.index(m)))
+
+
 def collect_rows(run_dirs: Iterable[str | Path]) -> tuple[list[dict], list[str]]:
     """Per-lap / per-episode rows from run directories (or their ``eval`` folders).
 
@@ -88,6 +137,7 @@ def collect_rows(run_dirs: Iterable[str | Path]) -> tuple[list[dict], list[str]]
             r = dict(r)
             if r["method"] == "learned" and ablation:
                 r["method"] = ablation
+                r["ablation"] = ablation
             r["run_dir"] = str(d)
             r["domain"] = domain_of(r, cfg)
             r["exp"] = cfg.get("exp_name")
