@@ -108,3 +108,59 @@ def test_export_takes_a_pretrained_name(tmp_path):
     obs = torch.tensor(card["reference"]["observation"], dtype=torch.float32)[None]
     torch.testing.assert_close(scripted(obs)[0], torch.tensor(card["reference"]["guess"]),
                                atol=1e-5, rtol=1e-5)
+
+
+def _card_solver_today(card):
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.config import load_group
+
+    return OmegaConf.to_container(load_group("solver", card["evaluation"]["solver"]["name"]),
+                                  resolve=True)
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_card_numbers_are_measured_under_todays_default_solver(name):
+    ev = pretrained_card(name)["evaluation"]
+    assert ev["rule"] and ev["rows"] and ev["command"]
+    assert ev["solver"] == _card_solver_today(pretrained_card(name)), (
+        f"a solver default changed since {name}'s card was measured: re-measure it with its "
+        f"command ({ev['command']}) and `python -m torchrl_warmstart.learning.pretrained "
+        f"recard {name} OUTPUT_DIR --command ...`")
+
+
+def _evaluate_card_rows(tmp_path, name, track, methods):
+    from torchrl_warmstart.evaluate import evaluate
+    from torchrl_warmstart.infra.run_info import cpu_signature
+
+    card = pretrained_card(name)
+    ev = card["evaluation"]
+    env = card["config"]["env"]
+    cfg = {"env": env, "solver": ev["solver"], "tracks": [track], "methods": list(methods),
+           "caps": [100], "seeds": list(ev["seeds"]), "checkpoint": f"pretrained:{name}",
+           "max_steps": ev["max_steps"], "progress_bar": False, "save_records": False,
+           "verdict": False}
+    got = {a["method"]: a for a in evaluate(cfg, tmp_path)["aggregate"]}
+    want = {r["method"]: r for r in ev["rows"] if r["track"] == track and r["cap"] == 100}
+    same_cpu = {k: cpu_signature()[k] for k in ("cpu_model", "cpu_features")} == ev["cpu"]
+    for m in methods:
+        assert got[m]["laps_completed"] == want[m]["laps_completed"], m
+        for key in ("n_evals_mean", "xte_abs_mean"):
+            if same_cpu:  # counts are exact on one CPU signature (the card keeps 4 decimals)
+                assert round(got[m][key], 4) == want[m][key], (m, key)
+            else:
+                assert got[m][key] == pytest.approx(want[m][key], rel=0.05), (m, key)
+    return got, want
+
+
+def test_a_card_row_is_what_evaluate_gives_today(tmp_path):
+    # the shortest lap of the card (IMS), the learned start: one full lap under the default
+    got, want = _evaluate_card_rows(tmp_path, "f1_cobyla", "IMS", ["learned"])
+    assert want["learned"]["n_evals_mean"] < 60  # a real row, not a placeholder
+
+
+@pytest.mark.slow
+def test_the_card_rows_of_nuerburgring_are_what_evaluate_gives_today(tmp_path):
+    got, want = _evaluate_card_rows(tmp_path, "f1_cobyla", "Nuerburgring",
+                                    ["learned", "previous", "zeros"])
+    assert want["learned"]["n_evals_mean"] < want["previous"]["n_evals_mean"]

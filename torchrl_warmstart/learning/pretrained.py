@@ -3,7 +3,7 @@
 Each pretrained policy is a directory ``assets/policies/<name>/`` holding
 
 - ``policy.pt``: a checkpoint of :mod:`torchrl_warmstart.learning.checkpoint`
-  (sha256-checked on load), the seed-0 ``full`` policy of one experiment;
+  (sha256-checked on load), the seed-0 policy of one experiment (its default ablation);
 - ``card.json``: its model card: the problem (``env.name``) it was trained for, the run's
   config hash and full config, seed, package versions, the expert data it was cloned
   from, the training wall time and the evaluation it was shipped with.
@@ -16,7 +16,12 @@ names one of them instead::
 
 ``python -m torchrl_warmstart.learning.pretrained list`` lists them;
 ``python -m torchrl_warmstart.learning.pretrained publish RUN_DIR NAME`` writes one from a
-finished training run (what the maintainers did to make the shipped ones).
+finished training run (what the maintainers did to make the shipped ones), and
+``python -m torchrl_warmstart.learning.pretrained recard NAME EVAL_DIR --command "..."``
+replaces a card's ``evaluation`` with an ``evaluate`` run's (re-measured whenever a default
+changes; the earlier one is kept under ``earlier_evaluations`` with the rule it was measured
+under). A card's ``evaluation`` names the solver config and stop rule of its rows and the
+CPU they were measured on (counts are exact only on the same CPU signature).
 """
 from __future__ import annotations
 
@@ -39,7 +44,7 @@ from torchrl_warmstart.learning.checkpoint import (CARD_FILE, POLICY_FILE, PRETR
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "check_publish_name", "publish_pretrained",
-           "main"]
+           "card_evaluation", "recard", "CARD_ROW_KEYS", "main"]
 
 log = get_logger(__name__)
 
@@ -202,6 +207,69 @@ def publish_pretrained(run_dir: str | os.PathLike, name: str,
     return dest / name
 
 
+#: the entries of an ``evaluate`` aggregate row that a card keeps (4 decimals)
+CARD_ROW_KEYS = ("track", "method", "cap", "episodes", "laps_completed", "goal_reached",
+                 "hit_steps_mean", "steer_std", "time_to_goal_s_mean", "solve_time_ms_mean",
+                 "policy_time_ms_mean", "n_evals_mean", "xte_abs_mean")
+
+
+def card_evaluation(eval_dir: str | os.PathLike, command: str, note: str = "") -> dict[str, Any]:
+    """A card's ``evaluation`` from an ``evaluate`` output directory (its ``summary.json``).
+
+    Records the command, the solver config and its stop rule, ``max_steps``, the seeds,
+    the machine and CPU signature, the date and one row per (scene, method, cap) of the
+    aggregate (:data:`CARD_ROW_KEYS`, floats to 4 decimals).
+
+    Examples:
+        >>> import json, tempfile, pathlib
+        >>> d = pathlib.Path(tempfile.mkdtemp())
+        >>> _ = (d / "summary.json").write_text(json.dumps({
+        ...     "config": {"solver": {"name": "cobyla", "stop": {"rule": "converge"}},
+        ...                "seeds": [0], "max_steps": None},
+        ...     "meta": {"time_utc": "2026-12-18T00:00:00+00:00", "machine": {}},
+        ...     "aggregate": [{"track": "IMS", "method": "learned", "cap": 100,
+        ...                    "n_evals_mean": 20.123456, "seeds": 1}]}))
+        >>> e = card_evaluation(d, "evaluate tracks=[IMS]")
+        >>> e["rule"], e["rows"]
+        ('converge', [{'track': 'IMS', 'method': 'learned', 'cap': 100, 'n_evals_mean': 20.1235}])
+    """
+    summary = json.loads((Path(eval_dir) / "summary.json").read_text())
+    cfg, meta = summary.get("config") or {}, summary.get("meta") or {}
+    solver = cfg.get("solver") or {}
+    rows = []
+    for a in summary.get("aggregate") or []:
+        rows.append({k: (round(a[k], 4) if isinstance(a[k], float) else a[k])
+                     for k in CARD_ROW_KEYS if k in a and a[k] is not None})
+    machine = meta.get("machine") or {}
+    return {"command": command,
+            "rule": (solver.get("stop") or {}).get("rule"),
+            "solver": solver, "max_steps": cfg.get("max_steps"), "seeds": cfg.get("seeds"),
+            "date": str(meta.get("time_utc", ""))[:10],
+            "machine": machine,
+            "cpu": {k: machine.get(k) for k in ("cpu_model", "cpu_features")},
+            "note": note or ("evaluations, laps, |xte| and hits are deterministic on one CPU "
+                             "signature; ms are indicative (shared machine)"),
+            "rows": rows}
+
+
+def recard(name: str, eval_dir: str | os.PathLike, command: str, note: str = "",
+           root: str | os.PathLike | None = None) -> Path:
+    """Replaces the ``evaluation`` of pretrained policy ``name``'s card with
+    :func:`card_evaluation` of ``eval_dir``; the earlier one goes to ``earlier_evaluations``
+    (with the stop rule it was measured under, where the card knew it). Returns the card."""
+    card = pretrained_card(name, root)
+    root = Path(root) if root is not None else pretrained_dir()
+    spec = name if is_pretrained(name) else PRETRAINED_PREFIX + name
+    path = root / pretrained_name(spec, root) / CARD_FILE
+    old = card.get("evaluation")
+    if old:
+        card.setdefault("earlier_evaluations", []).insert(0, old)
+    card["evaluation"] = card_evaluation(eval_dir, command, note)
+    atomic_write(path, lambda p: p.write_text(json.dumps(card, indent=2, default=str) + "\n"))
+    log.info("%s: evaluation replaced from %s (rule %s)", path, eval_dir, card["evaluation"]["rule"])
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``list`` the shipped policies or ``publish`` a run as one; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m torchrl_warmstart.learning.pretrained",
@@ -216,6 +284,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                      help="a JSON file of results to record in the card")
     pub.add_argument("--force", action="store_true",
                      help="replace an existing policy of that name")
+    rec = sub.add_parser("recard", help="replace a card's evaluation with an evaluate run's")
+    rec.add_argument("name")
+    rec.add_argument("eval_dir", help="the evaluate output directory (its summary.json)")
+    rec.add_argument("--command", required=True, help="the evaluate command that made it")
+    rec.add_argument("--note", default="")
+    rec.add_argument("--root", default=None, help="default: assets/policies")
     args = parser.parse_args(argv)
     try:
         if args.cmd == "list":
@@ -224,6 +298,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 sys.stdout.write(f"{PRETRAINED_PREFIX}{name}: problem {card.get('problem')}, "
                                  f"{card.get('ablation')} seed {card.get('seed')}, config "
                                  f"{card.get('config_hash')}\n")
+            return 0
+        if args.cmd == "recard":
+            sys.stdout.write(f"{recard(args.name, args.eval_dir, args.command, args.note, args.root)}\n")
             return 0
         evaluation = json.loads(Path(args.evaluation).read_text()) if args.evaluation else None
         out = publish_pretrained(args.run_dir, args.name, args.root, evaluation,
