@@ -281,7 +281,7 @@ def verdict_line(entry: Mapping, spec) -> str:
         ...          "n_evals_mean": 1.0} for i in range(13)
         ...         for m, ok in (("learned", True), ("previous", False))]
         >>> verdict_tables(rows, spec, {"train": [], "zero-shot": []})[0]["verdict"]
-        'learned completes more laps than previous (laps 13/13 vs 0/13, p = 2e-04)'
+        'learned completes more laps than previous (13/13 vs 0/13, p = 2e-04)'
     """
     me, methods = entry["ours"], entry["methods"]
     dword = entry.get("done_word", spec.done_column)
