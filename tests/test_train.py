@@ -48,9 +48,21 @@ def test_smoke_pipeline_writes_a_complete_run_directory(smoke_run):
     dashboards = list((run_dir / "logs").rglob("*.csv"))
     assert [p.name for p in dashboards] == ["dashboard.csv"]
     header = dashboards[0].read_text().split("\n", 1)[0].split(",")
-    assert header[0] == "step"
+    assert header[:2] == ["bc_epoch", "frames"] and "step" not in header  # one axis per phase
     assert {"train/bc_loss", "train/loss_value", "time/total_s"} <= set(header)
     assert any(n.startswith("eval/") for n in header)
+    from torchrl_warmstart.infra.dashboard import dashboard_axis, dashboard_names, read_dashboard
+
+    logs, last = run_dir / "logs", result["rl"]["frames"]
+    assert dashboard_axis(logs, "train/bc_loss") == "bc_epoch"
+    assert read_dashboard(logs, "train/bc_loss")[:, 0].max() == 5  # bc.epochs of the smoke exp
+    assert dashboard_axis(logs, "train/loss_value") == "frames"
+    # the final evaluation and the time totals sit at the last frame, not at 0
+    for name in [n for n in dashboard_names(logs) if n.startswith(("eval/", "time/total"))]:
+        assert dashboard_axis(logs, name) == "frames"
+        assert read_dashboard(logs, name)[:, 0].tolist() == [last], name
+    hp = json.loads(next((run_dir / "logs").rglob("hparams.json")).read_text())
+    assert hp["ablation/name"] == "full" and hp["seed"] == 0
     # the verdict: summary.md (learned vs both baselines) and the overview figure
     md = (run_dir / "summary.md").read_text()
     assert "Verdict" in md and "learned / baseline" in md and "| previous |" in md

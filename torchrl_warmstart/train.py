@@ -35,7 +35,8 @@ from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.executors import check_executor
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.locking import acquire_run_lock
-from torchrl_warmstart.infra.loggers import log_metrics, make_logger
+from torchrl_warmstart.infra.loggers import (close_logger, log_hparams, log_metrics, log_summary,
+                                             make_logger)
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_dirs import (STATE_FILE, RunExistsError, accept_output_dir,
                                               cli_errors, refuse_line, report_output_dir,
@@ -286,7 +287,7 @@ def _behaviour_cloning(c: dict, problem: Problem, policy, run_dir: Path, state: 
         t0 = time.time()
         data_dir, collection_time = _collect(c, problem, run_dir, state)
         timings["data_s"] = time.time() - t0
-        log_fn({"time/data_collection_s": collection_time}, 0)
+        timings["data_collection_s"] = collection_time  # logged with the totals, at the last frame
     bc_path = run_dir / "bc_policy.pt"
     if ab["bc"]:
         if state.get("bc_done") and bc_path.is_file():
@@ -343,8 +344,9 @@ def _fine_tune(c: dict, policy, run_dir: Path, state: dict, meta: dict, timings:
 _BASELINE_ABLATIONS = ("full", "cost")
 
 
-def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
-    """The evaluation on the training and zero-shot scenes (learned, and the baselines)."""
+def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn, frame: int = 0) -> dict:
+    """The evaluation on the training and zero-shot scenes (learned, and the baselines),
+    logged at the run's last fine-tuning frame ``frame``."""
     ev, ab = c["eval"], c["ablation"]
     # the baselines come with the methods a default run trains (the paper's full, ours cost);
     # ablation.eval_baselines=true|false decides for any other
@@ -361,7 +363,7 @@ def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
     for a in summary["aggregate"]:
         split = "train" if a["track"] in ev["tracks"] else "zero_shot"
         prefix = f"eval/{split}/{a['track']}/{a['method']}/cap{a['cap']}"
-        log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, 0)
+        log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, frame)
     return summary
 
 
@@ -398,9 +400,24 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     logger = make_logger(c["logger"], run_dir / "logs", f"{c['exp_name']}_{ab['name']}_s{seed}",
                          config=c, fresh=bool(c.get("overwrite")) and not c.get("resume"))
 
-    def log_fn(metrics: dict, step: int) -> None:
-        log_metrics(logger, metrics, step)
+    log_hparams(logger, c)
 
+    def log_fn(metrics: dict, step: int) -> None:  # fine-tuning, evaluation, times: frames
+        log_metrics(logger, metrics, step, axis="frames")
+
+    def bc_log_fn(metrics: dict, epoch: int) -> None:  # behaviour cloning: its own epochs
+        log_metrics(logger, metrics, epoch, axis="bc_epoch")
+
+    try:
+        return _train_logged(c, problem, run_dir, state, meta, logger, log_fn, bc_log_fn)
+    finally:
+        close_logger(logger)  # wandb: the run is finished even when training failed
+
+
+def _train_logged(c: dict, problem: Problem, run_dir: Path, state: dict, meta: dict, logger,
+                  log_fn, bc_log_fn) -> dict:
+    """:func:`run_training` once its run directory and logger are set up."""
+    seed, ab = int(c["seed"]), c["ablation"]
     t_run = time.time()
     timings = dict(state.get("timings", {}))
     probe = problem.make_env(problem.load_scenes(problem.scene_names("train")[:1]))
@@ -410,14 +427,15 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                          residual=bool(c["policy"].get("residual", False)))
 
     policy, collection_time = _behaviour_cloning(c, problem, policy, run_dir, state, meta,
-                                                 timings, log_fn)
+                                                 timings, bc_log_fn)
     policy = _fine_tune(c, policy, run_dir, state, meta, timings, collection_time, log_fn)
+    last_frame = int((state.get("rl_metrics") or {}).get("frames", 0))
     t0 = time.time()
-    summary = _evaluate_run(c, problem, run_dir, log_fn)
+    summary = _evaluate_run(c, problem, run_dir, log_fn, frame=last_frame)
     timings["eval_s"] = time.time() - t0
 
     timings["total_s"] = timings.get("total_s", 0.0) + time.time() - t_run
-    log_fn({f"time/{k}": v for k, v in timings.items()}, 0)
+    log_fn({f"time/{k}": v for k, v in timings.items()}, last_frame)
     state.update(eval_done=True, timings=timings)
     _save_state(run_dir, state)
     result = {"run_dir": str(run_dir), "ablation": ab["name"], "seed": seed,
@@ -427,7 +445,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                                                                              default=str)))
     from torchrl_warmstart.report.verdict import write_verdict
 
-    write_verdict(summary, problem, run_dir, run_dir=run_dir)  # table, summary.md, overview.png
+    md = write_verdict(summary, problem, run_dir, run_dir=run_dir)  # table, summary.md, overview.png
+    log_summary(logger, md, run_dir / "overview.png", last_frame)
     log.info("run finished in %.1f min: %s", timings["total_s"] / 60, run_dir)
     return result
 

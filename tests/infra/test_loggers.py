@@ -5,8 +5,12 @@ import os
 
 import pytest
 
-from torchrl_warmstart.infra.dashboard import dashboard_names, read_dashboard
-from torchrl_warmstart.infra.loggers import log_metrics, make_logger
+from torchrl_warmstart.infra.dashboard import dashboard_axis, dashboard_names, read_dashboard
+from torchrl_warmstart.infra.loggers import (close_logger, log_hparams, log_metrics, log_summary,
+                                             make_logger)
+
+HAS_TB = importlib.util.find_spec("tensorboard") is not None
+HAS_WANDB = importlib.util.find_spec("wandb") is not None
 
 
 def _dashboard(path):
@@ -36,23 +40,101 @@ def test_read_dashboard_reads_the_older_one_file_per_scalar_layout(tmp_path):
     assert dashboard_names(tmp_path, "train/") == ["train/reward"]
 
 
-@pytest.mark.skipif(importlib.util.find_spec("tensorboard") is None, reason="tensorboard not installed")
-def test_tensorboard_logger(tmp_path):
+def _figure(path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot([0, 1], [1, 0])
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _summary_md(tmp_path):
+    md = tmp_path / "summary.md"
+    md.write_text("# demo: summary\n\n**Verdict (test, 200 samples):** learned ...\n")
+    return md
+
+
+def test_csv_dashboard_keeps_bc_epochs_and_frames_on_separate_axes(tmp_path):
+    lg = make_logger({"backend": "csv"}, tmp_path, "exp")
+    for epoch in range(3):
+        log_metrics(lg, {"train/bc_loss": 1.0 / (epoch + 1)}, epoch, axis="bc_epoch")
+    for frames in (100, 200):
+        log_metrics(lg, {"train/reward": -frames / 100}, frames, axis="frames")
+    log_metrics(lg, {"eval/x": 0.5, "time/total_s": 9.0}, 200, axis="frames")
+    rows = _dashboard(tmp_path / "exp" / "dashboard.csv")
+    assert rows[0] == ["bc_epoch", "frames", "train/bc_loss", "train/reward", "eval/x",
+                       "time/total_s"]
+    assert [r[:2] for r in rows[1:]] == [["0", ""], ["1", ""], ["2", ""], ["", "100"], ["", "200"]]
+    assert read_dashboard(tmp_path, "train/bc_loss")[:, 0].tolist() == [0, 1, 2]
+    assert read_dashboard(tmp_path, "time/total_s").tolist() == [[200.0, 9.0]]
+    assert dashboard_axis(tmp_path, "train/bc_loss") == "bc_epoch"
+    assert dashboard_axis(tmp_path, "eval/x") == "frames"
+    assert dashboard_names(tmp_path, "train/") == ["train/bc_loss", "train/reward"]
+    # a resumed process re-logs frames 200 on: epochs and earlier frames stay
+    resumed = make_logger({"backend": "csv"}, tmp_path, "exp")
+    log_metrics(resumed, {"train/reward": -5.0}, 200, axis="frames")
+    assert read_dashboard(tmp_path, "train/reward").tolist() == [[100.0, -1.0], [200.0, -5.0]]
+    assert read_dashboard(tmp_path, "train/bc_loss").shape == (3, 2)
+    with pytest.raises(ValueError, match="step axis 'epochs'"):
+        log_metrics(resumed, {"train/x": 1.0}, 0, axis="epochs")
+    log_hparams(resumed, {"loss": {"gamma": 0.9}, "eval": {"caps": [100]}})
+    import json
+
+    assert json.loads((tmp_path / "exp" / "hparams.json").read_text()) == {
+        "loss/gamma": 0.9, "eval/caps": "[100]"}
+
+
+@pytest.mark.skipif(not HAS_TB, reason="tensorboard not installed")
+def test_tensorboard_gets_hparams_both_axes_the_summary_and_the_figure(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
     lg = make_logger({"backend": "tensorboard"}, tmp_path, "exp")
-    log_metrics(lg, {"train/loss": 1.0}, step=0)
-    lg.experiment.flush()
-    assert list(tmp_path.rglob("events.out.tfevents.*"))
+    log_hparams(lg, {"seed": 0, "loss": {"gamma": 0.9}})
+    log_metrics(lg, {"train/bc_loss": 1.0}, 5, axis="bc_epoch")
+    log_metrics(lg, {"train/reward": -1.0, "eval/x": 0.3}, 300, axis="frames")
+    log_summary(lg, _summary_md(tmp_path), _figure(tmp_path / "overview.png"), 300)
+    close_logger(lg)
+    (events,) = tmp_path.rglob("events.out.tfevents.*")
+    acc = EventAccumulator(str(events.parent), size_guidance={"images": 0, "tensors": 0})
+    acc.Reload()
+    assert [e.step for e in acc.Scalars("train/bc_loss")] == [5]
+    assert [e.step for e in acc.Scalars("eval/x")] == [300]
+    assert [e.step for e in acc.Images("overview")] == [300]
+    assert "summary/text_summary" in acc.Tags()["tensors"]
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    info = plugin_data_pb2.HParamsPluginData.FromString(
+        acc.PluginTagToContent("hparams")["_hparams_/session_start_info"]).session_start_info
+    assert info.hparams["loss/gamma"].number_value == 0.9 and "seed" in info.hparams
 
 
-@pytest.mark.skipif(importlib.util.find_spec("wandb") is None, reason="wandb not installed")
-def test_wandb_logger_is_offline_by_default(tmp_path, monkeypatch):
+@pytest.mark.skipif(not HAS_WANDB, reason="wandb not installed")
+def test_wandb_is_offline_grouped_has_both_axes_and_finishes_cleanly(tmp_path, monkeypatch):
+    import json
+
     monkeypatch.delenv("WANDB_MODE", raising=False)
     monkeypatch.setenv("WANDB_SILENT", "true")
-    lg = make_logger({"backend": "wandb"}, tmp_path, "exp", config={"seed": 0})
-    log_metrics(lg, {"train/loss": 1.0}, step=0)
+    cfg = {"seed": 0, "exp_name": "smoke", "ablation": {"name": "cost"}}
+    lg = make_logger({"backend": "wandb"}, tmp_path, "smoke_cost_s0", config=cfg)
     assert os.environ["WANDB_MODE"] == "offline"
-    lg.experiment.finish()
-    assert list(tmp_path.rglob("offline-run-*"))
+    assert lg.experiment.group == "smoke" and lg.experiment.job_type == "cost"
+    log_hparams(lg, {**cfg, "loss": {"gamma": 0.9}})
+    log_metrics(lg, {"train/bc_loss": 1.0}, 5, axis="bc_epoch")
+    log_metrics(lg, {"train/reward": -1.0}, 300, axis="frames")
+    log_summary(lg, _summary_md(tmp_path), _figure(tmp_path / "overview.png"), 300)
+    close_logger(lg)
+    (run,) = tmp_path.rglob("offline-run-*")
+    summary = json.loads((run / "files" / "wandb-summary.json").read_text())
+    assert summary["train/reward"] == -1.0 and summary["frames"] == 300
+    assert summary["train/bc_loss"] == 1.0 and summary["bc_epoch"] == 5
+    assert summary["verdict"].startswith("# demo: summary") and "overview" in summary
+    debug = "".join(p.read_text(errors="replace") for p in run.rglob("debug*.log"))
+    assert "HandleAbandonedError" not in debug
 
 
 def test_none_and_unknown_backends(tmp_path):

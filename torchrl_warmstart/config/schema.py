@@ -188,6 +188,8 @@ class LoggerConfig:
     #: wandb only: online needs a login and network; `wandb sync` uploads later
     mode: str = "offline"
     project: str = "torchrl_warmstart"
+    #: wandb only: the run group (null: the exp_name, so a multirun's jobs share one)
+    group: Optional[str] = None
 
     def __post_init__(self) -> None:
         if self.backend not in LOGGER_BACKENDS:

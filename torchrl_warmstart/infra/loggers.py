@@ -1,5 +1,16 @@
 """Experiment loggers: CSV (default, needs nothing), TensorBoard, wandb (offline by default).
 
+One set of calls for every backend (``logger=csv|tensorboard|wandb|none``; a ``None``
+logger is a no-op): :func:`make_logger`, :func:`log_hparams` (the run's config),
+:func:`log_metrics` (scalars at a step of a step axis: ``bc_epoch`` for behaviour cloning,
+``frames`` for fine-tuning, the final evaluation and the ``time/*`` totals),
+:func:`log_summary` (the verdict's ``summary.md`` and ``overview.png``) and
+:func:`close_logger` (wandb: the run is finished, so ``wandb-summary.json`` is written and
+``wandb sync`` can upload it). In wandb each axis is a step metric of its own
+(``define_metric``), in TensorBoard each scalar's step is its axis' step; wandb runs of one
+experiment share a group (``logger.group``, default the ``exp_name``: a multirun's jobs)
+and have their ablation as ``job_type``.
+
 The CSV dashboard is a :class:`~torchrl_warmstart.infra.dashboard.DashboardCSVLogger`: one wide
 ``dashboard.csv`` per run with a header; a resumed run re-logs the steps after its last
 resume point, and those values of the interrupted process are dropped instead of
@@ -20,7 +31,8 @@ from torchrl.record.loggers.csv import CSVExperiment, CSVLogger
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 
-__all__ = ["LOGGER_BACKENDS", "ResumableCSVLogger", "make_logger", "log_metrics"]
+__all__ = ["LOGGER_BACKENDS", "ResumableCSVLogger", "make_logger", "log_metrics", "log_hparams",
+           "log_summary", "close_logger", "flat_hparams"]
 
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
 log = get_logger(__name__)
@@ -126,9 +138,15 @@ def make_logger(logger_cfg: Mapping[str, Any], log_dir: str | os.PathLike, exp_n
             raise ImportError("logger.backend=wandb needs `pip install wandb` (or use logger=csv)")
         mode = str(logger_cfg.get("mode", "offline"))
         os.environ.setdefault("WANDB_MODE", mode)
+        cfg = dict(config or {})
+        group = logger_cfg.get("group") or cfg.get("exp_name")
+        job_type = (cfg.get("ablation") or {}).get("name") if isinstance(cfg.get("ablation"),
+                                                                        Mapping) else None
+        kwargs = {"mode": mode, "project": logger_cfg.get("project", "torchrl_warmstart"),
+                  "config": cfg, "dir": log_dir, "group": str(group) if group else None,
+                  "job_type": job_type}
         return trl_get_logger("wandb", logger_name=log_dir, experiment_name=exp_name,
-                              wandb_kwargs={"mode": mode, "project": logger_cfg.get("project", "torchrl_warmstart"),
-                                            "config": dict(config or {}), "dir": log_dir})
+                              wandb_kwargs={k: v for k, v in kwargs.items() if v is not None})
     if backend == "csv":
         from torchrl_warmstart.infra.dashboard import DashboardCSVLogger
 
@@ -136,14 +154,161 @@ def make_logger(logger_cfg: Mapping[str, Any], log_dir: str | os.PathLike, exp_n
     return trl_get_logger(backend, logger_name=log_dir, experiment_name=exp_name)
 
 
-def log_metrics(logger: Logger | None, metrics: Mapping[str, float], step: int) -> None:
-    """Logs scalar metrics (``train/...``, ``eval/...``, ``time/...``) if a logger is set."""
+def _is_wandb(logger: Logger) -> bool:
+    return type(logger).__name__ == "WandbLogger"
+
+
+def _is_tensorboard(logger: Logger) -> bool:
+    return type(logger).__name__ == "TensorboardLogger"
+
+
+def log_metrics(logger: Logger | None, metrics: Mapping[str, float], step: int,
+                axis: str = "step") -> None:
+    """Logs scalar metrics (``train/...``, ``eval/...``, ``time/...``) at ``step`` of ``axis``
+    (``"bc_epoch"``, ``"frames"`` or ``"step"``) if a logger is set.
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> d = tempfile.mkdtemp()
+        >>> lg = make_logger({"backend": "csv"}, d, "demo")
+        >>> log_metrics(lg, {"train/bc_loss": 0.5}, 3, axis="bc_epoch")
+        >>> (pathlib.Path(d) / "demo" / "dashboard.csv").read_text().splitlines()
+        ['bc_epoch,train/bc_loss', '3,0.5']
+    """
     if logger is None:
         return
     from torchrl_warmstart.infra.dashboard import DashboardCSVLogger
 
+    values = {k: float(v) for k, v in metrics.items()}
     if isinstance(logger, DashboardCSVLogger):  # one row, one write
-        logger.log_metrics({k: float(v) for k, v in metrics.items()}, step)
+        logger.log_metrics(values, step, axis=axis)
         return
-    for k, v in metrics.items():
-        logger.log_scalar(k, float(v), step=step)
+    if _is_wandb(logger):  # each axis its own step metric; wandb's global step untouched
+        run = logger.experiment
+        defined = logger.__dict__.setdefault("_warmstart_defined", set())
+        if axis not in defined:
+            run.define_metric(axis)
+            defined.add(axis)
+        for k in values:
+            if k not in defined:
+                run.define_metric(k, step_metric=axis)
+                defined.add(k)
+        run.log({**values, axis: int(step)})
+        return
+    for k, v in values.items():
+        logger.log_scalar(k, v, step=step)
+
+
+def flat_hparams(cfg: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested config as ``{"a/b": value}`` with plain values (lists and ``None`` as text),
+    what TensorBoard's HParams accept.
+
+    Examples:
+        >>> flat_hparams({"loss": {"gamma": 0.9, "dagger": True}, "eval": {"caps": [100]},
+        ...               "data": {"dir": None}})
+        {'loss/gamma': 0.9, 'loss/dagger': True, 'eval/caps': '[100]', 'data/dir': 'None'}
+    """
+    if hasattr(cfg, "items") and not isinstance(cfg, Mapping):  # a DictConfig
+        from omegaconf import OmegaConf
+
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    out: dict[str, Any] = {}
+    for k, v in (cfg or {}).items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flat_hparams(v, f"{key}/"))
+        elif isinstance(v, (bool, int, float, str)):
+            out[key] = v
+        else:
+            out[key] = str(v)
+    return out
+
+
+def log_hparams(logger: Logger | None, config: Mapping[str, Any],
+                metrics: Mapping[str, float] | None = None) -> None:
+    """Logs the run's config: TensorBoard HParams (in the run's own event file), wandb's
+    run config, the CSV dashboard's ``hparams.json``."""
+    if logger is None:
+        return
+    if _is_tensorboard(logger):
+        from torch.utils.tensorboard.summary import hparams
+
+        writer = logger.experiment
+        exp, ssi, sei = hparams(flat_hparams(config), dict(metrics or {}))
+        fw = writer._get_file_writer()
+        for summary in (exp, ssi, sei):
+            fw.add_summary(summary)
+        writer.flush()
+        return
+    if _is_wandb(logger):
+        logger.experiment.config.update(dict(config), allow_val_change=True)
+        return
+    logger.log_hparams(dict(config))
+
+
+def log_summary(logger: Logger | None, summary_md: str | os.PathLike | None,
+                figure: str | os.PathLike | None, step: int, axis: str = "frames") -> None:
+    """Logs the verdict (``summary.md``'s text) and the overview figure at ``step`` of
+    ``axis``: TensorBoard text and image, wandb HTML and image. The CSV dashboard keeps
+    neither (both files sit in the run directory)."""
+    if logger is None:
+        return
+    text = ""
+    if summary_md is not None and Path(summary_md).is_file():
+        text = Path(summary_md).read_text(encoding="utf-8")
+    fig = Path(figure) if figure is not None and Path(figure).is_file() else None
+    try:
+        if _is_tensorboard(logger):
+            writer = logger.experiment
+            if text:
+                writer.add_text("summary", text, global_step=int(step))
+            if fig is not None:
+                import matplotlib.image as mpimg
+
+                img = mpimg.imread(str(fig))[..., :3]
+                writer.add_image("overview", img, global_step=int(step), dataformats="HWC")
+            writer.flush()
+        elif _is_wandb(logger):
+            import html
+
+            import wandb
+
+            payload: dict[str, Any] = {axis: int(step)}
+            if text:
+                payload["summary"] = wandb.Html(f"<pre>{html.escape(text)}</pre>")
+                logger.experiment.summary["verdict"] = text
+            if fig is not None:
+                payload["overview"] = wandb.Image(str(fig))
+            logger.experiment.log(payload)
+    except Exception as err:  # a dashboard must never cost the run its results
+        log.warning("could not log the summary to %s: %s", type(logger).__name__, err)
+
+
+def _finish_wandb(run: Any) -> None:
+    """Finishes a wandb run and leaves ``files/wandb-summary.json`` (the last value of every
+    scalar, the verdict): an offline run keeps its summary only inside its ``.wandb`` log
+    until ``wandb sync``, so it is written here too."""
+    import json
+
+    summary = {k: v for k, v in dict(run.summary).items()}
+    files = Path(run.dir)
+    run.finish()
+    target = files / "wandb-summary.json"
+    if files.is_dir() and not target.is_file():
+        text = json.dumps(summary, default=str, indent=1) + "\n"
+        atomic_write(target, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def close_logger(logger: Logger | None) -> None:
+    """Flushes and closes a logger: wandb's run is finished (``wandb-summary.json``
+    written), TensorBoard's event file closed."""
+    if logger is None:
+        return
+    try:
+        if _is_wandb(logger):
+            _finish_wandb(logger.experiment)
+        elif _is_tensorboard(logger):
+            logger.experiment.flush()
+            logger.experiment.close()
+    except Exception as err:  # closing must not hide the run's own error
+        log.warning("closing %s failed: %s", type(logger).__name__, err)
