@@ -170,3 +170,18 @@ def test_a_fresh_csv_logger_starts_from_an_empty_dashboard(tmp_path):
     new = make_logger({"backend": "csv"}, tmp_path, "exp", fresh=True)
     log_metrics(new, {"train/loss": 1.0}, step=9)
     assert _dashboard(tmp_path / "exp" / "dashboard.csv") == [["step", "train/loss"], ["9", "1.0"]]
+
+
+def test_the_guide_documents_every_logger_backend_and_both_axes():
+    from pathlib import Path
+
+    from torchrl_warmstart.infra.dashboard import STEP_AXES
+    from torchrl_warmstart.infra.loggers import LOGGER_BACKENDS
+
+    guide = (Path(__file__).resolve().parents[2] / "docs" / "guide.md").read_text()
+    section = guide.split("## Dashboards (`logger=`)", 1)[1].split("\n## ", 1)[0]
+    for backend in LOGGER_BACKENDS:
+        assert f"`{backend}`" in section, backend
+    for axis in STEP_AXES[1:]:
+        assert f"`{axis}`" in section, axis
+    assert "logger.mode=online" in section and "logger.group" in section
