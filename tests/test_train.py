@@ -1,6 +1,7 @@
 """The whole pipeline (expert data, BC, DDPG + DAgger, evaluation) on the smoke experiment."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -201,3 +202,40 @@ def test_finetune_diagnostics_read_the_run(smoke_run):
                                saved(TensorDict({"observation": obs}, [5]))["action"])
     with pytest.raises(FileNotFoundError, match="not no_rl"):
         finetune_diagnostics(run_dir / "eval")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("tensorboard") is None or
+                    importlib.util.find_spec("wandb") is None, reason="needs the loggers extra")
+@pytest.mark.parametrize("backend", ["tensorboard", "wandb"])
+def test_a_run_logs_to_tensorboard_and_wandb_at_the_last_frame(smoke_run, backend, monkeypatch):
+    """A short run on the smoke experiment's (cached) expert data: the evaluation, the times,
+    the summary and the figure arrive at the last frame; wandb's run is finished."""
+    tmp, _, _ = smoke_run
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    run_dir = tmp / f"run_{backend}"
+    res = run_training(_cfg(tmp, f"logger={backend}", "bc.epochs=1", "collector.total_frames=100",
+                            "collector.critic_warmup_frames=50", "eval.max_steps=20",
+                            "ablation=cost"), run_dir)
+    last = res["rl"]["frames"]
+    assert last >= 100
+    if backend == "tensorboard":
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        (events,) = (run_dir / "logs").rglob("events.out.tfevents.*")
+        acc = EventAccumulator(str(events.parent), size_guidance={"images": 0, "tensors": 0})
+        acc.Reload()
+        evals = [t for t in acc.Tags()["scalars"] if t.startswith("eval/")]
+        assert evals and all([e.step for e in acc.Scalars(t)] == [last] for t in evals)
+        assert [e.step for e in acc.Scalars("time/total_s")] == [last]
+        assert [e.step for e in acc.Scalars("train/bc_loss")] == [0, 1]  # epochs, not frames
+        assert [e.step for e in acc.Images("overview")] == [last]
+        assert "summary/text_summary" in acc.Tags()["tensors"]
+        assert "_hparams_/session_start_info" in acc.PluginTagToContent("hparams")
+    else:
+        (run,) = (run_dir / "logs").rglob("offline-run-*")
+        summary = json.loads((run / "files" / "wandb-summary.json").read_text())
+        assert summary["frames"] == last and summary["bc_epoch"] == 1
+        assert "time/total_s" in summary and "**Verdict" in summary["verdict"]
+        assert any(k.startswith("eval/") for k in summary)
+        debug = "".join(p.read_text(errors="replace") for p in run.rglob("debug*.log"))
+        assert "HandleAbandonedError" not in debug
