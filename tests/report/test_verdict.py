@@ -195,3 +195,15 @@ def test_an_mppi_summary_shows_samples_and_compares_steps(tmp_path):
     assert ("| method | goals | hit-free | hit steps | samples per step | steps | ms/step "
             "| (policy) | steering std |") in md
     assert "learned needs fewer steps than previous" in md
+
+
+def test_navigation_more_goals_with_more_hits_names_the_hits_beside_the_goals():
+    rows = _nav_rows({"previous": 0, "learned": 4}, {"previous": 135, "learned": 85})
+    for r in rows:  # previous gets stuck in 10 of 12 episodes, learned never
+        if r["method"] == "previous" and (2 * int(r["track"][1:]) + r["spawn"]) < 10:
+            r["goal_reached"] = False
+    (t,) = verdict_tables(rows, NAV, {"train": [], "test": [f"M{i}" for i in range(6)]})
+    v = t["verdict"]
+    assert v.startswith("learned completes more goals than previous (12/12 vs 2/12, p = ")
+    assert "; though hit-free 0/12 vs 12/12, hit steps 4.50 vs 0.00 per episode, p = " in v
+    assert "better" not in v
