@@ -192,7 +192,7 @@ def test_an_mppi_summary_shows_samples_and_compares_steps(tmp_path):
                              "policy_time_ms_mean": 0.1, "hit_steps": 0})
     md = write_verdict({"runs": rows}, problem, tmp_path, figure=False).read_text()
     assert "## test, 200 samples" in md and "cap" not in md
-    assert ("| method | goals | hit-free | hit steps | samples per step | steps | ms/step "
+    assert ("| method | goals | hit-free | hit steps | samples per step | steps | step ms "
             "| (policy) | steering std |") in md
     assert "learned needs fewer steps than previous" in md
 

@@ -384,6 +384,11 @@ def _md(text: str) -> str:
     return str(text).replace("|", "\\|")
 
 
+#: what the tables' time column is (the time a deployment pays per step)
+STEP_MS_NOTE = ("step ms: the controller's whole step (observation, warm start, query, solve), "
+                "as a deployed WarmStartedMPC pays it; (policy): its warm start's share")
+
+
 def _num(v: float, digits: int = 1) -> str:
     return f"{v:.{digits}f}" if isinstance(v, (int, float)) and math.isfinite(v) else "n/a"
 
@@ -399,7 +404,7 @@ def _method_rows(t: Mapping, spec) -> tuple[list[str], list[list[str]]]:
     head.append(f"{_effort_name(spec)} per step")
     if effort != _effort_name(spec):
         head.append(effort)
-    head += ["ms/step", "(policy)"]
+    head += ["step ms", "(policy)"]  # the controller's whole step, its policy share
     if spec.quality:
         head.append(spec.quality_label or spec.quality)
     cells = []
@@ -471,6 +476,7 @@ def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
                        f"pairs, when >= {MIN_PAIRS}):\n\n")
             buf.append(_md_table(*_ratio_rows(t, spec)))
         buf.append("\n")
+    buf.append(f"{STEP_MS_NOTE}\n")
     return "".join(buf)
 
 
@@ -487,6 +493,7 @@ def _console_table(tables: Sequence[Mapping], spec) -> str:
                 lines.append("  " + " ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}"
                                              for i, (c, w) in enumerate(zip(row, widths))))
         lines.append(f"  verdict: {t['verdict']}")
+    lines.append(STEP_MS_NOTE)
     return "\n".join(lines)
 
 
