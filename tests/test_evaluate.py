@@ -174,3 +174,25 @@ def test_the_python_api_works_from_any_directory(tmp_path):
                          timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     assert 1 <= int(res.stdout.strip().splitlines()[-1]) <= 100
+
+
+def test_every_job_warms_up_untimed_before_its_timed_episodes(tmp_path, monkeypatch):
+    """Compilation is never charged to the first method: each job drives a few untimed
+    steps first, and the timed episodes' records are what they are without it."""
+    import torchrl_warmstart.evaluate as ev
+    from torchrl_warmstart.problems.runner import run_episode
+
+    calls = []
+
+    def counting(*args, **kw):
+        calls.append(kw.get("max_steps"))
+        return run_episode(*args, **kw)
+
+    monkeypatch.setattr(ev, "run_episode", counting)
+    summary = evaluate(_cfg(methods=["zeros", "previous"], seeds=[0], max_steps=20), tmp_path / "a")
+    assert calls == [ev.WARMUP_STEPS, 20, ev.WARMUP_STEPS, 20]
+    monkeypatch.setattr(ev, "WARMUP_STEPS", 0)
+    cold = evaluate(_cfg(methods=["zeros", "previous"], seeds=[0], max_steps=20), tmp_path / "b")
+    for a, b in zip(summary["runs"], cold["runs"]):
+        assert (a["method"], a["n_evals_mean"], a["xte_abs_mean"]) == \
+            (b["method"], b["n_evals_mean"], b["xte_abs_mean"])

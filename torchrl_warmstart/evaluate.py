@@ -173,6 +173,10 @@ def _read_records(path: Path) -> dict[str, np.ndarray]:
     return {k: data[:, i] for i, k in enumerate(header)}
 
 
+#: untimed steps each evaluation job drives before its first timed episode
+WARMUP_STEPS = 3
+
+
 def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
          learned, out: Path, key: str, digest: str = "") -> list[tuple[dict, Episode, int]]:
     solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_solver_overrides(
@@ -186,6 +190,7 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
         policy = make_warmstart(method, solver.horizon, policy=learned,
                                 control_dim=env.action_spec.shape[-1])
     results = []
+    warmed = False
     for start in range(problem.num_starts(scene)):
         stem = episode_stem(problem, method, cap, seed, start)
         base = out / problem.records_dir / scene_id(scene_name) / stem
@@ -202,6 +207,12 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
                 continue
         meta = {"track": scene_name, "method": method, "cap": int(cap), "seed": int(seed),
                 **problem.episode_meta(start)}
+        if not warmed and WARMUP_STEPS > 0:
+            # a few untimed steps first: the first solve of a process compiles kernels (move
+            # blocking's wrapper, numba's dispatch), which would be charged to whichever
+            # method runs first; the episode below is re-seeded, so its records are the same
+            run_episode(problem, env, policy, int(seed), start=start, max_steps=WARMUP_STEPS)
+            warmed = True
         ep = run_episode(problem, env, policy, int(seed), start=start, max_steps=c.get("max_steps"),
                          progress_bar=bool(c.get("progress_bar", True)),
                          desc=f"{scene_name} {method} cap{cap} s{seed}", meta=meta)
