@@ -85,6 +85,16 @@ class BicyclePlant(EnvBase):
     """
 
     batch_locked = True
+    #: per-step episode state (plain Python / numpy values): assigned without
+    #: ``nn.Module.__setattr__``'s checks, which cost more than a plant step
+    _episode_attrs = frozenset({"_state", "_last_u", "_steps", "_frame", "_segment", "_s",
+                                "_progress", "_obs", "_goal_dist", "_n_hits", "_pinned", "track"})
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in self._episode_attrs:
+            object.__setattr__(self, name, value)
+        else:
+            super().__setattr__(name, value)
 
     def __init__(self, params: BicycleParams = BicycleParams(), steer_max: float = 1.2,
                  throttle_max: float = 5.0, seed: int | None = None,
