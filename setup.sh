@@ -19,9 +19,9 @@ if ! .venv/bin/python -m torchrl_warmstart.tracks download >/dev/null 2>&1; then
     .venv/bin/python -m torchrl_warmstart.tracks download \
       --url "file://$(cd ../shared/tracks/f1tenth && pwd)/{track}_centerline.csv"
   else
-    echo "warning: could not download the race tracks (offline?); see README 'Tracks'" >&2
+    echo "warning: could not download the race tracks (offline?); see docs/guide.md "Tracks"" >&2
   fi
 fi
 echo "setup done (.venv ready, tracks installed). Next, for example:"
-echo "  .venv/bin/python -m torchrl_warmstart.train +exp=smoke      # the whole pipeline, a few minutes"
+echo "  .venv/bin/python -m torchrl_warmstart.train +exp=smoke      # the whole pipeline on generated tracks"
 echo "  .venv/bin/python -m torchrl_warmstart.train --help          # what it does, examples, options"

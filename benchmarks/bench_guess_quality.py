@@ -139,7 +139,7 @@ def nav_main(a: argparse.Namespace) -> None:
         policies[name] = NumpyWarmStart(load_policy(resolve_checkpoint(path)))
     samples = sample_states(c)
     ratios, floor = nav_guess_profile(c, samples, policies)
-    out = {"domain": "nav", "split": a.split, "maps": list(c["anytime"]["tracks"]),
+    out = {"domain": "nav", "split": a.split, "maps": list(c["anytime"].get("scenes") or c["anytime"]["tracks"]),
            "states": len(samples), "methods": {}}
     print(f"MPPI navigation, {a.split} maps, {len(samples)} states: median cost / floor")
     for m, r in ratios.items():

@@ -7,8 +7,8 @@ defaults:
   - override hydra/help: evaluate
   - _self_
 
-scenes: null                   # scene names; null: the env group's test scenes
-tracks: null                   # alias of scenes (tracks=[Zandvoort,Nuerburgring])
+scenes: null                   # scene names (scenes=[Nuerburgring]); null: the env group's test scenes
+tracks: null                   # deprecated name of scenes (still accepted, with a warning)
 methods: ${warmstart.methods}  # or an explicit list: methods=[zeros,learned]
 caps: [100, 200]
 seeds: [0, 1, 2]

@@ -13,7 +13,8 @@ fast_inference: true           # run a learned policy through its numpy twin
 seed: 0                        # plant noise of the laps (and torch)
 
 # (a) closed loop: full laps from rest of every method at every cap, on these tracks
-tracks: [Nuerburgring, BrandsHatch, Melbourne]
+scenes: [Nuerburgring, BrandsHatch, Melbourne]
+tracks: null                   # deprecated name of scenes (still accepted, with a warning)
 caps: [1, 5, 10, 25, 50, 100, 200]
 max_steps: null                # hard stop per lap (null: the env's own truncation)
 
@@ -24,7 +25,8 @@ reference_cap: 100
 
 # (b) open loop: best cost after k evaluations / a reference cost, on fixed states
 anytime:
-  tracks: ${env.test_tracks}   # states are drawn from these (zero-shot) tracks
+  scenes: ${env.test_tracks}   # states are drawn from these (zero-shot) tracks
+  tracks: null                 # deprecated name of anytime.scenes
   states_per_track: 20
   drive_steps: 1500            # a previous-solution MPC drives this far from rest ...
   sample_cap: 100              # ... at this cap, and the states are drawn from its steps

@@ -31,8 +31,8 @@ def test_frontier_command_writes_consistent_tables(tmp_path):
                            make_policy(25, 25, torch.tensor([1.2, 5.0]), hidden=(16, 16)))
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "torchrl_warmstart.frontier", "warmstart=all",
-           f"warmstart.checkpoint={ckpt}", "tracks=[generated_0]", f"caps=[{','.join(map(str, CAPS))}]",
-           "max_steps=30", "reference_cap=20", "anytime.tracks=[generated_1]",
+           f"warmstart.checkpoint={ckpt}", "scenes=[generated_0]", f"caps=[{','.join(map(str, CAPS))}]",
+           "max_steps=30", "reference_cap=20", "anytime.scenes=[generated_1]",
            "anytime.states_per_track=3", "anytime.drive_steps=60", "anytime.skip=10",
            f"anytime.evals=[{','.join(map(str, EVALS))}]", "anytime.reference_cap=60",
            "progress_bar=false", f"output_dir={out}", f"hydra.run.dir={tmp_path / 'hydra'}"]

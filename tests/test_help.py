@@ -65,7 +65,7 @@ def test_evaluate_help_output_starts_with_the_description_and_an_example():
     assert "python -m torchrl_warmstart.evaluate warmstart=all" in out.stdout
     groups = out.stdout.split("== Config groups", 1)[1].split("== Config (", 1)[0]
     assert "ablation" not in groups and "budget" not in groups
-    assert "tracks:" in out.stdout.split("== Config (", 1)[1]  # the config follows
+    assert "scenes:" in out.stdout.split("== Config (", 1)[1]  # the config follows
 
 
 class _Parsed(Exception):

@@ -86,7 +86,7 @@ def test_resume_with_a_changed_config_is_refused_and_fork_starts_a_new_run(smoke
     with pytest.raises(ConfigError, match=r"\['collector.total_frames', 'loss.lambda_'\]"):
         run_training(_cfg(tmp, *changed), run_dir)
     assert (run_dir / "config.yaml").read_text() == config_before  # nothing relabelled
-    res = run_training(_cfg(tmp, *changed, "fork=true", "eval.zero_shot_tracks=[]",
+    res = run_training(_cfg(tmp, *changed, "fork=true", "eval.zero_shot_scenes=[]",
                             "eval.baselines=[]"), run_dir)
     fork = Path(res["run_dir"])
     assert fork != run_dir and fork.name.startswith(run_dir.name + "-fork-")
@@ -118,7 +118,7 @@ def test_wrong_config_key_fails_at_startup_naming_it(tmp_path):
     ("collector.frames_per_batch=0", "collector.frames_per_batch"),
     ("buffer.batch_size=0", "buffer.batch_size"),
     ("+collector.framez=5", "unknown config key 'collector.framez'"),
-    ("eval.zero_shot_tracks=[Monza]", "Monza"),
+    ("eval.zero_shot_scenes=[Monza]", "Monza"),
     ("eval.baselines=[zeross]", "zeross"),
     ("eval.caps=60", "must be a list"),
     ("eval.caps=[0]", "eval.caps|caps="),

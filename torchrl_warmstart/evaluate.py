@@ -19,6 +19,11 @@ Writes into the output directory:
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help answers before the heavy imports (no torch for the help)
+    from torchrl_warmstart.cli import exit_if_help
+
+    exit_if_help("evaluate")
+
 import json
 import logging
 from pathlib import Path
@@ -77,17 +82,15 @@ def _positive_ints(values: Any, key: str, example: str = "[100]") -> list[int]:
 
 
 def scene_names(c: Mapping, problem: Problem) -> list[str]:
-    """The evaluation's scenes: ``scenes``, else ``tracks`` (its alias), else the env group's
-    test scenes.
+    """The evaluation's scenes: ``scenes`` (``tracks``: its deprecated name), else the env
+    group's test scenes.
 
     Raises:
         ConfigError: both keys set differently, a string instead of a list, or an empty list.
     """
-    scenes, tracks = c.get("scenes"), c.get("tracks")
-    if scenes is not None and tracks is not None and list(scenes) != list(tracks):
-        raise ConfigError(f"scenes={list(scenes)} and its alias tracks={list(tracks)} differ; "
-                          "set one of them")
-    key, names = ("scenes", scenes) if scenes is not None else ("tracks", tracks)
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    key, names = "scenes", resolve_scene_alias(dict(c), "scenes", "tracks")
     if names is None:
         return problem.scene_names("test")
     if isinstance(names, str):
@@ -221,7 +224,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     """Runs every episode of the evaluation config and writes records, summary and figures.
 
     Args:
-        cfg: ``env``, ``solver``, ``scenes`` (scene names; ``tracks`` is its alias; unset:
+        cfg: ``env``, ``solver``, ``scenes`` (scene names; ``tracks``: deprecated; unset:
             the env group's test scenes), ``methods``, ``caps``,
             ``seeds``, ``checkpoint``, ``max_steps``, ``n_jobs``, ``progress_bar``,
             ``save_records``, ``fast_inference``.
@@ -242,7 +245,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     Examples:
         >>> from torchrl_warmstart.config import load_group
         >>> cfg = {"env": load_group("env", "f1tenth"), "solver": load_group("solver", "cobyla"),
-        ...        "tracks": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
+        ...        "scenes": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
         ...        "max_steps": 5, "progress_bar": False}
         >>> evaluate(cfg, "/tmp/eval_doc")["aggregate"][0]["n_evals_mean"] <= 20
         True
@@ -254,6 +257,9 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     from torchrl_warmstart.config.checks import EVALUATE_KEYS, check_known_keys
 
     check_known_keys(c, EVALUATE_KEYS, "evaluate")
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    resolve_scene_alias(c, "scenes", "tracks")  # the deprecated name, with a warning
     out = Path(output_dir)
     problem = problem or make_problem(c["env"], c["solver"])
     scenes, caps, seeds, learned = validate_evaluation(c, problem)

@@ -4,11 +4,11 @@ Two measurements, one per question:
 
 - **Closed loop** (does a start buy the same laps for less time?): full laps of every
   warm start at a ladder of evaluation caps (default 1, 5, 10, 25, 50, 100, 200) on
-  ``tracks``; per (method, cap), the mean time per step (solver + policy inference),
+  ``scenes``; per (method, cap), the mean time per step (solver + policy inference),
   the mean |xte|, the laps completed and the evaluations per solve.
 - **Open loop anytime profile** (how fast does a start approach the answer?): a fixed,
   seeded set of states sampled from a previous-solution MPC drive of each
-  ``anytime.tracks`` track (zero-shot by default); for every state and start, the best
+  ``anytime.scenes`` track (zero-shot by default); for every state and start, the best
   cost after ``k`` evaluations (``k`` in ``anytime.evals``) divided by a reference cost,
   in the style of More and Wild's data profiles. The reference is the best of a long
   expert solve (``anytime.reference_cap`` evaluations from zeros, no early stop) and of
@@ -39,6 +39,11 @@ Examples:
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help answers before the heavy imports (no torch for the help)
+    from torchrl_warmstart.cli import exit_if_help
+
+    exit_if_help("frontier")
+
 import csv
 import json
 import logging
@@ -66,7 +71,7 @@ from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
 
-__all__ = ["closed_loop_ladder", "sample_states", "anytime_profile", "speedup_at_equal_quality",
+__all__ = ["closed_loop_ladder", "sample_states", "resolve_scene_keys", "anytime_profile", "speedup_at_equal_quality",
            "validate_frontier", "run_frontier", "main", "CLOSED_LOOP_FIELDS", "ANYTIME_FIELDS"]
 
 log = get_logger(__name__)
@@ -105,13 +110,14 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
     """Full laps of every (track, method, cap); returns ``(per_lap_rows, per_method_cap_rows)``.
 
     Args:
-        c: the resolved ``frontier`` config (``env``, ``solver``, ``tracks``, ``caps``,
+        c: the resolved ``frontier`` config (``env``, ``solver``, ``scenes``, ``caps``,
             ``seed``, ``max_steps``).
         policies: warm starts by method name.
         bar: an optional tqdm bar advanced once per lap.
     """
+    c = resolve_scene_keys(c)
     problem = make_problem(c["env"], c["solver"])
-    tracks = problem.load_scenes(list(c["tracks"]))
+    tracks = problem.load_scenes(list(c["scenes"]))
     seed = int(c["seed"])
     laps = []
     for track in tracks:
@@ -181,19 +187,20 @@ def speedup_at_equal_quality(table: Sequence[Mapping], baseline: str, candidate:
 def sample_states(c: Mapping, bar=None) -> list[tuple[TensorDictBase, PathTrackingQuery]]:
     """The fixed, seeded states of the anytime profile, with the TensorDict each start reads.
 
-    On each ``anytime.tracks`` track, a previous-solution MPC (cap ``anytime.sample_cap``)
+    On each ``anytime.scenes`` track, a previous-solution MPC (cap ``anytime.sample_cap``)
     drives ``anytime.drive_steps`` steps from rest (or until it leaves the track); then
     ``anytime.states_per_track`` of the visited steps (after the first ``anytime.skip``)
     are drawn without replacement with ``anytime.seed``. Each sample keeps the observation
     and the previous solution at that step, so every warm start, the learned one included,
     sees exactly what it would see in closed loop.
     """
+    c = resolve_scene_keys(c)
     a = c["anytime"]
     problem = make_problem(c["env"], c["solver"])
     rng = np.random.default_rng(int(a["seed"]))
     prev = make_warmstart("previous")
     samples = []
-    for track in problem.load_scenes(list(a["tracks"])):
+    for track in problem.load_scenes(list(a["scenes"])):
         solver = problem.make_solver(budget=int(a["sample_cap"]))
         env = problem.make_env([track], seed=int(a["seed"]), solver=solver)
         env.set_seed(int(a["seed"]))
@@ -271,21 +278,41 @@ def _write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> No
     atomic_write(path, w)
 
 
+def resolve_scene_keys(c: Mapping[str, Any]) -> dict:
+    """A copy of ``c`` with the deprecated ``tracks`` / ``anytime.tracks`` moved into
+    ``scenes`` / ``anytime.scenes`` (one warning line each).
+
+    Examples:
+        >>> resolve_scene_keys({"tracks": ["IMS"], "anytime": {"scenes": ["IMS"]}})["scenes"]
+        ['IMS']
+    """
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    c = dict(c)
+    resolve_scene_alias(c, "scenes", "tracks")
+    if isinstance(c.get("anytime"), Mapping):
+        c["anytime"] = dict(c["anytime"])
+        resolve_scene_alias(c["anytime"], "scenes", "tracks", where="anytime.")
+    return c
+
+
 def validate_frontier(c: Mapping[str, Any]) -> None:
     """Checks a frontier config before the first lap; raises :class:`ConfigError`.
 
     Unknown top-level keys, the methods, caps and checkpoint (its problem and its fit to
     the env, as :func:`~torchrl_warmstart.evaluate.validate_evaluation` checks them for
     ``evaluate``), ``candidate`` / ``baseline`` (warm-start names), ``reference_cap`` (one
-    of ``caps``) and the anytime profile's tracks, budgets and counts.
+    of ``caps``) and the anytime profile's scenes, budgets and counts; the deprecated ``tracks`` keys are
+    moved to ``scenes`` (:func:`resolve_scene_keys`).
     """
     from torchrl_warmstart.config.checks import FRONTIER_KEYS, check_known_keys
     from torchrl_warmstart.evaluate import validate_evaluation
     from torchrl_warmstart.config.warmstarts import WARMSTARTS
 
     check_known_keys(c, FRONTIER_KEYS, "frontier")
+    c = resolve_scene_keys(c)
     problem = make_problem(c["env"], c["solver"])
-    validate_evaluation({"tracks": c["tracks"], "methods": c["methods"], "caps": c["caps"],
+    validate_evaluation({"scenes": c["scenes"], "methods": c["methods"], "caps": c["caps"],
                          "seeds": [c["seed"]], "checkpoint": c.get("checkpoint"),
                          "max_steps": c.get("max_steps")}, problem)
     for key in ("candidate", "baseline"):
@@ -297,7 +324,7 @@ def validate_frontier(c: Mapping[str, Any]) -> None:
                           "headline compares the baseline at that cap; add it to caps or pick "
                           "one of them")
     a = c["anytime"]
-    problem.load_scenes(list(a["tracks"]))
+    problem.load_scenes(list(a["scenes"]))
     evals = [int(k) for k in a["evals"]]
     if not evals or min(evals) < 1:
         raise ConfigError(f"anytime.evals={evals}: give at least one budget, each >= 1")
@@ -321,6 +348,7 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     out = Path(output_dir)
+    c = resolve_scene_keys(c)
     validate_frontier(c)
     from torchrl_warmstart.config.checks import check_output_location
 
@@ -331,8 +359,8 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     policies = _policies(c)
     torch.manual_seed(int(c["seed"]))
     a = c["anytime"]
-    n_jobs = (len(c["tracks"]) * len(policies) * len(caps) + len(a["tracks"])
-              + len(a["tracks"]) * int(a["states_per_track"]))
+    n_jobs = (len(c["scenes"]) * len(policies) * len(caps) + len(a["scenes"])
+              + len(a["scenes"]) * int(a["states_per_track"]))
     bar = tqdm(total=n_jobs, desc="frontier", disable=not c.get("progress_bar", True))
     laps, table = closed_loop_ladder(c, policies, bar=bar)
     samples = sample_states(c, bar=bar)

@@ -18,6 +18,11 @@ Example:
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help answers before the heavy imports (no torch for the help)
+    from torchrl_warmstart.cli import exit_if_help
+
+    exit_if_help("reproduce")
+
 import json
 import logging
 import subprocess

@@ -14,6 +14,11 @@ checkpoint.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help answers before the heavy imports (no torch for the help)
+    from torchrl_warmstart.cli import exit_if_help
+
+    exit_if_help("train")
+
 import json
 import logging
 import math
@@ -118,7 +123,13 @@ def validate_config(c: dict) -> Problem:
         raise ConfigError(f"data.executor: {err}") from err
     # the evaluation after training: every scene, method and budget must exist before the work
     ev = c["eval"]
-    for k in ("tracks", "zero_shot_tracks", "baselines"):
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    for key, split in (("scenes", "train"), ("zero_shot_scenes", "test")):
+        # eval.tracks / eval.zero_shot_tracks: the deprecated names, with a warning
+        names = resolve_scene_alias(ev, key, key.replace("scenes", "tracks"), where="eval.")
+        ev[key] = problem.scene_names(split) if names is None else names
+    for k in ("scenes", "zero_shot_scenes", "baselines"):
         if isinstance(ev.get(k), str):
             raise ConfigError(f"eval.{k}={ev[k]!r} must be a list, e.g. eval.{k}=[{ev[k]}]")
     for b in ev.get("baselines") or []:
@@ -126,7 +137,7 @@ def validate_config(c: dict) -> Problem:
             raise ConfigError(f"eval.baselines: unknown baseline {b!r}; choose from "
                               f"{[w for w in WARMSTARTS if w != 'learned']}")
     try:
-        validate_evaluation({"tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
+        validate_evaluation({"scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                              "methods": list(ev.get("baselines") or []) or ["zeros"],
                              "caps": ev["caps"], "seeds": ev["seeds"],
                              "max_steps": ev.get("max_steps")}, problem)
@@ -352,14 +363,14 @@ def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
         else ab["name"] in _BASELINE_ABLATIONS
     baselines = list(ev.get("baselines") or []) if with_baselines else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
-                "tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
+                "scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                 "methods": ["learned", *baselines], "caps": list(ev["caps"]),
                 "seeds": list(ev["seeds"]), "checkpoint": str(run_dir / "policy.pt"),
                 "max_steps": ev.get("max_steps"), "n_jobs": 1,
                 "progress_bar": bool(c["progress_bar"]), "save_records": True, "verdict": False}
     summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
     for a in summary["aggregate"]:
-        split = "train" if a["track"] in ev["tracks"] else "zero_shot"
+        split = "train" if a["track"] in ev["scenes"] else "zero_shot"
         prefix = f"eval/{split}/{a['track']}/{a['method']}/cap{a['cap']}"
         log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, 0)
     return summary

@@ -17,7 +17,7 @@ collector:
   critic_warmup_frames: 1000
   max_episode_steps: 300   # 30 s at dt 0.1
 eval:
-  tracks: ${env.train_maps}
-  zero_shot_tracks: ${env.test_maps}
+  scenes: ${env.train_maps}
+  zero_shot_scenes: ${env.test_maps}
   caps: [200]              # MPPI samples per iteration K
   max_steps: null

@@ -34,7 +34,7 @@ collector:
 buffer:
   batch_size: 64
 eval:
-  tracks: ${env.train_maps}
-  zero_shot_tracks: ${env.test_maps}
+  scenes: ${env.train_maps}
+  zero_shot_scenes: ${env.test_maps}
   caps: [64]
   max_steps: 200           # 20 s: zeros needs ~14 s from rest

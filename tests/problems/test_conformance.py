@@ -114,5 +114,5 @@ def test_smoke_training_end_to_end(name, tmp_path):
     assert result["bc"]["train/bc_val_loss"] < result["bc"]["train/bc_val_loss_initial"]
     assert result["rl"]["frames"] >= int(cfg.collector.total_frames)
     assert {a["method"] for a in result["eval"]} == {"learned", *cfg.eval.baselines}
-    scenes = set(cfg.eval.tracks) | set(cfg.eval.zero_shot_tracks)
+    scenes = set(cfg.eval.scenes) | set(cfg.eval.zero_shot_scenes)
     assert {a["track"] for a in result["eval"]} == scenes

@@ -42,7 +42,7 @@ EVALUATE_KEYS = ("env", "solver", "warmstart", "scenes", "tracks", "methods", "c
                  "progress_bar", "save_records", "output_dir", "overwrite", "verdict")
 #: the top-level keys of ``conf/frontier.yaml``
 FRONTIER_KEYS = ("env", "solver", "warmstart", "methods", "checkpoint", "fast_inference",
-                 "seed", "tracks", "caps", "max_steps", "candidate", "baseline",
+                 "seed", "scenes", "tracks", "caps", "max_steps", "candidate", "baseline",
                  "reference_cap", "anytime", "threads", "progress_bar", "output_dir")
 
 

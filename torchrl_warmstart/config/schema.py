@@ -215,8 +215,12 @@ class AblationConfig:
 class EvalConfig:
     """Evaluation after training: full episodes with the learned warm start (and baselines)."""
 
-    tracks: Any = "${env.train_tracks}"
-    zero_shot_tracks: Any = "${env.test_tracks}"
+    #: training / zero-shot scene names (null: the problem's own train / test scenes)
+    scenes: Any = None
+    zero_shot_scenes: Any = None
+    #: deprecated names of ``scenes`` / ``zero_shot_scenes`` (still accepted, with a warning)
+    tracks: Any = None
+    zero_shot_tracks: Any = None
     caps: Any = field(default_factory=lambda: [100])
     #: plant-noise seeds of the evaluation episodes: the run seed
     seeds: Any = field(default_factory=lambda: ["${seed}"])

@@ -157,6 +157,9 @@ def cli_errors(main: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(main)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
+        from torchrl_warmstart.infra.logging import route_to_log_file
+
+        route_to_log_file()  # TorchRL's and matplotlib's INFO lines: the log file, not stdout
         try:
             return main(*args, **kwargs)
         except (ConfigError, RunLockedError, OSError) as err:

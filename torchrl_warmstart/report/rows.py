@@ -42,7 +42,8 @@ def run_splits(domain: str, configs: Iterable[dict] = ()) -> tuple[list[str], li
     name them, else the domain's defaults in ``conf/env``."""
     for c in configs:
         ev = c.get("eval") or {}
-        tr, te = ev.get("tracks"), ev.get("zero_shot_tracks")
+        tr = ev.get("scenes") or ev.get("tracks")  # "tracks": runs before scenes=
+        te = ev.get("zero_shot_scenes") or ev.get("zero_shot_tracks")
         if isinstance(tr, list) and isinstance(te, list):
             return [str(t) for t in tr], [str(t) for t in te]
     cls = get_problem_class(domain)

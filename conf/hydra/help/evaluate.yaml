@@ -8,13 +8,13 @@ header: |
   output_dir; rerunning into the same output_dir skips the finished episodes.
 
   Examples:
-    python -m torchrl_warmstart.evaluate warmstart=all warmstart.checkpoint=pretrained:f1_cobyla "tracks=[Nuerburgring]" "caps=[100]" "seeds=[0]"
-    python -m torchrl_warmstart.evaluate "tracks=[Zandvoort,Sochi]" "caps=[100,200]"    # zeros vs previous
-    python -m torchrl_warmstart.evaluate env=nav solver=mppi warmstart=all warmstart.checkpoint=pretrained:nav_mppi "tracks=[curved_103]" "caps=[200]"
+    python -m torchrl_warmstart.evaluate warmstart=all warmstart.checkpoint=pretrained:f1_cobyla "scenes=[Nuerburgring]" "caps=[100]" "seeds=[0]"
+    python -m torchrl_warmstart.evaluate "scenes=[Zandvoort,Sochi]" "caps=[100,200]"    # zeros vs previous
+    python -m torchrl_warmstart.evaluate env=nav solver=mppi warmstart=all warmstart.checkpoint=pretrained:nav_mppi "scenes=[curved_103]" "caps=[200]"
 footer: |
   Scene names: python -m torchrl_warmstart.tracks list (race tracks), conf/env/nav.yaml
   (maps). Shipped policies: python -m torchrl_warmstart.learning.pretrained list.
-  Hydra's own flags: --hydra-help.
+  Hydra's own flags: --hydra-help. More: README.md "Try the shipped policy".
 template: |
   ${hydra.help.header}
   == Config groups (group=option) ==

@@ -9,9 +9,9 @@ header: |
 
   Examples:
     python -m torchrl_warmstart.frontier warmstart=all warmstart.checkpoint=pretrained:f1_cobyla
-    python -m torchrl_warmstart.frontier "tracks=[Nuerburgring]" "caps=[10,100]" anytime.states_per_track=5   # zeros vs previous, quick
+    python -m torchrl_warmstart.frontier "scenes=[Nuerburgring]" "caps=[10,100]" anytime.states_per_track=5   # zeros vs previous, quick
 footer: |
-  Hydra's own flags: --hydra-help. README.md: "The effort-quality frontier".
+  Hydra's own flags: --hydra-help. More: docs/guide.md "The effort-quality frontier".
 template: |
   ${hydra.help.header}
   == Config groups (group=option) ==

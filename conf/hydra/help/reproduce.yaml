@@ -9,14 +9,14 @@ header: |
 
   Examples:
     python -m torchrl_warmstart.reproduce dry_run=true            # list the jobs, run nothing
-    python -m torchrl_warmstart.reproduce                         # default budget (~70 min on 2 cores)
+    python -m torchrl_warmstart.reproduce                         # the default budget
     python -m torchrl_warmstart.reproduce "domains=[f1_cobyla]" "seeds=[0]" n_jobs=1
 footer: |
-  Hydra's own flags: --hydra-help. README.md: "Reproducing the paper".
+  Hydra's own flags: --hydra-help. More: docs/guide.md "Reproducing the paper".
 template: |
   ${hydra.help.header}
   == Config groups (group=option) ==
-  budget      how big: default (full laps, 2 h or less on 2 cores), full (the paper's scale)
+  budget      how big: default (full laps, sized for a 2-core CPU), full (the paper's scale)
 
   == Config (override any key: key=value) ==
   $CONFIG

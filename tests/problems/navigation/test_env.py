@@ -316,7 +316,7 @@ def test_experiment_configs_compose(exp):
     c = OmegaConf.to_container(cfg, resolve=True)
     assert c["exp_name"] == exp and c["env"]["name"] == "navigation"
     assert c["solver"]["name"] == "mppi" and c["expert"]["name"] == "mppi"
-    assert c["eval"]["tracks"] == c["env"]["train_maps"]
+    assert c["eval"]["scenes"] == c["env"]["train_maps"]
     make_mppi_solver(c["solver"], c["env"])
     make_mppi_expert(c["solver"], c["env"], c["expert"])
     make_maps(list(c["env"]["train_maps"]) + list(c["env"]["test_maps"]), c["env"])

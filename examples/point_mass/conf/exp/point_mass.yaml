@@ -26,6 +26,6 @@ collector:
 buffer:
   batch_size: 64
 eval:
-  tracks: ${env.train_scenes}
-  zero_shot_tracks: ${env.test_scenes}
+  scenes: ${env.train_scenes}
+  zero_shot_scenes: ${env.test_scenes}
   caps: [40]

@@ -439,7 +439,9 @@ def get_map(name: str, split: str | None = None, root: str | os.PathLike | None 
         if cand.is_file():
             return load_map(cand)
     have = list_maps(split, root)
+    from torchrl_warmstart.infra.errors import did_you_mean
+
     raise MapNotFoundError(
-        f"map {name!r} not found (searched {', '.join(searched)}). Available: "
+        f"map {name!r} not found{did_you_mean(name, have)} (searched {', '.join(searched)}). Available: "
         f"{', '.join(have) if have else 'none'}. To fix: {_FIX_REGEN}, or pass the path to "
         "load_map().")

@@ -94,6 +94,15 @@ def find_track_file(name: str, track_dir: str | os.PathLike | None = None) -> Tr
            "env.track_dir) at a directory holding <Name>_centerline.csv")
     if name not in TRACK_SHA256:
         fix += f"; known tracks are {', '.join(F1TENTH_TRACKS)} and the generated ones in assets/tracks"
+    from torchrl_warmstart.infra.errors import did_you_mean
+
+    known = list(F1TENTH_TRACKS) + sorted(p.name.removesuffix("_centerline.csv")
+                                          for p in assets_track_dir().glob("*_centerline.csv"))
+    hint = did_you_mean(name, known)
+    if hint:  # a misspelt name: say so first, the download is not the fix
+        raise TrackNotFoundError(f"track {name!r} not found{hint} (known tracks: "
+                                 f"{', '.join(F1TENTH_TRACKS)} and the generated ones in "
+                                 "assets/tracks)")
     raise TrackNotFoundError(
         f"track {name!r} not found. Searched: " + "; ".join(searched) + f". To fix: {fix}.")
 

@@ -1,0 +1,223 @@
+"""The command line: every command, a fast ``--help`` and the deprecated key names.
+
+``python -m torchrl_warmstart`` prints :data:`COMMANDS`. The Hydra entry points call
+:func:`exit_if_help` before their heavy imports, so ``--help`` composes the config and
+prints it without importing torch or TorchRL (well under 2 s). Scene lists are named
+``scenes`` everywhere; the older ``tracks`` keys still work through
+:func:`resolve_scene_alias`, with a one-line deprecation message.
+
+Examples:
+    >>> [name for name, _, _ in COMMANDS][:3]
+    ['train', 'evaluate', 'frontier']
+    >>> c = {"scenes": None, "tracks": ["Zandvoort"]}
+    >>> resolve_scene_alias(c, "scenes", "tracks", warn=False)
+    ['Zandvoort']
+    >>> c["scenes"], "tracks" in c
+    (['Zandvoort'], False)
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, MutableMapping, Sequence
+
+from torchrl_warmstart.infra.logging import get_logger
+
+__all__ = ["COMMANDS", "HYDRA_COMMANDS", "wants_help", "exit_if_help", "resolve_scene_alias",
+           "commands_text", "main"]
+
+log = get_logger(__name__)
+
+#: (name, module, what it does): every command, in the order a newcomer needs them
+COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("train", "torchrl_warmstart.train",
+     "expert data, behaviour cloning, fine-tuning, evaluation and verdict (+exp=f1_cobyla)"),
+    ("evaluate", "torchrl_warmstart.evaluate",
+     "episodes of each warm start at each budget and seed, and a verdict"),
+    ("frontier", "torchrl_warmstart.frontier", "effort against quality at caps 1-200"),
+    ("reproduce", "torchrl_warmstart.reproduce", "the whole experiment grid and its report"),
+    ("report", "torchrl_warmstart.report", "tables, paired tests and figures from finished runs"),
+    ("export", "torchrl_warmstart.export", "a policy as ONNX / TorchScript for deployment"),
+    ("calibrate", "torchrl_warmstart.calibrate", "the stop rule's thresholds from the expert"),
+    ("tracks", "torchrl_warmstart.tracks", "download, list or generate race tracks"),
+    ("maps", "torchrl_warmstart.maps", "generate, list or show navigation maps"),
+    ("pretrained", "torchrl_warmstart.learning.pretrained", "list or publish shipped policies"),
+)
+
+#: Hydra entry point -> its primary config (``conf/<name>.yaml``)
+HYDRA_COMMANDS = {"train": "train", "evaluate": "evaluate", "frontier": "frontier",
+                  "reproduce": "reproduce"}
+
+_HELP_FLAGS = ("--help", "-h")
+
+#: deprecated keys already warned about in this process (one line each)
+_WARNED: set[str] = set()
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """Whether ``argv`` asks for the application's help (``--help`` / ``-h``).
+
+    Examples:
+        >>> wants_help(["+exp=smoke", "--help"]), wants_help(["--hydra-help"])
+        (True, False)
+    """
+    return any(a in _HELP_FLAGS for a in argv)
+
+
+def exit_if_help(name: str, argv: Sequence[str] | None = None) -> None:
+    """Prints ``name``'s Hydra help and exits, if ``argv`` asks for it; else returns.
+
+    The help is Hydra's own (``conf/hydra/help/<name>.yaml`` with the composed config,
+    overrides such as ``+exp=f1_cobyla`` applied), composed by a stand-in task function
+    so that the entry point's torch imports never run.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if name not in HYDRA_COMMANDS or not wants_help(argv):
+        return
+    import hydra
+
+    if name == "train":
+        from torchrl_warmstart.config.schema import register_configs
+
+        register_configs()
+
+    from pathlib import Path
+
+    conf = str(Path(__file__).resolve().parents[1] / "conf")  # the entry points' ../conf
+
+    @hydra.main(config_path=conf, config_name=HYDRA_COMMANDS[name], version_base="1.3")
+    def _help(cfg: Any) -> None:  # pragma: no cover - Hydra prints the help and never calls it
+        raise SystemExit(0)
+
+    saved = sys.argv
+    sys.argv = [f"torchrl_warmstart.{name}", *argv]
+    try:
+        _help()
+    finally:
+        sys.argv = saved
+    raise SystemExit(0)
+
+
+def resolve_scene_alias(cfg: MutableMapping, key: str = "scenes", old: str = "tracks",
+                        where: str = "", warn: bool = True) -> Any:
+    """Moves the deprecated ``old`` key's value into ``key`` and returns ``cfg[key]``.
+
+    ``old`` set alone: its value is used, with a one-line deprecation warning; both set
+    to different lists: :class:`~torchrl_warmstart.infra.errors.ConfigError`.
+
+    Examples:
+        >>> resolve_scene_alias({"scenes": ["a"], "tracks": None}, warn=False)
+        ['a']
+        >>> resolve_scene_alias({"scenes": ["a"], "tracks": ["b"]}, warn=False)
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.infra.errors.ConfigError: scenes=['a'] and tracks=['b'] (deprecated: use scenes) differ; set scenes only
+    """
+    from torchrl_warmstart.infra.errors import ConfigError
+
+    new_name, old_name = f"{where}{key}", f"{where}{old}"
+    value, legacy = cfg.get(key), cfg.get(old)
+    if legacy is not None:
+        legacy_list = list(legacy) if not isinstance(legacy, str) else legacy
+        if value is not None and (list(value) if not isinstance(value, str) else value) \
+                != legacy_list:
+            raise ConfigError(f"{new_name}={_show(value)} and {old_name}={_show(legacy)} "
+                              f"(deprecated: use {new_name}) differ; set {new_name} only")
+        if warn and old_name not in _WARNED:
+            _WARNED.add(old_name)
+            log.warning("%s= is deprecated: use %s= (same values)", old_name, new_name)
+        cfg[key] = legacy
+    if old in cfg:
+        del cfg[old]
+    return cfg.get(key)
+
+
+def _show(v: Any) -> str:
+    return repr(v) if isinstance(v, str) else str(list(v))
+
+
+def commands_text() -> str:
+    """What ``python -m torchrl_warmstart`` prints: every command and what it does.
+
+    Examples:
+        >>> "python -m torchrl_warmstart.train" in commands_text()
+        True
+    """
+    width = max(len(m) for _, m, _ in COMMANDS) + len("python -m ")
+    lines = ["torchrl_warmstart: learned warm starts for MPC solvers. Commands "
+             "(each explains itself with --help):", ""]
+    lines += [f"  {'python -m ' + m:<{width}}  {what}" for _, m, what in COMMANDS]
+    lines += ["", "Start here: python -m torchrl_warmstart.train +exp=smoke "
+              "(the whole pipeline on generated tracks); README.md: \"Quick start\"."]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m torchrl_warmstart``: prints the commands (exit status 0)."""
+    print(commands_text())
+    return 0
+
+
+def _run(name: str) -> Any:
+    """Console-script body: the fast help, else the command's own ``main``."""
+    import importlib
+
+    exit_if_help(name)
+    module = dict((n, m) for n, m, _ in COMMANDS)[name]
+    if name == "report":
+        module = "torchrl_warmstart.report.cli"
+    return importlib.import_module(module).main()
+
+
+def train_script() -> Any:
+    """Console script ``torchrl-warmstart-train``."""
+    return _run("train")
+
+
+def evaluate_script() -> Any:
+    """Console script ``torchrl-warmstart-evaluate``."""
+    return _run("evaluate")
+
+
+def frontier_script() -> Any:
+    """Console script ``torchrl-warmstart-frontier``."""
+    return _run("frontier")
+
+
+def reproduce_script() -> Any:
+    """Console script ``torchrl-warmstart-reproduce``."""
+    return _run("reproduce")
+
+
+def report_script() -> Any:
+    """Console script ``torchrl-warmstart-report``."""
+    return _run("report")
+
+
+def export_script() -> Any:
+    """Console script ``torchrl-warmstart-export``."""
+    return _run("export")
+
+
+def calibrate_script() -> Any:
+    """Console script ``torchrl-warmstart-calibrate``."""
+    return _run("calibrate")
+
+
+def tracks_script() -> Any:
+    """Console script ``torchrl-warmstart-tracks``."""
+    return _run("tracks")
+
+
+def maps_script() -> Any:
+    """Console script ``torchrl-warmstart-maps``."""
+    return _run("maps")
+
+
+def pretrained_script() -> Any:
+    """Console script ``torchrl-warmstart-pretrained``."""
+    return _run("pretrained")
+
+
+def commands_script() -> int:
+    """Console script ``torchrl-warmstart``: the commands."""
+    return main()
