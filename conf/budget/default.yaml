@@ -1,4 +1,4 @@
-# The default reproduction budget: fits a 2-core CPU (wall time in the README)
+# The default reproduction budget: fits a 2-core CPU (docs/guide.md "Reproducing the paper")
 name: default
 overrides:
   f1_cobyla: ["eval.caps=[100,200]"]

@@ -48,7 +48,7 @@ class SlurmConfig:
 class DataConfig:
     """Expert data (Algorithm 1), shared by every run with the same data settings (keyed by
     a hash) so that an ablation multirun collects it once; writes are atomic and resumable.
-    Where the shards run does not change their bytes (README "Scale out and deploy")."""
+    Where the shards run does not change their bytes (docs/guide.md "Scale out and deploy")."""
 
     num_pairs: int = 20000
     shard_size: int = 500

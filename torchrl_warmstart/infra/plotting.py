@@ -1,5 +1,7 @@
-"""What every figure shares: the resolution, one colour and one order per warm start,
-reading per-step record CSVs, and writing a figure atomically.
+"""What every figure shares: the resolution, one colour, line style and order per warm
+start (the palette: every figure of the package draws a method with :func:`method_color`
+/ :func:`method_style`), tidy log-axis ticks, reading per-step record CSVs, and writing
+a figure atomically.
 
 matplotlib is imported lazily (Agg backend) by :func:`_plt`; :func:`_save` writes a PNG
 atomically at :data:`DPI` and closes the figure.
@@ -21,18 +23,24 @@ import numpy as np
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 
-__all__ = ["DPI", "METHOD_ORDER", "Records", "RecordSource", "method_color", "read_records"]
+__all__ = ["DPI", "METHOD_ORDER", "Records", "RecordSource", "method_color", "method_style",
+           "log_ticks", "read_records"]
 
 log = get_logger(__name__)
 
 #: Resolution of every figure.
 DPI = 130
 #: Order (and legend order) of the warm starts; others follow alphabetically.
-METHOD_ORDER = ("zeros", "previous", "no_bc", "no_rl", "no_dagger", "full", "learned")
+METHOD_ORDER = ("zeros", "previous", "no_bc", "no_rl", "no_dagger", "self_supervised", "full",
+                "cost", "learned")
+#: the palette: one colour per warm start (the learned start is blue whatever it is called
+#: in an evaluation, ``learned``; a report names it by its ablation)
 _COLORS = {"zeros": "0.45", "previous": "tab:orange", "no_bc": "tab:purple",
-           "no_rl": "tab:green", "no_dagger": "tab:red", "full": "tab:blue",
-           "learned": "tab:blue"}
-_EXTRA_COLORS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "gold", "navy")
+           "no_rl": "tab:green", "no_dagger": "tab:red", "self_supervised": "tab:olive",
+           "full": "tab:blue", "cost": "tab:cyan", "learned": "tab:blue"}
+#: line styles, so that overlapping paths stay apart in print and for colour-blind readers
+_STYLES = {"zeros": ":", "previous": "--", "learned": "-", "full": "-", "cost": "-."}
+_EXTRA_COLORS = ("tab:brown", "tab:pink", "gold", "navy", "teal", "darkred")
 
 Records = Mapping[str, np.ndarray]
 RecordSource = Union[str, os.PathLike, Records]
@@ -76,6 +84,28 @@ def method_color(method: str) -> str:
     if method in _COLORS:
         return _COLORS[method]
     return _EXTRA_COLORS[sum(map(ord, method)) % len(_EXTRA_COLORS)]
+
+
+def method_style(method: str) -> dict:
+    """Colour, line style and draw order of a method's line (:data:`METHOD_ORDER` on top).
+
+    Examples:
+        >>> method_style("previous")["color"], method_style("previous")["linestyle"]
+        ('tab:orange', '--')
+    """
+    return {"color": method_color(method), "linestyle": _STYLES.get(method, "-"),
+            "zorder": 3 + _rank(method)[0] * 0.01}
+
+
+def log_ticks(ax, axis: str = "x") -> None:
+    """Log-axis ticks at 1, 2, 5 x 10^k written as plain numbers, minor labels off: no
+    overlapping ``3x10^-1 4x10^-1`` labels on an axis spanning less than a decade."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    target = ax.xaxis if axis == "x" else ax.yaxis
+    target.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    target.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    target.set_minor_formatter(NullFormatter())
 
 
 def read_records(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -291,11 +291,42 @@ def _scalar_series(run_dir: Path, metric: str) -> np.ndarray:
     return read_dashboard(run_dir / "logs", f"train/{metric}")
 
 
+#: what a failed episode missed, per ``done_column`` (the overview's cross marker)
+_MISSED = {"laps": "lap not completed", "goals": "goal not reached",
+           "upright": "not swung up", "successes": "episode failed"}
+#: the y label of an effort that is not a per-step count
+_EFFORT_LABELS = {"steps": "steps per episode (fewer: sooner at the goal)"}
+
+
+def _effort_label(spec) -> str:
+    """The overview's effort axis: ``"evaluations per step"``, ``"steps per episode ..."``.
+
+    Examples:
+        >>> from types import SimpleNamespace as S
+        >>> _effort_label(S(effort="n_evals_mean", cap_word="evaluation cap"))
+        'evaluations per step'
+        >>> _effort_label(S(effort="steps", cap_word="samples"))
+        'steps per episode (fewer: sooner at the goal)'
+    """
+    if spec.effort == "n_evals_mean":
+        return f"{_effort_name(spec)} per step"
+    return _EFFORT_LABELS.get(spec.effort, spec.effort)
+
+
+def _varying(data: np.ndarray) -> bool:
+    """A training curve worth a panel: finite values that change (MPPI's evaluations per
+    step are its fixed samples: a flat line says nothing)."""
+    v = data[:, 1][np.isfinite(data[:, 1])] if len(data) else data
+    return len(v) > 1 and float(np.ptp(v)) > 1e-9 * max(1.0, float(np.abs(v).max()))
+
+
 def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
                     run_dir: str | os.PathLike | None = None,
                     curves: Sequence[str] = ("bc_val_loss", "reward", "n_evals")) -> Path | None:
-    """Effort per scene per method (one panel per budget; failed episodes hatched) and,
-    when ``run_dir`` holds a training dashboard, its training curves.
+    """Effort and quality per scene per method (two panels per budget: e.g. evaluations per
+    step and mean |xte|; a cross above a bar marks a scene where not every episode
+    succeeded) and, when ``run_dir`` holds a training dashboard, its training curves (a
+    constant curve is left out).
 
     Returns:
         The written PNG, or ``None`` when there is nothing to draw.
@@ -309,43 +340,60 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
     if run_dir is not None:
         for m in curves:
             data = _scalar_series(Path(run_dir), m)
-            if len(data):
+            if len(data) and _varying(data):
                 series[m] = data
-    n = len(caps) + len(series)
+    metrics = [(spec.effort, _effort_label(spec))]
+    if spec.quality and any(r.get(spec.quality) is not None for r in rows):
+        metrics.append((spec.quality, spec.quality_label or spec.quality))
+    n = len(caps) * len(metrics) + len(series)
     plt = _plt()
-    fig, axes = plt.subplots(1, n, figsize=(max(5.0, 4.8 * len(caps)) + 3.4 * len(series), 3.8),
-                             squeeze=False)
+    n_scenes = len({r["track"] for r in rows})
+    cell = max(4.2, 0.45 * n_scenes + 1.8)
+    fig, axes = plt.subplots(1, n, figsize=(cell * len(caps) * len(metrics) + 3.4 * len(series),
+                                            4.0), squeeze=False)
     axes = list(axes[0])
-    effort = _effort_name(spec) if spec.effort == "n_evals_mean" else spec.effort
-    for ax, cap in zip(axes, caps):
+    missed = _MISSED.get(spec.done_column, "episode failed")
+    panels = [(cap, key, label) for cap in caps for key, label in metrics]
+    for ax, (cap, key, label) in zip(axes, panels):
         rs = [r for r in rows if int(r["cap"]) == cap]
         scenes = list(dict.fromkeys(r["track"] for r in rs))
         methods = _order(list(dict.fromkeys(r["method"] for r in rs)))
         width = 0.8 / max(len(methods), 1)
+        any_failed, top = False, 0.0
         for i, m in enumerate(methods):
             xs, ys, failed = [], [], []
             for j, s in enumerate(scenes):
                 mr = [r for r in rs if r["track"] == s and r["method"] == m]
-                vals = [float(r[spec.effort]) for r in mr if r.get(spec.effort) is not None]
+                vals = [float(r[key]) for r in mr if r.get(key) is not None]
                 if not vals:
                     continue
                 xs.append(j + (i - (len(methods) - 1) / 2) * width)
                 ys.append(float(np.mean(vals)))
                 failed.append(not all(_done(r, spec) for r in mr))
-            bars = ax.bar(xs, ys, width=width, color=method_color(m), label=m)
-            for b, f in zip(bars, failed):
-                if f:
-                    b.set_hatch("xx")
-                    b.set_edgecolor("black")
+            ax.bar(xs, ys, width=width, color=method_color(m), label=m)
+            top = max([top, *ys])
+            fx = [x for x, f in zip(xs, failed) if f]
+            fy = [y for y, f in zip(ys, failed) if f]
+            if fx:
+                any_failed = True
+                ax.plot(fx, fy, "x", color="black", ms=7, mew=2, linestyle="none")
+        if any_failed:
+            ax.plot([], [], "x", color="black", ms=7, mew=2, linestyle="none",
+                    label=f"x: {missed}")
+        if top <= 0:  # e.g. no hit steps at all: say so instead of an empty, negative axis
+            ax.set_ylim(0, 1)
+            ax.text(0.5, 0.5, "0 for every method", transform=ax.transAxes, ha="center",
+                    fontsize=8, color="0.35")
+        else:
+            ax.set_ylim(bottom=0)
         ax.set_xticks(range(len(scenes)))
         ax.set_xticklabels(scenes, rotation=45, ha="right", fontsize=7)
-        ax.set_ylabel(f"{effort} per step", fontsize=8)
-        ax.set_title(f"{budget_label(spec, cap)} (hatched: not every {spec.done_column[:-1]} done)",
-                     fontsize=8)
+        ax.set_ylabel(label, fontsize=8)
+        ax.set_title(f"{budget_label(spec, cap)}: {label.split(' (')[0]}", fontsize=8)
         ax.legend(fontsize=7)
         ax.grid(axis="y", alpha=0.3)
-    for ax, (m, data) in zip(axes[len(caps):], series.items()):
-        ax.plot(data[:, 0], data[:, 1], color="tab:blue", lw=1.1)
+    for ax, (m, data) in zip(axes[len(panels):], series.items()):
+        ax.plot(data[:, 0], data[:, 1], color=method_color("learned"), lw=1.1)
         ax.set_title(f"training: {m}", fontsize=9)
         ax.set_xlabel("epoch" if m.startswith("bc_") else "frames", fontsize=8)
         if m.startswith("bc_") and np.all(data[:, 1] > 0):

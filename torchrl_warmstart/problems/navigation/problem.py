@@ -241,6 +241,29 @@ class NavigationProblem(Problem):
     def episode_meta(self, start: int) -> dict:
         return {"spawn": int(start)}
 
+    def episode_figures(self, episodes: Mapping[tuple, Episode], scenes: Mapping[str, Any],
+                        methods: Sequence[str], caps: Sequence[int], seeds: Sequence[int],
+                        out) -> list:
+        """Per map and budget: the map with every method's trajectory from the first spawn
+        and seed, its hit steps marked (``paths_<map>_cap<K>.png``)."""
+        from pathlib import Path
+
+        from torchrl_warmstart.problems.navigation.figures import nav_paths
+
+        written = []
+        seed0 = min(seeds)
+        for name, nav_map in scenes.items():
+            for cap in caps:
+                eps = {m: episodes.get((name, m, int(cap), seed0, 0)) for m in methods}
+                recs = {m: e.records for m, e in eps.items() if e is not None}
+                if not recs:
+                    continue
+                goals = ", ".join(f"{m} {'goal' if eps[m].success else 'no goal'}" for m in recs)
+                written.append(nav_paths(nav_map, recs, Path(out) / f"paths_{name}_cap{cap}.png",
+                                         title=f"{name}, {int(cap)} samples, spawn 0, seed "
+                                               f"{seed0}\n{goals}"))
+        return written
+
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
         hit = r["hit"] > 0.5

@@ -29,7 +29,6 @@ from torchrl_warmstart.infra.io import atomic_write
 
 __all__ = ["plot_lap_profile", "tightest_corners"]
 
-_COLORS = {"zeros": "0.45", "previous": "tab:orange", "learned": "tab:blue"}
 
 
 def tightest_corners(track, n: int = 3, min_gap: float = 0.05) -> list[tuple[float, float]]:
@@ -77,16 +76,20 @@ def plot_lap_profile(track, records: Mapping[str, Mapping[str, np.ndarray]],
             ax.axvspan(100 * where - 1.0, 100 * where + 1.0, color="0.88", lw=0)
         ax1.annotate(f"R {radius:.1f} m", (100 * where, 1.0), xycoords=("data", "axes fraction"),
                      ha="center", va="bottom", fontsize=7, color="0.35")
-    for m, r in records.items():
+    from torchrl_warmstart.infra.plotting import _order, method_style
+
+    for m in _order(records):
+        r = records[m]
         prog = 100 * np.asarray(r["progress"], dtype=float)
-        color = _COLORS.get(m)
+        style = method_style(m)
+        color = style["color"]
         xte = _smooth(np.abs(np.asarray(r["xte"], dtype=float)), window_steps)
         ev = _smooth(np.asarray(r["n_evals"], dtype=float), window_steps)
         label = f"{m} (mean |xte| {np.abs(r['xte']).mean():.3f} m, {np.mean(r['n_evals']):.1f} evals)"
-        ax1.plot(prog, xte, lw=1.0, color=color, label=label + (" failed" if m in failed else ""))
-        ax2.plot(prog, ev, lw=1.0, color=color)
+        ax1.plot(prog, xte, lw=1.0, label=label + (" failed" if m in failed else ""), **style)
+        ax2.plot(prog, ev, lw=1.0, **style)
         if m in failed and len(prog):
-            ax1.plot(prog[-1], xte[-1], "x", ms=9, mew=2, color="red")
+            ax1.plot(prog[-1], xte[-1], "x", ms=9, mew=2, color=color)
     ax1.set_ylabel("|xte| (m), moving mean")
     ax1.set_yscale("log")
     ax1.legend(fontsize=7, loc="upper left")

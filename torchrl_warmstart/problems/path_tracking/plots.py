@@ -31,18 +31,26 @@ def track_borders(track: Track) -> tuple[np.ndarray, np.ndarray]:
 
 def plot_paths(track: Track, paths: Mapping[str, np.ndarray], path: str | os.PathLike,
                title: str = "", failed: Sequence[str] = ()) -> Path:
-    """Saves a PNG of driven paths (``{label: (T, 2)}``) over the centerline and borders."""
+    """Saves a PNG of driven paths (``{label: (T, 2)}``) over the centerline and borders.
+
+    Each method keeps its colour and line style of every other figure
+    (:func:`~torchrl_warmstart.infra.plotting.method_style`); a failed lap ends in a cross.
+    """
+    from torchrl_warmstart.infra.plotting import _order, method_style
+
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
     left, right = track_borders(track)
     for b in (left, right):
         ax.plot(*np.vstack([b, b[:1]]).T, color="0.55", lw=0.8)
-    ax.plot(*np.vstack([track.xy, track.xy[:1]]).T, "--", color="0.3", lw=0.8, label="centerline")
-    for label, xy in paths.items():
+    ax.plot(*np.vstack([track.xy, track.xy[:1]]).T, "-", color="0.8", lw=0.6, label="centerline")
+    for label in _order(paths):
+        xy = paths[label]
         suffix = " (failed)" if label in failed else ""
-        ax.plot(xy[:, 0], xy[:, 1], lw=1.2, label=f"{label}{suffix}")
+        style = method_style(label)
+        ax.plot(xy[:, 0], xy[:, 1], lw=1.4, label=f"{label}{suffix}", **style)
         if label in failed and len(xy):
-            ax.plot(xy[-1, 0], xy[-1, 1], "x", ms=10, mew=2, color="red")
+            ax.plot(xy[-1, 0], xy[-1, 1], "x", ms=10, mew=2.5, color=style["color"], zorder=5)
     ax.plot(*track.xy[0], "o", color="k", label="start")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -57,12 +65,21 @@ def plot_paths(track: Track, paths: Mapping[str, np.ndarray], path: str | os.Pat
 
 def plot_eval_histogram(evals: Mapping[str, np.ndarray], path: str | os.PathLike,
                         cap: int, title: str = "") -> Path:
-    """Saves a PNG histogram of cost evaluations per solve for each warm start."""
+    """Saves a PNG histogram of cost evaluations per solve for each warm start: outlines
+    (no filled bars hiding each other), each method's mean as a dashed line."""
+    from torchrl_warmstart.infra.plotting import _order, method_style
+
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
     bins = np.linspace(0, cap, min(cap, 50) + 1)
-    for label, n in evals.items():
-        ax.hist(n, bins=bins, alpha=0.55, label=f"{label} (mean {np.mean(n):.1f})")
+    for label in _order(evals):
+        n = np.asarray(evals[label], dtype=float)
+        if not len(n):
+            continue
+        style = method_style(label)
+        ax.hist(n, bins=bins, histtype="step", lw=1.6, color=style["color"],
+                linestyle=style["linestyle"], label=f"{label} (mean {np.mean(n):.1f})")
+        ax.axvline(float(np.mean(n)), color=style["color"], lw=1.0, ls="--")
     ax.set_xlabel("cost evaluations per solve")
     ax.set_ylabel("solves")
     ax.set_title(title or f"evaluations per solve, cap {cap}")

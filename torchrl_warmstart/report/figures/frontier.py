@@ -22,7 +22,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from torchrl_warmstart.infra.plotting import _order, _plt, _save, method_color
+from torchrl_warmstart.infra.plotting import _order, _plt, _save, log_ticks, method_color
 
 __all__ = ["frontier_figure"]
 
@@ -70,6 +70,7 @@ def frontier_figure(table: Sequence[Mapping], ratios: Mapping[str, np.ndarray],
     axes[3].set(xscale="log", xlabel="cost evaluations k", ylabel="share of states",
                 title="data profile: best <= (1 + tau) reference", ylim=(-0.02, 1.02))
     for ax in axes:
+        log_ticks(ax, "x")  # plain 0.2 / 0.5 / 1 labels, never overlapping
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
     if headline and headline.get("speedup") is not None:

@@ -38,8 +38,8 @@ def draw_map(ax, nav_map: NavMap) -> None:
     for poly in nav_map.obstacles:
         ax.add_patch(Polygon(poly, closed=True, fc="tab:red", ec="darkred", alpha=0.75, lw=0.8))
     for i, (x, y, yaw) in enumerate(nav_map.spawns):
-        ax.plot(x, y, "o", color="tab:blue", ms=5)
-        ax.arrow(x, y, 2.0 * np.cos(yaw), 2.0 * np.sin(yaw), head_width=0.6, color="tab:blue",
+        ax.plot(x, y, "o", color="k", ms=5)  # black: blue is the learned start's colour
+        ax.arrow(x, y, 2.0 * np.cos(yaw), 2.0 * np.sin(yaw), head_width=0.6, color="k",
                  length_includes_head=True, label="spawns" if i == 0 else None)
     ax.add_patch(Circle(nav_map.goal_center, nav_map.goal_radius, fc="tab:green", alpha=0.35,
                         ec="darkgreen", label="goal"))
