@@ -1,9 +1,13 @@
 """The README stays true: its numbers agree with the configs, its commands name modules,
-experiments and config options that exist, its links resolve, and it uses no words that
-only the developers know. Fast: it reads files, it runs nothing."""
+experiments and config options that exist, its links resolve, it uses no words that only
+the developers know; its Python examples print what it says they print; every pointer of
+a help text or setup.sh names a section that exists; every time quoted in the README, a
+help text or setup.sh was measured (docs/results/timings.json); the guide's export lines
+are what ``export`` prints."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import re
 from pathlib import Path
 
@@ -14,7 +18,9 @@ REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text(encoding="utf-8")
 FLAT = " ".join(README.split())  # phrases may wrap across lines
 GUIDE = REPO / "docs" / "guide.md"
-DOCS = [README] + ([GUIDE.read_text(encoding="utf-8")] if GUIDE.is_file() else [])
+GLOSSARY = (REPO / "docs" / "glossary.md").read_text(encoding="utf-8")
+DOCS = [README, GLOSSARY] + ([GUIDE.read_text(encoding="utf-8")] if GUIDE.is_file() else [])
+FLAT_GLOSSARY = " ".join(GLOSSARY.split())
 CONF = REPO / "conf"
 
 #: pages other contributors add; the README links them before they land
@@ -56,6 +62,7 @@ def test_no_words_only_the_developers_know():
 
 def test_the_scenes_and_the_expert_named_match_the_configs():
     env = _conf("env", "f1tenth.yaml")
+    FLAT = FLAT_GLOSSARY  # noqa: N806 - the glossary left the README for docs/glossary.md
     assert ", ".join(env.train_tracks[:-1]) + " and " + env.train_tracks[-1] in FLAT
     assert "(" + ", ".join(env.test_tracks) + ")" in FLAT
     nav = _conf("env", "nav.yaml")
@@ -78,7 +85,7 @@ def test_every_experiment_and_config_option_named_exists():
                      *CONF.parent.glob(f"examples/*/conf/exp/{exp}.yaml")]
             assert any(f.is_file() for f in found), f"+exp={exp} does not exist"
         for group in ("env", "solver", "expert", "ablation", "warmstart", "budget", "solver/stop"):
-            for opt in set(re.findall(rf"(?<![\w./]){re.escape(group)}=([a-z_0-9]+)", text)):
+            for opt in set(re.findall(rf"(?<![\w./(]){re.escape(group)}=([a-z_0-9]+)", text)):
                 assert (CONF / group / f"{opt}.yaml").is_file(), f"{group}={opt} does not exist"
 
 
@@ -88,7 +95,8 @@ def test_every_module_named_exists():
             assert importlib.util.find_spec(mod.rstrip(".")) is not None, f"no module {mod}"
 
 
-@pytest.mark.parametrize("page", ["README.md", "docs/guide.md", "docs/results/2026-12-16.md"])
+@pytest.mark.parametrize("page", ["README.md", "docs/guide.md", "docs/glossary.md",
+                                  "docs/results/2026-12-16.md", "docs/results/2026-12-17_readme.md"])
 def test_local_links_resolve(page):
     path = REPO / page
     if not path.is_file():
@@ -108,3 +116,165 @@ def test_the_steering_bound_named_matches_the_config():
     for text in DOCS:
         for found in re.findall(r"steer in\s+\[-([0-9.]+), ([0-9.]+)\] rad", text):
             assert float(found[0]) == float(found[1]) == steer_max, (found, steer_max)
+
+
+# ----------------------------------------------------------------------------- a front page
+def test_the_readme_is_a_front_page():
+    assert len(README.splitlines()) <= 150, "the README is the front page: move details to docs/"
+    assert re.search(r"!\[[^\]]+\]\((docs/assets/[\w.-]+\.png)\)", README), "one figure"
+    fig = re.search(r"!\[[^\]]+\]\((docs/assets/[\w.-]+\.png)\)", README).group(1)
+    assert (REPO / fig).is_file(), fig
+    head = README.split("## Quick start", 1)[0]
+    assert "| start |" in head and "ms per step" in head  # the one results table, up front
+    assert not re.search(r"\b20\d\d-\d\d-\d\d\b", README.replace("2026-12-17_", "")), \
+        "dated measurements belong in docs/results"
+    assert "WarmStartedMPC" in README and "pretrained:f1_cobyla" in README
+
+
+def _python_blocks_and_outputs(text: str) -> tuple[str, str]:
+    """The README's Python blocks (one script, in order) and the output blocks that follow
+    "It prints" / "It adds" (concatenated)."""
+    code = re.findall(r"```python\n(.*?)```", text, re.S)
+    outputs = re.findall(r"It (?:prints|adds)[^\n]*:\n+```\n(.*?)```", text, re.S)
+    return "\n".join(code), "".join(outputs)
+
+
+def test_the_python_examples_print_what_the_readme_says(tmp_path, f1tenth_dir):
+    """Runs every Python block of the README as one script (the second continues the
+    first) and compares the printed lines with the README's, to the digit."""
+    import subprocess
+    import sys
+
+    code, expected = _python_blocks_and_outputs(README)
+    assert code and expected.count("\n") >= 3
+    script = tmp_path / "readme_example.py"
+    script.write_text(code)
+    env = dict(__import__("os").environ, PYTHONPATH=str(REPO),
+               TORCHRL_WARMSTART_TRACKS=str(f1tenth_dir))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         cwd=tmp_path, env=env, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout == expected, f"the README says\n{expected}\nthe examples print\n{out.stdout}"
+
+
+# ----------------------------------------------------------------------------- pointers
+#: "README.md: \"Quick start\"", "docs/guide.md \"Training\"", "README 'Tracks'"
+_POINTER = re.compile(r"(README(?:\.md)?|docs/[\w/.-]+\.md)[:,]?\s+(?:section\s+)?"
+                      r"\\?[\"'\u201c]([^\"'\u201d\\\n]{2,60})\\?[\"'\u201d]")
+
+
+def _pointer_sources() -> list[Path]:
+    return sorted([*(CONF / "hydra").rglob("*.yaml"), *CONF.rglob("*.yaml"),
+                   REPO / "setup.sh", *(REPO / "torchrl_warmstart").rglob("*.py"),
+                   REPO / "docs" / "config_notes.md"])
+
+
+def _headings(page: Path) -> set[str]:
+    text = page.read_text(encoding="utf-8")
+    text = re.sub(r"```.*?```", "", text, flags=re.S)  # no "# comment" lines of code blocks
+    return {h.strip() for h in re.findall(r"^#{1,6}\s+(.+?)\s*#*$", text, re.M)}
+
+
+def pointers(text: str) -> list[tuple[str, str]]:
+    """``(page, section)`` of every pointer in ``text``."""
+    return [("README.md" if p.startswith("README") else p, sec) for p, sec in _POINTER.findall(text)]
+
+
+def test_the_pointer_pattern_finds_the_old_stale_pointers():
+    old = ("README.md: \"Training\". see README 'Tracks'; README.md: \"Reproducing the paper\"")
+    assert pointers(old) == [("README.md", "Training"), ("README.md", "Tracks"),
+                             ("README.md", "Reproducing the paper")]
+    assert pointers('in python: README.md: \\"Quick start\\".') == [("README.md", "Quick start")]
+
+
+def test_every_help_pointer_names_a_section_that_exists():
+    found = 0
+    for src in _pointer_sources():
+        for page, section in pointers(src.read_text(encoding="utf-8")):
+            target = REPO / page
+            assert target.is_file(), f"{src.relative_to(REPO)} points at {page}, which does not exist"
+            assert section in _headings(target), \
+                f"{src.relative_to(REPO)} points at {page} \"{section}\": no such section"
+            found += 1
+    assert found >= 5  # train, frontier, reproduce, evaluate help, setup.sh, python -m torchrl_warmstart
+
+
+def test_the_help_texts_and_setup_point_somewhere():
+    for name in ("train", "frontier", "reproduce", "evaluate"):
+        assert pointers((CONF / "hydra" / "help" / f"{name}.yaml").read_text()), name
+    assert pointers((REPO / "setup.sh").read_text())
+
+
+# ----------------------------------------------------------------------------- times
+TIMINGS = json.loads((REPO / "docs" / "results" / "timings.json").read_text())
+_TIME = re.compile(r"(?<![\w.])(\d+(?:\.\d+)?)\s?-?\s?(s|sec|seconds?|min|minutes?|h|hours?)\b")
+_VAGUE = re.compile(r"\ba few (?:seconds|minutes|hours)\b|\bseveral minutes\b", re.I)
+_UNIT_S = {"s": 1, "sec": 1, "second": 1, "seconds": 1, "min": 60, "minute": 60,
+           "minutes": 60, "h": 3600, "hour": 3600, "hours": 3600}
+
+
+def quoted_times(text: str) -> list[float]:
+    """Seconds of every duration quoted in ``text`` ("about 1.5 min", "30-second").
+
+    Examples:
+        >>> quoted_times("takes about 1.5 min; the 30-second demo; 0.6 ms per step; 2 h")
+        [90.0, 30.0, 7200.0]
+    """
+    return [float(v) * _UNIT_S[u] for v, u in _TIME.findall(text)]
+
+
+def _time_sources() -> dict[str, str]:
+    out = {"README.md": README, "setup.sh": (REPO / "setup.sh").read_text()}
+    for p in sorted((CONF / "hydra" / "help").glob("*.yaml")):
+        out[str(p.relative_to(REPO))] = p.read_text()
+    return out
+
+
+def test_the_recorded_measurements_are_sane():
+    values = {k: v for k, v in TIMINGS.items() if not k.startswith("_")}
+    assert {"setup_fresh_clone", "main_job_fresh_clone", "first_expert_collection", "smoke",
+            "pretrained_demo"} <= set(values)
+    for k, v in values.items():
+        assert v["seconds"] > 0 and re.fullmatch(r"\d{4}-\d\d-\d\d", v["measured"]), k
+
+
+def test_every_time_quoted_was_measured():
+    """A quoted time must be within a factor 1.5 of a recorded measurement: "13 min" for a
+    71 s collection or "~3 min" for a 40 s smoke run fails, and so does "a few minutes"."""
+    measured = [v["seconds"] for k, v in TIMINGS.items() if not k.startswith("_")]
+    for name, text in _time_sources().items():
+        assert not _VAGUE.search(text), f"{name}: {_VAGUE.search(text).group(0)!r}: measure it or drop it"
+        for t in quoted_times(text):
+            assert any(m / 1.5 <= t <= m * 1.5 for m in measured), \
+                f"{name} quotes {t:g} s, which no measurement in docs/results/timings.json backs"
+
+
+def test_stale_times_would_be_caught():
+    measured = [v["seconds"] for k, v in TIMINGS.items() if not k.startswith("_")]
+    for stale in ("a first collection adds about 13 min", "whole pipeline, ~3 min"):
+        ts = quoted_times(stale)
+        assert ts and not any(m / 1.5 <= ts[0] <= m * 1.5 for m in measured), stale
+
+
+# ----------------------------------------------------------------------------- export
+def _mask(line: str) -> str:
+    line = re.sub(r"\S*policy\.onnx", "<file>", line)
+    return re.sub(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?", "<n>", line)
+
+
+def test_the_guides_export_lines_are_what_export_prints(tmp_path, capsys):
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnxscript")
+    from torchrl_warmstart.export import DEFAULT_ATOL, DEFAULT_RTOL, main
+
+    guide = GUIDE.read_text(encoding="utf-8")
+    block = guide.split("### Export the policy", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
+    command = next(ln for ln in block.splitlines() if "torchrl_warmstart.export" in ln)
+    shown = [ln[2:] for ln in block.splitlines() if ln.startswith("# ")]
+    args = command.split("torchrl_warmstart.export", 1)[1].split()
+    args[args.index("--out") + 1] = str(tmp_path / "policy.onnx")
+    assert main(args) == 0
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert [_mask(x) for x in shown] == [_mask(x) for x in printed], (shown, printed)
+    tol = re.search(r"`--atol` \+ `--rtol` x \|torch\| \(([0-9.e+-]+) \+ ([0-9.e+-]+)", guide)
+    assert tol and float(tol.group(1)) == DEFAULT_ATOL and float(tol.group(2)) == DEFAULT_RTOL

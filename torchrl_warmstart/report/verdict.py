@@ -390,7 +390,6 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
         ax.set_xticklabels(scenes, rotation=45, ha="right", fontsize=7)
         ax.set_ylabel(label, fontsize=8)
         ax.set_title(f"{budget_label(spec, cap)}: {label.split(' (')[0]}", fontsize=8)
-        ax.legend(fontsize=7)
         ax.grid(axis="y", alpha=0.3)
     for ax, (m, data) in zip(axes[len(panels):], series.items()):
         ax.plot(data[:, 0], data[:, 1], color=method_color("learned"), lw=1.1)
@@ -400,8 +399,15 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=7)
-    fig.suptitle(spec.title, fontsize=10)
-    fig.tight_layout()
+    legend: dict = {}  # one legend for every panel, above them: it never hides a bar
+    for ax in axes[:len(panels)]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(lab, h)
+    fig.suptitle(spec.title, fontsize=10, y=0.99)
+    if legend:
+        fig.legend(list(legend.values()), list(legend), loc="upper center", ncol=len(legend),
+                   fontsize=8, frameon=False, bbox_to_anchor=(0.5, 0.94))
+    fig.tight_layout(rect=(0, 0, 1, 0.88))
     return _save(fig, path)
 
 

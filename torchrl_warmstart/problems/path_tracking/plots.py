@@ -30,8 +30,10 @@ def track_borders(track: Track) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_paths(track: Track, paths: Mapping[str, np.ndarray], path: str | os.PathLike,
-               title: str = "", failed: Sequence[str] = ()) -> Path:
-    """Saves a PNG of driven paths (``{label: (T, 2)}``) over the centerline and borders.
+               title: str = "", failed: Sequence[str] = (), zoom_m: float = 6.0) -> Path:
+    """Saves a PNG of driven paths (``{label: (T, 2)}``) over the centerline and borders:
+    the whole track, and a zoom on its tightest corner where the paths part (on the whole
+    track they lie within centimetres of each other).
 
     Each method keeps its colour and line style of every other figure
     (:func:`~torchrl_warmstart.infra.plotting.method_style`); a failed lap ends in a cross.
@@ -39,24 +41,34 @@ def plot_paths(track: Track, paths: Mapping[str, np.ndarray], path: str | os.Pat
     from torchrl_warmstart.infra.plotting import _order, method_style
 
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    fig, (ax, az) = plt.subplots(1, 2, figsize=(13, 6.5), dpi=110,
+                                 gridspec_kw={"width_ratios": [1.25, 1]})
     left, right = track_borders(track)
-    for b in (left, right):
-        ax.plot(*np.vstack([b, b[:1]]).T, color="0.55", lw=0.8)
-    ax.plot(*np.vstack([track.xy, track.xy[:1]]).T, "-", color="0.8", lw=0.6, label="centerline")
-    for label in _order(paths):
-        xy = paths[label]
-        suffix = " (failed)" if label in failed else ""
-        style = method_style(label)
-        ax.plot(xy[:, 0], xy[:, 1], lw=1.4, label=f"{label}{suffix}", **style)
-        if label in failed and len(xy):
-            ax.plot(xy[-1, 0], xy[-1, 1], "x", ms=10, mew=2.5, color=style["color"], zorder=5)
-    ax.plot(*track.xy[0], "o", color="k", label="start")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
+    radius = np.abs(track.curvature_radius())
+    corner = track.xy[int(np.argmin(radius))]
+    for a, lw in ((ax, 1.0), (az, 1.8)):
+        for b in (left, right):
+            a.plot(*np.vstack([b, b[:1]]).T, color="0.55", lw=0.8)
+        a.plot(*np.vstack([track.xy, track.xy[:1]]).T, "-", color="0.8", lw=0.6,
+               label="centerline")
+        for label in _order(paths):
+            xy = paths[label]
+            suffix = " (failed)" if label in failed else ""
+            style = method_style(label)
+            a.plot(xy[:, 0], xy[:, 1], lw=lw, label=f"{label}{suffix}", **style)
+            if label in failed and len(xy):
+                a.plot(xy[-1, 0], xy[-1, 1], "x", ms=10, mew=2.5, color=style["color"], zorder=5)
+        a.plot(*track.xy[0], "o", color="k", label="start")
+        a.set_aspect("equal")
+        a.set_xlabel("x (m)")
+    ax.add_patch(plt.Rectangle(corner - zoom_m, 2 * zoom_m, 2 * zoom_m, fill=False, ec="k",
+                               lw=0.8, ls="--"))
+    az.set_xlim(corner[0] - zoom_m, corner[0] + zoom_m)
+    az.set_ylim(corner[1] - zoom_m, corner[1] + zoom_m)
+    az.set_title(f"tightest corner (R {float(radius.min()):.1f} m, dashed box)", fontsize=9)
     ax.set_ylabel("y (m)")
     ax.set_title(title or track.name)
-    ax.legend(loc="best", fontsize=8)
+    az.legend(loc="best", fontsize=8)
     fig.tight_layout()
     out = atomic_write(path, lambda p: fig.savefig(p, format="png"))
     plt.close(fig)
