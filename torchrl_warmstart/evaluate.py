@@ -247,7 +247,8 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
         >>> cfg = {"env": load_group("env", "f1tenth"), "solver": load_group("solver", "cobyla"),
         ...        "scenes": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
         ...        "max_steps": 5, "progress_bar": False}
-        >>> evaluate(cfg, "/tmp/eval_doc")["aggregate"][0]["n_evals_mean"] <= 20
+        >>> import tempfile
+        >>> evaluate(cfg, tempfile.mkdtemp())["aggregate"][0]["n_evals_mean"] <= 20
         True
     """
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
