@@ -56,7 +56,7 @@ def main() -> None:
         return nav_main(a)
     tracks = "${env.train_tracks}" if a.split == "train" else "${env.test_tracks}"
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        cfg = compose("frontier", overrides=[f"anytime.tracks={tracks}",
+        cfg = compose("frontier", overrides=[f"anytime.scenes={tracks}",
                                              f"anytime.states_per_track={a.states}",
                                              "progress_bar=false", "output_dir=/tmp",
                                              *a.overrides])
@@ -126,7 +126,7 @@ def nav_main(a: argparse.Namespace) -> None:
 
     maps = "${env.train_maps}" if a.split == "train" else "${env.test_maps}"
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        cfg = compose("frontier", overrides=["env=nav", "solver=mppi", f"anytime.tracks={maps}",
+        cfg = compose("frontier", overrides=["env=nav", "solver=mppi", f"anytime.scenes={maps}",
                                              f"anytime.states_per_track={a.states}",
                                              "anytime.sample_cap=200", "anytime.drive_steps=300",
                                              "anytime.skip=5", "progress_bar=false",
@@ -139,7 +139,7 @@ def nav_main(a: argparse.Namespace) -> None:
         policies[name] = NumpyWarmStart(load_policy(resolve_checkpoint(path)))
     samples = sample_states(c)
     ratios, floor = nav_guess_profile(c, samples, policies)
-    out = {"domain": "nav", "split": a.split, "maps": list(c["anytime"].get("scenes") or c["anytime"]["tracks"]),
+    out = {"domain": "nav", "split": a.split, "maps": list(c["anytime"]["scenes"]),
            "states": len(samples), "methods": {}}
     print(f"MPPI navigation, {a.split} maps, {len(samples)} states: median cost / floor")
     for m, r in ratios.items():

@@ -60,7 +60,7 @@ def test_evaluate_train_evaluation_and_frontier_give_identical_numbers(case):
     in_train = _eval_rows(tmp, "train", env, train_solver, ckpt, ("learned", "previous", "zeros"),
                           problem=train_problem, caps=(CAP + 10, CAP))
     # frontier's closed loop, after a different episode has run in this process
-    fc = {"env": env, "solver": solver, "tracks": [TRACK], "caps": [CAP], "seed": SEED,
+    fc = {"env": env, "solver": solver, "scenes": [TRACK], "caps": [CAP], "seed": SEED,
           "max_steps": STEPS, "methods": list(methods), "checkpoint": ckpt}
     laps, _ = closed_loop_ladder(fc, _policies(fc))
     frontier = {(r["method"], r["cap"]): {k: r[k] for k in KEYS} for r in laps}

@@ -71,7 +71,9 @@ def test_overview_labels_say_what_they_show(problem, figures, tmp_path):
     overview_figure(_rows(problem, {"zeros": False}), spec, tmp_path / "o.png")
     text = _texts(figures[-1])
     assert "steps per step" not in text and "uprigh " not in text and "uprigh done" not in text
-    assert "x: " in text  # the failed episodes' marker is explained, once, in the legend
+    from torchrl_warmstart.report.verdict import _MISSED
+
+    assert _MISSED[spec.done_column] in text  # the failed episodes' cross, in the legend
     for ax in figures[-1].axes:  # no hatched bars (and so no hatched legend swatch)
         assert not any(p.get_hatch() for p in ax.patches)
     if spec.quality:  # quality beside effort

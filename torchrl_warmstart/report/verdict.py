@@ -295,7 +295,7 @@ def _scalar_series(run_dir: Path, metric: str) -> np.ndarray:
 _MISSED = {"laps": "lap not completed", "goals": "goal not reached",
            "upright": "not swung up", "successes": "episode failed"}
 #: the y label of an effort that is not a per-step count
-_EFFORT_LABELS = {"steps": "steps per episode (fewer: sooner at the goal)"}
+_EFFORT_LABELS = {"steps": "steps per episode (fewer: sooner done)"}
 
 
 def _effort_label(spec) -> str:
@@ -306,7 +306,7 @@ def _effort_label(spec) -> str:
         >>> _effort_label(S(effort="n_evals_mean", cap_word="evaluation cap"))
         'evaluations per step'
         >>> _effort_label(S(effort="steps", cap_word="samples"))
-        'steps per episode (fewer: sooner at the goal)'
+        'steps per episode (fewer: sooner done)'
     """
     if spec.effort == "n_evals_mean":
         return f"{_effort_name(spec)} per step"
@@ -379,7 +379,7 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
                 ax.plot(fx, fy, "x", color="black", ms=7, mew=2, linestyle="none")
         if any_failed:
             ax.plot([], [], "x", color="black", ms=7, mew=2, linestyle="none",
-                    label=f"x: {missed}")
+                    label=missed)
         if top <= 0:  # e.g. no hit steps at all: say so instead of an empty, negative axis
             ax.set_ylim(0, 1)
             ax.text(0.5, 0.5, "0 for every method", transform=ax.transAxes, ha="center",
