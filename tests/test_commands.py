@@ -215,3 +215,15 @@ def test_torchrl_and_matplotlib_log_lines_go_to_the_log_file_not_stdout(tmp_path
     assert "LazyTensorStorage" not in captured.out and "fontManager" not in captured.out
     log = (tmp_path / "run.log").read_text()
     assert "LazyTensorStorage" in log and "fontManager" in log
+
+
+def test_a_console_script_runs_its_command_like_python_dash_m(tmp_path):
+    """Hydra finds conf/ only when the module runs as __main__: the console script must do
+    the same (here evaluate, refusing a misspelt scene after composing its config)."""
+    code = ("import sys; from torchrl_warmstart.cli import evaluate_script; "
+            "sys.argv = ['torchrl-warmstart-evaluate', 'scenes=[Nurburgring]', "
+            f"'output_dir={tmp_path / 'o'}']; evaluate_script()")
+    out = _run("-c", code)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "did you mean 'Nuerburgring'?" in out.stderr
+    assert "MissingConfigException" not in out.stderr + out.stdout

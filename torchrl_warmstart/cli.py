@@ -158,14 +158,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(name: str) -> Any:
-    """Console-script body: the fast help, else the command's own ``main``."""
-    import importlib
+    """Console-script body: runs the command's module as ``python -m`` would (Hydra finds
+    its ``conf/`` beside the module file only then; the fast ``--help`` comes with it)."""
+    import runpy
 
-    exit_if_help(name)
     module = dict((n, m) for n, m, _ in COMMANDS)[name]
-    if name == "report":
-        module = "torchrl_warmstart.report.cli"
-    return importlib.import_module(module).main()
+    sys.argv[0] = module
+    return runpy.run_module(module, run_name="__main__", alter_sys=True)
 
 
 def train_script() -> Any:
