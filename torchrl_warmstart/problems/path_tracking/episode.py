@@ -51,7 +51,7 @@ def controller_episode(env, warm_start: Any, max_steps: int | None = None,
         >>> problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
         >>> env = problem.make_env(problem.load_scenes(["generated_0"]), seed=0,
         ...                        solver=problem.make_solver(budget=10))
-        >>> env.set_seed(0)
+        >>> _ = env.set_seed(0)
         >>> ep = controller_episode(env, "previous", max_steps=5)
         >>> ep.steps, bool(ep.records["n_evals"].max() <= 10), ep.truncated
         (5, True, True)
