@@ -42,7 +42,8 @@ from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_w
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
 
-__all__ = ["evaluate", "validate_evaluation", "scene_names", "episode_stem", "main"]
+__all__ = ["evaluate", "validate_evaluation", "scene_names", "episode_stem", "portfolio_note",
+           "main"]
 
 log = get_logger(__name__)
 
@@ -71,6 +72,11 @@ def _positive_ints(values: Any, key: str, example: str = "[100]") -> list[int]:
         out = [int(v) for v in values]
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{key}={values!r} must be a list of integers") from err
+    bad = [v for v in values if isinstance(v, bool) or float(v) != int(v)]
+    if bad:  # int(1.5) == 1: a cap of 1.5 ran as cap 1
+        raise ConfigError(f"{key}={list(values)!r}: {bad} not integers (a {key[:-1]} is a whole "
+                          f"number; {bad[0]!r} would run as {int(bad[0])}); e.g. "
+                          f"{key}={example}")
     if not out:
         raise ConfigError(f"{key} is empty; give at least one value, e.g. {key}={example}")
     return out
@@ -152,6 +158,30 @@ def validate_evaluation(c: Mapping, problem: Problem):
                 f"use a checkpoint trained with env={problem.default_env_group} (this env), or "
                 f"evaluate this one with the env it was trained with")
     return scenes, caps, seeds, learned
+
+
+def portfolio_note(solver_cfg: Mapping[str, Any], methods: list[str]) -> str | None:
+    """The line an evaluation with ``solver.portfolio`` prints and its summary carries.
+
+    A portfolio wraps the solver of every method, so a ``zeros`` row is the best of zeros
+    and the portfolio's other candidates, not the zeros start; without this note the rows
+    read as the plain starts.
+
+    Examples:
+        >>> portfolio_note({"portfolio": ["guess", "previous"]}, ["zeros"])[:44]
+        'solver.portfolio=[guess, previous] applies t'
+        >>> portfolio_note({"portfolio": None}, ["zeros"]) is None
+        True
+    """
+    cands = solver_cfg.get("portfolio")
+    if not cands:
+        return None
+    cands = [str(x) for x in cands]
+    rows = ", ".join(f"{m} = best of {'/'.join(dict.fromkeys([m if x == 'guess' else x for x in cands]))}"
+                     for m in methods)
+    return (f"solver.portfolio=[{', '.join(cands)}] applies to every method's solver: each row "
+            f"is a portfolio start ({rows}), not the plain warm start it is named after; "
+            "drop solver.portfolio for the plain starts")
 
 
 def _write_records(path: Path, episode: Episode, fields) -> None:
@@ -270,6 +300,9 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     from torchrl_warmstart.infra.eval_dirs import claim_output_dir
 
     claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")))
+    portfolio = portfolio_note(problem.solver_cfg, methods)
+    if portfolio:
+        log.warning("%s", portfolio)
     if on_accept is not None:
         on_accept(out)
     log.info("evaluating %d job(s) on %s %s", len(jobs), problem.scene_word + "s",
@@ -297,6 +330,8 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     problem.episode_figures(episodes, scenes, methods, caps, seeds, out)
     summary = {"problem": problem.name, "runs": rows, "aggregate": problem.aggregate(rows),
                "config": c, "meta": run_metadata(c, seed=None)}
+    if portfolio:  # every row's start is a portfolio: say so where the numbers are read
+        summary["notes"] = [portfolio]
     atomic_write(out / "summary.json",
                  lambda p: p.write_text(json.dumps(summary, indent=2, default=str)))
     for a in summary["aggregate"]:

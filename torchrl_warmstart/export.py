@@ -82,7 +82,7 @@ from torchrl_warmstart.problems.registry import get_problem_class
 
 __all__ = ["FORMATS", "INPUT_NAME", "OUTPUT_NAME", "ExportedWarmStart", "export_policy",
            "load_exported", "check_export", "export_check", "export_metadata", "control_names",
-           "DEFAULT_ATOL", "DEFAULT_RTOL", "main"]
+           "DEFAULT_ATOL", "DEFAULT_RTOL", "SUFFIXES", "check_out_suffix", "main"]
 
 log = get_logger(__name__)
 
@@ -361,6 +361,29 @@ def export_check(path: str | os.PathLike, policy: TensorDictModule | WarmStartML
             "worst_fraction": worst, "atol": float(atol), "rtol": float(rtol), "samples": int(n)}
 
 
+#: the file suffixes of each format (an ``--out`` with the other format's suffix is refused)
+SUFFIXES = {"onnx": (".onnx",), "torchscript": (".ts", ".pt", ".pth", ".torchscript", ".jit")}
+
+
+def check_out_suffix(out: str, fmt: str) -> None:
+    """Refuses an ``--out`` whose suffix names the other format (a TorchScript file called
+    ``x.onnx`` fails in onnxruntime, far from the export); raises ``ValueError``.
+
+    Examples:
+        >>> check_out_suffix("policy.ts", "torchscript")
+        >>> check_out_suffix("policy.onnx", "torchscript")
+        Traceback (most recent call last):
+        ...
+        ValueError: --out policy.onnx has the suffix of an onnx file, but --format torchscript ...
+    """
+    suffix = Path(out).suffix.lower()
+    for other, suffixes in SUFFIXES.items():
+        if other != fmt and suffix in suffixes:
+            raise ValueError(f"--out {out} has the suffix of an {other} file, but --format {fmt} "
+                             f"writes {fmt}; pass --format {other}, or name the file "
+                             f"{Path(out).with_suffix(SUFFIXES[fmt][0]).name}")
+
+
 def _check_out(checkpoint: str, out: str, force: bool) -> None:
     """Refuses an ``--out`` that is the checkpoint, exists (without ``--force``) or cannot be
     written; raises ``ValueError`` (printed as one ``error:`` line)."""
@@ -418,6 +441,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.atol == 0 and args.rtol == 0:
         parser.error("--atol and --rtol are both 0: float32 exports never match exactly")
     try:
+        check_out_suffix(args.out, args.format)
         _check_out(args.checkpoint, args.out, args.force)
         policy = load_policy(args.checkpoint)
         out = export_policy(args.checkpoint, args.out, args.format, opset=args.opset,

@@ -25,7 +25,7 @@ from typing import Any, Iterable, Mapping
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import check_output_location
 
-__all__ = ["check_train_values", "check_known_keys", "check_output_location", "check_threads",
+__all__ = ["check_train_values", "check_ablation", "check_known_keys", "check_output_location", "check_threads",
            "positive_int", "nonnegative_float", "probability", "REMOVED_KEYS",
            "EVALUATE_KEYS", "FRONTIER_KEYS"]
 
@@ -97,9 +97,10 @@ def check_train_values(c: Mapping) -> None:
     """Ranges of the generic training values, and the run flags; raises :class:`ConfigError`.
 
     Checked: ``loss.gamma`` in [0, 1), ``loss.tau`` in (0, 1], learning rates > 0,
-    exploration stds >= 0, ``collector.utd_ratio`` > 0, ``threads`` >= 1, the removed
-    ``device`` key, and ``resume=true`` with ``overwrite=true`` (refused: one continues
-    the run, the other deletes it).
+    exploration stds >= 0, ``collector.utd_ratio`` > 0, ``threads`` >= 1,
+    ``data.lock_timeout_s`` >= 0 (or null), the removed ``device`` key, ``resume=true``
+    with ``overwrite=true`` (refused: one continues the run, the other deletes it) and the
+    ablation's loss settings (:func:`check_ablation`).
 
     Examples:
         >>> check_train_values({"loss": {"gamma": 0.9, "tau": 0.005}, "threads": 1})
@@ -125,6 +126,56 @@ def check_train_values(c: Mapping) -> None:
                               f"{_interval(lo, hi, lo_in, hi_in)} ({why})")
     if "threads" in c:
         check_threads(c["threads"])
+    timeout = _get(c, "data.lock_timeout_s")
+    if timeout is not None and _number(c, "data.lock_timeout_s") < 0:  # type: ignore[operator]
+        raise ConfigError(f"data.lock_timeout_s={timeout!r} must be >= 0 seconds (0: refuse at "
+                          "once when another run collects into the same expert data directory) "
+                          "or null (wait as long as it takes)")
+    check_ablation(c)
+
+
+def check_ablation(c: Mapping) -> None:
+    """Refuses loss settings that the ablation would ignore, or that make its name untrue.
+
+    - ``ablation.rl=false`` (``no_rl``) with ``loss.actor_objective=cost``: no fine-tuning
+      runs, so the objective does nothing (the run would be reported as ``no_rl``);
+    - ``ablation=self_supervised`` (no expert labels at all) with ``loss.dagger=true`` or
+      ``ablation.bc=true``: the expert labels it is defined without;
+    - ``loss.cost_transform=ratio`` with fine-tuning: the replay buffer holds no expert cost
+      per state (only DAgger-labelled states are solved by the expert), so the ratio's
+      reference is missing at the first update, after expert data and cloning.
+
+    Examples:
+        >>> check_ablation({"ablation": {"name": "no_rl", "bc": True, "rl": False},
+        ...                 "loss": {"actor_objective": "critic"}})
+        >>> check_ablation({"ablation": {"name": "self_supervised", "bc": False, "rl": True},
+        ...                 "loss": {"actor_objective": "cost", "dagger": True}})
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.infra.errors.ConfigError: ablation=self_supervised uses no expert labels ...
+    """
+    ab, loss = c.get("ablation") or {}, c.get("loss") or {}
+    name = ab.get("name")
+    rl = ab.get("rl", True)
+    if not rl and loss.get("actor_objective", "critic") != "critic":
+        raise ConfigError(f"ablation={name} does no fine-tuning (ablation.rl=false), so "
+                          f"loss.actor_objective={loss['actor_objective']} would change nothing "
+                          "and the run would be reported as behaviour cloning only; drop "
+                          "loss.actor_objective, or use ablation=cost (BC, then fine-tuning on "
+                          "the plan cost)")
+    if name == "self_supervised" and (loss.get("dagger") or ab.get("bc")):
+        what = " and ".join(k for k, on in (("loss.dagger=true", loss.get("dagger")),
+                                            ("ablation.bc=true", ab.get("bc"))) if on)
+        raise ConfigError(f"ablation=self_supervised uses no expert labels at all, but {what} "
+                          "trains on them, so the run would no longer be what its name says; "
+                          "drop the override, or use ablation=cost (BC + the plan cost + "
+                          "DAgger)")
+    if rl and loss.get("actor_objective") == "cost" and loss.get("cost_transform") == "ratio":
+        raise ConfigError("loss.cost_transform=ratio needs the expert's plan cost at every "
+                          "replayed state, which the fine-tuning buffer does not hold (only "
+                          "DAgger-labelled states are solved by the expert), so it would fail "
+                          "at the first update after expert data and cloning; use "
+                          "loss.cost_transform=log (the default)")
 
 
 def check_threads(value: Any) -> int:

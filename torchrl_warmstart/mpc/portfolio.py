@@ -238,8 +238,17 @@ def with_portfolio(solver: Solver, candidates: Sequence[str] | None,
         'PortfolioSolver'
         >>> type(with_portfolio(mppi, None)).__name__
         'MPPISolver'
+        >>> with_portfolio(mppi, None, guard=0.1)
+        Traceback (most recent call last):
+        ...
+        ValueError: solver.portfolio_guard=0.1 is set but solver.portfolio is None: ...
     """
     if candidates is None or (not isinstance(candidates, str) and len(candidates) == 0):
+        if guard is not None:
+            raise ValueError(f"solver.portfolio_guard={guard!r} is set but solver.portfolio is "
+                             f"{candidates!r}: the guard only chooses among a portfolio's "
+                             "candidates, so it would change nothing; set solver.portfolio="
+                             "[guess, previous, zeros] too, or drop solver.portfolio_guard")
         return solver
     if isinstance(candidates, str):
         raise ValueError(f"solver.portfolio={candidates!r} must be a list of candidate names "

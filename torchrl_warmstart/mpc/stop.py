@@ -135,8 +135,8 @@ class Stall:
     window: int
 
     def __post_init__(self) -> None:
-        if self.rel_tol < 0:
-            raise ValueError(f"stall: rel_tol must be >= 0, got {self.rel_tol}")
+        if not self.rel_tol >= 0:  # NaN too: it never stops
+            raise ValueError(f"stall: rel_tol must be a number >= 0, got {self.rel_tol}")
         if int(self.window) != self.window or self.window < 1:
             raise ValueError(f"stall: window must be an integer >= 1, got {self.window}")
         self.window = int(self.window)
@@ -155,7 +155,7 @@ class Stall:
 
 
 def _check_radii(rule: str, rhobeg: float, rhoend: float) -> None:
-    if not 0 < rhoend <= rhobeg:
+    if not 0 < rhoend <= rhobeg < math.inf:
         raise ValueError(f"{rule}: need 0 < rhoend <= rhobeg, got rhobeg={rhobeg}, rhoend={rhoend}")
 
 
@@ -241,7 +241,7 @@ class NearTarget:
     abs_tol: float
 
     def __post_init__(self) -> None:
-        if self.rel_tol < 0 or self.abs_tol < 0:
+        if not (self.rel_tol >= 0 and self.abs_tol >= 0):  # NaN too
             raise ValueError(f"near_target: rel_tol and abs_tol must be >= 0, got {self.rel_tol}, "
                              f"{self.abs_tol}")
         self._limit = -math.inf
@@ -275,11 +275,18 @@ def make_stop_rule(cfg: Mapping[str, Any] | StopRule | None) -> StopRule:
     Unknown keys are ignored when they are documentation (``calibration``, ``note``).
 
     Raises:
-        ValueError: an unknown rule name or a missing / unknown field, naming the allowed ones.
+        ValueError: an unknown rule name or a missing / unknown field, naming the allowed ones;
+            a field that is not a finite number (NaN never or always stops, silently); a
+            negative target (``f_target``, ``threshold``, ``quality_max``, ``cost_max``: never
+            met); a ``rhobeg_by_start`` radius that is not a number >= ``rhoend``.
 
     Examples:
         >>> make_stop_rule({"rule": "quality_below", "threshold": 0.1})
         QualityBelow(threshold=0.1)
+        >>> make_stop_rule({"rule": "cost_below", "f_target": float("nan")})
+        Traceback (most recent call last):
+        ...
+        ValueError: solver.stop.f_target=nan (rule 'cost_below') must be a finite number ...
         >>> make_stop_rule(None)
         NoStop()
     """
@@ -302,12 +309,52 @@ def make_stop_rule(cfg: Mapping[str, Any] | StopRule | None) -> StopRule:
     if unknown or missing:
         raise ValueError(f"solver.stop (rule {name!r}) takes exactly {sorted(fields)}; "
                          f"unknown: {unknown}, missing: {missing}")
-    try:
-        values = {k: float(v) for k, v in c.items()}
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"solver.stop (rule {name!r}): every field must be a number, got "
-                         f"{c}") from err
-    return cls(**values)
+    values = {}
+    for k, v in c.items():
+        try:
+            values[k] = float(v)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"solver.stop.{k}={v!r} (rule {name!r}): every field must be a "
+                             "number") from err
+        if isinstance(v, bool) or not math.isfinite(values[k]):
+            raise ValueError(f"solver.stop.{k}={v!r} (rule {name!r}) must be a finite number "
+                             f"(a NaN or inf {k} stops every solve at once, or none, "
+                             "silently)")
+        if k in _TARGETS and values[k] < 0:
+            raise ValueError(f"solver.stop.{k}={v!r} (rule {name!r}) must be >= 0: costs and "
+                             "plan qualities are >= 0, so a negative target is never met (every "
+                             "solve runs to its cap); for no early stop use solver/stop=converge")
+    rule = cls(**values)
+    _check_rhobeg_by_start(dict(cfg), name)
+    return rule
+
+
+#: the fields of the built-in rules that are targets on a cost or a plan quality (>= 0)
+_TARGETS = ("f_target", "threshold", "quality_max", "cost_max")
+
+
+def _check_rhobeg_by_start(cfg: Mapping[str, Any], name: str) -> None:
+    """``rhobeg_by_start`` (converge): each start's radius a number in [rhoend, inf)."""
+    by_start = cfg.get("rhobeg_by_start")
+    if by_start is None:
+        return
+    if not isinstance(by_start, Mapping):
+        raise ValueError(f"solver.stop.rhobeg_by_start={by_start!r} must map warm-start names "
+                         "to initial trust radii, e.g. {zeros: 0.27, previous: 0.07}")
+    if name != "converge" and by_start:
+        raise ValueError(f"solver.stop.rhobeg_by_start is read by the converge rule only, not "
+                         f"by {name!r}; drop it or use solver/stop=converge")
+    rhoend = float(cfg.get("rhoend", 0.0))
+    for start, v in by_start.items():
+        try:
+            r = float(v)
+        except (TypeError, ValueError):
+            r = math.nan
+        if isinstance(v, bool) or not math.isfinite(r) or r <= 0 or r < rhoend:
+            raise ValueError(f"solver.stop.rhobeg_by_start.{start}={v!r} must be a number >= "
+                             f"solver.stop.rhoend={rhoend:g} (> 0): the initial trust radius of "
+                             f"the {start!r} start, in the solver's scaled units (the radius "
+                             "only shrinks, from rhobeg to rhoend)")
 
 
 def stop_rule_config(rule: StopRule) -> dict:

@@ -60,16 +60,48 @@ def _load(path: str, name: str) -> type[Problem]:
         raise ConfigError(f"env.name={name!r}: a problem path is 'module:Class', e.g. "
                           "env.name=my_pkg.my_module:MyProblem")
     try:
-        cls = getattr(importlib.import_module(module), attr)
+        mod = importlib.import_module(module)
     except ModuleNotFoundError as err:
+        if err.name and not (module == err.name or module.startswith(err.name + ".")):
+            raise ConfigError(f"env.name={name!r}: importing {module!r} failed: it imports "
+                              f"{err.name!r}, which is not installed ({err}); install it") from err
         raise ConfigError(f"env.name={name!r}: cannot import {module!r} ({err}); put its "
                           "directory on PYTHONPATH or install its package") from err
+    except SyntaxError as err:
+        raise ConfigError(f"env.name={name!r}: {module!r} has a SyntaxError ({err.msg}) at "
+                          f"{err.filename}:{err.lineno}; fix the plug-in's source") from err
+    except SystemExit as err:  # a module that exits at import would end the command, rc 0
+        raise ConfigError(f"env.name={name!r}: importing {module!r} called sys.exit({err.code!r}) "
+                          "(a script's top level run at import?); a plug-in module must only "
+                          "define its problem: move that code under "
+                          "`if __name__ == \"__main__\":`") from None
+    except Exception as err:  # noqa: BLE001 - the plug-in's own bug, named in one line
+        raise ConfigError(f"env.name={name!r}: importing {module!r} raised "
+                          f"{_where(err)}; fix the plug-in (run `python -c \"import {module}\"` "
+                          "for its traceback)") from err
+    try:
+        cls = getattr(mod, attr)
     except AttributeError as err:
         raise ConfigError(f"env.name={name!r}: {module!r} has no {attr!r}") from err
     if not (isinstance(cls, type) and issubclass(cls, Problem)):
         raise ConfigError(f"env.name={name!r} is {cls!r}, not a subclass of "
                           "torchrl_warmstart.problems.Problem")
+    abstract = sorted(getattr(cls, "__abstractmethods__", ()) or ())
+    if abstract:
+        raise ConfigError(f"env.name={name!r}: {cls.__name__} is abstract: it does not implement "
+                          f"{abstract} of torchrl_warmstart.problems.Problem "
+                          "(docs/bring_your_own_problem.md)")
     return cls
+
+
+def _where(err: BaseException) -> str:
+    """``Type: message (file:line)`` of an exception, at its innermost frame."""
+    import traceback
+
+    frames = traceback.extract_tb(err.__traceback__)
+    at = f" ({frames[-1].filename}:{frames[-1].lineno})" if frames else ""
+    text = str(err).strip().split("\n")[0][:300]
+    return f"{type(err).__name__}: {text}{at}" if text else f"{type(err).__name__}{at}"
 
 
 def get_problem_class(name: str) -> type[Problem]:
@@ -101,5 +133,20 @@ def problem_of_config(env_cfg: Mapping) -> type[Problem]:
 
 
 def make_problem(env: Mapping, solver: Mapping, expert: Mapping | None = None) -> Problem:
-    """The problem named by ``env.name``, built from the three config groups."""
-    return problem_of_config(env)(env, solver, expert)
+    """The problem named by ``env.name``, built from the three config groups.
+
+    Raises:
+        ConfigError: a bad config (the problem's own check), or a plug-in problem whose
+            module or constructor fails, naming ``env.name`` and where it failed.
+    """
+    cls = problem_of_config(env)
+    try:
+        return cls(env, solver, expert)
+    except ConfigError:
+        raise
+    except Exception as err:  # noqa: BLE001 - a built-in problem's bug keeps its traceback
+        if cls.__module__.startswith("torchrl_warmstart."):
+            raise
+        name = to_dict(env).get("name")
+        raise ConfigError(f"env.name={name!r}: {cls.__name__}(env, solver, expert) raised "
+                          f"{_where(err)}; fix the plug-in's constructor or validate()") from err

@@ -382,6 +382,9 @@ def write_verdict(summary: Mapping[str, Any], problem, out_dir: str | os.PathLik
     tables = verdict_tables(rows, spec, splits)
     out = Path(out_dir)
     md = verdict_markdown(tables, spec)
+    notes = [str(n) for n in summary.get("notes") or []]
+    if notes:  # e.g. a portfolio on every method's solver: the rows are not the plain starts
+        md = "".join(f"> **Note:** {n}\n\n" for n in notes) + md
     fig_path = None
     if figure:
         try:

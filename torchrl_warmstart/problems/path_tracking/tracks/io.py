@@ -7,11 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
 
 __all__ = ["TrackFormatError", "load_track", "save_track", "MIN_TRACK_POINTS",
-           "MAX_GAP_RATIO", "self_intersections", "check_track_geometry", "MAX_COORD_M",
+           "MAX_GAP_RATIO", "self_intersections", "check_track_geometry", "check_not_doubled_back",
+           "MAX_DOUBLED_FRACTION", "MAX_COORD_M",
            "SPACING_RANGE_M", "MIN_LENGTH_M", "MIN_HALF_WIDTH_M", "MAX_HALF_WIDTH_M"]
 
 log = get_logger(__name__)
@@ -39,8 +41,12 @@ MIN_LENGTH_M = 10.0
 MIN_HALF_WIDTH_M, MAX_HALF_WIDTH_M = 0.1, 100.0
 
 
-class TrackFormatError(ValueError):
-    """A track file is malformed; the message names the file, the row and the fix."""
+class TrackFormatError(ConfigError):
+    """A track file is malformed; the message names the file, the row and the fix.
+
+    A :class:`~torchrl_warmstart.infra.errors.ConfigError` (so a ``ValueError``): the
+    entry points print it as one ``error:`` line.
+    """
 
 
 def self_intersections(xy: np.ndarray, limit: int = 5) -> list[tuple[int, int]]:
@@ -141,6 +147,54 @@ def check_track_geometry(data: np.ndarray, where: str | os.PathLike) -> None:
             "car is 0.3 m wide, the shipped tracks 1.1 m); check the width columns and units")
 
 
+#: largest share of waypoints that may lie on another part of the lap (within the track's
+#: half-width, more than :data:`MIN_LENGTH_M` further along it); a there-and-back line has ~1
+MAX_DOUBLED_FRACTION = 0.5
+
+
+def check_not_doubled_back(data: np.ndarray, where: str | os.PathLike) -> None:
+    """Refuses a centerline that runs back over itself (a there-and-back line: no area).
+
+    Such a file loads as a "loop" whose progress and cross-track error are ambiguous along
+    its whole length (the car is on both legs at once). A waypoint counts as doubled when
+    another waypoint more than :data:`MIN_LENGTH_M` away along the lap lies within its
+    half-width; a crossing (a figure eight) or a hairpin doubles only a few.
+
+    Raises:
+        TrackFormatError: more than :data:`MAX_DOUBLED_FRACTION` of the waypoints are doubled.
+
+    Examples:
+        >>> x = np.r_[np.linspace(0, 50, 100, endpoint=False), np.linspace(50, 0, 100, endpoint=False)]
+        >>> line = np.c_[x, np.r_[np.zeros(100), np.full(100, 1e-6)], np.ones(200), np.ones(200)]
+        >>> check_not_doubled_back(line, "line.csv")
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.problems.path_tracking.tracks.io.TrackFormatError: line.csv: the centerline runs back over itself ...
+    """
+    from scipy.spatial import cKDTree
+
+    xy = data[:, :2]
+    seg = np.hypot(*(np.roll(xy, -1, axis=0) - xy).T)
+    s = np.r_[0.0, np.cumsum(seg)[:-1]]
+    lap = float(seg.sum())
+    radius = float(np.median(np.minimum(data[:, 2], data[:, 3])))
+    pairs = cKDTree(xy).query_pairs(radius, output_type="ndarray")
+    if len(pairs) == 0:
+        return
+    d = np.abs(s[pairs[:, 0]] - s[pairs[:, 1]])
+    far = pairs[np.minimum(d, lap - d) > MIN_LENGTH_M]
+    share = len(np.unique(far)) / len(xy)
+    if share > MAX_DOUBLED_FRACTION:
+        area = 0.5 * abs(float(np.dot(xy[:, 0], np.roll(xy[:, 1], -1))
+                               - np.dot(xy[:, 1], np.roll(xy[:, 0], -1))))
+        raise TrackFormatError(
+            f"{where}: the centerline runs back over itself along {share:.0%} of the lap (it "
+            f"encloses {area:.3g} m^2 for a {lap:.0f} m lap: a there-and-back line, not a "
+            "loop), so progress and cross-track error are ambiguous everywhere; a track file "
+            "is one closed loop around the circuit (check for a duplicated, reversed block "
+            "of rows)")
+
+
 def load_track(path: str | os.PathLike, name: str | None = None) -> Track:
     """Loads an F1TENTH centerline CSV (``# x_m, y_m, w_tr_right_m, w_tr_left_m``).
 
@@ -231,6 +285,7 @@ def load_track(path: str | os.PathLike, name: str | None = None) -> Track:
             f"{path}: a {seg[bad]:.2f} m gap between waypoints {bad} and "
             f"{(bad + 1) % len(data)} (median spacing {spacing:.2f} m); {where}. A track file "
             "must describe a closed loop with evenly spaced waypoints")
+    check_not_doubled_back(data, path)
     crossings = self_intersections(data[:, :2])
     if crossings:
         log.warning("track file %s: the centerline crosses itself (segments %s); the "

@@ -1,0 +1,214 @@
+"""Issue 29 items 5, 7 and 8: values that change the result, late failures and tracebacks
+are refused at start-up, before any work, as one ``error:`` line (exit 2) naming the key
+or the file and the fix."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from torchrl_warmstart.config import load_group
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.train import run_training
+
+REPO = Path(__file__).resolve().parents[1]
+CONF = str(REPO / "conf")
+
+
+def _compose(name, *overrides):
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        return compose(name, overrides=list(overrides))
+
+
+def _train_cfg(tmp_path, *overrides):
+    return _compose("train", "+exp=smoke", "progress_bar=false", f"data.dir={tmp_path / 'data'}",
+                    *overrides)
+
+
+def _no_work(tmp_path, run):
+    assert not (tmp_path / "data").exists() and not (run / "run_state.json").exists()
+
+
+def _eval_cfg(**kw):
+    c = {"env": OmegaConf.to_container(load_group("env", "f1tenth")),
+         "solver": OmegaConf.to_container(load_group("solver", "cobyla")),
+         "tracks": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
+         "checkpoint": None, "max_steps": 3, "n_jobs": 1, "progress_bar": False}
+    c.update(kw)
+    return c
+
+
+def _cli(module, *args, cwd=REPO, timeout=300):
+    return subprocess.run([sys.executable, "-m", f"torchrl_warmstart.{module}", *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=timeout,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+
+
+def _one_error_line(res, *needles):
+    """Exit 2, no traceback, one ``error:`` line on stderr containing every needle."""
+    assert res.returncode == 2, (res.returncode, res.stderr[-2000:])
+    assert "Traceback" not in res.stderr, res.stderr[-2000:]
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1, res.stderr[-2000:]
+    for n in needles:
+        assert n in errors[0], (n, errors[0])
+    return errors[0]
+
+
+# ----------------------------------------------------------------------------- item 5: train
+@pytest.mark.parametrize("override, match", [
+    ("solver.stop.f_target=nan", r"solver\.stop\.f_target=nan .*finite"),
+    ("solver.stop.f_target=inf", r"solver\.stop\.f_target=inf .*finite"),
+    ("solver.stop.f_target=-1", r"solver\.stop\.f_target=-1.* must be >= 0"),
+    ("solver/stop=stall solver.stop.rel_tol=nan", r"solver\.stop\.rel_tol=nan"),
+    ("solver/stop=paper solver.stop.threshold=nan", r"solver\.stop\.threshold=nan"),
+    ("data.lock_timeout_s=-5", r"data\.lock_timeout_s=-5(\.0)? must be >= 0"),
+    ("solver.portfolio_guard=0.1", r"portfolio_guard=0\.1 is set but solver\.portfolio"),
+    ("ablation=no_rl loss.actor_objective=cost", r"ablation=no_rl does no fine-tuning"),
+    ("ablation=self_supervised loss.dagger=true", r"self_supervised uses no expert labels.*"
+                                                  r"loss\.dagger=true"),
+    # item 7: refused at start, not after expert data and cloning / the previous lap
+    ("ablation=cost loss.cost_transform=ratio", r"cost_transform=ratio needs the expert's"),
+    ("solver/stop=converge solver.stop.rhobeg_by_start.zeros=-1",
+     r"rhobeg_by_start\.zeros=-1 must be a number >= solver\.stop\.rhoend"),
+    # item 8
+    ("solver/stop=converge solver.stop.rhobeg_by_start.zeros=abc",
+     r"rhobeg_by_start\.zeros='abc'"),
+])
+def test_values_that_change_the_result_are_refused_before_any_work(tmp_path, override, match):
+    run = tmp_path / "run"
+    with pytest.raises(ConfigError, match=match):
+        run_training(_train_cfg(tmp_path, *override.split()), run)
+    _no_work(tmp_path, run)
+
+
+def test_the_shipped_stop_rules_and_ablations_still_pass():
+    from torchrl_warmstart.config.checks import check_ablation
+    from torchrl_warmstart.mpc.stop import make_stop_rule
+
+    for f in sorted((REPO / "conf" / "solver" / "stop").glob("*.yaml")):
+        cfg = OmegaConf.to_container(OmegaConf.load(f))
+        make_stop_rule(cfg)
+    for f in sorted((REPO / "conf" / "ablation").glob("*.yaml")):
+        check_ablation(_compose("train", "+exp=smoke", f"ablation={f.stem}"))
+
+
+# ----------------------------------------------------------------------------- item 5: evaluate
+@pytest.mark.parametrize("caps", [[1.5], [20, 2.5]])
+def test_fractional_caps_are_refused_not_truncated(tmp_path, caps):
+    from torchrl_warmstart.evaluate import evaluate
+
+    with pytest.raises(ConfigError, match=r"caps=.*not integers.*would run as"):
+        evaluate(_eval_cfg(caps=caps), tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_portfolio_on_the_classical_starts_is_said_in_the_summary(tmp_path, caplog):
+    from torchrl_warmstart.evaluate import evaluate
+
+    solver = OmegaConf.to_container(load_group("solver", "cobyla"))
+    solver["portfolio"] = ["guess", "previous"]
+    with caplog.at_level("WARNING"):
+        summary = evaluate(_eval_cfg(solver=solver, max_steps=2), tmp_path / "o")
+    note = "solver.portfolio=[guess, previous] applies to every method's solver"
+    assert note in summary["notes"][0] and "zeros = best of zeros/previous" in summary["notes"][0]
+    assert note in json.loads((tmp_path / "o" / "summary.json").read_text())["notes"][0]
+    assert note in (tmp_path / "o" / "summary.md").read_text()
+    assert note in caplog.text
+    plain = evaluate(_eval_cfg(max_steps=2), tmp_path / "plain")
+    assert "notes" not in plain
+
+
+# ----------------------------------------------------------------------------- item 5: export
+def test_export_refuses_an_out_suffix_of_the_other_format(tmp_path, capsys):
+    import torch
+
+    from torchrl_warmstart.export import main
+    from torchrl_warmstart.learning.checkpoint import save_checkpoint
+    from torchrl_warmstart.learning.policy import make_policy
+
+    ckpt = save_checkpoint(tmp_path / "p.pt", make_policy(25, 25, torch.tensor([1.2, 5.0]),
+                                                          hidden=(8,)))
+    assert main([str(ckpt), "--format", "torchscript", "--out", str(tmp_path / "x.onnx")]) == 2
+    err = capsys.readouterr().err
+    assert "x.onnx" in err and "--format onnx" in err and not (tmp_path / "x.onnx").exists()
+    assert main([str(ckpt), "--out", str(tmp_path / "y.ts")]) == 2
+    assert "--format torchscript" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- item 5: tracks
+def _write_track(path, xy, w=1.1):
+    rows = [f"{x}, {y}, {w}, {w}" for x, y in xy]
+    path.write_text("# x_m, y_m, w_tr_right_m, w_tr_left_m\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def test_a_there_and_back_track_of_zero_area_is_refused(tmp_path):
+    from torchrl_warmstart.problems.path_tracking.tracks.io import TrackFormatError, load_track
+
+    out = np.linspace(0.0, 100.0, 250, endpoint=False)
+    back = np.linspace(100.0, 0.0, 250, endpoint=False)
+    xy = np.c_[np.r_[out, back], np.zeros(500)]
+    xy[250:, 1] += 1e-6  # numerically distinct waypoints, the same line
+    f = _write_track(tmp_path / "line_centerline.csv", xy)
+    with pytest.raises(TrackFormatError, match=r"line_centerline\.csv.*encloses"):
+        load_track(f)
+    assert issubclass(TrackFormatError, ConfigError)  # the CLI prints one line
+    th = np.linspace(0, 2 * np.pi, 400, endpoint=False)  # a long thin oval still loads
+    oval = np.c_[90 * np.cos(th), 6 * np.sin(th)]
+    assert load_track(_write_track(tmp_path / "oval_centerline.csv", oval)).name == "oval"
+
+
+def test_the_shipped_tracks_still_load():
+    from torchrl_warmstart.problems.path_tracking.tracks.io import load_track
+
+    for f in sorted((REPO / "assets" / "tracks").glob("*_centerline.csv")):
+        load_track(f)
+
+
+# ----------------------------------------------------------------------------- plug-ins (5, 8)
+_PLUGINS = {
+    "exits": "import sys\nsys.exit(0)\n",
+    "raises": "raise RuntimeError('boom at import')\n",
+    "syntax": "def broken(:\n",
+    "abstract": "from torchrl_warmstart.problems.base import Problem\n"
+                "class P(Problem):\n    name = 'p'\n",
+    "ctor": "from torchrl_warmstart.problems.path_tracking.problem import PathTrackingProblem\n"
+            "class P(PathTrackingProblem):\n"
+            "    def __init__(self, *a, **k):\n        raise RuntimeError('ctor says no')\n",
+}
+
+
+@pytest.mark.parametrize("kind, match", [
+    ("exits", r"env\.name='plug_exits:P'.*sys\.exit\(0\)"),
+    ("raises", r"env\.name='plug_raises:P'.*RuntimeError: boom at import"),
+    ("syntax", r"env\.name='plug_syntax:P'.*SyntaxError.*plug_syntax\.py"),
+    ("abstract", r"env\.name='plug_abstract:P'.*abstract"),
+    ("ctor", r"env\.name='plug_ctor:P'.*RuntimeError: ctor says no"),
+])
+def test_a_broken_plug_in_is_one_line_naming_env_name(tmp_path, monkeypatch, kind, match):
+    from torchrl_warmstart.problems import make_problem
+
+    (tmp_path / f"plug_{kind}.py").write_text(_PLUGINS[kind])
+    monkeypatch.syspath_prepend(str(tmp_path))
+    env = dict(load_group("env", "f1tenth"), name=f"plug_{kind}:P")
+    with pytest.raises(ConfigError, match=match):
+        make_problem(env, load_group("solver", "cobyla"))
+
+
+def test_a_plug_in_that_exits_at_import_is_an_error_on_the_command_line(tmp_path):
+    (tmp_path / "plug_exits.py").write_text(_PLUGINS["exits"])
+    res = subprocess.run([sys.executable, "-m", "torchrl_warmstart.evaluate",
+                          "env.name=plug_exits:P", "tracks=[generated_0]", "caps=[20]",
+                          "seeds=[0]", "max_steps=2", f"output_dir={tmp_path / 'o'}"],
+                         capture_output=True, text=True, cwd=REPO, timeout=300,
+                         env=dict(os.environ, PYTHONPATH=f"{REPO}{os.pathsep}{tmp_path}"))
+    _one_error_line(res, "env.name='plug_exits:P'", "sys.exit(0)")
+    assert not (tmp_path / "o").exists()
