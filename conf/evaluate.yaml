@@ -31,3 +31,6 @@ hydra:
   job:
     chdir: false
   output_subdir: null          # .hydra/ is written by the command into its output directory
+  callbacks:
+    job_errors:  # a refused job prints its error and the sweep goes on; exit 2 at the end
+      _target_: torchrl_warmstart.infra.cli.MultirunErrors

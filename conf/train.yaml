@@ -38,3 +38,5 @@ hydra:
   callbacks:
     preflight:   # a -m sweep checks every job's run directory before starting any
       _target_: torchrl_warmstart.infra.run_dirs.MultirunPreflight
+    job_errors:  # a refused job prints its error and the sweep goes on; exit 2 at the end
+      _target_: torchrl_warmstart.infra.cli.MultirunErrors

@@ -344,7 +344,8 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
 
 @hydra.main(config_path="../conf", config_name="evaluate", version_base="1.3")
-@cli_errors
+@cli_errors(resume="rerun the same command (same output_dir) to continue: the finished "
+                   "episodes are reused", where=command_output_dir)
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
     from torchrl_warmstart.config.checks import check_threads

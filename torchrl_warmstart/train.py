@@ -432,8 +432,15 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     return result
 
 
+def _run_dir_of(cfg: Any) -> str:
+    from hydra.core.hydra_config import HydraConfig
+
+    return HydraConfig.get().runtime.output_dir
+
+
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
-@cli_errors
+@cli_errors(resume="continue it with the same command and resume=true (from its last "
+                   "checkpoint)", where=_run_dir_of)
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
     from hydra.core.hydra_config import HydraConfig

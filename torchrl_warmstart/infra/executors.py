@@ -92,6 +92,8 @@ def _watch_parent(parent_pid: int, period_s: float) -> None:
 def die_with_parent(parent_pid: int, period_s: float = 0.5) -> None:
     """Makes the calling (worker) process exit when process ``parent_pid`` dies.
 
+    The worker also ignores Ctrl-C (``SIGINT``): the parent gets it and stops the workers.
+
     On Linux the kernel sends ``SIGKILL`` the moment the parent dies
     (``prctl(PR_SET_PDEATHSIG)``), even while the worker is busy in compiled code; on
     every platform a daemon thread also polls ``os.getppid()`` every ``period_s``
@@ -102,6 +104,9 @@ def die_with_parent(parent_pid: int, period_s: float = 0.5) -> None:
         parent_pid: the pid the worker's parent had when it started it.
         period_s: polling period of the watchdog thread.
     """
+    # Ctrl-C reaches the whole process group: the parent handles it (one line, and it
+    # stops the workers); a worker printing its own KeyboardInterrupt traceback would not
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)
@@ -180,10 +185,14 @@ class LocalExecutor(TaskExecutor):
             for fut in done:
                 yield fut.result()
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
+        """Releases the workers; ``kill``: at once, abandoning their tasks (Ctrl-C, an error)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True, kill_workers=False)
+            self._pool.shutdown(wait=not kill, kill_workers=kill)
             self._pool = None
+
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        self.close(kill=exc_type is not None)
 
 
 class RayExecutor(TaskExecutor):

@@ -146,27 +146,71 @@ def report_output_dir(path: str | Path, what: str = "output directory") -> None:
     sys.stdout.flush()
 
 
-def cli_errors(main: Callable[..., Any]) -> Callable[..., Any]:
+def cli_errors(main: Callable[..., Any] | None = None, *,
+               resume: str = "rerun the same command to continue",
+               where: Callable[[Any], str | Path] | None = None) -> Any:
     """Decorates a task function: a refusal becomes ``error: <message>`` and exit status 2.
 
-    :class:`ConfigError` (bad config, existing run), a held run lock, and file-system
-    errors (``OSError``: read-only, full, a file in the way) are printed as one line on
-    stderr, without a traceback; anything else propagates (a bug: the traceback helps).
+    :class:`ConfigError` (bad config, existing run, a damaged checkpoint / track / expert
+    data file), a held run or data lock, and file-system errors (``OSError``: read-only,
+    full, a file in the way) are printed as one line on stderr, without a traceback;
+    anything else propagates (a bug: the traceback helps). In a ``-m`` multirun a refused
+    job prints its line and the sweep goes on (:class:`~torchrl_warmstart.infra.cli.MultirunErrors`
+    exits 2 at its end). Ctrl-C (also when a library's clean-up turned it into another
+    error) prints one line saying how to continue, and exits 130.
+
+    Args:
+        main: the task function (``@cli_errors``), or None (``@cli_errors(resume=...)``).
+        resume: how to continue after Ctrl-C (the end of the interrupted line).
+        where: the directory that keeps the finished work, from the task's config.
     """
-    from torchrl_warmstart.infra.locking import RunLockedError
+    if main is None:
+        return functools.partial(cli_errors, resume=resume, where=where)
+    from torchrl_warmstart.infra.cli import (INTERRUPT_EXIT, interrupt_of, interrupted_line,
+                                             record_job_error)
+    from torchrl_warmstart.infra.locking import DirectoryLockedError, RunLockedError
+    from torchrl_warmstart.learning.finetune_state import FinetuneStateError
+
+    refusals = (ConfigError, RunLockedError, DirectoryLockedError, FinetuneStateError, OSError)
 
     @functools.wraps(main)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
         try:
             return main(*args, **kwargs)
-        except (ConfigError, RunLockedError, OSError) as err:
+        except BaseException as err:  # noqa: BLE001 - sorted below; the rest re-raised
+            if interrupt_of(err) is not None:
+                try:
+                    place = str(Path(where(args[0] if args else None))) if where else None
+                except Exception:  # noqa: BLE001 - the line matters more than the place
+                    place = None
+                sys.stderr.write(f"{interrupted_line(resume, place)}\n")
+                sys.stderr.flush()
+                sys.exit(INTERRUPT_EXIT)
+            if not isinstance(err, refusals):
+                raise
             msg = str(err) if not isinstance(err, OSError) or isinstance(err, FileNotFoundError) \
-                else f"{err.strerror or err}: {err.filename or ''}".rstrip(": ")
+                else _os_error_line(err)
+            if record_job_error(msg):  # a multirun job: the next job runs
+                return None
             sys.stderr.write(f"error: {msg}\n")
             sys.stderr.flush()
             sys.exit(2)
 
     return wrapped
+
+
+def _os_error_line(err: OSError) -> str:
+    """``<reason>: <file>``, and the fix for the common ones."""
+    import errno
+
+    line = f"{err.strerror or err}: {err.filename or ''}".rstrip(": ")
+    fix = {errno.EACCES: "make it writable or choose another output location",
+           errno.EROFS: "choose an output location on a writable file system",
+           errno.ENOTDIR: "a file is in the way of that directory: move it or choose another "
+                          "output location",
+           errno.ENOSPC: "free some space or choose another output location",
+           errno.EEXIST: "move it away or choose another output location"}.get(err.errno)
+    return f"{line} ({fix})" if fix else line
 
 
 def _job_dirs(config: Any) -> list[tuple[Path, Any]]:
