@@ -211,4 +211,71 @@ def test_a_plug_in_that_exits_at_import_is_an_error_on_the_command_line(tmp_path
                          capture_output=True, text=True, cwd=REPO, timeout=300,
                          env=dict(os.environ, PYTHONPATH=f"{REPO}{os.pathsep}{tmp_path}"))
     _one_error_line(res, "env.name='plug_exits:P'", "sys.exit(0)")
+    assert not any((tmp_path / "o").glob("*"))
+
+
+# ----------------------------------------------------------------------------- item 8: checkpoints
+def _checkpoint(tmp_path):
+    import torch
+
+    from torchrl_warmstart.learning.checkpoint import save_checkpoint
+    from torchrl_warmstart.learning.policy import make_policy
+
+    return save_checkpoint(tmp_path / "policy.pt",
+                           make_policy(25, 25, torch.tensor([1.2, 5.0]), hidden=(8,)))
+
+
+def test_200_damaged_checkpoints_are_refused_never_a_traceback(tmp_path):
+    from torchrl_warmstart.learning.checkpoint import CheckpointError, load_policy
+
+    good = _checkpoint(tmp_path).read_bytes()
+    rng = np.random.default_rng(0)
+    f = tmp_path / "bad.pt"
+    loaded = 0
+    for i in range(200):
+        kind = i % 4
+        if kind == 0:  # random bytes, some starting like a zip
+            data = (b"PK\x03\x04" if i % 8 == 0 else b"") + rng.bytes(int(rng.integers(0, 4000)))
+        elif kind == 1:  # truncated
+            data = good[:int(rng.integers(0, len(good)))]
+        elif kind == 2:  # a few bytes flipped
+            b = bytearray(good)
+            for j in rng.integers(0, len(b), size=int(rng.integers(1, 6))):
+                b[j] ^= int(rng.integers(1, 256))
+            data = bytes(b)
+        else:  # a valid prefix followed by garbage
+            cut = int(rng.integers(0, len(good)))
+            data = good[:cut] + rng.bytes(len(good) - cut)
+        f.write_bytes(data)
+        try:
+            load_policy(f)
+            loaded += 1  # damage in padding or the unread tail: the checksum still holds
+            assert kind in (2, 3), f"case {i} ({kind}) loaded"
+        except CheckpointError as err:
+            assert str(f) in str(err) and "python -m torchrl_warmstart.train" in str(err)
+    assert loaded < 50
+
+
+def test_a_nan_weight_checkpoint_is_a_config_error_in_evaluate(tmp_path):
+    import torch
+
+    from torchrl_warmstart.evaluate import evaluate
+    from torchrl_warmstart.learning.checkpoint import save_checkpoint
+    from torchrl_warmstart.learning.policy import make_policy
+
+    policy = make_policy(25, 25, torch.tensor([1.2, 5.0]), hidden=(8,))
+    with torch.no_grad():
+        next(policy.module.parameters())[0, 0] = float("nan")
+    f = save_checkpoint(tmp_path / "nan.pt", policy)
+    with pytest.raises(ConfigError, match=r"nan\.pt has non-finite"):
+        evaluate(_eval_cfg(methods=["learned"], checkpoint=str(f)), tmp_path / "o")
     assert not (tmp_path / "o").exists()
+
+
+def test_evaluate_with_a_truncated_checkpoint_is_one_error_line(tmp_path):
+    f = tmp_path / "policy.pt"
+    f.write_bytes(_checkpoint(tmp_path).read_bytes()[:700])
+    res = _cli("evaluate", "warmstart=learned", f"checkpoint={f}", "tracks=[generated_0]",
+               "caps=[20]", "seeds=[0]", "max_steps=2", f"output_dir={tmp_path / 'o'}")
+    _one_error_line(res, str(f), "corrupt", "python -m torchrl_warmstart.train")
+    assert not any((tmp_path / "o").glob("*"))  # Hydra made it; nothing was written

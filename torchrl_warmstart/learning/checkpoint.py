@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import pickle
-import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -32,12 +30,23 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.policy import WarmStartMLP, make_policy
 from torchrl_warmstart.infra.errors import ConfigError
 
-__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "TRAIN_HINT", "save_checkpoint",
+__all__ = ["CheckpointError", "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "TRAIN_HINT", "save_checkpoint",
            "load_checkpoint", "load_policy", "state_dict_sha256", "PRETRAINED_PREFIX",
            "pretrained_dir", "list_pretrained", "is_pretrained", "pretrained_name",
            "resolve_checkpoint"]
 
 log = get_logger(__name__)
+
+class CheckpointError(ConfigError):
+    """A policy checkpoint is damaged, of another kind or another version; the message names
+    the file and the fix. A :class:`ConfigError` (a ``ValueError``): the entry points print
+    it as one ``error:`` line.
+
+    Examples:
+        >>> issubclass(CheckpointError, ValueError)
+        True
+    """
+
 
 CHECKPOINT_FORMAT = "torchrl_warmstart.policy"
 CHECKPOINT_VERSION = 1
@@ -202,7 +211,8 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
 
     Raises:
         FileNotFoundError: ``path`` does not exist (the message says how to train a policy).
-        ValueError: the file is unreadable, not a policy checkpoint, or of another version.
+        CheckpointError: (a ``ValueError``) the file is unreadable, not a policy checkpoint,
+            of another version, fails its checksum or holds non-finite weights.
 
     Examples:
         >>> load_checkpoint("/nonexistent/policy.pt")  # doctest: +IGNORE_EXCEPTION_DETAIL
@@ -216,35 +226,36 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
             "policy.pt into the run directory) and pass its path as checkpoint=...")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, OSError, ValueError,
-            zipfile.BadZipFile, AttributeError, TypeError, KeyError) as err:
-        raise ValueError(f"policy checkpoint {path} is corrupt or not a torch checkpoint "
+    except Exception as err:  # noqa: BLE001 - torch.load fails in many ways on damaged bytes
+        # (UnpicklingError, BadZipFile, EOFError, RuntimeError, even IndexError: pop from
+        # empty list on some random files): every one is "not an intact checkpoint"
+        raise CheckpointError(f"policy checkpoint {path} is corrupt or not a torch checkpoint "
                          f"({_load_reason(err)}); re-create it with `{TRAIN_HINT}` or copy an "
                          "intact one") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not a torchrl_warmstart policy checkpoint (expected a dict "
+        raise CheckpointError(f"{path} is not a torchrl_warmstart policy checkpoint (expected a dict "
                          f"with format={CHECKPOINT_FORMAT!r}); re-create it with `{TRAIN_HINT}`")
     if ckpt.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"policy checkpoint {path} has version {ckpt.get('version')!r}; this "
+        raise CheckpointError(f"policy checkpoint {path} has version {ckpt.get('version')!r}; this "
                          f"torchrl_warmstart reads version {CHECKPOINT_VERSION}")
     arch = ckpt.get("architecture")
     if not isinstance(arch, dict) or any(k not in arch for k in _ARCH_KEYS):
-        raise ValueError(f"policy checkpoint {path} lacks architecture keys {list(_ARCH_KEYS)} "
+        raise CheckpointError(f"policy checkpoint {path} lacks architecture keys {list(_ARCH_KEYS)} "
                          f"(found {sorted(arch) if isinstance(arch, dict) else arch!r})")
     if not isinstance(ckpt.get("state_dict"), dict):
-        raise ValueError(f"policy checkpoint {path} has no state_dict")
+        raise CheckpointError(f"policy checkpoint {path} has no state_dict")
     want = ckpt.get("sha256")
     if want is None:
         log.debug("policy checkpoint %s has no checksum (written by an older version)", path)
     elif not all(isinstance(v, torch.Tensor) for v in ckpt["state_dict"].values()) \
             or state_dict_sha256(ckpt["state_dict"]) != want:
-        raise ValueError(f"policy checkpoint {path} fails its sha256 check: its weights were "
+        raise CheckpointError(f"policy checkpoint {path} fails its sha256 check: its weights were "
                          f"modified or damaged after it was written; re-create it with "
                          f"`{TRAIN_HINT}` (or copy an intact one)")
     bad = [k for k, v in ckpt["state_dict"].items()
            if isinstance(v, torch.Tensor) and v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:
-        raise ValueError(f"policy checkpoint {path} has non-finite (NaN/inf) values in {bad}: "
+        raise CheckpointError(f"policy checkpoint {path} has non-finite (NaN/inf) values in {bad}: "
                          "the policy diverged before it was saved, and its guesses would all be "
                          f"replaced by zeros; re-train it with `{TRAIN_HINT}` (e.g. a smaller "
                          "loss.actor_lr) or use an earlier checkpoint (bc_policy.pt)")
@@ -267,7 +278,8 @@ def load_policy(path: str | os.PathLike) -> TensorDictModule:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: the checkpoint is corrupt or its weights do not fit its architecture.
+        CheckpointError: (a ``ValueError``) the checkpoint is corrupt or its weights do not
+            fit its architecture.
 
     Examples:
         >>> import tempfile, pathlib
@@ -286,8 +298,9 @@ def load_policy(path: str | os.PathLike) -> TensorDictModule:
                              hidden=tuple(int(h) for h in arch["hidden"]),
                              residual=bool(arch.get("residual", False)))
         policy.module.load_state_dict(ckpt["state_dict"], strict=True)
-    except (RuntimeError, ValueError, TypeError) as err:
-        raise ValueError(f"policy checkpoint {path} does not match its architecture {arch}: "
-                         f"{err}") from err
+    except Exception as err:  # noqa: BLE001 - a damaged architecture fails in many ways
+        raise CheckpointError(f"policy checkpoint {path} does not match its architecture {arch}: "
+                              f"{_load_reason(err)}; re-create it with `{TRAIN_HINT}` or copy "
+                              "an intact one") from err
     policy.eval()
     return policy
