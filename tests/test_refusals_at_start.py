@@ -279,3 +279,70 @@ def test_evaluate_with_a_truncated_checkpoint_is_one_error_line(tmp_path):
                "caps=[20]", "seeds=[0]", "max_steps=2", f"output_dir={tmp_path / 'o'}")
     _one_error_line(res, str(f), "corrupt", "python -m torchrl_warmstart.train")
     assert not any((tmp_path / "o").glob("*"))  # Hydra made it; nothing was written
+
+
+# ----------------------------------------------------------------------------- item 8: expert cache
+def _expert_dir(tmp_path, *overrides):
+    from torchrl_warmstart.config import validate_structure
+    from torchrl_warmstart.train import _data_dir, validate_config
+
+    cfg = _train_cfg(tmp_path, *overrides)
+    c = validate_structure(cfg)
+    return cfg, _data_dir(c, validate_config(c))
+
+
+@pytest.mark.parametrize("name", ["manifest.json", "collection_time.json"])
+def test_a_truncated_file_in_the_expert_cache_is_refused_naming_it(tmp_path, name):
+    cfg, data = _expert_dir(tmp_path)
+    data.mkdir(parents=True)
+    (data / name).write_text('{"config": {"scenes": ["gen')  # cut mid-write (an old copy)
+    with pytest.raises(ConfigError, match=rf"{name}.*unreadable.*delete {data}"):
+        run_training(cfg, tmp_path / "run")
+    assert not list(data.glob("shard_*.pt"))  # refused before collecting
+
+
+def test_lock_timeout_zero_while_another_run_collects_is_one_line(tmp_path, capsys):
+    from torchrl_warmstart.infra.locking import DirectoryLock, DirectoryLockedError
+    from torchrl_warmstart.infra.run_dirs import cli_errors
+    from torchrl_warmstart.learning.expert import LOCK_FILE
+
+    cfg, data = _expert_dir(tmp_path, "data.lock_timeout_s=0")
+    data.mkdir(parents=True)
+    with DirectoryLock(data, LOCK_FILE, what="another run", timeout_s=0):
+        with pytest.raises(DirectoryLockedError, match=rf"{data} is locked by"):
+            run_training(cfg, tmp_path / "run")
+        with pytest.raises(SystemExit) as info:
+            cli_errors(lambda cfg: run_training(cfg, tmp_path / "run2"))(cfg)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "wait for it" in err
+
+
+# ----------------------------------------------------------------------------- item 8: value head
+@pytest.mark.parametrize("damage", ["truncated", "random"])
+def test_a_damaged_value_head_is_refused_at_start(tmp_path, damage):
+    from torchrl_warmstart.evaluate import evaluate
+
+    good = (REPO / "assets" / "value_heads" / "f1_cobyla_q80.pt").read_bytes()
+    head = tmp_path / "head.pt"
+    head.write_bytes(good[: len(good) // 2] if damage == "truncated"
+                     else np.random.default_rng(1).bytes(2000))
+    solver = OmegaConf.to_container(load_group("solver", "cobyla"))
+    solver["stop"] = {"rule": "near_target", "rel_tol": 0.25, "abs_tol": 0.05,
+                      "value_head": str(head)}
+    with pytest.raises(ConfigError, match=rf"value head {head} is corrupt.*fit_value_head"):
+        evaluate(_eval_cfg(solver=solver), tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+
+
+# ----------------------------------------------------------------------------- item 8: bad tracks
+def test_a_bad_track_file_is_a_config_error_naming_the_file(tmp_path):
+    from torchrl_warmstart.evaluate import evaluate
+
+    (tmp_path / "tracks").mkdir()
+    bad = tmp_path / "tracks" / "broken_centerline.csv"
+    bad.write_text("# x_m, y_m, w_tr_right_m, w_tr_left_m\n1, 2, 3\n")
+    env = OmegaConf.to_container(load_group("env", "f1tenth"))
+    env["track_dir"] = str(tmp_path / "tracks")
+    with pytest.raises(ConfigError, match=r"broken_centerline\.csv:2: expected 4"):
+        evaluate(_eval_cfg(env=env, tracks=["broken"]), tmp_path / "o")

@@ -174,12 +174,25 @@ def _data_dir(c: dict, problem: Problem) -> Path:
     return Path(c["data"]["dir"]) / f"{c['exp_name']}_{config_hash(key)}"
 
 
+def _read_timing(timing: Path, data_dir: Path) -> dict:
+    """The expert data's ``collection_time.json`` (the ``no_bc`` ablation's extra RL time)."""
+    try:
+        rec = json.loads(timing.read_text())
+        float(rec["collection_time_s"])
+        return rec
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{timing} is unreadable ({type(err).__name__}: {err}); the time the "
+                          "expert data took cannot be re-measured once it is collected: delete "
+                          f"{data_dir} to collect (and time) it again, or restore the file") from err
+
+
 def _collect(c: dict, problem: Problem, run_dir: Path, state: dict) -> tuple[Path, float]:
     """Expert data; returns its directory and the wall time its collection took."""
     data_dir = _data_dir(c, problem)
     timing = data_dir / "collection_time.json"
     n_total = math.ceil(int(c["data"]["num_pairs"]) / int(c["data"]["shard_size"]))
     n_before = len(list(data_dir.glob("shard_*.pt"))) if data_dir.is_dir() else 0
+    rec = _read_timing(timing, data_dir) if timing.is_file() else None  # damaged: refuse now
     t0 = time.time()
     d = c["data"]
     collect_expert_data(problem, problem.scene_names("train"),
@@ -191,9 +204,9 @@ def _collect(c: dict, problem: Problem, run_dir: Path, state: dict) -> tuple[Pat
                         shard_size=int(c["data"]["shard_size"]),
                         progress_bar=bool(c["progress_bar"]))
     spent = time.time() - t0
-    if timing.is_file():
-        rec = json.loads(timing.read_text())
-    else:
+    if rec is None and timing.is_file():
+        rec = _read_timing(timing, data_dir)
+    if rec is None:
         # a resumed collection timed only its own shards: extrapolate to the whole set
         done_now = max(n_total - n_before, 1)
         rec = {"collection_time_s": spent * n_total / done_now,

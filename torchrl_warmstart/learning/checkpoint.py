@@ -230,18 +230,18 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         # (UnpicklingError, BadZipFile, EOFError, RuntimeError, even IndexError: pop from
         # empty list on some random files): every one is "not an intact checkpoint"
         raise CheckpointError(f"policy checkpoint {path} is corrupt or not a torch checkpoint "
-                         f"({_load_reason(err)}); re-create it with `{TRAIN_HINT}` or copy an "
-                         "intact one") from err
+                              f"({_load_reason(err)}); re-create it with `{TRAIN_HINT}` or copy an "
+                              "intact one") from err
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is not a torchrl_warmstart policy checkpoint (expected a dict "
-                         f"with format={CHECKPOINT_FORMAT!r}); re-create it with `{TRAIN_HINT}`")
+                              f"with format={CHECKPOINT_FORMAT!r}); re-create it with `{TRAIN_HINT}`")
     if ckpt.get("version") != CHECKPOINT_VERSION:
         raise CheckpointError(f"policy checkpoint {path} has version {ckpt.get('version')!r}; this "
-                         f"torchrl_warmstart reads version {CHECKPOINT_VERSION}")
+                              f"torchrl_warmstart reads version {CHECKPOINT_VERSION}")
     arch = ckpt.get("architecture")
     if not isinstance(arch, dict) or any(k not in arch for k in _ARCH_KEYS):
         raise CheckpointError(f"policy checkpoint {path} lacks architecture keys {list(_ARCH_KEYS)} "
-                         f"(found {sorted(arch) if isinstance(arch, dict) else arch!r})")
+                              f"(found {sorted(arch) if isinstance(arch, dict) else arch!r})")
     if not isinstance(ckpt.get("state_dict"), dict):
         raise CheckpointError(f"policy checkpoint {path} has no state_dict")
     want = ckpt.get("sha256")
@@ -250,15 +250,15 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     elif not all(isinstance(v, torch.Tensor) for v in ckpt["state_dict"].values()) \
             or state_dict_sha256(ckpt["state_dict"]) != want:
         raise CheckpointError(f"policy checkpoint {path} fails its sha256 check: its weights were "
-                         f"modified or damaged after it was written; re-create it with "
-                         f"`{TRAIN_HINT}` (or copy an intact one)")
+                              f"modified or damaged after it was written; re-create it with "
+                              f"`{TRAIN_HINT}` (or copy an intact one)")
     bad = [k for k, v in ckpt["state_dict"].items()
            if isinstance(v, torch.Tensor) and v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:
         raise CheckpointError(f"policy checkpoint {path} has non-finite (NaN/inf) values in {bad}: "
-                         "the policy diverged before it was saved, and its guesses would all be "
-                         f"replaced by zeros; re-train it with `{TRAIN_HINT}` (e.g. a smaller "
-                         "loss.actor_lr) or use an earlier checkpoint (bc_policy.pt)")
+                              "the policy diverged before it was saved, and its guesses would all be "
+                              f"replaced by zeros; re-train it with `{TRAIN_HINT}` (e.g. a smaller "
+                              "loss.actor_lr) or use an earlier checkpoint (bc_policy.pt)")
     ckpt.setdefault("extra", {})
     return ckpt
 

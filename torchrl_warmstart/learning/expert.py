@@ -57,6 +57,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.executors import TaskExecutor, check_executor, make_executor
@@ -65,10 +66,21 @@ from torchrl_warmstart.infra.locking import DirectoryLock
 if TYPE_CHECKING:  # pragma: no cover
     from torchrl_warmstart.problems import Problem
 
-__all__ = ["expert_solver_key", "collect_expert_data", "load_expert_data", "shard_name",
+__all__ = ["ExpertDataError", "expert_solver_key", "collect_expert_data", "load_expert_data", "shard_name",
            "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
 
 log = get_logger(__name__)
+
+class ExpertDataError(ConfigError):
+    """An expert dataset's file is damaged or of other settings; the message names the file
+    and the fix. A :class:`ConfigError` (a ``ValueError``): the entry points print it as one
+    ``error:`` line.
+
+    Examples:
+        >>> issubclass(ExpertDataError, ValueError)
+        True
+    """
+
 
 MANIFEST = "manifest.json"
 #: settings of a collection that has not finished (replaced by the manifest when it does)
@@ -215,12 +227,12 @@ def _read_shard(path: Path) -> TensorDict:
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)  # our own pickled TensorDict
     except Exception as err:  # noqa: BLE001 - any failure means an unreadable shard
-        raise ValueError(f"expert data shard {path} is unreadable ({type(err).__name__}: {err}); "
-                         "delete it and re-run collect_expert_data with the same arguments to "
-                         "re-collect it") from err
+        raise ExpertDataError(f"expert data shard {path} is unreadable ({type(err).__name__}: "
+                              f"{err}); delete it and re-run collect_expert_data with the same "
+                              "arguments to re-collect it") from err
     if not isinstance(data, TensorDict) or ("expert", "solution") not in data.keys(True):
-        raise ValueError(f"expert data shard {path} is not an expert-data TensorDict; delete it "
-                         "and re-run collect_expert_data with the same arguments")
+        raise ExpertDataError(f"expert data shard {path} is not an expert-data TensorDict; "
+                              "delete it and re-run collect_expert_data with the same arguments")
     return data
 
 
@@ -249,8 +261,8 @@ def _read_json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path} is unreadable ({type(err).__name__}: {err}); delete "
-                         f"{path.parent} or choose another out_dir") from err
+        raise ExpertDataError(f"{path} is unreadable ({type(err).__name__}: {err}); delete "
+                              f"{path.parent} or choose another out_dir") from err
 
 
 def _check_settings(out: Path, config: dict) -> None:
@@ -262,8 +274,9 @@ def _check_settings(out: Path, config: dict) -> None:
         old = _read_json(path).get("config", {})
         if old != config:
             diff = sorted(k for k in set(config) | set(old) if config.get(k) != old.get(k))
-            raise ValueError(f"{out} holds expert data collected with other settings (differing: "
-                             f"{diff}); use another out_dir or delete this one to start over")
+            raise ExpertDataError(f"{out} holds expert data collected with other settings "
+                                  f"(differing: {diff}); use another out_dir or delete this one "
+                                  "to start over")
 
 
 def _is_complete(out: Path, config: dict, num_pairs: int, sizes: Sequence[int]) -> bool:
@@ -540,10 +553,12 @@ def load_expert_data(out_dir: str | os.PathLike) -> TensorDict:
         manifest = json.loads(mpath.read_text())
         files = [s["file"] for s in manifest["shards"]]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"expert data manifest {mpath} is unreadable ({err})") from err
+        raise ExpertDataError(f"expert data manifest {mpath} is unreadable ({type(err).__name__}: "
+                              f"{err}); delete {out} and re-run collect_expert_data (train: the "
+                              "same command) to collect it again") from err
     if not files:
-        raise ValueError(f"{mpath} lists no shard; the collection has not finished a shard yet "
-                         "(re-run collect_expert_data with the same arguments)")
+        raise ExpertDataError(f"{mpath} lists no shard; the collection has not finished a shard "
+                              "yet (re-run collect_expert_data with the same arguments)")
     if not manifest.get("complete", False):
         log.warning("expert data in %s is incomplete (%d of %d shards); re-run "
                     "collect_expert_data with the same arguments to finish it", out, len(files),
@@ -558,4 +573,4 @@ def load_expert_data(out_dir: str | os.PathLike) -> TensorDict:
     try:
         return torch.cat(parts, dim=0)
     except Exception as err:  # noqa: BLE001
-        raise ValueError(f"the shards of {out} do not share one layout ({err})") from err
+        raise ExpertDataError(f"the shards of {out} do not share one layout ({err})") from err

@@ -200,23 +200,43 @@ def save_value_head(head: ValueHead, path: str | Path, report: dict | None = Non
     return atomic_write_bytes(path, buf.getvalue())
 
 
+def _reason(err: BaseException) -> str:
+    """``Type: first line of the message`` (at most 200 characters)."""
+    text = str(err).strip()
+    return f"{type(err).__name__}: {text.splitlines()[0][:200]}" if text else type(err).__name__
+
+
 def load_value_head(path: str | Path) -> ValueHead:
     """Loads a head written by :func:`save_value_head`.
 
     Raises:
-        ConfigError: the file is missing or is not a value head, naming the fix.
+        ConfigError: the file is missing, damaged (truncated, random bytes, non-finite
+            weights) or not a value head, naming the file and the fix.
     """
     p = Path(path).expanduser()
     if not p.is_file():
         raise ConfigError(f"value head {p} not found; fit one with `python -m "
                           "torchrl_warmstart.fit_value_head --out PATH` and set "
                           "solver.stop.value_head=PATH")
-    blob = torch.load(p, map_location="cpu", weights_only=True)
+    refit = ("refit it with `python -m torchrl_warmstart.fit_value_head --out PATH` (or copy "
+             "an intact one) and set solver.stop.value_head=PATH")
+    try:
+        blob = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - truncated / random bytes fail in many ways
+        raise ConfigError(f"value head {p} is corrupt or not a torch file ({_reason(err)}); "
+                          f"{refit}") from err
     if not isinstance(blob, dict) or "config" not in blob or "state_dict" not in blob:
-        raise ConfigError(f"{p} is not a value head (no config / state_dict); refit it")
-    c = dict(blob["config"])
-    head = ValueHead(c.pop("obs_dim"), **c)
-    head.load_state_dict(blob["state_dict"])
+        raise ConfigError(f"{p} is not a value head (no config / state_dict); {refit}")
+    try:
+        c = dict(blob["config"])
+        head = ValueHead(c.pop("obs_dim"), **c)
+        head.load_state_dict(blob["state_dict"])
+    except Exception as err:  # noqa: BLE001 - a damaged config or state dict
+        raise ConfigError(f"value head {p} does not fit its own config ({_reason(err)}); "
+                          f"{refit}") from err
+    if not all(torch.isfinite(v).all() for v in head.state_dict().values()
+               if v.is_floating_point()):
+        raise ConfigError(f"value head {p} has non-finite (NaN/inf) weights; {refit}")
     head.eval()
     return head
 
