@@ -40,3 +40,5 @@ hydra:
       _target_: torchrl_warmstart.infra.run_dirs.MultirunPreflight
     job_errors:  # a refused job prints its error and the sweep goes on; exit 2 at the end
       _target_: torchrl_warmstart.infra.cli.MultirunErrors
+    output_dir:  # a directory under a file or read-only: one line, before Hydra makes it
+      _target_: torchrl_warmstart.infra.cli.OutputPreflight

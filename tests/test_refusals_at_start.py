@@ -346,3 +346,67 @@ def test_a_bad_track_file_is_a_config_error_naming_the_file(tmp_path):
     env["track_dir"] = str(tmp_path / "tracks")
     with pytest.raises(ConfigError, match=r"broken_centerline\.csv:2: expected 4"):
         evaluate(_eval_cfg(env=env, tracks=["broken"]), tmp_path / "o")
+
+
+# ----------------------------------------------------------------------------- item 8: devices
+@pytest.mark.skipif(__import__("torch").cuda.is_available(), reason="needs a CPU-only torch")
+@pytest.mark.parametrize("device", ["cuda", "cuda:1"])
+def test_solver_device_cuda_without_cuda_is_refused_naming_auto(device):
+    from torchrl_warmstart.problems import make_problem
+
+    solver = dict(load_group("solver", "mppi"), device=device)
+    with pytest.raises(ConfigError, match=rf"device='{device}'.*device=auto.*device=cpu"):
+        make_problem(load_group("env", "nav"), solver, load_group("expert", "mppi"))
+
+
+# ----------------------------------------------------------------------------- item 8: run dirs
+def test_a_run_dir_under_a_file_is_one_line_before_hydra_makes_it(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    res = _cli("train", "+exp=smoke", f"hydra.run.dir={tmp_path / 'afile' / 'run'}",
+               f"data.dir={tmp_path / 'data'}")
+    _one_error_line(res, "hydra.run.dir=", "is a file, not a directory")
+    assert (tmp_path / "afile").read_text() == "x" and not (tmp_path / "data").exists()
+
+
+@pytest.mark.parametrize("mode, key", [("run", "output_dir"), ("sweep", "hydra.sweep.dir")])
+def test_a_read_only_output_dir_is_one_line_before_hydra_makes_it(tmp_path, monkeypatch, capsys,
+                                                                 mode, key):
+    from torchrl_warmstart.infra.cli import OutputPreflight
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, m: False if Path(p) == ro else real(p, m))
+    out = str(ro / "out")
+    cfg = OmegaConf.create({"output_dir": out, "hydra": {"run": {"dir": out},
+                                                         "sweep": {"dir": out}}})
+    with pytest.raises(SystemExit) as info:
+        getattr(OutputPreflight(), f"on_{'multi' if mode == 'sweep' else ''}run_start")(cfg)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and err.count("\n") == 1
+    assert err.startswith(f"error: {key}=") and "is not writable" in err
+    assert not (ro / "out").exists()
+
+
+def test_a_read_only_run_dir_is_refused_by_train_before_any_work(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    run.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, m: False if Path(p) == run else real(p, m))
+    with pytest.raises(ConfigError, match=r"is not writable"):
+        run_training(_train_cfg(tmp_path), run)
+    _no_work(tmp_path, run)
+
+
+def test_os_errors_name_the_file_and_the_fix(capsys):
+    import errno
+
+    from torchrl_warmstart.infra.run_dirs import cli_errors
+
+    def write():
+        raise PermissionError(errno.EACCES, "Permission denied", "/runs/x/policy.pt")
+
+    with pytest.raises(SystemExit):
+        cli_errors(write)()
+    assert capsys.readouterr().err == ("error: Permission denied: /runs/x/policy.pt (make it "
+                                       "writable or choose another output location)\n")

@@ -9,7 +9,10 @@ function) uses these:
 - in a ``-m`` multirun a refused job does not end the sweep: :func:`record_job_error`
   prints its ``error:`` line (naming the job) and remembers it, the next job runs, and
   :class:`MultirunErrors` (a Hydra callback of ``conf/train.yaml``, ``evaluate.yaml`` and
-  ``frontier.yaml``) ends the sweep with exit status 2 and a last line counting them.
+  ``frontier.yaml``) ends the sweep with exit status 2 and a last line counting them;
+- :class:`OutputPreflight` (a Hydra callback of the same configs) refuses an output
+  directory that cannot be made (under a file, read-only) before Hydra creates it, which
+  it does before the command runs (its ``mkdir`` failed with a traceback).
 
 Example:
     >>> try:
@@ -31,7 +34,7 @@ from hydra.experimental.callback import Callback
 from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["INTERRUPT_EXIT", "interrupt_of", "interrupted_line", "record_job_error",
-           "job_errors", "MultirunErrors"]
+           "job_errors", "MultirunErrors", "OutputPreflight"]
 
 log = get_logger(__name__)
 
@@ -119,3 +122,39 @@ class MultirunErrors(Callback):
                          "fix them and rerun those jobs\n")
         sys.stderr.flush()
         sys.exit(2)
+
+
+class OutputPreflight(Callback):
+    """Refuses an unusable output directory in one line, before Hydra makes it.
+
+    Hydra creates ``hydra.run.dir`` (``hydra.sweep.dir`` in a multirun) before the task
+    function runs, so a directory under a file or on a read-only path failed there with
+    Hydra's traceback instead of the command's own check
+    (:func:`~torchrl_warmstart.infra.io.check_output_location`).
+    """
+
+    def on_run_start(self, config: Any, **kwargs: Any) -> None:
+        self._check(config, "run")
+
+    def on_multirun_start(self, config: Any, **kwargs: Any) -> None:
+        self._check(config, "sweep")
+
+    @staticmethod
+    def _check(config: Any, mode: str) -> None:
+        from torchrl_warmstart.infra.errors import ConfigError
+        from torchrl_warmstart.infra.io import check_output_location
+
+        try:
+            path = str(config.hydra[mode].dir)
+        except Exception as err:  # noqa: BLE001 - an unresolvable dir: Hydra says why
+            log.debug("output preflight skipped: %s", err)
+            return
+        key = f"hydra.{mode}.dir"
+        if mode == "run" and "output_dir" in config and str(config.get("output_dir")) == path:
+            key = "output_dir"
+        try:
+            check_output_location(path, key)
+        except ConfigError as err:
+            sys.stderr.write(f"error: {err}\n")
+            sys.stderr.flush()
+            sys.exit(2)

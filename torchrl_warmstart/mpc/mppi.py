@@ -36,15 +36,36 @@ __all__ = ["MPPIModel", "FunctionalMPPIModel", "MPPISolver", "resolve_device"]
 def resolve_device(device: str | torch.device | None) -> torch.device:
     """``None`` -> CPU, ``"auto"`` -> CUDA when available (else CPU), else as given.
 
+    Raises:
+        ValueError: a device this torch cannot use (``cuda`` on a CPU-only build or a
+            machine without a GPU, a GPU index beyond the GPUs, an unknown name), naming
+            ``device=auto`` / ``cpu`` as the fix (instead of torch's assertion, mid-run).
+
     Examples:
         >>> resolve_device(None)
         device(type='cpu')
+        >>> resolve_device("cuda:99")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: device='cuda:99' ...
     """
     if device is None:
         return torch.device("cpu")
     if isinstance(device, str) and device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device={device!r} is not a torch device ({err}); use auto, cpu or "
+                         "cuda") from None
+    if dev.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0 or (dev.index is not None and dev.index >= n):
+            why = ("this torch was built without CUDA" if torch.version.cuda is None
+                   else f"this machine has {n} usable CUDA device(s)")
+            raise ValueError(f"device={str(device)!r}: {why}; use device=auto (CUDA when "
+                             "there is one, else the CPU) or device=cpu")
+    return dev
 
 
 class MPPIModel:
