@@ -410,3 +410,35 @@ def test_os_errors_name_the_file_and_the_fix(capsys):
         cli_errors(write)()
     assert capsys.readouterr().err == ("error: Permission denied: /runs/x/policy.pt (make it "
                                        "writable or choose another output location)\n")
+
+
+# ----------------------------------------------------------------------------- fit_value_head (7, 8)
+@pytest.mark.parametrize("argv, needle", [
+    (["--quantile", "2"], "--quantile"), (["--quantile", "1"], "--quantile"),
+    (["--states", "0"], "--states"), (["--epochs", "0"], "--epochs"),
+])
+def test_fit_value_head_refuses_bad_numbers_before_labels(tmp_path, monkeypatch, capsys, argv,
+                                                          needle):
+    from torchrl_warmstart import fit_value_head
+
+    monkeypatch.setattr(fit_value_head, "collect_value_data",
+                        lambda *a, **k: pytest.fail("labels were collected"))
+    with pytest.raises(SystemExit) as info:
+        fit_value_head.main(["--out", str(tmp_path / "h.pt"), *argv])
+    assert info.value.code == 2 and needle in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tracks, needle", [
+    (["Zandvoort", "Nuerburgring"], "zero-shot tracks"), (["nuerburgring"], "zero-shot tracks"),
+    (["no_such_track"], "no_such_track"),
+])
+def test_fit_value_head_refuses_tracks_in_one_error_line(tmp_path, monkeypatch, capsys, tracks,
+                                                         needle):
+    from torchrl_warmstart import fit_value_head
+
+    monkeypatch.setattr(fit_value_head, "collect_value_data",
+                        lambda *a, **k: pytest.fail("labels were collected"))
+    assert fit_value_head.main(["--out", str(tmp_path / "h.pt"), "--tracks", *tracks]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and needle in err
+    assert not (tmp_path / "h.pt").exists()
