@@ -382,7 +382,7 @@ def _print_summary(result: Mapping) -> None:
 
 
 @hydra.main(config_path="../conf", config_name="frontier", version_base="1.3")
-@cli_errors
+@cli_errors(resume="the frontier is not resumable: rerun the same command to start it again")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: prints both tables and the headline."""
     from torchrl_warmstart.config.checks import check_threads
