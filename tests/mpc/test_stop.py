@@ -260,10 +260,11 @@ def test_cost_or_converge_stops_at_the_target_or_at_convergence(gen_track):
     meets = CobylaSolver(PathTrackingObjective(), max_evals=400, blocking=5,
                          stop=CostOrConverge(first.cost * 1.01, 0.1, 0.005)).solve(q, u0)
     assert meets.n_evals == 1 and meets.early_stop
-    # an unreachable target: the solve ends by convergence, before the cap, with the radii
+    # an unreachable target (cost 0: a plan without any error at all; a negative target is
+    # refused, issue 29): the solve ends by convergence, before the cap, with the radii
     # read off the rule (one config for every start)
     s = CobylaSolver(PathTrackingObjective(), max_evals=400, blocking=5, rhobeg=0.5, rhoend=1e-4,
-                     stop={"rule": "cost_or_converge", "f_target": -1.0, "rhobeg": 0.1,
+                     stop={"rule": "cost_or_converge", "f_target": 0.0, "rhobeg": 0.1,
                            "rhoend": 0.005})
     assert (s.rhobeg, s.rhoend) == (0.1, 0.005)
     res = s.solve(q, u0)

@@ -57,9 +57,10 @@ def test_missing_or_wrong_value_head_names_the_fix(tmp_path):
         load_value_head(tmp_path / "bad.pt")
 
 
-def test_the_value_head_fits_on_training_tracks_only(tmp_path):
-    with pytest.raises(ConfigError, match="zero-shot"):
-        main(["--out", str(tmp_path / "h.pt"), "--tracks", "Zandvoort", "Nuerburgring"])
+def test_the_value_head_fits_on_training_tracks_only(tmp_path, capsys):
+    # one error: line and exit 2, not a traceback (issue 29 item 8)
+    assert main(["--out", str(tmp_path / "h.pt"), "--tracks", "Zandvoort", "Nuerburgring"]) == 2
+    assert "zero-shot" in capsys.readouterr().err
 
 
 def _problem(stop):
