@@ -109,7 +109,9 @@ class LossConfig:
     actor_objective: str = "critic"
     #: cost objective: weight of the cost term against the gated imitation term (1: cost only)
     cost_lambda: float = 0.5
-    #: cost objective: log(J + cost_eps) (``log``) or J / (J_expert + cost_eps) (``ratio``)
+    #: cost objective: log(J + cost_eps) (``log``) or J / (J_expert + cost_eps) (``ratio``:
+    #: needs the expert's cost at every state, which the fine-tuning buffer does not hold, so
+    #: train refuses it at start-up; PlanCostLoss takes it on batches that carry the cost)
     cost_transform: str = "log"
     cost_eps: float = 0.01
     #: cost objective: the actor's Adam step
