@@ -7,8 +7,8 @@ defaults:
   - override hydra/help: evaluate
   - _self_
 
-scenes: null                   # scene names; null: the env group's test scenes
-tracks: null                   # alias of scenes (tracks=[Zandvoort,Nuerburgring])
+scenes: null                   # scene names (scenes=[Nuerburgring]); null: the env group's test scenes
+tracks: null                   # deprecated name of scenes (still accepted, with a warning)
 methods: ${warmstart.methods}  # or an explicit list: methods=[zeros,learned]
 caps: [100, 200]
 seeds: [0, 1, 2]
@@ -32,6 +32,8 @@ hydra:
     chdir: false
   output_subdir: null          # .hydra/ is written by the command into its output directory
   callbacks:
+    preflight:   # a -m sweep whose jobs share one output_dir is refused before any job
+      _target_: torchrl_warmstart.infra.run_dirs.MultirunPreflight
     job_errors:  # a refused job prints its error and the sweep goes on; exit 2 at the end
       _target_: torchrl_warmstart.infra.cli.MultirunErrors
     output_dir:  # a directory under a file or read-only: one line, before Hydra makes it

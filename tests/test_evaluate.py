@@ -120,15 +120,20 @@ def test_missing_checkpoint_names_the_path(tmp_path):
         evaluate_laps(_cfg(methods=["learned"], checkpoint=str(tmp_path / "nope.pt")), tmp_path)
 
 
-def test_reported_solve_time_includes_policy_inference():
+def test_reported_step_time_is_the_controllers_whole_step():
     n = 4
     rec = {k: np.zeros(n) for k in RECORD_FIELDS}
     rec["solve_time"] = np.full(n, 0.004)
     rec["policy_time"] = np.full(n, 0.001)
+    rec["step_time"] = np.full(n, 0.006)  # observation + warm start + query + solve
     s = _problem().summarize(Episode(rec, True, False, False))
-    assert s["solve_time_ms_mean"] == pytest.approx(5.0)
+    assert s["solve_time_ms_mean"] == pytest.approx(6.0)
     assert s["solver_time_ms_mean"] == pytest.approx(4.0)
     assert s["policy_time_ms_mean"] == pytest.approx(1.0)
+    # records saved before the whole step was recorded: solve + inference
+    del rec["step_time"]
+    assert _problem().summarize(Episode(rec, True, False, False))["solve_time_ms_mean"] \
+        == pytest.approx(5.0)
 
 
 def test_warmstart_group_selects_methods_and_requires_a_checkpoint(tmp_path):
@@ -169,3 +174,25 @@ def test_the_python_api_works_from_any_directory(tmp_path):
                          timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     assert 1 <= int(res.stdout.strip().splitlines()[-1]) <= 100
+
+
+def test_every_job_warms_up_untimed_before_its_timed_episodes(tmp_path, monkeypatch):
+    """Compilation is never charged to the first method: each job drives a few untimed
+    steps first, and the timed episodes' records are what they are without it."""
+    import torchrl_warmstart.evaluate as ev
+    from torchrl_warmstart.problems.runner import run_episode
+
+    calls = []
+
+    def counting(*args, **kw):
+        calls.append(kw.get("max_steps"))
+        return run_episode(*args, **kw)
+
+    monkeypatch.setattr(ev, "run_episode", counting)
+    summary = evaluate(_cfg(methods=["zeros", "previous"], seeds=[0], max_steps=20), tmp_path / "a")
+    assert calls == [ev.WARMUP_STEPS, 20, ev.WARMUP_STEPS, 20]
+    monkeypatch.setattr(ev, "WARMUP_STEPS", 0)
+    cold = evaluate(_cfg(methods=["zeros", "previous"], seeds=[0], max_steps=20), tmp_path / "b")
+    for a, b in zip(summary["runs"], cold["runs"]):
+        assert (a["method"], a["n_evals_mean"], a["xte_abs_mean"]) == \
+            (b["method"], b["n_evals_mean"], b["xte_abs_mean"])

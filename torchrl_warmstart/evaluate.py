@@ -6,18 +6,27 @@ every spawn of a map) one episode is driven by the one runner
 evaluation cap, MPPI's sample count. Everything is validated before the first episode
 (scene names, method names, caps, seeds, the checkpoint and its fit to the env), each
 episode's result is written as soon as it finishes, and re-running the same command in
-the same output directory skips the finished episodes (``resume``).
+the same output directory skips the finished episodes (``resume``): an episode is keyed
+by the config, the checkpoint's bytes and the scene's *content*
+(:func:`~torchrl_warmstart.problems.scene_keys.scene_digest`), never by its name alone.
 
 Writes into the output directory:
 
-- ``<records_dir>/<scene>/<method>_cap<cap>[_spawn<i>]_seed<seed>.csv``: per-step records
+- ``<records_dir>/<scene id>/<method>_cap<cap>[_spawn<i>]_seed<seed>.csv``: per-step records
   (``laps/`` for path tracking, ``episodes/`` for navigation), and next to it a ``.json``
-  with the episode's summary row;
+  with the episode's summary row; the scene id is the scene's name, or for a scene named
+  by a path its stem and a hash (:func:`~torchrl_warmstart.problems.scene_keys.scene_id`:
+  nothing is written outside the output directory);
 - ``summary.json``: every row, aggregates per (scene, method, cap), the config, package
   versions and machine;
 - the problem's figures (path tracking: driven paths and evaluations per solve).
 """
 from __future__ import annotations
+
+if __name__ == "__main__":  # --help answers before the heavy imports (no torch for the help)
+    from torchrl_warmstart.cli import exit_if_help
+
+    exit_if_help("evaluate")
 
 import json
 import logging
@@ -38,6 +47,7 @@ from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.problems.scene_keys import scene_digest, scene_id
 from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
@@ -83,17 +93,15 @@ def _positive_ints(values: Any, key: str, example: str = "[100]") -> list[int]:
 
 
 def scene_names(c: Mapping, problem: Problem) -> list[str]:
-    """The evaluation's scenes: ``scenes``, else ``tracks`` (its alias), else the env group's
-    test scenes.
+    """The evaluation's scenes: ``scenes`` (``tracks``: its deprecated name), else the env
+    group's test scenes.
 
     Raises:
         ConfigError: both keys set differently, a string instead of a list, or an empty list.
     """
-    scenes, tracks = c.get("scenes"), c.get("tracks")
-    if scenes is not None and tracks is not None and list(scenes) != list(tracks):
-        raise ConfigError(f"scenes={list(scenes)} and its alias tracks={list(tracks)} differ; "
-                          "set one of them")
-    key, names = ("scenes", scenes) if scenes is not None else ("tracks", tracks)
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    key, names = "scenes", resolve_scene_alias(dict(c), "scenes", "tracks")
     if names is None:
         return problem.scene_names("test")
     if isinstance(names, str):
@@ -198,8 +206,12 @@ def _read_records(path: Path) -> dict[str, np.ndarray]:
     return {k: data[:, i] for i, k in enumerate(header)}
 
 
+#: untimed steps each evaluation job drives before its first timed episode
+WARMUP_STEPS = 3
+
+
 def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
-         learned, out: Path, key: str) -> list[tuple[dict, Episode, int]]:
+         learned, out: Path, key: str, digest: str = "") -> list[tuple[dict, Episode, int]]:
     solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_solver_overrides(
         problem.solver_cfg.get("stop"), method))
     env = problem.make_env([scene], seed=int(seed), solver=solver)
@@ -211,9 +223,10 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
         policy = make_warmstart(method, solver.horizon, policy=learned,
                                 control_dim=env.action_spec.shape[-1])
     results = []
+    warmed = False
     for start in range(problem.num_starts(scene)):
         stem = episode_stem(problem, method, cap, seed, start)
-        base = out / problem.records_dir / scene_name / stem
+        base = out / problem.records_dir / scene_id(scene_name) / stem
         row_file = base.with_suffix(".json")
         if row_file.is_file() and base.with_suffix(".csv").is_file():
             try:
@@ -227,6 +240,12 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
                 continue
         meta = {"track": scene_name, "method": method, "cap": int(cap), "seed": int(seed),
                 **problem.episode_meta(start)}
+        if not warmed and WARMUP_STEPS > 0:
+            # a few untimed steps first: the first solve of a process compiles kernels (move
+            # blocking's wrapper, numba's dispatch), which would be charged to whichever
+            # method runs first; the episode below is re-seeded, so its records are the same
+            run_episode(problem, env, policy, int(seed), start=start, max_steps=WARMUP_STEPS)
+            warmed = True
         ep = run_episode(problem, env, policy, int(seed), start=start, max_steps=c.get("max_steps"),
                          progress_bar=bool(c.get("progress_bar", True)),
                          desc=f"{scene_name} {method} cap{cap} s{seed}", meta=meta)
@@ -234,7 +253,8 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
         if c.get("save_records", True):
             _write_records(base.with_suffix(".csv"), ep, problem.record_fields)
             atomic_write(row_file, lambda p, r=row, e=ep: p.write_text(json.dumps(
-                {"eval_key": key, "row": r, "meta": e.meta, "_success": e.success,
+                {"eval_key": key, "scene_sha256": digest, "row": r, "meta": e.meta,
+                 "_success": e.success,
                  "_failure": e.failure, "_truncated": e.truncated}, default=str)))
         results.append((row, ep, start))
     return results
@@ -251,7 +271,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     """Runs every episode of the evaluation config and writes records, summary and figures.
 
     Args:
-        cfg: ``env``, ``solver``, ``scenes`` (scene names; ``tracks`` is its alias; unset:
+        cfg: ``env``, ``solver``, ``scenes`` (scene names; ``tracks``: deprecated; unset:
             the env group's test scenes), ``methods``, ``caps``,
             ``seeds``, ``checkpoint``, ``max_steps``, ``n_jobs``, ``progress_bar``,
             ``save_records``, ``fast_inference``.
@@ -272,9 +292,10 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     Examples:
         >>> from torchrl_warmstart.config import load_group
         >>> cfg = {"env": load_group("env", "f1tenth"), "solver": load_group("solver", "cobyla"),
-        ...        "tracks": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
+        ...        "scenes": ["generated_0"], "methods": ["zeros"], "caps": [20], "seeds": [0],
         ...        "max_steps": 5, "progress_bar": False}
-        >>> evaluate(cfg, "/tmp/eval_doc")["aggregate"][0]["n_evals_mean"] <= 20
+        >>> import tempfile
+        >>> evaluate(cfg, tempfile.mkdtemp())["aggregate"][0]["n_evals_mean"] <= 20
         True
     """
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
@@ -284,6 +305,9 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     from torchrl_warmstart.config.checks import EVALUATE_KEYS, check_known_keys
 
     check_known_keys(c, EVALUATE_KEYS, "evaluate")
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    resolve_scene_alias(c, "scenes", "tracks")  # the deprecated name, with a warning
     out = Path(output_dir)
     problem = problem or make_problem(c["env"], c["solver"])
     scenes, caps, seeds, learned = validate_evaluation(c, problem)
@@ -297,9 +321,11 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     key_cfg.pop("checkpoint_sha256", None)
     key = config_hash(key_cfg)
     jobs = [(t, m, cap, s) for t in scenes for cap in caps for m in methods for s in seeds]
-    from torchrl_warmstart.infra.eval_dirs import claim_output_dir
+    from torchrl_warmstart.infra.eval_dirs import claim_output_dir, episode_key
 
-    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")))
+    digests = {t: scene_digest(scenes[t]) for t in scenes}  # the episodes' key: the content
+    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")),
+                     scene_digests=digests)
     portfolio = portfolio_note(problem.solver_cfg, methods)
     if portfolio:
         log.warning("%s", portfolio)
@@ -313,13 +339,15 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
         with LocalExecutor(min(n_jobs, len(jobs))) as ex:
             done = dict(ex.map_unordered(_indexed_job, [
-                (i, c, problem, t, scenes[t], m, cap, s, learned, out, keys.get(m, key))
+                (i, c, problem, t, scenes[t], m, cap, s, learned, out,
+                 episode_key(keys.get(m, key), digests[t]), digests[t])
                 for i, (t, m, cap, s) in enumerate(jobs)]))
         results = [done[i] for i in range(len(jobs))]
     else:
         from tqdm.auto import tqdm
 
-        results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out, keys.get(m, key))
+        results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out,
+                        episode_key(keys.get(m, key), digests[t]), digests[t])
                    for t, m, cap, s in tqdm(jobs, desc="episodes", disable=not c.get("progress_bar", True))]
     rows, episodes = [], {}
     for job in results:

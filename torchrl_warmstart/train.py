@@ -14,6 +14,11 @@ checkpoint.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":  # --help answers before the heavy imports (no torch for the help)
+    from torchrl_warmstart.cli import exit_if_help
+
+    exit_if_help("train")
+
 import json
 import logging
 import math
@@ -35,8 +40,10 @@ from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.executors import check_executor
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.locking import acquire_run_lock
-from torchrl_warmstart.infra.loggers import log_metrics, make_logger
+from torchrl_warmstart.infra.loggers import (close_logger, log_hparams, log_metrics, log_summary,
+                                             make_logger)
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.ownership import check_dir_owned, claim_scratch_dir, write_marker
 from torchrl_warmstart.infra.run_dirs import (STATE_FILE, RunExistsError, accept_output_dir,
                                               cli_errors, refuse_line, report_output_dir,
                                               start_over)
@@ -44,7 +51,8 @@ from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.learning.bc import train_bc
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
 from torchrl_warmstart.learning.expert import (DATA_FORMAT_VERSION, collect_expert_data,
-                                               expert_solver_key, load_expert_data)
+                                               expert_solver_key, load_expert_data,
+                                               scene_digests)
 from torchrl_warmstart.learning.policy import make_policy
 from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
 from torchrl_warmstart.problems import Problem, make_problem
@@ -118,7 +126,13 @@ def validate_config(c: dict) -> Problem:
         raise ConfigError(f"data.executor: {err}") from err
     # the evaluation after training: every scene, method and budget must exist before the work
     ev = c["eval"]
-    for k in ("tracks", "zero_shot_tracks", "baselines"):
+    from torchrl_warmstart.cli import resolve_scene_alias
+
+    for key, split in (("scenes", "train"), ("zero_shot_scenes", "test")):
+        # eval.tracks / eval.zero_shot_tracks: the deprecated names, with a warning
+        names = resolve_scene_alias(ev, key, key.replace("scenes", "tracks"), where="eval.")
+        ev[key] = problem.scene_names(split) if names is None else names
+    for k in ("scenes", "zero_shot_scenes", "baselines"):
         if isinstance(ev.get(k), str):
             raise ConfigError(f"eval.{k}={ev[k]!r} must be a list, e.g. eval.{k}=[{ev[k]}]")
     for b in ev.get("baselines") or []:
@@ -126,7 +140,7 @@ def validate_config(c: dict) -> Problem:
             raise ConfigError(f"eval.baselines: unknown baseline {b!r}; choose from "
                               f"{[w for w in WARMSTARTS if w != 'learned']}")
     try:
-        validate_evaluation({"tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
+        validate_evaluation({"scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                              "methods": list(ev.get("baselines") or []) or ["zeros"],
                              "caps": ev["caps"], "seeds": ev["seeds"],
                              "max_steps": ev.get("max_steps")}, problem)
@@ -167,8 +181,10 @@ def _save_state(run_dir: Path, state: dict) -> None:
 
 
 def _data_dir(c: dict, problem: Problem) -> Path:
+    names = problem.scene_names("train")
     key = {"env": c["env"], "solver": expert_solver_key(c["solver"]), "expert": c["expert"],
-           "tracks": problem.scene_names("train"), "num_pairs": c["data"]["num_pairs"],
+           "tracks": names, "scene_sha256": scene_digests(problem, names),  # content, not names
+           "num_pairs": c["data"]["num_pairs"],
            "shard_size": c["data"]["shard_size"], "seed": c["data"]["seed"],
            "format": DATA_FORMAT_VERSION}
     return Path(c["data"]["dir"]) / f"{c['exp_name']}_{config_hash(key)}"
@@ -249,6 +265,8 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None,
         changed and ``fork=true``) or of a finished run (``resume=true``) to return instead.
     """
     _check_locations(c, run_dir)
+    # only a run directory a command of this package made is re-used or emptied
+    check_dir_owned(run_dir, "train", "hydra.run.dir", overwrite=bool(c.get("overwrite")))
     acquire_run_lock(run_dir)  # a second process on this run directory is refused
     state = _load_state(run_dir)
     if state and not c.get("resume") and not c.get("overwrite"):
@@ -274,6 +292,10 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None,
         state = {}
         start_over(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    write_marker(run_dir, "train")
+    scratch = c["buffer"].get("scratch_dir")
+    if scratch and c["ablation"]["rl"]:  # one run's replay buffer: a second run is refused now
+        claim_scratch_dir(scratch, owner=str(run_dir))
     meta = run_metadata(c, seed=int(c["seed"]))
     if forked_from:
         meta["forked_from"] = forked_from
@@ -299,7 +321,7 @@ def _behaviour_cloning(c: dict, problem: Problem, policy, run_dir: Path, state: 
         t0 = time.time()
         data_dir, collection_time = _collect(c, problem, run_dir, state)
         timings["data_s"] = time.time() - t0
-        log_fn({"time/data_collection_s": collection_time}, 0)
+        timings["data_collection_s"] = collection_time  # logged with the totals, at the last frame
     bc_path = run_dir / "bc_policy.pt"
     if ab["bc"]:
         if state.get("bc_done") and bc_path.is_file():
@@ -356,8 +378,9 @@ def _fine_tune(c: dict, policy, run_dir: Path, state: dict, meta: dict, timings:
 _BASELINE_ABLATIONS = ("full", "cost")
 
 
-def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
-    """The evaluation on the training and zero-shot scenes (learned, and the baselines)."""
+def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn, frame: int = 0) -> dict:
+    """The evaluation on the training and zero-shot scenes (learned, and the baselines),
+    logged at the run's last fine-tuning frame ``frame``."""
     ev, ab = c["eval"], c["ablation"]
     # the baselines come with the methods a default run trains (the paper's full, ours cost);
     # ablation.eval_baselines=true|false decides for any other
@@ -365,16 +388,16 @@ def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn) -> dict:
         else ab["name"] in _BASELINE_ABLATIONS
     baselines = list(ev.get("baselines") or []) if with_baselines else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
-                "tracks": list(ev["tracks"]) + list(ev["zero_shot_tracks"]),
+                "scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                 "methods": ["learned", *baselines], "caps": list(ev["caps"]),
                 "seeds": list(ev["seeds"]), "checkpoint": str(run_dir / "policy.pt"),
                 "max_steps": ev.get("max_steps"), "n_jobs": 1,
                 "progress_bar": bool(c["progress_bar"]), "save_records": True, "verdict": False}
     summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
     for a in summary["aggregate"]:
-        split = "train" if a["track"] in ev["tracks"] else "zero_shot"
+        split = "train" if a["track"] in ev["scenes"] else "zero_shot"
         prefix = f"eval/{split}/{a['track']}/{a['method']}/cap{a['cap']}"
-        log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, 0)
+        log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, frame)
     return summary
 
 
@@ -411,9 +434,24 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     logger = make_logger(c["logger"], run_dir / "logs", f"{c['exp_name']}_{ab['name']}_s{seed}",
                          config=c, fresh=bool(c.get("overwrite")) and not c.get("resume"))
 
-    def log_fn(metrics: dict, step: int) -> None:
-        log_metrics(logger, metrics, step)
+    log_hparams(logger, c)
 
+    def log_fn(metrics: dict, step: int) -> None:  # fine-tuning, evaluation, times: frames
+        log_metrics(logger, metrics, step, axis="frames")
+
+    def bc_log_fn(metrics: dict, epoch: int) -> None:  # behaviour cloning: its own epochs
+        log_metrics(logger, metrics, epoch, axis="bc_epoch")
+
+    try:
+        return _train_logged(c, problem, run_dir, state, meta, logger, log_fn, bc_log_fn)
+    finally:
+        close_logger(logger)  # wandb: the run is finished even when training failed
+
+
+def _train_logged(c: dict, problem: Problem, run_dir: Path, state: dict, meta: dict, logger,
+                  log_fn, bc_log_fn) -> dict:
+    """:func:`run_training` once its run directory and logger are set up."""
+    seed, ab = int(c["seed"]), c["ablation"]
     t_run = time.time()
     timings = dict(state.get("timings", {}))
     probe = problem.make_env(problem.load_scenes(problem.scene_names("train")[:1]))
@@ -423,14 +461,15 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                          residual=bool(c["policy"].get("residual", False)))
 
     policy, collection_time = _behaviour_cloning(c, problem, policy, run_dir, state, meta,
-                                                 timings, log_fn)
+                                                 timings, bc_log_fn)
     policy = _fine_tune(c, policy, run_dir, state, meta, timings, collection_time, log_fn)
+    last_frame = int((state.get("rl_metrics") or {}).get("frames", 0))
     t0 = time.time()
-    summary = _evaluate_run(c, problem, run_dir, log_fn)
+    summary = _evaluate_run(c, problem, run_dir, log_fn, frame=last_frame)
     timings["eval_s"] = time.time() - t0
 
     timings["total_s"] = timings.get("total_s", 0.0) + time.time() - t_run
-    log_fn({f"time/{k}": v for k, v in timings.items()}, 0)
+    log_fn({f"time/{k}": v for k, v in timings.items()}, last_frame)
     state.update(eval_done=True, timings=timings)
     _save_state(run_dir, state)
     result = {"run_dir": str(run_dir), "ablation": ab["name"], "seed": seed,
@@ -440,7 +479,8 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
                                                                              default=str)))
     from torchrl_warmstart.report.verdict import write_verdict
 
-    write_verdict(summary, problem, run_dir, run_dir=run_dir)  # table, summary.md, overview.png
+    md = write_verdict(summary, problem, run_dir, run_dir=run_dir)  # table, summary.md, overview.png
+    log_summary(logger, md, run_dir / "overview.png", last_frame)
     log.info("run finished in %.1f min: %s", timings["total_s"] / 60, run_dir)
     return result
 

@@ -8,6 +8,7 @@ microseconds), with the same inputs and outputs as the torch policy.
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -17,6 +18,43 @@ from torch import nn
 from torchrl_warmstart.learning.policy import WarmStartMLP
 
 __all__ = ["NumpyWarmStart"]
+
+
+@numba.njit(cache=True)
+def _normalize(obs, mean, inv_std, clip, out):
+    """``clip((obs - mean) * inv_std, -clip, clip)`` in float32 (numpy's order of operations;
+    NaN passes through as in ``np.clip``)."""
+    lo = -clip
+    for i in range(out.shape[0]):
+        v = (obs[i] - mean[i]) * inv_std[i]
+        if v < lo:
+            v = lo
+        elif v > clip:
+            v = clip
+        out[i] = v
+
+
+@numba.njit(cache=True)
+def _bias_relu(y, b, relu):
+    """``y += b`` and, with ``relu``, ``np.maximum(y, 0)`` in place (float32)."""
+    for i in range(y.shape[0]):
+        v = y[i] + b[i]
+        if relu and v < 0:
+            v = 0.0
+        y[i] = v
+
+
+class _ResidualGuess:
+    """``guess(obs, previous)`` of a residual :class:`NumpyWarmStart` (``previous``: the
+    last solution, unshifted, as the TorchRL env keeps it)."""
+
+    needs_previous = True
+
+    def __init__(self, policy: "NumpyWarmStart") -> None:
+        self.policy = policy
+
+    def __call__(self, obs: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        return self.policy.forward_numpy(obs, previous)
 
 
 class NumpyWarmStart(TensorDictModuleBase):
@@ -83,22 +121,27 @@ class NumpyWarmStart(TensorDictModuleBase):
 
     def guess(self, obs: np.ndarray) -> np.ndarray:
         """One observation ``(obs_dim,)`` -> ``(H, 2)``: :meth:`forward_numpy`'s values
-        (the same operations) with its intermediate buffers allocated once."""
+        (the same float32 operations, bit for bit) with the matrix products as numpy's and
+        the element-wise steps fused into compiled calls on buffers allocated once."""
         x = self._x0
-        np.subtract(obs, self._mean, out=x)
-        np.multiply(x, self._inv_std, out=x)
-        np.clip(x, -self._clip, self._clip, out=x)
+        _normalize(obs, self._mean, self._inv_std, self._clip, x)
         last = len(self._layers) - 1
         for i, (w, b) in enumerate(self._layers):
             y = self._bufs[i]
             np.matmul(x, w, out=y)
-            np.add(y, b, out=y)
-            if i < last:
-                np.maximum(y, 0.0, out=y)
+            _bias_relu(y, b, i < last)
             x = y
         out = np.tanh(x)
         np.multiply(out, self._high, out=out)
         return out.reshape(self._shape)
+
+    def controller_warm_start(self):
+        """This policy as a :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC` warm
+        start: :meth:`guess`, or (residual) a function of the observation and the previous
+        solution (``needs_previous``)."""
+        if not self.residual:
+            return self.guess
+        return _ResidualGuess(self)
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in ("_bufs", "_x0")}

@@ -109,6 +109,10 @@ class NavigationProblem(Problem):
         check_keys(self.env_cfg.get("reward") or {}, _REWARD_KEYS, "env.reward")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
+        map_dir = self.env_cfg.get("map_dir")
+        if map_dir and not Path(str(map_dir)).expanduser().is_dir():
+            raise ConfigError(f"env.map_dir={map_dir}: not a directory (does it exist?); fix the "
+                              "path, or unset it (null) to use the shipped maps")
         if self.reward_mode() != "plant":
             raise ConfigError(f"solver.reward_mode={self.reward_mode()!r}; the navigation env's "
                               "reward is the plant's (use 'plant')")
@@ -241,6 +245,29 @@ class NavigationProblem(Problem):
     def episode_meta(self, start: int) -> dict:
         return {"spawn": int(start)}
 
+    def episode_figures(self, episodes: Mapping[tuple, Episode], scenes: Mapping[str, Any],
+                        methods: Sequence[str], caps: Sequence[int], seeds: Sequence[int],
+                        out) -> list:
+        """Per map and budget: the map with every method's trajectory from the first spawn
+        and seed, its hit steps marked (``paths_<map>_cap<K>.png``)."""
+        from pathlib import Path
+
+        from torchrl_warmstart.problems.navigation.figures import nav_paths
+
+        written = []
+        seed0 = min(seeds)
+        for name, nav_map in scenes.items():
+            for cap in caps:
+                eps = {m: episodes.get((name, m, int(cap), seed0, 0)) for m in methods}
+                recs = {m: e.records for m, e in eps.items() if e is not None}
+                if not recs:
+                    continue
+                goals = ", ".join(f"{m} {'goal' if eps[m].success else 'no goal'}" for m in recs)
+                written.append(nav_paths(nav_map, recs, Path(out) / f"paths_{name}_cap{cap}.png",
+                                         title=f"{name}, {int(cap)} samples, spawn 0, seed "
+                                               f"{seed0}\n{goals}"))
+        return written
+
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
         hit = r["hit"] > 0.5
@@ -321,5 +348,5 @@ class NavigationProblem(Problem):
                           cap_word="samples",
                           pair_word="map x seed x spawn", split_names=("train", "test"),
                           figures="torchrl_warmstart.report.figures.discover:navigation_figures",
-                          done_key="goal_reached", effort="steps", quality="hit_steps",
-                          quality_label="hit steps")
+                          done_key="goal_reached", effort="steps", hits="hit_steps",
+                          quality="steer_std", quality_label="steering std")
