@@ -37,6 +37,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import atomic_write_bytes
 from torchrl_warmstart.infra.logging import get_logger
 
@@ -50,8 +51,12 @@ FINETUNE_STATE_FORMAT = "torchrl_warmstart.finetune_state"
 _VERSION = 1
 
 
-class FinetuneStateError(ValueError):
-    """A fine-tuning resume point is unreadable; the message names the file and the fix."""
+class FinetuneStateError(ConfigError):
+    """A fine-tuning resume point is unreadable; the message names the file and the fix.
+
+    A :class:`~torchrl_warmstart.infra.errors.ConfigError` (a ``ValueError``): the entry
+    points print it as one ``error:`` line.
+    """
 
 
 def _fix(path: Path) -> str:
