@@ -49,7 +49,7 @@ def test_a_map_named_by_a_relative_path_writes_nothing_outside_output_dir(tmp_pa
 
 def test_a_map_named_by_its_absolute_path_works_end_to_end(tmp_path):
     from torchrl_warmstart.evaluate import evaluate
-    from torchrl_warmstart.problems.scene_keys import scene_id
+    from torchrl_warmstart.infra.scene_keys import scene_id
 
     m = tmp_path / "maps" / "mine.json"
     m.parent.mkdir()
@@ -77,7 +77,7 @@ def test_a_track_named_by_its_csv_path_works_and_stays_inside(tmp_path, monkeypa
 
 
 def test_scene_ids_are_plain_file_names():
-    from torchrl_warmstart.problems.scene_keys import scene_id
+    from torchrl_warmstart.infra.scene_keys import scene_id
 
     for name in ("../../x/good.json", "/abs/x/good.json", "test/curved_103", "..", ".hidden",
                  "a b/c", "C:\\maps\\m.json"):

@@ -8,14 +8,14 @@ evaluation cap, MPPI's sample count. Everything is validated before the first ep
 episode's result is written as soon as it finishes, and re-running the same command in
 the same output directory skips the finished episodes (``resume``): an episode is keyed
 by the config, the checkpoint's bytes and the scene's *content*
-(:func:`~torchrl_warmstart.problems.scene_keys.scene_digest`), never by its name alone.
+(:func:`~torchrl_warmstart.infra.scene_keys.scene_digest`), never by its name alone.
 
 Writes into the output directory:
 
 - ``<records_dir>/<scene id>/<method>_cap<cap>[_spawn<i>]_seed<seed>.csv``: per-step records
   (``laps/`` for path tracking, ``episodes/`` for navigation), and next to it a ``.json``
   with the episode's summary row; the scene id is the scene's name, or for a scene named
-  by a path its stem and a hash (:func:`~torchrl_warmstart.problems.scene_keys.scene_id`:
+  by a path its stem and a hash (:func:`~torchrl_warmstart.infra.scene_keys.scene_id`:
   nothing is written outside the output directory);
 - ``summary.json``: every row, aggregates per (scene, method, cap), the config, package
   versions and machine;
@@ -47,7 +47,7 @@ from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
-from torchrl_warmstart.problems.scene_keys import scene_digest, scene_id
+from torchrl_warmstart.infra.scene_keys import scene_digest, scene_id
 from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)

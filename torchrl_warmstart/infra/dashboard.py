@@ -52,7 +52,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["DASHBOARD_FILE", "STEP_AXES", "DashboardCSVLogger", "read_dashboard",
-           "dashboard_names", "dashboard_axis"]
+           "dashboard_names", "dashboard_axis", "flat_hparams"]
 
 log = get_logger(__name__)
 
@@ -177,7 +177,6 @@ class DashboardCSVLogger(Logger):
         """Writes the flattened config as ``hparams.json`` beside the dashboard."""
         import json
 
-        from torchrl_warmstart.infra.loggers import flat_hparams
 
         text = json.dumps(flat_hparams(cfg), indent=1, sort_keys=True) + "\n"
         self._dir.mkdir(parents=True, exist_ok=True)
@@ -285,3 +284,28 @@ def dashboard_axis(logs_dir: str | os.PathLike, name: str) -> str | None:
                 if len(line) > i and line[i] != "":
                     return next((a for a, v in zip(axes, line) if v != ""), None)
     return "step" if list(Path(logs_dir).glob(f"*/scalars/{name}.csv")) else None
+
+
+def flat_hparams(cfg: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested config as ``{"a/b": value}`` with plain values (lists and ``None`` as text),
+    what TensorBoard's HParams accept.
+
+    Examples:
+        >>> flat_hparams({"loss": {"gamma": 0.9, "dagger": True}, "eval": {"caps": [100]},
+        ...               "data": {"dir": None}})
+        {'loss/gamma': 0.9, 'loss/dagger': True, 'eval/caps': '[100]', 'data/dir': 'None'}
+    """
+    if hasattr(cfg, "items") and not isinstance(cfg, Mapping):  # a DictConfig
+        from omegaconf import OmegaConf
+
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    out: dict[str, Any] = {}
+    for k, v in (cfg or {}).items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(flat_hparams(v, f"{key}/"))
+        elif isinstance(v, (bool, int, float, str)):
+            out[key] = v
+        else:
+            out[key] = str(v)
+    return out

@@ -28,6 +28,7 @@ from typing import Any, Mapping
 from torchrl.record.loggers import Logger
 from torchrl.record.loggers.csv import CSVExperiment, CSVLogger
 
+from torchrl_warmstart.infra.dashboard import flat_hparams
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 
@@ -197,31 +198,6 @@ def log_metrics(logger: Logger | None, metrics: Mapping[str, float], step: int,
         return
     for k, v in values.items():
         logger.log_scalar(k, v, step=step)
-
-
-def flat_hparams(cfg: Any, prefix: str = "") -> dict[str, Any]:
-    """A nested config as ``{"a/b": value}`` with plain values (lists and ``None`` as text),
-    what TensorBoard's HParams accept.
-
-    Examples:
-        >>> flat_hparams({"loss": {"gamma": 0.9, "dagger": True}, "eval": {"caps": [100]},
-        ...               "data": {"dir": None}})
-        {'loss/gamma': 0.9, 'loss/dagger': True, 'eval/caps': '[100]', 'data/dir': 'None'}
-    """
-    if hasattr(cfg, "items") and not isinstance(cfg, Mapping):  # a DictConfig
-        from omegaconf import OmegaConf
-
-        cfg = OmegaConf.to_container(cfg, resolve=True)
-    out: dict[str, Any] = {}
-    for k, v in (cfg or {}).items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(flat_hparams(v, f"{key}/"))
-        elif isinstance(v, (bool, int, float, str)):
-            out[key] = v
-        else:
-            out[key] = str(v)
-    return out
 
 
 def log_hparams(logger: Logger | None, config: Mapping[str, Any],

@@ -36,6 +36,7 @@ from __future__ import annotations
 import fnmatch
 import json
 import os
+import shutil
 import time
 from pathlib import Path
 from typing import Iterable
@@ -45,9 +46,13 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["MARKER", "read_marker", "write_marker", "legacy_kind", "check_dir_owned",
-           "take_output_dir", "claim_scratch_dir", "check_out_file", "KIND_WORDS"]
+           "take_output_dir", "claim_scratch_dir", "check_out_file", "KIND_WORDS",
+           "start_over", "KEEP_ON_OVERWRITE"]
 
 log = get_logger(__name__)
+
+#: what ``overwrite=true`` keeps in a run directory (the lock and the owner's marker)
+KEEP_ON_OVERWRITE = frozenset({".lock", ".torchrl_warmstart.json"})
 
 #: the file that marks a directory as made by a command of this package
 MARKER = ".torchrl_warmstart.json"
@@ -210,7 +215,6 @@ def take_output_dir(path: str | os.PathLike, kind: str, key: str, overwrite: boo
         ConfigError: see :func:`check_dir_owned`; or another process holds the directory.
     """
     from torchrl_warmstart.infra.locking import RunLockedError, acquire_run_lock
-    from torchrl_warmstart.infra.run_dirs import start_over
 
     path = Path(path).expanduser()
     try:
@@ -316,3 +320,29 @@ def claim_scratch_dir(scratch_dir: str | os.PathLike, owner: str = "") -> Path:
         shutil.rmtree(sub)
     sub.mkdir(parents=True)
     return sub
+
+
+def start_over(run_dir: str | Path) -> None:
+    """Deletes everything in ``run_dir`` but :data:`KEEP_ON_OVERWRITE` (``overwrite=true``).
+
+    Symbolic links (the ``expert_data`` link to the shared dataset) are removed, never
+    followed: the shared expert data stays.
+
+    Raises:
+        ConfigError: ``run_dir`` was not made by a command of this package (no marker, not
+            a legacy run or evaluation: e.g. a git work tree or a folder of user files);
+            nothing is deleted.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        return
+    check_dir_owned(run_dir, None, "", overwrite=True,
+                    fix="choose a new or empty directory, or delete it yourself")
+    for p in run_dir.iterdir():
+        if p.name in KEEP_ON_OVERWRITE:
+            continue
+        if p.is_symlink() or not p.is_dir():
+            p.unlink(missing_ok=True)
+        else:
+            shutil.rmtree(p)
+    log.info("overwrite=true: emptied %s", run_dir)

@@ -46,6 +46,7 @@ from hydra.experimental.callback import Callback
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.ownership import KEEP_ON_OVERWRITE, start_over
 
 __all__ = ["accept_output_dir", "command_output_dir", "start_over", "refuse_line", "cli_errors",
            "report_output_dir", "MultirunPreflight", "shared_job_dirs", "RunExistsError",
@@ -58,7 +59,6 @@ STATE_FILE = "run_state.json"
 
 #: what ``overwrite=true`` keeps: the run lock (held by the process that deletes the rest)
 #: and the marker saying which command made the directory
-KEEP_ON_OVERWRITE = frozenset({".lock", ".torchrl_warmstart.json"})
 _LOG_FORMAT = "[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"
 _file_handler: logging.Handler | None = None
 
@@ -77,34 +77,6 @@ def refuse_line(run_dir: str | Path, what: str = "a run") -> str:
     return (f"{run_dir} already holds {what}: pass resume=true to continue it, fork=true "
             "(with resume=true) to start a new run beside it with a changed config, or "
             "overwrite=true to delete it and start over")
-
-
-def start_over(run_dir: str | Path) -> None:
-    """Deletes everything in ``run_dir`` but :data:`KEEP_ON_OVERWRITE` (``overwrite=true``).
-
-    Symbolic links (the ``expert_data`` link to the shared dataset) are removed, never
-    followed: the shared expert data stays.
-
-    Raises:
-        ConfigError: ``run_dir`` was not made by a command of this package (no marker, not
-            a legacy run or evaluation: e.g. a git work tree or a folder of user files);
-            nothing is deleted.
-    """
-    from torchrl_warmstart.infra.ownership import check_dir_owned
-
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        return
-    check_dir_owned(run_dir, None, "", overwrite=True,
-                    fix="choose a new or empty directory, or delete it yourself")
-    for p in run_dir.iterdir():
-        if p.name in KEEP_ON_OVERWRITE:
-            continue
-        if p.is_symlink() or not p.is_dir():
-            p.unlink(missing_ok=True)
-        else:
-            shutil.rmtree(p)
-    log.info("overwrite=true: emptied %s", run_dir)
 
 
 def _hydra_cfg():

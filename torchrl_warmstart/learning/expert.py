@@ -266,9 +266,9 @@ def _read_json(path: Path) -> dict:
 
 
 def scene_digests(problem: "Problem", names: Sequence[str]) -> list[str]:
-    """The content hash of each scene (:func:`~torchrl_warmstart.problems.scene_keys.scene_digest`):
+    """The content hash of each scene (:func:`~torchrl_warmstart.infra.scene_keys.scene_digest`):
     expert data is keyed by what the scenes are, not by their names."""
-    from torchrl_warmstart.problems.scene_keys import scene_digest
+    from torchrl_warmstart.infra.scene_keys import scene_digest
 
     return [scene_digest(s) for s in problem.load_scenes(list(names))]
 

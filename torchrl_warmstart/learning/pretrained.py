@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.problems.base import SCENE_COLUMN
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.checkpoint import (CARD_FILE, POLICY_FILE, PRETRAINED_PREFIX,
                                                    is_pretrained, list_pretrained, load_checkpoint,
@@ -208,7 +209,7 @@ def publish_pretrained(run_dir: str | os.PathLike, name: str,
 
 
 #: the entries of an ``evaluate`` aggregate row that a card keeps (4 decimals)
-CARD_ROW_KEYS = ("track", "method", "cap", "episodes", "laps_completed", "goal_reached",
+CARD_ROW_KEYS = (SCENE_COLUMN, "method", "cap", "episodes", "laps_completed", "goal_reached",
                  "hit_steps_mean", "steer_std", "time_to_goal_s_mean", "solve_time_ms_mean",
                  "policy_time_ms_mean", "n_evals_mean", "xte_abs_mean")
 

@@ -36,7 +36,7 @@ from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.mpc.solver import Solver
 
-__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys"]
+__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "SCENE_COLUMN"]
 
 
 def to_dict(cfg: Any) -> dict:
@@ -68,6 +68,10 @@ def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in config group '{where}'; "
                           f"allowed keys: {sorted(allowed)}")
+
+
+#: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
+SCENE_COLUMN = "track"
 
 
 @dataclass
@@ -392,10 +396,11 @@ class Problem(ABC):
         """Mean over seeds (and starts) per (scene, method, cap): counts are summed."""
         groups: dict[tuple, list[dict]] = defaultdict(list)
         for r in rows:
-            groups[(r["track"], r["method"], r["cap"])].append(r)
+            groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
         out = []
         for (scene, method, cap), rs in sorted(groups.items()):
-            row: dict[str, Any] = {"track": scene, "method": method, "cap": cap, "episodes": len(rs)}
+            row: dict[str, Any] = {SCENE_COLUMN: scene, "method": method, "cap": cap,
+                                   "episodes": len(rs)}
             for k, v in rs[0].items():
                 if k in row or k in ("seed", "spawn", "start", "problem"):
                     continue

@@ -291,7 +291,7 @@ class PathTrackingProblem(Problem):
         """Driven paths (first seed) and evaluations per solve, per track and cap."""
         from torchrl_warmstart.problems.path_tracking.lap_profile import plot_lap_profile
         from torchrl_warmstart.problems.path_tracking.plots import plot_eval_histogram, plot_paths
-        from torchrl_warmstart.problems.scene_keys import scene_id
+        from torchrl_warmstart.infra.scene_keys import scene_id
 
         written = []
         seed0 = min(seeds)
