@@ -78,18 +78,16 @@ def test_help_imports_no_torch(name):
     assert "HEAVY []" in out.stdout, out.stdout.splitlines()[-1]
 
 
-def test_help_is_quick():
-    """Under 2 s on an idle machine; measured here as the best of three (a loaded CI
-    machine may be slower, so the bound is the recorded 2 s times the load allowance)."""
-    best = min(_timed("torchrl_warmstart.train") for _ in range(3))
-    assert best < 2.0 * max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1)), best
-
-
-def _timed(module: str) -> float:
-    t0 = time.perf_counter()
-    out = _run("-m", module, "--help")
-    assert out.returncode == 0, out.stderr
-    return time.perf_counter() - t0
+def test_help_imports_neither_torch_nor_torchrl():
+    """``--help`` answers before the heavy imports (what made it take 5-12 s): checked by what
+    the interpreter imported, not by a wall time (timings belong in benchmarks)."""
+    for module in ("torchrl_warmstart.train", "torchrl_warmstart.evaluate"):
+        out = _run("-X", "importtime", "-m", module, "--help")
+        assert out.returncode == 0, out.stderr
+        imported = {ln.rsplit("|", 1)[-1].strip() for ln in out.stderr.splitlines()
+                    if ln.startswith("import time:")}
+        assert "torch" not in imported and "torchrl" not in imported, module
+        assert any(m.startswith("torchrl_warmstart") for m in imported)
 
 
 def test_train_help_lists_every_launcher():

@@ -203,6 +203,7 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
         ep = problem.controller_episode(env, ws(), max_steps,
                                         progress if progress_bar else None, meta)
         if ep is not None:
+            bar.refresh()  # show where the episode ended before the bar is cleared
             bar.close()
             return ep
     rollout = rollout_episode(env, policy, max_steps, on_step if progress_bar else None,

@@ -11,6 +11,8 @@ from torchrl_warmstart.problems.path_tracking.tracks.__main__ import main as tra
 
 
 def test_unknown_track_error_names_track_places_and_fix(tmp_path, monkeypatch):
+    for d in ("envdir", "configured"):  # existing places that lack the track
+        (tmp_path / d).mkdir()
     monkeypatch.setenv(TRACKS_ENV_VAR, str(tmp_path / "envdir"))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     with pytest.raises(TrackNotFoundError) as ei:
