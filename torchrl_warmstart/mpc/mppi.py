@@ -18,6 +18,15 @@ scores them ``[K]``, ``quality`` is the problem's plan-quality measure. As in
 
 All ``K`` rollouts and their costs are evaluated at once (float32 by default, on CUDA
 when asked); the model decides how its rollout avoids a Python loop over the horizon.
+A solve allocates little: the perturbations and the batch of sampled plans live in
+buffers kept across solves (one batched rollout and cost per iteration).
+
+**Safe fallback** (``fallback="previous"``): the solver keeps its last solution and
+appends it, shifted by one step, as one extra row to the first iteration's batch, so it
+is evaluated in the same rollout as the samples. When the plan MPPI returns from the
+guess costs more than that shifted previous plan (with ``fallback_guard`` set: only
+when the plan's quality also exceeds the guard), the solve returns the previous plan
+instead: a guess can move the MPC away from its own last plan only to a cheaper one.
 """
 from __future__ import annotations
 
@@ -178,6 +187,13 @@ class MPPISolver(SymmetricBounds):
         device: ``None`` (CPU), ``"auto"`` (CUDA when available) or a torch device.
         seed: seed of the solver's own ``torch.Generator`` (``None``: nondeterministic).
         dtype: compute dtype.
+        fallback: ``None`` (plain MPPI) or ``"previous"``: evaluate the solver's last
+            solution, shifted by one step, as one extra row of the first batched rollout
+            and return it when the plan found from the guess costs more (see the module
+            docstring); ``n_evals`` then counts that row. :meth:`reset` forgets it.
+        fallback_guard: with a fallback: ``None`` compares costs only; a number keeps
+            the plan found from the guess while its quality is ``<= fallback_guard``
+            (for navigation 0: no obstacle or border margin touched).
 
     Examples:
         >>> solver = MPPISolver(dynamics=lambda x0, u: x0 + 0.1 * torch.cumsum(u, -2),
@@ -196,7 +212,8 @@ class MPPISolver(SymmetricBounds):
                  temperature: float = 1.0, noise_sigma: Sequence[float] = (0.3, 1.5),
                  u_max: Sequence[float] | None = None, perturbation_cost: bool = False,
                  device: str | torch.device | None = None, seed: int | None = None,
-                 dtype: torch.dtype = torch.float32) -> None:
+                 dtype: torch.dtype = torch.float32, fallback: str | None = None,
+                 fallback_guard: float | None = None) -> None:
         if num_samples < 1 or iterations < 1 or horizon < 1:
             raise ValueError(f"horizon, num_samples and iterations must be >= 1, got "
                              f"{horizon}, {num_samples}, {iterations}")
@@ -219,10 +236,17 @@ class MPPISolver(SymmetricBounds):
         if len(noise_sigma) != m or min(noise_sigma) <= 0:
             raise ValueError(f"noise_sigma must be {m} positive stds (one per control), got "
                              f"{list(noise_sigma)}")
+        if fallback not in (None, "previous"):
+            raise ValueError(f"fallback must be None or 'previous', got {fallback!r}")
+        if fallback_guard is not None and not float(fallback_guard) >= 0:
+            raise ValueError(f"fallback_guard must be a quality >= 0 (or None), got "
+                             f"{fallback_guard!r}")
+        self.fallback = fallback
+        self.fallback_guard = None if fallback_guard is None else float(fallback_guard)
         self.horizon = int(horizon)
         self.num_samples = int(num_samples)
         self.iterations = int(iterations)
-        self.max_evals = self.num_samples * self.iterations
+        self.max_evals = self.num_samples * self.iterations + (fallback is not None)
         self.temperature = float(temperature)
         self.perturbation_cost = bool(perturbation_cost)
         self.device = resolve_device(device)
@@ -231,9 +255,19 @@ class MPPISolver(SymmetricBounds):
         self._u_max = torch.as_tensor(self.u_scale, **kw)
         self._sigma = torch.as_tensor(tuple(noise_sigma), **kw)
         self._sigma_inv2 = 1.0 / (self._sigma * self._sigma)
+        self._neg_u_max = -self._u_max
+        # per-solve buffers: the perturbations and the batch of plans one rollout scores
+        # (the K samples, then the shifted previous plan when there is a fallback)
+        self._noise = torch.empty(self.num_samples, self.horizon, m, **kw)
+        self._batch = torch.empty(self.num_samples + 1, self.horizon, m, **kw)
+        self._previous: torch.Tensor | None = None
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
+
+    def reset(self) -> None:
+        """Forgets the last solution (the fallback's previous plan); call it per episode."""
+        self._previous = None
 
     def reseed(self, seed: int | None) -> None:
         """Restarts the solver's random stream (``None``: from OS entropy)."""
@@ -250,35 +284,58 @@ class MPPISolver(SymmetricBounds):
         """
         return self.model.prepare(query, self.horizon, self.device, self.dtype)
 
-    def sample_noise(self, horizon: int | None = None) -> torch.Tensor:
-        """``K`` unclipped perturbations ``[K, H, m]`` from the solver's generator."""
+    def sample_noise(self, horizon: int | None = None, out: torch.Tensor | None = None
+                     ) -> torch.Tensor:
+        """``K`` unclipped perturbations ``[K, H, m]`` from the solver's generator.
+
+        ``out`` (``[K, H, m]``) receives them in place (the same numbers as a new tensor).
+        """
         h = self.horizon if horizon is None else horizon
-        z = torch.randn(self.num_samples, h, self._sigma.shape[0], generator=self.generator,
-                        device=self.device, dtype=self.dtype)
-        return z * self._sigma
+        shape = (self.num_samples, h, self._sigma.shape[0])
+        if out is None:
+            z = torch.randn(shape, generator=self.generator, device=self.device,
+                            dtype=self.dtype)
+            return z * self._sigma
+        torch.randn(shape, generator=self.generator, out=out)
+        return out.mul_(self._sigma)
 
     def evaluate(self, context: Any, controls: torch.Tensor) -> torch.Tensor:
         """Costs ``[...]`` of control sequences ``[..., H, m]`` from a prepared context."""
         return self.model.cost(context, self.model.rollout(context, controls), controls)
 
-    def iterate(self, context: Any, nominal: torch.Tensor, noise: torch.Tensor
+    def iterate(self, context: Any, nominal: torch.Tensor, noise: torch.Tensor,
+                extra: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One MPPI update of ``nominal[H, m]`` with the given perturbations ``noise[K, H, m]``.
 
+        ``extra`` (``[E, H, m]``, optional) are plans scored in the same batched rollout
+        as the samples, without a part in the update (the fallback's previous plan).
+
         Returns:
-            ``(new_nominal[H, m], sample_costs[K], samples[K, H, m])``; ``sample_costs``
-            include the perturbation cost when enabled and are ``inf`` where non-finite.
+            ``(new_nominal[H, m], sample_costs[K (+ E)], samples[K, H, m])``;
+            ``sample_costs`` include the perturbation cost when enabled (not on the
+            ``extra`` rows) and are ``inf`` where non-finite.
         """
-        samples = torch.maximum(torch.minimum(nominal + noise, self._u_max), -self._u_max)
+        k = noise.shape[0]
+        e = 0 if extra is None else extra.shape[0]
+        if noise.shape[1:] == self._batch.shape[1:] and k + e <= self._batch.shape[0]:
+            batch = self._batch[: k + e]  # a view of the kept buffer: no allocation
+        else:
+            batch = noise.new_empty((k + e,) + tuple(noise.shape[1:]))
+        samples = batch[:k]
+        torch.clamp(torch.add(nominal, noise, out=samples), self._neg_u_max, self._u_max,
+                    out=samples)
+        if e:
+            batch[k:] = extra
         eps = samples - nominal
-        costs = self.evaluate(context, samples)
+        costs = self.evaluate(context, batch)
+        sample_costs = costs[:k]
         if self.perturbation_cost:
-            costs = costs + self.temperature * (nominal * eps * self._sigma_inv2).sum((-2, -1))
-        costs = torch.nan_to_num(costs, nan=float("inf"), posinf=float("inf"))
-        beta = costs.min()
-        w = torch.exp((beta - costs) / self.temperature)
-        w = w / w.sum()
-        new = nominal + (w @ eps.reshape(eps.shape[0], -1)).view_as(nominal)
+            sample_costs.add_(self.temperature * (nominal * eps * self._sigma_inv2).sum((-2, -1)))
+        costs = torch.nan_to_num_(costs, nan=float("inf"), posinf=float("inf"))
+        w = torch.exp_((sample_costs.min() - sample_costs).div_(self.temperature))
+        w.div_(w.sum())
+        new = nominal + (w @ eps.view(k, -1)).view_as(nominal)
         return new, costs, samples
 
     def _plans(self, plans: np.ndarray) -> torch.Tensor:
@@ -314,7 +371,10 @@ class MPPISolver(SymmetricBounds):
 
         The result's ``cost`` and ``quality`` are those of the returned plan (the final
         nominal sequence, rolled out once more), ``n_evals`` is ``num_samples *
-        iterations``, ``status`` is ``max_evals`` (the sample budget is always spent).
+        iterations`` (plus the fallback's row when one was scored), ``status`` is
+        ``max_evals`` (the sample budget is always spent). With a fallback, ``info``
+        gains ``start`` (``"guess"`` or ``"previous"``, the plan returned) and
+        ``fallback_cost`` (the shifted previous plan's cost, once there is one).
         ``info`` holds the model's weighted cost terms of the plan (``cost_terms``), the
         best sampled trajectory's cost, the device and the model's ``describe`` entries
         (for navigation ``num_obstacles_local``).
@@ -327,26 +387,52 @@ class MPPISolver(SymmetricBounds):
         guess = self.sanitizer(initial_guess)
         ctx = self.prepare(query)
         nominal = torch.as_tensor(guess, device=self.device, dtype=self.dtype)
-        best_sample = torch.full((), float("inf"), device=self.device, dtype=self.dtype)
-        for _ in range(self.iterations):
-            nominal, costs, _ = self.iterate(ctx, nominal, self.sample_noise())
-            best_sample = torch.minimum(best_sample, costs.min())
-        nominal = torch.maximum(torch.minimum(nominal, self._u_max), -self._u_max)
+        extra = None
+        if self.fallback is not None and self._previous is not None:
+            prev = self._previous
+            extra = torch.cat([prev[1:], prev[-1:]])[None]  # shifted by one step
+        best_sample = None
+        for i in range(self.iterations):
+            nominal, costs, _ = self.iterate(ctx, nominal, self.sample_noise(out=self._noise),
+                                             extra if i == 0 else None)
+            low = costs[: self.num_samples].min()
+            best_sample = low if best_sample is None else torch.minimum(best_sample, low)
+        nominal = torch.clamp(nominal, self._neg_u_max, self._u_max)
         cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal), nominal)
-        parts = torch.stack([cost, quality, best_sample, *terms.values()])
-        parts_np = parts.cpu().numpy().astype(np.float64)  # one device sync
-        solution = np.clip(nominal.cpu().numpy().astype(np.float64), -self.u_scale, self.u_scale)
-        if self.device.type == "cuda":
-            torch.cuda.synchronize(self.device)
-        elapsed = time.perf_counter() - t0
+        parts = [cost, quality, best_sample, *terms.values()]
+        if extra is not None:
+            parts.append(costs[self.num_samples])  # the shifted previous plan's cost
+        parts_np = torch.stack(parts).cpu().numpy().astype(np.float64)  # one device sync
         if not np.isfinite(parts_np[2]):
             raise SolverDivergedError(
                 f"every MPPI sample from the {type(query).__name__} had a non-finite cost; the "
                 "state is invalid or the model diverged (check for NaN in the state)")
+        start = "guess"
+        if extra is not None:
+            fb_cost = parts_np[-1]
+            guarded = self.fallback_guard is not None and parts_np[1] <= self.fallback_guard
+            if not guarded and fb_cost < parts_np[0]:  # the previous plan is cheaper: keep it
+                start = "previous"
+                nominal = extra[0]
+                cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal),
+                                                         nominal)
+                parts_np[0:2] = torch.stack([cost, quality]).cpu().numpy()
+                parts_np[3:3 + len(terms)] = torch.stack(list(terms.values())).cpu().numpy()
+        if self.fallback is not None:
+            self._previous = nominal
+        solution = np.clip(nominal.cpu().numpy().astype(np.float64), -self.u_scale, self.u_scale)
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        elapsed = time.perf_counter() - t0
         status = SolveStatus.MAX_EVALS if np.isfinite(parts_np[0]) else SolveStatus.FAILED
-        info = {"cost_terms": dict(zip(terms, parts_np[3:].tolist())),
+        info = {"cost_terms": dict(zip(terms, parts_np[3:3 + len(terms)].tolist())),
                 "best_sample_cost": float(parts_np[2]), **self.model.describe(ctx),
                 "device": str(self.device)}
-        return SolveResult(solution=solution, cost=float(parts_np[0]), n_evals=self.max_evals,
+        if self.fallback is not None:
+            info["start"] = start
+            if extra is not None:
+                info["fallback_cost"] = float(parts_np[-1])
+        n_evals = self.num_samples * self.iterations + (extra is not None)
+        return SolveResult(solution=solution, cost=float(parts_np[0]), n_evals=n_evals,
                            solve_time=elapsed, early_stop=False, status=status,
                            quality=float(parts_np[1]), info=info)

@@ -23,10 +23,62 @@ from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_ma
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 
-__all__ = ["NavigationContext", "NavigationMPPIModel", "fast_bicycle_rollout", "navigation_mppi"]
+__all__ = ["NavigationContext", "NavigationMPPIModel", "clamped_cumsum", "fast_bicycle_rollout",
+           "navigation_mppi"]
 
 #: the weighted terms of the navigation cost, in the order they are reported
 COST_TERMS = ("throttle", "steer", "speed", "obstacle", "border", "goal")
+_OBSTACLE, _BORDER = COST_TERMS.index("obstacle"), COST_TERMS.index("border")
+
+
+def clamped_cumsum(start: torch.Tensor, increments: torch.Tensor, low: float, high: float
+                   ) -> torch.Tensor:
+    """The clamped running sum ``v_k = clamp(v_{k-1} + d_k, low, high)``, ``v_0 = start``,
+    with tensor ops only (no Python loop over the last dim).
+
+    ``increments`` is ``[..., H]``, ``start`` ``[..., 1]`` (broadcast; it must lie in
+    ``[low, high]``). Equal to the sequential recursion up to float round-off: the
+    unclamped sum when nothing leaves the bounds; a one-sided reflection
+    (``S_k + max(0, max_{j<=k} (low - S_j))``, a cumulative max) when only one bound is
+    crossed; else an inclusive prefix scan of the maps ``x -> clamp(x + d, l, h)``,
+    which compose to maps of the same form (``ceil(log2 H)`` rounds). The branches need
+    the bounds of the sum (a host sync), so on CUDA the scan always runs.
+
+    Examples:
+        >>> d = torch.tensor([[-1.0, -1.0, 2.0, 5.0, -1.0]])
+        >>> clamped_cumsum(torch.tensor([[0.5]]), d, 0.0, 3.0).tolist()
+        [[0.0, 0.0, 2.0, 3.0, 2.0]]
+    """
+    s = torch.cumsum(increments, -1).add_(start)
+    if s.device.type == "cpu":
+        below, above = bool(s.amin() < low), bool(s.amax() > high)
+        if not (below or above):
+            return s
+        if below and not above:
+            v = s + torch.cummax(low - s, -1).values.clamp_min_(0.0)
+            if not bool(v.amax() > high):
+                return v
+        elif above and not below:
+            v = s - torch.cummax(s - high, -1).values.clamp_min_(0.0)
+            if not bool(v.amin() < low):
+                return v
+    # the general case: compose f_k(x) = clamp(x + d_k, low, high) by prefix doubling;
+    # (c, l, h) stands for x -> clamp(x + c, l, h), and g after f is
+    # (c_f + c_g, clamp(l_f + c_g, l_g, h_g), clamp(h_f + c_g, l_g, h_g))
+    c = increments
+    lo = torch.full_like(c, low)
+    hi = torch.full_like(c, high)
+    n = c.shape[-1]
+    shift = 1
+    while shift < n:
+        cg, lg, hg = c[..., shift:], lo[..., shift:], hi[..., shift:]
+        l_new = torch.minimum(torch.maximum(lo[..., :-shift] + cg, lg), hg)
+        h_new = torch.minimum(torch.maximum(hi[..., :-shift] + cg, lg), hg)
+        c = torch.cat([c[..., :shift], c[..., :-shift] + cg], -1)
+        lo = torch.cat([lo[..., :shift], l_new], -1)
+        hi = torch.cat([hi[..., :shift], h_new], -1)
+        shift *= 2
+    return torch.minimum(torch.maximum(c + start, lo), hi)
 
 
 def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
@@ -34,10 +86,10 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
     """Noise-free bicycle rollout ``state[4]``, ``controls[..., H, 2]`` -> ``[..., H, 4]``.
 
     The same model as :func:`~torchrl_warmstart.problems.vehicle.dynamics.bicycle_rollout_torch`
-    (equal
-    up to float round-off), with the position and yaw updates as cumulative sums: only
-    the clamped speed is stepped in a Python loop, and on CPU only when a speed would
-    leave ``[v_min, v_max]``. ``state`` is ``[4]`` or has the batch dims of ``controls``.
+    (equal up to float round-off), with every update a tensor op over the horizon: the
+    position and yaw as cumulative sums, the clamped speed by :func:`clamped_cumsum` (no
+    Python loop over the horizon). ``state`` is ``[4]`` or has the batch dims of
+    ``controls``.
 
     Examples:
         >>> from torchrl_warmstart.problems.vehicle.dynamics import bicycle_rollout_torch
@@ -49,19 +101,9 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
     dt = params.dt
     steer = controls[..., 0]
     dv = controls[..., 1] * dt
-    horizon = controls.shape[-2]
     batch = controls.shape[:-2]
     x0, y0, yaw0, v0 = (state[..., i, None] for i in range(4))
-    v = torch.cumsum(dv, -1).add_(v0)  # speed after each step, before the clamp
-    # the speed clamp is a sequential recursion; step it only when some speed leaves the
-    # bounds (the same result otherwise; on CUDA always, to avoid a host sync)
-    if controls.device.type != "cpu" or bool((v.amin() < params.v_min) | (v.amax() > params.v_max)):
-        vk = v0.expand(*batch, 1)
-        steps = []
-        for k in range(horizon):
-            vk = torch.clamp(vk + dv[..., k:k + 1], params.v_min, params.v_max)
-            steps.append(vk)
-        v = torch.cat(steps, -1)
+    v = clamped_cumsum(v0, dv, params.v_min, params.v_max)  # speed after each step
     v_prev = torch.cat([v0.expand(*batch, 1), v[..., :-1]], -1)
     yaw = torch.cumsum(v_prev * torch.tan(steer), -1).mul_(dt / params.wheelbase).add_(yaw0)
     yaw_prev = torch.cat([yaw0.expand(*batch, 1), yaw[..., :-1]], -1)
@@ -109,6 +151,7 @@ class NavigationMPPIModel(MPPIModel):
         self.params = params
         self.v_ref = float(v_ref)
         self._map_cache: tuple[int, torch.device, torch.dtype, dict] | None = None
+        self._weights_t: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
         #: full prepared maps of :meth:`assess_batch`, by (map, device, dtype)
         self._full_maps: dict[tuple[int, torch.device, torch.dtype], tuple[dict, dict]] = {}
 
@@ -153,10 +196,21 @@ class NavigationMPPIModel(MPPIModel):
                ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         """Cost, quality and the weighted cost terms of ``states`` / ``controls``, in one pass."""
         t = navigation_cost_terms(states, controls, context.local, self.weights, self.v_ref)
-        sums = {k: t[k].sum(-1) for k in COST_TERMS}
-        terms = {k: getattr(self.weights, k) * v for k, v in sums.items()}
-        cost = torch.stack(list(terms.values())).sum(0)
-        return cost, sums["obstacle"] + sums["border"], terms
+        sums = torch.stack([t[k] for k in COST_TERMS]).sum(-1)  # [6, ...]: one reduction
+        w = self._term_weights(sums)
+        weighted = sums * w.view((len(COST_TERMS),) + (1,) * (sums.dim() - 1))
+        cost = weighted.sum(0)
+        return cost, sums[_OBSTACLE] + sums[_BORDER], dict(zip(COST_TERMS, weighted.unbind(0)))
+
+    def _term_weights(self, like: torch.Tensor) -> torch.Tensor:
+        """The weights of :data:`COST_TERMS` as a tensor on ``like``'s device and dtype (cached)."""
+        key = (like.device, like.dtype)
+        w = self._weights_t.get(key)
+        if w is None:
+            w = self._weights_t[key] = torch.tensor(
+                [float(getattr(self.weights, k)) for k in COST_TERMS], device=like.device,
+                dtype=like.dtype)
+        return w
 
     def full_map(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
         """The whole map, prepared for the cost (every obstacle, the whole road).
