@@ -17,6 +17,11 @@ tracks: [Nuerburgring, BrandsHatch, Melbourne]
 caps: [1, 5, 10, 25, 50, 100, 200]
 max_steps: null                # hard stop per lap (null: the env's own truncation)
 
+# env=nav solver=mppi: the MPPI sample ladder instead (caps are K; set caps=[10,25,50,100,200]
+# reference_cap=200); per (start, K): goals, hit-free episodes, hit steps, steps, ms/step
+nav_maps: null                 # navigation maps of the ladder (null: env.test_maps)
+seeds: null                    # navigation episode seeds (null: [seed])
+
 # the headline: the smallest cap at which the candidate matches the baseline
 candidate: learned
 baseline: previous

@@ -321,6 +321,8 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     out = Path(output_dir)
+    if make_problem(c["env"], c["solver"]).name == "navigation":
+        return _run_navigation_frontier(c, out, on_accept)
     validate_frontier(c)
     from torchrl_warmstart.config.checks import check_output_location
 
@@ -357,7 +359,44 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     return result
 
 
+def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None) -> dict:
+    """The MPPI sample ladder (:mod:`torchrl_warmstart.mppi_frontier`) for ``env=nav``."""
+    from tqdm.auto import tqdm
+
+    from torchrl_warmstart.config.checks import (FRONTIER_KEYS, check_known_keys,
+                                                 check_output_location)
+    from torchrl_warmstart.evaluate import validate_evaluation
+    from torchrl_warmstart.mppi_frontier import run_navigation_frontier
+
+    check_known_keys(c, FRONTIER_KEYS, "frontier")
+    problem = make_problem(c["env"], c["solver"])
+    maps = list(c.get("nav_maps") or problem.scene_names("test"))
+    seeds = list(c.get("seeds") or [c["seed"]])
+    validate_evaluation({"tracks": maps, "methods": c["methods"], "caps": c["caps"],
+                         "seeds": seeds, "checkpoint": c.get("checkpoint"),
+                         "max_steps": c.get("max_steps")}, problem)
+    if int(c["reference_cap"]) not in [int(k) for k in c["caps"]]:
+        raise ConfigError(f"reference_cap={c['reference_cap']} is not in caps={list(c['caps'])}: "
+                          "the headline compares the baseline at that K; add it to caps")
+    check_output_location(out, "output_dir", need_bytes=1 << 20)
+    if on_accept is not None:
+        on_accept(out)
+    policies = _policies(c)
+    scenes = problem.load_scenes(maps)
+    n = sum(problem.num_starts(s) for s in scenes) * len(seeds) * len(policies) * len(c["caps"])
+    bar = tqdm(total=n, desc="mppi frontier", disable=not c.get("progress_bar", True))
+    c = {**c, "nav_maps": maps, "seeds": seeds}
+    result = run_navigation_frontier(c, policies, out, bar=bar)
+    bar.close()
+    return result
+
+
 def _print_summary(result: Mapping) -> None:
+    if "table" in result:  # the MPPI sample ladder (env=nav)
+        from torchrl_warmstart.mppi_frontier import format_ladder
+
+        print(format_ladder(result["table"], result["headline"]))
+        return
     for r in result["closed_loop"]:
         print(f"{r['method']:>9s} cap {r['cap']:4d}: {r['solve_time_ms_mean']:7.3f} ms/step "
               f"(policy {r['policy_time_ms_mean']:.3f}), {r['n_evals_mean']:6.1f} evals, "

@@ -43,7 +43,8 @@ EVALUATE_KEYS = ("env", "solver", "warmstart", "scenes", "tracks", "methods", "c
 #: the top-level keys of ``conf/frontier.yaml``
 FRONTIER_KEYS = ("env", "solver", "warmstart", "methods", "checkpoint", "fast_inference",
                  "seed", "tracks", "caps", "max_steps", "candidate", "baseline",
-                 "reference_cap", "anytime", "threads", "progress_bar", "output_dir")
+                 "reference_cap", "anytime", "threads", "progress_bar", "output_dir",
+                 "nav_maps", "seeds")
 
 
 def _get(c: Mapping, key: str) -> Any:

@@ -261,6 +261,8 @@ class MPPISolver(SymmetricBounds):
         self._noise = torch.empty(self.num_samples, self.horizon, m, **kw)
         self._batch = torch.empty(self.num_samples + 1, self.horizon, m, **kw)
         self._previous: torch.Tensor | None = None
+        #: with a fallback: how many solves returned the plan from the guess / the previous plan
+        self.start_counts = {"guess": 0, "previous": 0}
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
@@ -417,9 +419,11 @@ class MPPISolver(SymmetricBounds):
                 cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal),
                                                          nominal)
                 parts_np[0:2] = torch.stack([cost, quality]).cpu().numpy()
-                parts_np[3:3 + len(terms)] = torch.stack(list(terms.values())).cpu().numpy()
+                if terms:
+                    parts_np[3:3 + len(terms)] = torch.stack(list(terms.values())).cpu().numpy()
         if self.fallback is not None:
             self._previous = nominal
+            self.start_counts[start] += 1
         solution = np.clip(nominal.cpu().numpy().astype(np.float64), -self.u_scale, self.u_scale)
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)

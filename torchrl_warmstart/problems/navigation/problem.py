@@ -38,7 +38,7 @@ ENV_KEYS = ("name", "map_dir", "train_maps", "test_maps", "wheelbase", "dt", "v_
 _REWARD_KEYS = ("progress", "goal_bonus")
 SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature",
                "noise_sigma", "perturbation_cost", "weights", "v_ref", "device", "seed",
-               "reward_mode", "portfolio", "portfolio_guard")
+               "reward_mode", "portfolio", "portfolio_guard", "fallback", "fallback_guard")
 #: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
 EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
 _WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
@@ -161,6 +161,12 @@ class NavigationProblem(Problem):
         solver_seed = s.get("seed") if s.get("seed") is not None else seed
         portfolio = s.pop("portfolio", None)
         guard = s.pop("portfolio_guard", None)
+        fallback = s.get("fallback")
+        if fallback not in (None, "previous"):
+            raise ConfigError(f"solver.fallback={fallback!r}; use null (plain MPPI) or previous "
+                              "(the shifted previous plan, scored in the samples' rollout, "
+                              "is returned when the plan from the guess costs more)")
+        fb_guard = s.get("fallback_guard")
         try:
             return with_portfolio(navigation_mppi(
                 horizon=int(s.get("horizon", 25)), num_samples=int(s.get("num_samples", 200)),
@@ -171,7 +177,8 @@ class NavigationProblem(Problem):
                 weights=nav_cost_weights(s, e), params=bicycle_params(e),
                 v_ref=float(s.get("v_ref", 8.0)),
                 perturbation_cost=bool(s.get("perturbation_cost", False)),
-                device=s.get("device"), seed=None if solver_seed is None else int(solver_seed)),
+                device=s.get("device"), seed=None if solver_seed is None else int(solver_seed),
+                fallback=fallback, fallback_guard=None if fb_guard is None else float(fb_guard)),
                 portfolio, guard)
         except KeyError as err:
             raise ConfigError(f"env.{err.args[0]} is missing (conf/env/nav.yaml)") from err
@@ -185,7 +192,7 @@ class NavigationProblem(Problem):
         x = {k: v for k, v in self.expert_cfg.items() if k not in ("name", "gate_threshold")}
         if seed is not None:
             x["seed"] = seed  # the expert's stream is the caller's (a data shard, the gate)
-        return self.make_solver(portfolio=None, portfolio_guard=None, **x)
+        return self.make_solver(portfolio=None, portfolio_guard=None, fallback=None, **x)
 
     def make_plant(self, scenes: Sequence[NavMap], seed: int | None = None,
                    solver: MPPISolver | None = None, **overrides: Any) -> NavigationEnv:
@@ -306,7 +313,7 @@ class NavigationProblem(Problem):
         from torchrl_warmstart.mpc.plan_cost import MPPIPlanCost
 
         scenes = self.load_scenes(list(scene_names or self.scene_names("train")))
-        return MPPIPlanCost(self.make_solver(portfolio=None, portfolio_guard=None),
+        return MPPIPlanCost(self.make_solver(portfolio=None, portfolio_guard=None, fallback=None),
                             functools.partial(self.decode_query, scenes=scenes))
 
     # ------------------------------------------------------------------ report
