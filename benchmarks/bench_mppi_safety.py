@@ -1,7 +1,8 @@
 """Safety variants of the learned MPPI start, closed loop on the TRAIN maps (choices only).
 
 Every variant is a solver config run for every start (zeros, previous, learned), the
-same config for all of them: ``plain`` (no fallback), ``fallback`` (the shifted previous
+same config for all of them: ``plain`` (no fallback), ``split`` (half the samples around
+the guess, half around the shifted previous plan, one weighted update), ``fallback`` (the shifted previous
 plan scored in the samples' rollout, returned when the plan from the guess costs more),
 ``fallback_q0`` (the same, but the plan from the guess is kept while its quality is 0:
 no margin touched) and ``portfolio`` (the existing ``[guess, previous]`` portfolio: the
@@ -22,7 +23,7 @@ import time
 
 import torch
 
-VARIANTS = {"plain": {}, "fallback": {"fallback": "previous"},
+VARIANTS = {"plain": {}, "split": {"fallback": "split"}, "fallback": {"fallback": "previous"},
             "fallback_q0": {"fallback": "previous", "fallback_guard": 0.0},
             "portfolio": {"portfolio": ["guess", "previous"]}}
 

@@ -29,7 +29,7 @@ reference_cap: 100
 
 # (b) open loop: best cost after k evaluations / a reference cost, on fixed states
 anytime:
-  tracks: ${env.test_tracks}   # states are drawn from these (zero-shot) tracks
+  tracks: ${oc.select:env.test_tracks,null}   # states are drawn from these (zero-shot) tracks
   states_per_track: 20
   drive_steps: 1500            # a previous-solution MPC drives this far from rest ...
   sample_cap: 100              # ... at this cap, and the states are drawn from its steps

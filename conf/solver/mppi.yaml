@@ -23,7 +23,8 @@ device: auto               # CUDA when available, else CPU
 seed: null                 # the solver's own generator; null: the env seed
 portfolio: null            # [guess, previous, zeros]: start from the best of these (MISO)
 portfolio_guard: null      # keep the guess while its plan quality is <= this; null: cheapest
-fallback: null             # previous: score the shifted previous plan in the samples' rollout and
-                           # return it when the plan from the guess costs more (safe by design)
+fallback: null             # split: half the samples around the guess, half around the shifted
+                           # previous plan, one weighted update (safe by design); previous: return
+                           # the shifted previous plan when the plan from the guess costs more
 fallback_guard: null       # with a fallback: keep the plan from the guess while its quality <= this
 reward_mode: plant         # the transform keeps the plant's reward (no solve-time term)

@@ -259,3 +259,28 @@ def test_ladder_table_has_one_row_per_method_and_k_and_is_deterministic():
     assert all(r["evals_mean"] > r["K"] for r in table)  # the fallback row is counted
     ladder = ladder_table(episodes, order=["previous", "zeros"])
     assert ladder[0]["method"] == "previous"
+
+
+def test_split_samples_leave_a_hitting_guess_without_weight():
+    solver = _wall_solver(fallback="split")
+    first = solver.solve(np.zeros(1), np.zeros((10, 1)))
+    assert "guess_weight" not in first.info  # no previous plan yet: the plain solve
+    res = solver.solve(np.zeros(1), np.full((10, 1), 3.0))  # its whole cloud hits the wall
+    assert res.info["start"] == "previous" and res.info["guess_weight"] < 1e-6
+    assert res.quality == 0.0 and res.n_evals == 16 == solver.max_evals
+    assert res.info["guess_cost"] > res.info["fallback_cost"]
+    good = solver.solve(np.zeros(1), np.full((10, 1), 0.8))
+    assert good.info["start"] == "guess" and good.info["guess_weight"] > 0.5
+
+
+def test_split_with_the_previous_start_is_the_plain_solve():
+    q = _nav_query(8.0)
+    plain = navigation_mppi(num_samples=64, seed=0)
+    split = navigation_mppi(num_samples=64, seed=0, fallback="split")
+    guess = np.zeros((25, 2))
+    for _ in range(3):
+        a, b = plain.solve(q, guess), split.solve(q, guess)
+        assert np.array_equal(a.solution, b.solution) and a.cost == b.cost
+        guess = np.concatenate([a.solution[1:], a.solution[-1:]])  # what 'previous' passes
+    with pytest.raises(ValueError, match="split"):
+        navigation_mppi(fallback="split", perturbation_cost=True)

@@ -27,6 +27,16 @@ is evaluated in the same rollout as the samples. When the plan MPPI returns from
 guess costs more than that shifted previous plan (with ``fallback_guard`` set: only
 when the plan's quality also exceeds the guard), the solve returns the previous plan
 instead: a guess can move the MPC away from its own last plan only to a cheaper one.
+
+**Split samples** (``fallback="split"``): the ``K`` samples of the first iteration are
+drawn half around the guess and half around the shifted previous plan (each cloud's
+first row is its centre, unperturbed), all scored in the one batched rollout, and the
+update is the softmax-weighted mean of every sampled plan (``U <- sum_k w_k V_k``, which
+is MPPI's ``U + sum_k w_k eps_k`` for one centre). A cloud whose plans hit an obstacle
+(``+collision`` per step in contact) gets ~0 weight, so a guess that drives into an
+obstacle leaves MPPI from the previous plan with half the samples; the previous plan's
+accumulated optimisation is never thrown away. ``n_evals`` stays ``K``; a guess equal to
+the shifted previous plan (the previous start) is the plain solve.
 """
 from __future__ import annotations
 
@@ -187,10 +197,12 @@ class MPPISolver(SymmetricBounds):
         device: ``None`` (CPU), ``"auto"`` (CUDA when available) or a torch device.
         seed: seed of the solver's own ``torch.Generator`` (``None``: nondeterministic).
         dtype: compute dtype.
-        fallback: ``None`` (plain MPPI) or ``"previous"``: evaluate the solver's last
+        fallback: ``None`` (plain MPPI); ``"previous"``: evaluate the solver's last
             solution, shifted by one step, as one extra row of the first batched rollout
-            and return it when the plan found from the guess costs more (see the module
-            docstring); ``n_evals`` then counts that row. :meth:`reset` forgets it.
+            and return it when the plan found from the guess costs more (``n_evals``
+            then counts that row); ``"split"``: half the samples around the guess, half
+            around the shifted previous plan, one weighted update over both (see the
+            module docstring). :meth:`reset` forgets the last solution.
         fallback_guard: with a fallback: ``None`` compares costs only; a number keeps
             the plan found from the guess while its quality is ``<= fallback_guard``
             (for navigation 0: no obstacle or border margin touched).
@@ -236,8 +248,11 @@ class MPPISolver(SymmetricBounds):
         if len(noise_sigma) != m or min(noise_sigma) <= 0:
             raise ValueError(f"noise_sigma must be {m} positive stds (one per control), got "
                              f"{list(noise_sigma)}")
-        if fallback not in (None, "previous"):
-            raise ValueError(f"fallback must be None or 'previous', got {fallback!r}")
+        if fallback not in (None, "previous", "split"):
+            raise ValueError(f"fallback must be None, 'previous' or 'split', got {fallback!r}")
+        if fallback == "split" and (perturbation_cost or num_samples < 2):
+            raise ValueError("fallback='split' needs num_samples >= 2 and no perturbation cost "
+                             "(the samples have two centres)")
         if fallback_guard is not None and not float(fallback_guard) >= 0:
             raise ValueError(f"fallback_guard must be a quality >= 0 (or None), got "
                              f"{fallback_guard!r}")
@@ -246,7 +261,7 @@ class MPPISolver(SymmetricBounds):
         self.horizon = int(horizon)
         self.num_samples = int(num_samples)
         self.iterations = int(iterations)
-        self.max_evals = self.num_samples * self.iterations + (fallback is not None)
+        self.max_evals = self.num_samples * self.iterations + (fallback == "previous")
         self.temperature = float(temperature)
         self.perturbation_cost = bool(perturbation_cost)
         self.device = resolve_device(device)
@@ -340,6 +355,30 @@ class MPPISolver(SymmetricBounds):
         new = nominal + (w @ eps.view(k, -1)).view_as(nominal)
         return new, costs, samples
 
+    def _split_iterate(self, context: Any, guess: torch.Tensor, previous: torch.Tensor,
+                       noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The first update of ``fallback="split"``: half the samples around ``guess``, half
+        around ``previous``, each half's first row its centre; ``U <- sum_k w_k V_k``.
+
+        Returns:
+            ``(new_nominal[H, m], sample_costs[K], [guess weight, guess cost, previous
+            cost])``.
+        """
+        k = noise.shape[0]
+        half = (k + 1) // 2
+        batch = self._batch[:k]
+        torch.add(guess, noise[:half], out=batch[:half])
+        torch.add(previous, noise[half:], out=batch[half:])
+        batch[0] = guess
+        batch[half] = previous
+        torch.clamp(batch, self._neg_u_max, self._u_max, out=batch)
+        costs = torch.nan_to_num_(self.evaluate(context, batch), nan=float("inf"),
+                                  posinf=float("inf"))
+        w = torch.exp_((costs.min() - costs).div_(self.temperature))
+        w.div_(w.sum())
+        new = (w @ batch.view(k, -1)).view_as(guess)
+        return new, costs, torch.stack([w[:half].sum(), costs[0], costs[half]])
+
     def _plans(self, plans: np.ndarray) -> torch.Tensor:
         g = np.nan_to_num(np.asarray(plans, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
         g = np.clip(g.reshape(-1, self.horizon, self.u_scale.shape[0]), self.u_low, self.u_high)
@@ -390,13 +429,22 @@ class MPPISolver(SymmetricBounds):
         ctx = self.prepare(query)
         nominal = torch.as_tensor(guess, device=self.device, dtype=self.dtype)
         extra = None
+        shifted = None
         if self.fallback is not None and self._previous is not None:
             prev = self._previous
-            extra = torch.cat([prev[1:], prev[-1:]])[None]  # shifted by one step
+            shifted = torch.cat([prev[1:], prev[-1:]])  # shifted by one step
+            if self.fallback == "previous":
+                extra = shifted[None]
+            elif torch.equal(shifted, nominal):
+                shifted = None  # the previous start: the plain solve
         best_sample = None
+        split_mass = None
         for i in range(self.iterations):
-            nominal, costs, _ = self.iterate(ctx, nominal, self.sample_noise(out=self._noise),
-                                             extra if i == 0 else None)
+            noise = self.sample_noise(out=self._noise)
+            if i == 0 and self.fallback == "split" and shifted is not None:
+                nominal, costs, split_mass = self._split_iterate(ctx, nominal, shifted, noise)
+            else:
+                nominal, costs, _ = self.iterate(ctx, nominal, noise, extra if i == 0 else None)
             low = costs[: self.num_samples].min()
             best_sample = low if best_sample is None else torch.minimum(best_sample, low)
         nominal = torch.clamp(nominal, self._neg_u_max, self._u_max)
@@ -410,6 +458,9 @@ class MPPISolver(SymmetricBounds):
                 f"every MPPI sample from the {type(query).__name__} had a non-finite cost; the "
                 "state is invalid or the model diverged (check for NaN in the state)")
         start = "guess"
+        if split_mass is not None:
+            parts_np_split = split_mass.cpu().numpy()
+            start = "guess" if parts_np_split[0] >= 0.5 else "previous"
         if extra is not None:
             fb_cost = parts_np[-1]
             guarded = self.fallback_guard is not None and parts_np[1] <= self.fallback_guard
@@ -436,6 +487,9 @@ class MPPISolver(SymmetricBounds):
             info["start"] = start
             if extra is not None:
                 info["fallback_cost"] = float(parts_np[-1])
+            if split_mass is not None:
+                info["guess_weight"] = float(parts_np_split[0])
+                info["guess_cost"], info["fallback_cost"] = (float(v) for v in parts_np_split[1:])
         n_evals = self.num_samples * self.iterations + (extra is not None)
         return SolveResult(solution=solution, cost=float(parts_np[0]), n_evals=n_evals,
                            solve_time=elapsed, early_stop=False, status=status,

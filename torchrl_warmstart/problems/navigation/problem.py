@@ -162,10 +162,12 @@ class NavigationProblem(Problem):
         portfolio = s.pop("portfolio", None)
         guard = s.pop("portfolio_guard", None)
         fallback = s.get("fallback")
-        if fallback not in (None, "previous"):
-            raise ConfigError(f"solver.fallback={fallback!r}; use null (plain MPPI) or previous "
+        if fallback not in (None, "previous", "split"):
+            raise ConfigError(f"solver.fallback={fallback!r}; use null (plain MPPI), previous "
                               "(the shifted previous plan, scored in the samples' rollout, "
-                              "is returned when the plan from the guess costs more)")
+                              "is returned when the plan from the guess costs more) or split "
+                              "(half the samples around the guess, half around the shifted "
+                              "previous plan, one weighted update)")
         fb_guard = s.get("fallback_guard")
         try:
             return with_portfolio(navigation_mppi(
