@@ -14,8 +14,10 @@ blocks, so that a change of machine load hits both alike:
   solve costs at K -> 0, the batched cost's own per-call overhead included).
 
 States: the curved_2 spawn from rest (v = 0: the speed clamp binds for samples with
-negative throttle) and the same pose at 8 m/s. Threads: 1. Prints the medians, the
-ratios and ``os.getloadavg()``; ``--json`` writes them.
+negative throttle) and the same pose at 8 m/s. Threads: 1. The clock is the thread's
+CPU time by default (``--clock cpu``: on a shared, oversubscribed machine the wall time
+of a 2 ms call is mostly waiting for a core); ``--clock wall`` for wall time. Prints the
+medians, the ratios and ``os.getloadavg()``; ``--json`` writes them.
 
 Usage::
 
@@ -70,7 +72,13 @@ def _solvers(base_mppi, base_model, k: int):
     return old, new
 
 
-def _median_pair(fa, fb, reps: int, block: int = 5) -> tuple[float, float]:
+#: the clock of the timings: the thread's CPU time (``cpu``, not charged with the time
+#: the thread waits for a core on a loaded machine) or wall time (``wall``)
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+
+
+def _median_pair(fa, fb, reps: int, block: int = 5, clock=time.thread_time
+                 ) -> tuple[float, float]:
     for _ in range(3):
         fa()
         fb()
@@ -78,9 +86,9 @@ def _median_pair(fa, fb, reps: int, block: int = 5) -> tuple[float, float]:
     while len(ta) < reps:
         for f, out in ((fa, ta), (fb, tb)):
             for _ in range(block):
-                t0 = time.perf_counter()
+                t0 = clock()
                 f()
-                out.append(time.perf_counter() - t0)
+                out.append(clock() - t0)
     return float(np.median(ta) * 1e3), float(np.median(tb) * 1e3)
 
 
@@ -89,8 +97,10 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline", default="05875f2")
     ap.add_argument("--map", default="curved_2")
     ap.add_argument("--reps", type=int, default=40)
+    ap.add_argument("--clock", choices=sorted(CLOCKS), default="cpu")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    clock = CLOCKS[args.clock]
     torch.set_num_threads(1)
     from torchrl_warmstart.problems.navigation.maps import get_map
     from torchrl_warmstart.problems.navigation.query import NavigationQuery
@@ -102,6 +112,7 @@ def main(argv=None) -> int:
     guess = np.clip(rng.normal(0.0, [0.1, 0.5], (25, 2)), [-0.6, -5.0], [0.6, 5.0])
     load0 = os.getloadavg()
     report: dict = {"baseline": args.baseline, "map": args.map, "torch": torch.__version__,
+                    "clock": args.clock,
                     "load_before": load0, "states": {}}
     with tempfile.TemporaryDirectory() as tmp:
         base_mppi, base_model = _load_baseline(args.baseline, Path(tmp))
@@ -112,9 +123,10 @@ def main(argv=None) -> int:
                 old, new = _solvers(base_mppi, base_model, k)
                 plans = np.zeros((k, 25, 2))
                 s_old, s_new = _median_pair(lambda: old.solve(q, guess), lambda: new.solve(q, guess),
-                                            args.reps)
+                                            args.reps, clock=clock)
                 e_old, e_new = _median_pair(lambda: old.evaluate_plans(q, plans),
-                                            lambda: new.evaluate_plans(q, plans), args.reps)
+                                            lambda: new.evaluate_plans(q, plans), args.reps,
+                                            clock=clock)
                 rows.append({"K": k, "solve_ms_old": s_old, "solve_ms_new": s_new,
                              "eval_ms_old": e_old, "eval_ms_new": e_new})
             ks = np.array([r["K"] for r in rows], dtype=float)
