@@ -41,7 +41,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("problems", ("problems",)),
     ("learning", ("learning",)),
     ("report", ("report",)),
-    ("entry points", ("", "train", "evaluate", "frontier", "reproduce", "export", "calibrate",
+    ("entry points", ("", "train", "evaluate", "frontier", "mppi_frontier", "reproduce", "export", "calibrate",
                       "tracks", "maps", "testing", "fit_value_head", "config.builders", "config.finetune_builders",
                       "config.warmstarts")),
 )
