@@ -88,3 +88,24 @@ def test_speedup_needs_both_laps_and_tracking():
     assert h["cap"] == 25 and h["speedup"] == 5.0
     assert speedup_at_equal_quality(rows[:3], "previous", "learned", 100)["speedup"] is None
     assert speedup_at_equal_quality(rows, "previous", "learned", 200)["baseline_ms"] is None
+
+
+def test_frontier_command_on_navigation_runs_the_sample_ladder(tmp_path):
+    """Issue 26.2: env=nav solver=mppi gives one row per (start, K) and the smallest-K headline."""
+    from torchrl_warmstart.mppi_frontier import LADDER_FIELDS
+
+    out = tmp_path / "nav"
+    cmd = [sys.executable, "-m", "torchrl_warmstart.frontier", "env=nav", "solver=mppi",
+           "warmstart=classical", "nav_maps=[straight_0]", "caps=[4,8]", "reference_cap=8",
+           "seeds=[0]", "max_steps=4", "solver.device=cpu", "solver.fallback=split",
+           "progress_bar=false", f"output_dir={out}", f"hydra.run.dir={tmp_path / 'hydra'}"]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "headline:" in proc.stdout
+    header, rows = _rows(out / "frontier_mppi.csv")
+    assert header == list(LADDER_FIELDS)
+    assert [(r["method"], int(r["K"])) for r in rows] == [("zeros", 4), ("zeros", 8),
+                                                          ("previous", 4), ("previous", 8)]
+    result = json.loads((out / "frontier_mppi.json").read_text())
+    assert all(r["episodes"] == 2 for r in result["table"])  # the map's two spawns
+    assert result["headline"]["reference_k"] == 8 and result["headline"]["candidate"] == "learned"
