@@ -13,7 +13,8 @@ fast_inference: true           # run a learned policy through its numpy twin
 seed: 0                        # plant noise of the laps (and torch)
 
 # (a) closed loop: full laps from rest of every method at every cap, on these tracks
-tracks: [Nuerburgring, BrandsHatch, Melbourne]
+scenes: [Nuerburgring, BrandsHatch, Melbourne]
+tracks: null                   # deprecated name of scenes (still accepted, with a warning)
 caps: [1, 5, 10, 25, 50, 100, 200]
 max_steps: null                # hard stop per lap (null: the env's own truncation)
 
@@ -29,7 +30,8 @@ reference_cap: 100
 
 # (b) open loop: best cost after k evaluations / a reference cost, on fixed states
 anytime:
-  tracks: ${oc.select:env.test_tracks,null}   # states are drawn from these (zero-shot) tracks
+  scenes: ${oc.select:env.test_tracks,null}   # states are drawn from these (zero-shot) tracks
+  tracks: null                 # deprecated name of anytime.scenes
   states_per_track: 20
   drive_steps: 1500            # a previous-solution MPC drives this far from rest ...
   sample_cap: 100              # ... at this cap, and the states are drawn from its steps
@@ -41,6 +43,7 @@ anytime:
 
 threads: 1                     # torch threads for the policy (a small MLP: 1 is fastest)
 progress_bar: true
+overwrite: false               # output_dir holds an earlier frontier: replace it (else refused)
 output_dir: outputs/frontier/${now:%Y-%m-%d_%H-%M-%S}  # .hydra/ and the log go here too
 
 hydra:
@@ -52,3 +55,10 @@ hydra:
   job:
     chdir: false
   output_subdir: null          # .hydra/ is written by the command into its output directory
+  callbacks:
+    preflight:   # a -m sweep whose jobs share one output_dir is refused before any job
+      _target_: torchrl_warmstart.infra.run_dirs.MultirunPreflight
+    job_errors:  # a refused job prints its error and the sweep goes on; exit 2 at the end
+      _target_: torchrl_warmstart.infra.cli.MultirunErrors
+    output_dir:  # a directory under a file or read-only: one line, before Hydra makes it
+      _target_: torchrl_warmstart.infra.cli.OutputPreflight

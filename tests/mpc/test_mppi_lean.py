@@ -10,7 +10,7 @@ from torchrl_warmstart.mppi_frontier import (format_ladder, ladder_table, naviga
                                              smallest_matching_k)
 from torchrl_warmstart.problems.navigation.maps import get_map
 from torchrl_warmstart.problems.navigation.model import (COST_TERMS, NavigationMPPIModel,
-                                                         clamped_cumsum, fast_bicycle_rollout,
+                                                         fast_bicycle_rollout,
                                                          navigation_mppi)
 from torchrl_warmstart.problems.navigation.cost import navigation_cost_terms
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
@@ -79,20 +79,6 @@ def _reference_solve(solver: MPPISolver, query, guess):
     return nominal.numpy().astype(np.float64), float(cost), float(quality)
 
 
-# ----------------------------------------------------------------------------- clamped speed
-@pytest.mark.parametrize("dtype,tol", [(torch.float64, 1e-12), (torch.float32, 2e-5)])
-@pytest.mark.parametrize("v0", [0.0, 5.0, 9.9])
-@pytest.mark.parametrize("scale", [0.1, 1.0, 6.0])  # none / one bound / both bounds crossed
-def test_clamped_cumsum_is_the_sequential_clamp(dtype, tol, v0, scale):
-    g = torch.Generator().manual_seed(int(10 * scale + v0))
-    dv = torch.randn(64, 25, generator=g, dtype=dtype) * scale
-    start = torch.full((1,), v0, dtype=dtype)
-    ref = _loop_clamp(start, dv, 0.0, 10.0)
-    got = clamped_cumsum(start, dv, 0.0, 10.0)
-    assert (got - ref).abs().max() <= tol * (1 + scale) * 10
-    assert got.min() >= 0.0 and got.max() <= 10.0
-
-
 def test_rollout_matches_the_loop_reference_from_rest():
     u = torch.randn(200, 25, 2, generator=torch.Generator().manual_seed(0)) * torch.tensor([0.3, 1.5])
     for v in (0.0, 4.0, 9.8):
@@ -121,10 +107,10 @@ def test_assess_is_bit_identical_to_the_per_term_reference():
         assert all(torch.equal(a[2][k], b[2][k]) for k in COST_TERMS)
 
 
-@pytest.mark.parametrize("v0,exact", [(8.0, True), (0.0, False)])
+@pytest.mark.parametrize("v0,exact", [(8.0, True), (0.0, True)])
 def test_solve_matches_the_reference_solve_on_fixed_seeds(v0, exact):
-    """An unchanged start gives the same plan as before: bit-identical where the speed clamp
-    does not bind, equal to float round-off where it does (from rest)."""
+    """An unchanged start gives the same plan as before, bit for bit, where the speed clamp
+    binds (from rest) and where it does not."""
     q = _nav_query(v0)
     rng = np.random.default_rng(1)
     new = navigation_mppi(num_samples=200, seed=3)
@@ -161,7 +147,7 @@ def test_the_fallback_row_does_not_change_the_samples_costs():
 # ----------------------------------------------------------------------------- safe fallback
 def _wall_solver(**kw):
     # x' = u from 0; cost: 100 per step beyond the wall at x = 1, plus a pull towards x = 0.8
-    return MPPISolver(dynamics=lambda x0, u: x0 + 0.1 * torch.cumsum(u, -2),
+    return MPPISolver(rollout=lambda x0, u: x0 + 0.1 * torch.cumsum(u, -2),
                       running_cost=lambda x, u: 100.0 * (x[..., 0] > 1.0) + (x[..., 0] - 0.8) ** 2,
                       quality=lambda x, u: (x[..., 0] > 1.0).sum(-1).to(x.dtype),
                       horizon=10, u_max=[5.0], noise_sigma=[0.01], num_samples=16, seed=0, **kw)

@@ -48,7 +48,7 @@ class SlurmConfig:
 class DataConfig:
     """Expert data (Algorithm 1), shared by every run with the same data settings (keyed by
     a hash) so that an ablation multirun collects it once; writes are atomic and resumable.
-    Where the shards run does not change their bytes (README "Scale out and deploy")."""
+    Where the shards run does not change their bytes (docs/guide.md "Scale out and deploy")."""
 
     num_pairs: int = 20000
     shard_size: int = 500
@@ -109,7 +109,9 @@ class LossConfig:
     actor_objective: str = "critic"
     #: cost objective: weight of the cost term against the gated imitation term (1: cost only)
     cost_lambda: float = 0.5
-    #: cost objective: log(J + cost_eps) (``log``) or J / (J_expert + cost_eps) (``ratio``)
+    #: cost objective: log(J + cost_eps) (``log``) or J / (J_expert + cost_eps) (``ratio``:
+    #: needs the expert's cost at every state, which the fine-tuning buffer does not hold, so
+    #: train refuses it at start-up; PlanCostLoss takes it on batches that carry the cost)
     cost_transform: str = "log"
     cost_eps: float = 0.01
     #: cost objective: the actor's Adam step
@@ -188,6 +190,8 @@ class LoggerConfig:
     #: wandb only: online needs a login and network; `wandb sync` uploads later
     mode: str = "offline"
     project: str = "torchrl_warmstart"
+    #: wandb only: the run group (null: the exp_name, so a multirun's jobs share one)
+    group: Optional[str] = None
 
     def __post_init__(self) -> None:
         if self.backend not in LOGGER_BACKENDS:
@@ -215,8 +219,12 @@ class AblationConfig:
 class EvalConfig:
     """Evaluation after training: full episodes with the learned warm start (and baselines)."""
 
-    tracks: Any = "${env.train_tracks}"
-    zero_shot_tracks: Any = "${env.test_tracks}"
+    #: training / zero-shot scene names (null: the problem's own train / test scenes)
+    scenes: Any = None
+    zero_shot_scenes: Any = None
+    #: deprecated names of ``scenes`` / ``zero_shot_scenes`` (still accepted, with a warning)
+    tracks: Any = None
+    zero_shot_tracks: Any = None
     caps: Any = field(default_factory=lambda: [100])
     #: plant-noise seeds of the evaluation episodes: the run seed
     seeds: Any = field(default_factory=lambda: ["${seed}"])

@@ -41,7 +41,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("problems", ("problems",)),
     ("learning", ("learning",)),
     ("report", ("report",)),
-    ("entry points", ("", "train", "evaluate", "frontier", "mppi_frontier", "reproduce", "export", "calibrate",
+    ("entry points", ("", "__main__", "cli", "train", "evaluate", "frontier", "mppi_frontier", "reproduce", "export", "calibrate",
                       "tracks", "maps", "testing", "fit_value_head", "config.builders", "config.finetune_builders",
                       "config.warmstarts")),
 )
@@ -151,7 +151,8 @@ def _problem_package(module: str) -> str | None:
     parts = module.split(".")
     # the generic modules of problems/ (files beside the problem packages)
     if len(parts) >= 3 and parts[1] == "problems" and parts[2] not in ("base", "registry",
-                                                                       "runner", "calibration"):
+                                                                       "runner", "calibration",
+                                                                       "state_space"):
         return parts[2]
     return None
 

@@ -57,6 +57,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.executors import TaskExecutor, check_executor, make_executor
@@ -65,10 +66,21 @@ from torchrl_warmstart.infra.locking import DirectoryLock
 if TYPE_CHECKING:  # pragma: no cover
     from torchrl_warmstart.problems import Problem
 
-__all__ = ["expert_solver_key", "collect_expert_data", "load_expert_data", "shard_name",
-           "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
+__all__ = ["ExpertDataError", "expert_solver_key", "collect_expert_data", "load_expert_data",
+           "shard_name", "scene_digests", "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
 
 log = get_logger(__name__)
+
+class ExpertDataError(ConfigError):
+    """An expert dataset's file is damaged or of other settings; the message names the file
+    and the fix. A :class:`ConfigError` (a ``ValueError``): the entry points print it as one
+    ``error:`` line.
+
+    Examples:
+        >>> issubclass(ExpertDataError, ValueError)
+        True
+    """
+
 
 MANIFEST = "manifest.json"
 #: settings of a collection that has not finished (replaced by the manifest when it does)
@@ -215,12 +227,12 @@ def _read_shard(path: Path) -> TensorDict:
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)  # our own pickled TensorDict
     except Exception as err:  # noqa: BLE001 - any failure means an unreadable shard
-        raise ValueError(f"expert data shard {path} is unreadable ({type(err).__name__}: {err}); "
-                         "delete it and re-run collect_expert_data with the same arguments to "
-                         "re-collect it") from err
+        raise ExpertDataError(f"expert data shard {path} is unreadable ({type(err).__name__}: "
+                              f"{err}); delete it and re-run collect_expert_data with the same "
+                              "arguments to re-collect it") from err
     if not isinstance(data, TensorDict) or ("expert", "solution") not in data.keys(True):
-        raise ValueError(f"expert data shard {path} is not an expert-data TensorDict; delete it "
-                         "and re-run collect_expert_data with the same arguments")
+        raise ExpertDataError(f"expert data shard {path} is not an expert-data TensorDict; "
+                              "delete it and re-run collect_expert_data with the same arguments")
     return data
 
 
@@ -249,8 +261,46 @@ def _read_json(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path} is unreadable ({type(err).__name__}: {err}); delete "
-                         f"{path.parent} or choose another out_dir") from err
+        raise ExpertDataError(f"{path} is unreadable ({type(err).__name__}: {err}); delete "
+                              f"{path.parent} or choose another out_dir") from err
+
+
+def scene_digests(problem: "Problem", names: Sequence[str]) -> list[str]:
+    """The content hash of each scene (:func:`~torchrl_warmstart.infra.scene_keys.scene_digest`):
+    expert data is keyed by what the scenes are, not by their names."""
+    from torchrl_warmstart.infra.scene_keys import scene_digest
+
+    return [scene_digest(s) for s in problem.load_scenes(list(names))]
+
+
+def _redefined(config: dict, old: dict) -> list[str]:
+    """The scenes of ``config`` that ``old`` (same settings otherwise) had other content for."""
+    rest = {k: v for k, v in config.items() if k != "scene_sha256"}
+    if {k: v for k, v in old.items() if k != "scene_sha256"} != rest:
+        return []
+    before = old.get("scene_sha256") or [None] * len(config["scenes"])
+    return [n for n, a, b in zip(config["scenes"], config["scene_sha256"], before) if a != b]
+
+
+def _say_if_redefined(out: Path, config: dict) -> None:
+    """Logs a warning when a dataset beside ``out`` has these settings on other scene content."""
+    try:
+        siblings = sorted(out.parent.glob("*/" + MANIFEST))
+    except OSError:
+        return
+    for f in siblings:
+        try:
+            old = json.loads(f.read_text()).get("config") or {}
+        except (OSError, ValueError, UnicodeDecodeError, AttributeError):
+            continue
+        changed = _redefined(config, old)
+        if changed:
+            log.warning("%s: the same settings, but %s now mean%s other content (%s); that data "
+                        "is not reused: collecting anew into %s", f.parent, ", ".join(changed),
+                        "s" if len(changed) == 1 else "",
+                        "it was keyed by name only" if not old.get("scene_sha256")
+                        else "other geometry", out)
+            return
 
 
 def _check_settings(out: Path, config: dict) -> None:
@@ -260,10 +310,18 @@ def _check_settings(out: Path, config: dict) -> None:
         if not path.is_file():
             continue
         old = _read_json(path).get("config", {})
+        changed = _redefined(config, old) if "scene_sha256" in config else []
+        if changed:
+            how = ("keyed by name only: it cannot be told from other geometry" if not
+                   old.get("scene_sha256") else "the name now means other geometry")
+            raise ValueError(f"{out} holds expert data of {', '.join(changed)} collected on "
+                             f"other content ({how}); reusing it would train on the other "
+                             "geometry: use another out_dir or delete this one to start over")
         if old != config:
             diff = sorted(k for k in set(config) | set(old) if config.get(k) != old.get(k))
-            raise ValueError(f"{out} holds expert data collected with other settings (differing: "
-                             f"{diff}); use another out_dir or delete this one to start over")
+            raise ExpertDataError(f"{out} holds expert data collected with other settings "
+                                  f"(differing: {diff}); use another out_dir or delete this one "
+                                  "to start over")
 
 
 def _is_complete(out: Path, config: dict, num_pairs: int, sizes: Sequence[int]) -> bool:
@@ -408,11 +466,13 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
               "warm_start": "zeros"}
     config = json.loads(json.dumps(config, default=str))
     # fail fast (in this process) on bad scenes or expert settings
-    problem.load_scenes(names)
+    config["scene_sha256"] = scene_digests(problem, names)  # keyed by content, not by name
     problem.make_expert()
 
     out = Path(out_dir)
     sizes = _shard_sizes(num_pairs, shard_size)
+    if not out.exists():
+        _say_if_redefined(out, config)
     if _is_complete(out, config, num_pairs, sizes):
         log.info("expert data in %s is complete (%d pairs, %d shards)", out, num_pairs, len(sizes))
         return out
@@ -540,10 +600,12 @@ def load_expert_data(out_dir: str | os.PathLike) -> TensorDict:
         manifest = json.loads(mpath.read_text())
         files = [s["file"] for s in manifest["shards"]]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ValueError(f"expert data manifest {mpath} is unreadable ({err})") from err
+        raise ExpertDataError(f"expert data manifest {mpath} is unreadable ({type(err).__name__}: "
+                              f"{err}); delete {out} and re-run collect_expert_data (train: the "
+                              "same command) to collect it again") from err
     if not files:
-        raise ValueError(f"{mpath} lists no shard; the collection has not finished a shard yet "
-                         "(re-run collect_expert_data with the same arguments)")
+        raise ExpertDataError(f"{mpath} lists no shard; the collection has not finished a shard "
+                              "yet (re-run collect_expert_data with the same arguments)")
     if not manifest.get("complete", False):
         log.warning("expert data in %s is incomplete (%d of %d shards); re-run "
                     "collect_expert_data with the same arguments to finish it", out, len(files),
@@ -558,4 +620,4 @@ def load_expert_data(out_dir: str | os.PathLike) -> TensorDict:
     try:
         return torch.cat(parts, dim=0)
     except Exception as err:  # noqa: BLE001
-        raise ValueError(f"the shards of {out} do not share one layout ({err})") from err
+        raise ExpertDataError(f"the shards of {out} do not share one layout ({err})") from err

@@ -80,7 +80,7 @@ class PortfolioSolver(SolverWrapper):
     Examples:
         >>> import torch
         >>> from torchrl_warmstart.mpc.mppi import MPPISolver
-        >>> mppi = MPPISolver(dynamics=lambda x0, u: x0 + torch.cumsum(u, -2),  # hold x at 0
+        >>> mppi = MPPISolver(rollout=lambda x0, u: x0 + torch.cumsum(u, -2),  # hold x at 0
         ...                   running_cost=lambda x, u: (x ** 2).sum(-1), horizon=5,
         ...                   u_max=[1.0], noise_sigma=[0.1], num_samples=16, seed=0)
         >>> solver = PortfolioSolver(mppi)
@@ -231,15 +231,24 @@ def with_portfolio(solver: Solver, candidates: Sequence[str] | None,
 
     Examples:
         >>> from torchrl_warmstart.mpc.mppi import MPPISolver
-        >>> mppi = MPPISolver(dynamics=lambda x0, u: x0 + u.cumsum(-2),
+        >>> mppi = MPPISolver(rollout=lambda x0, u: x0 + u.cumsum(-2),
         ...                   running_cost=lambda x, u: (x ** 2).sum(-1), u_max=[1.0],
         ...                   noise_sigma=[0.1])
         >>> type(with_portfolio(mppi, ["guess", "zeros"])).__name__
         'PortfolioSolver'
         >>> type(with_portfolio(mppi, None)).__name__
         'MPPISolver'
+        >>> with_portfolio(mppi, None, guard=0.1)
+        Traceback (most recent call last):
+        ...
+        ValueError: solver.portfolio_guard=0.1 is set but solver.portfolio is None: ...
     """
     if candidates is None or (not isinstance(candidates, str) and len(candidates) == 0):
+        if guard is not None:
+            raise ValueError(f"solver.portfolio_guard={guard!r} is set but solver.portfolio is "
+                             f"{candidates!r}: the guard only chooses among a portfolio's "
+                             "candidates, so it would change nothing; set solver.portfolio="
+                             "[guess, previous, zeros] too, or drop solver.portfolio_guard")
         return solver
     if isinstance(candidates, str):
         raise ValueError(f"solver.portfolio={candidates!r} must be a list of candidate names "

@@ -23,7 +23,7 @@ import math
 from abc import ABC, abstractmethod
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -36,7 +36,7 @@ from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.mpc.solver import Solver
 
-__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys"]
+__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "SCENE_COLUMN"]
 
 
 def to_dict(cfg: Any) -> dict:
@@ -68,6 +68,10 @@ def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in config group '{where}'; "
                           f"allowed keys: {sorted(allowed)}")
+
+
+#: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
+SCENE_COLUMN = "track"
 
 
 @dataclass
@@ -124,6 +128,9 @@ class ReportSpec:
             per solve; MPPI's are its fixed samples, so it compares ``"steps"``).
         quality: the row entry of the episode's quality (lower is better; ``""``: none).
         quality_label: how the summary names it ("mean |xte| (m)").
+        hits: the row entry of an episode's collisions (``"hit_steps"``; ``""``: none): the
+            verdict weighs it right after the successes (hit-free episodes, then hit steps),
+            and a start with more hits is never called better.
     """
 
     title: str
@@ -141,6 +148,7 @@ class ReportSpec:
     effort: str = "n_evals_mean"
     quality: str = ""
     quality_label: str = ""
+    hits: str = ""
 
 
 class Problem(ABC):
@@ -304,6 +312,19 @@ class Problem(ABC):
         """Figures of an evaluation (``episodes`` keyed by (scene, method, cap, seed, start))."""
         return []
 
+    def controller_episode(self, env: TransformedEnv, warm_start: Any, max_steps: int | None,
+                           progress: Callable[[float], None] | None, meta: dict | None
+                           ) -> Episode | None:
+        """The episode driven by the deployed
+        :class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC` instead of the TorchRL loop
+        (the same records, bit for bit, and the controller's whole step as ``step_time``), or
+        ``None`` where the problem has no such loop (then the runner uses the env).
+
+        ``env`` is seeded already (:meth:`begin_episode`); ``warm_start`` is the policy's
+        ``controller_warm_start()``.
+        """
+        return None
+
     def outcome(self, last_next: TensorDictBase) -> tuple[bool, bool, bool]:
         """``(success, failure, truncated_by_env)`` from the ``next`` entries of the last step."""
         success = bool(last_next.get(self.success_key))
@@ -330,20 +351,30 @@ class Problem(ABC):
     def solver_records(cls, rollout: TensorDictBase, quality_field: str = "quality"
                        ) -> dict[str, np.ndarray]:
         """The columns every problem records: ``step``, ``n_evals``, ``solve_time``,
-        ``policy_time`` and the plan quality (under ``quality_field``)."""
+        ``policy_time``, ``step_time`` (the step's reported time) and the plan quality
+        (under ``quality_field``)."""
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
+        solve = cls.column(nxt, ("mpc", "solve_time"), n)
+        policy = cls.column(rollout, "policy_time", n)
         return {"step": np.arange(n, dtype=np.float64),
                 "n_evals": cls.column(nxt, ("mpc", "n_evals"), n),
-                "solve_time": cls.column(nxt, ("mpc", "solve_time"), n),
-                "policy_time": cls.column(rollout, "policy_time", n),
+                "solve_time": solve, "policy_time": policy,
+                # the env's loop cannot time the controller's observation and query apart
+                # from the plant's: its step is solve + inference
+                "step_time": solve + policy,
                 quality_field: cls.column(nxt, ("mpc", "quality"), n)}
 
     @staticmethod
     def timing_summary(records: Mapping[str, np.ndarray]) -> dict[str, float]:
-        """Mean ms per step of solve + inference (what is reported), of each part, and the
-        mean evaluations per solve."""
-        total = records["solve_time"] + records["policy_time"]
+        """Mean ms per step of the controller's whole step (what is reported: observation,
+        warm start, query and solve, as a deployment pays it; where the episode ran through
+        the TorchRL env, solve + inference), of each part, and the mean evaluations per
+        solve."""
+        if "step_time" in records:
+            total = records["step_time"]
+        else:  # records written before the controller's step was recorded
+            total = records["solve_time"] + records["policy_time"]
         return {"solve_time_ms_mean": float(total.mean() * 1e3),
                 "solver_time_ms_mean": float(records["solve_time"].mean() * 1e3),
                 "policy_time_ms_mean": float(records["policy_time"].mean() * 1e3),
@@ -365,10 +396,11 @@ class Problem(ABC):
         """Mean over seeds (and starts) per (scene, method, cap): counts are summed."""
         groups: dict[tuple, list[dict]] = defaultdict(list)
         for r in rows:
-            groups[(r["track"], r["method"], r["cap"])].append(r)
+            groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
         out = []
         for (scene, method, cap), rs in sorted(groups.items()):
-            row: dict[str, Any] = {"track": scene, "method": method, "cap": cap, "episodes": len(rs)}
+            row: dict[str, Any] = {SCENE_COLUMN: scene, "method": method, "cap": cap,
+                                   "episodes": len(rs)}
             for k, v in rs[0].items():
                 if k in row or k in ("seed", "spawn", "start", "problem"):
                     continue

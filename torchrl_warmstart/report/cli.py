@@ -5,7 +5,9 @@ Each argument is a run directory (training or evaluation run) or a folder above 
 ``report.md`` (every table), ``report.json`` (tables, comparisons, notes and the runs'
 config hashes, versions, seeds and machines), ``<domain>_cap<K>.csv`` per table, and the
 figures of :mod:`torchrl_warmstart.report.figures` (``--no-figures`` to skip them). A
-missing, failed or partial run becomes a note in the report, never a crash.
+failed or partial run becomes a note in the report, never a crash; a path that does not
+exist, or paths without any finished run, are refused before anything is written, and
+``--out`` must be new, empty or an earlier report's (``--force`` to write elsewhere).
 
 Example:
     python -m torchrl_warmstart.report runs/reproduce/default --out runs/reproduce/default/report
@@ -25,7 +27,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.problems import get_problem_class
-from torchrl_warmstart.report.rows import collect_rows, run_splits
+from torchrl_warmstart.report.rows import collect_rows, learned_methods, run_splits
 from torchrl_warmstart.report.tables import comparisons, markdown, spec_table
 
 __all__ = ["main", "find_run_dirs", "build_report"]
@@ -74,11 +76,42 @@ def _csv_text(table: list[dict], cols: Sequence[str]) -> str:
 
 
 def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence[int] | None = None,
-                 ours: str = "full", figures: bool = True) -> dict:
-    """Writes the report of ``run_dirs`` into ``out``; returns its JSON content."""
+                 ours: str | None = None, figures: bool = True, force: bool = False,
+                 require_runs: bool = False) -> dict:
+    """Writes the report of ``run_dirs`` into ``out``; returns its JSON content.
+
+    ``out`` must be new, empty or an earlier report's (``force``: any directory, written
+    into but never emptied); it is locked against a second writer.
+
+    Args:
+        run_dirs: run directories, or folders above some.
+        out: the report's directory.
+        caps: the caps to tabulate (default: every one found).
+        ours: the method the "compared with" rows are about; default: what the runs used,
+            per domain (a training run's ablation, e.g. ``cost``; the experiment's default
+            ablation first when the runs hold several; ``learned`` for ``evaluate`` runs).
+        figures: also draw the figures.
+        force: write into an ``out`` that is not a report's.
+        require_runs: refuse (before writing) when no run has an evaluation summary,
+            instead of a report of notes only.
+
+    Raises:
+        ConfigError: ``out`` is not a report's directory (without ``force``) or is in use;
+            with ``require_runs``, no run was found.
+    """
+    from torchrl_warmstart.infra.errors import ConfigError
+    from torchrl_warmstart.infra.ownership import take_output_dir
+
     dirs = find_run_dirs(run_dirs)
     rows, notes = collect_rows(dirs)
+    if require_runs and not rows:
+        why = notes[0] if notes else "no rows"
+        raise ConfigError(f"no finished run in {', '.join(map(str, run_dirs))} ({why}); nothing "
+                          "was written: name run directories (or folders above them) that hold "
+                          "eval/summary.json")
     out = Path(out)
+    take_output_dir(out, "report", "--out", force=force,
+                    fix="choose another --out, or pass --force to write into it")
     md = io.StringIO()
     md.write("# Results\n")
     result: dict = {"notes": notes, "tables": {}, "comparisons": {},
@@ -99,14 +132,17 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
                 continue
             cols = ["split", "track", "method", spec.done_column, "status", *spec.metrics]
             md.write(f"\n## {title}, {spec.cap_word} {cap}\n\n" + markdown(table, cols))
-            comps = comparisons(drows, cap, ours, splits, spec.compare_metrics)
+            me = ours or next(iter(learned_methods(r for r in drows if r["cap"] == cap)), None)
+            comps = comparisons(drows, cap, me, splits, spec.compare_metrics) if me else []
             if comps:
-                md.write(f"\nCompared with (ours = {ours}; ratio = ours / baseline, lower is "
+                md.write(f"\nCompared with (ours = {me}; ratio = ours / baseline, lower is "
                          f"better; paired Wilcoxon over {spec.pair_word}):\n\n")
                 md.write(markdown(comps, ["split", "baseline", "metric", "n", "ours_mean",
                                           "baseline_mean", "ratio", "improvement", "p", "stars"]))
+            elif me is None:
+                notes.append(f"{title}, cap {cap}: no learned start to compare")
             else:
-                notes.append(f"{title}, cap {cap}: no '{ours}' rows to compare")
+                notes.append(f"{title}, cap {cap}: no '{me}' rows to compare")
             result["tables"][name] = table
             result["comparisons"][name] = comps
             atomic_write(out / f"{name}.csv", lambda p, t=_csv_text(table, cols): p.write_text(t))
@@ -139,11 +175,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="report", help="output directory (default: ./report)")
     ap.add_argument("--caps", type=int, nargs="+", default=None,
                     help="evaluation caps / MPPI sample counts (default: every one found)")
-    ap.add_argument("--ours", default="full", help="the method the comparison rows are about")
+    ap.add_argument("--ours", default=None,
+                    help="the method the comparison rows are about (default: the runs' own "
+                         "ablation, e.g. cost; the experiment's default first)")
     ap.add_argument("--no-figures", action="store_true", help="tables only")
+    ap.add_argument("--force", action="store_true",
+                    help="write into an --out directory that is not an earlier report's")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
-    result = build_report(args.runs, args.out, caps=args.caps, ours=args.ours,
-                          figures=not args.no_figures)
+    from torchrl_warmstart.infra.errors import ConfigError
+
+    try:
+        missing = [p for p in args.runs if not Path(p).exists()]
+        if missing:
+            raise ConfigError(f"{missing[0]} does not exist; nothing was written: name run "
+                              "directories (or folders above them)")
+        result = build_report(args.runs, args.out, caps=args.caps, ours=args.ours,
+                              figures=not args.no_figures, force=args.force, require_runs=True)
+    except ConfigError as err:
+        sys.stderr.write(f"error: {err}\n")
+        return 2
     sys.stdout.write(result["markdown"])
     return 0

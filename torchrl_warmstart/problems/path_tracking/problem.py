@@ -54,7 +54,7 @@ class PathTrackingProblem(Problem):
     success_key = "lap_completed"
     records_dir = "laps"
     record_fields = ("step", "x", "y", "yaw", "v", "xte", "steer", "throttle", "n_evals",
-                     "solve_time", "policy_time", "early_stop", "plan_xte", "progress")
+                     "solve_time", "policy_time", "step_time", "early_stop", "plan_xte", "progress")
     default_solver_group = "cobyla"
     default_reward_mode = "time"
     tracking_key = "xte"
@@ -209,6 +209,11 @@ class PathTrackingProblem(Problem):
             raise ConfigError(f"env.{err.args[0]} is missing (conf/env/f1tenth.yaml)") from err
 
     # ------------------------------------------------------------------ episodes
+    def controller_episode(self, env, warm_start, max_steps, progress, meta) -> Episode:
+        from torchrl_warmstart.problems.path_tracking.episode import controller_episode
+
+        return controller_episode(env, warm_start, max_steps, progress, meta)
+
     def records(self, rollout: TensorDictBase) -> dict[str, np.ndarray]:
         nxt = rollout.get("next")
         n = rollout.batch_size[0]
@@ -219,7 +224,7 @@ class PathTrackingProblem(Problem):
 
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
-        total = r["solve_time"] + r["policy_time"]
+        total = r["step_time"] if "step_time" in r else r["solve_time"] + r["policy_time"]
         return {
             **episode.meta,
             "steps": episode.steps,
@@ -286,6 +291,7 @@ class PathTrackingProblem(Problem):
         """Driven paths (first seed) and evaluations per solve, per track and cap."""
         from torchrl_warmstart.problems.path_tracking.lap_profile import plot_lap_profile
         from torchrl_warmstart.problems.path_tracking.plots import plot_eval_histogram, plot_paths
+        from torchrl_warmstart.infra.scene_keys import scene_id
 
         written = []
         seed0 = min(seeds)
@@ -297,15 +303,16 @@ class PathTrackingProblem(Problem):
                     continue
                 paths = {m: np.c_[e.records["x"], e.records["y"]] for m, e in eps.items()}
                 failed = [m for m, e in eps.items() if not e.success]
-                written.append(plot_paths(track, paths, out / f"paths_{t}_cap{cap}.png",
+                sid = scene_id(t)  # a scene named by a path: a plain file name
+                written.append(plot_paths(track, paths, out / f"paths_{sid}_cap{cap}.png",
                                           title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
                 written.append(plot_lap_profile(  # where along the lap the starts differ
-                    track, {m: e.records for m, e in eps.items()}, out / f"lap_profile_{t}_cap{cap}.png",
+                    track, {m: e.records for m, e in eps.items()}, out / f"lap_profile_{sid}_cap{cap}.png",
                     cap=int(cap), title=f"{t}, cap {cap}, seed {seed0}", failed=failed))
                 hist = {m: np.concatenate([episodes[(t, m, int(cap), s, 0)].records["n_evals"]
                                            for s in seeds if (t, m, int(cap), s, 0) in episodes])
                         for m in methods}
-                written.append(plot_eval_histogram(hist, out / f"evals_hist_{t}_cap{cap}.png",
+                written.append(plot_eval_histogram(hist, out / f"evals_hist_{sid}_cap{cap}.png",
                                                    int(cap), title=f"{t}: evaluations per solve, cap {cap}"))
         return [p for p in written if p is not None]
 
