@@ -18,6 +18,11 @@ tracks: null                   # deprecated name of scenes (still accepted, with
 caps: [1, 5, 10, 25, 50, 100, 200]
 max_steps: null                # hard stop per lap (null: the env's own truncation)
 
+# env=nav solver=mppi: the MPPI sample ladder instead (caps are K; set caps=[10,25,50,100,200]
+# reference_cap=200); per (start, K): goals, hit-free episodes, hit steps, steps, ms/step
+nav_maps: null                 # navigation maps of the ladder (null: env.test_maps)
+seeds: null                    # navigation episode seeds (null: [seed])
+
 # the headline: the smallest cap at which the candidate matches the baseline
 candidate: learned
 baseline: previous
@@ -25,7 +30,7 @@ reference_cap: 100
 
 # (b) open loop: best cost after k evaluations / a reference cost, on fixed states
 anytime:
-  scenes: ${env.test_tracks}   # states are drawn from these (zero-shot) tracks
+  scenes: ${oc.select:env.test_tracks,null}   # states are drawn from these (zero-shot) tracks
   tracks: null                 # deprecated name of anytime.scenes
   states_per_track: 20
   drive_steps: 1500            # a previous-solution MPC drives this far from rest ...

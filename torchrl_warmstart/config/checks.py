@@ -44,7 +44,7 @@ EVALUATE_KEYS = ("env", "solver", "warmstart", "scenes", "tracks", "methods", "c
 FRONTIER_KEYS = ("env", "solver", "warmstart", "methods", "checkpoint", "fast_inference",
                  "seed", "scenes", "tracks", "caps", "max_steps", "candidate", "baseline",
                  "reference_cap", "anytime", "threads", "progress_bar", "output_dir",
-                 "overwrite")
+                 "overwrite", "nav_maps", "seeds")
 
 
 def _get(c: Mapping, key: str) -> Any:

@@ -23,10 +23,12 @@ from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_ma
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 
-__all__ = ["NavigationContext", "NavigationMPPIModel", "fast_bicycle_rollout", "navigation_mppi"]
+__all__ = ["NavigationContext", "NavigationMPPIModel", "fast_bicycle_rollout",
+           "navigation_mppi"]
 
 #: the weighted terms of the navigation cost, in the order they are reported
 COST_TERMS = ("throttle", "steer", "speed", "obstacle", "border", "goal")
+_OBSTACLE, _BORDER = COST_TERMS.index("obstacle"), COST_TERMS.index("border")
 
 
 def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
@@ -34,10 +36,10 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
     """Noise-free bicycle rollout ``state[4]``, ``controls[..., H, 2]`` -> ``[..., H, 4]``.
 
     The same model as :func:`~torchrl_warmstart.problems.vehicle.dynamics.bicycle_rollout_torch`
-    (equal
-    up to float round-off), with the position and yaw updates as cumulative sums: only
+    (equal up to float round-off), with the position and yaw updates as cumulative sums: only
     the clamped speed is stepped in a Python loop, and on CPU only when a speed would
-    leave ``[v_min, v_max]``. ``state`` is ``[4]`` or has the batch dims of ``controls``.
+    leave ``[v_min, v_max]`` (a scan would change the plans' last bits, and with them the
+    closed loop). ``state`` is ``[4]`` or has the batch dims of ``controls``.
 
     Examples:
         >>> from torchrl_warmstart.problems.vehicle.dynamics import bicycle_rollout_torch
@@ -49,9 +51,9 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
     dt = params.dt
     steer = controls[..., 0]
     dv = controls[..., 1] * dt
-    horizon = controls.shape[-2]
     batch = controls.shape[:-2]
     x0, y0, yaw0, v0 = (state[..., i, None] for i in range(4))
+    horizon = controls.shape[-2]
     v = torch.cumsum(dv, -1).add_(v0)  # speed after each step, before the clamp
     # the speed clamp is a sequential recursion; step it only when some speed leaves the
     # bounds (the same result otherwise; on CUDA always, to avoid a host sync)
@@ -109,6 +111,7 @@ class NavigationMPPIModel(MPPIModel):
         self.params = params
         self.v_ref = float(v_ref)
         self._map_cache: tuple[int, torch.device, torch.dtype, dict] | None = None
+        self._weights_t: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
         #: full prepared maps of :meth:`assess_batch`, by (map, device, dtype)
         self._full_maps: dict[tuple[int, torch.device, torch.dtype], tuple[dict, dict]] = {}
 
@@ -153,10 +156,21 @@ class NavigationMPPIModel(MPPIModel):
                ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         """Cost, quality and the weighted cost terms of ``states`` / ``controls``, in one pass."""
         t = navigation_cost_terms(states, controls, context.local, self.weights, self.v_ref)
-        sums = {k: t[k].sum(-1) for k in COST_TERMS}
-        terms = {k: getattr(self.weights, k) * v for k, v in sums.items()}
-        cost = torch.stack(list(terms.values())).sum(0)
-        return cost, sums["obstacle"] + sums["border"], terms
+        sums = torch.stack([t[k] for k in COST_TERMS]).sum(-1)  # [6, ...]: one reduction
+        w = self._term_weights(sums)
+        weighted = sums * w.view((len(COST_TERMS),) + (1,) * (sums.dim() - 1))
+        cost = weighted.sum(0)
+        return cost, sums[_OBSTACLE] + sums[_BORDER], dict(zip(COST_TERMS, weighted.unbind(0)))
+
+    def _term_weights(self, like: torch.Tensor) -> torch.Tensor:
+        """The weights of :data:`COST_TERMS` as a tensor on ``like``'s device and dtype (cached)."""
+        key = (like.device, like.dtype)
+        w = self._weights_t.get(key)
+        if w is None:
+            w = self._weights_t[key] = torch.tensor(
+                [float(getattr(self.weights, k)) for k in COST_TERMS], device=like.device,
+                dtype=like.dtype)
+        return w
 
     def full_map(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
         """The whole map, prepared for the cost (every obstacle, the whole road).
