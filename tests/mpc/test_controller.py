@@ -166,3 +166,61 @@ def test_transform_outputs_match_their_spec(gen_track):
     a, b = env.reset(), env.reset()
     a["mpc", "solution"].fill_(1.0)
     assert float(b["mpc", "solution"].abs().sum()) == 0.0
+
+
+# ------------------------------------------------------------------ bad input (issue 29)
+def _deployed(track=None):
+    from torchrl_warmstart.problems.path_tracking.tracks import generate_track
+
+    track = track or generate_track(0)
+    ctrl = WarmStartedMPC(CobylaSolver(PathTrackingObjective(), max_evals=5, blocking=5),
+                          "previous", io=PathTrackingIO(track=None))
+    return ctrl, track
+
+
+@pytest.mark.parametrize("state,error,words", [
+    (np.zeros(6), ValueError, "shape (6,), expected (4,)"),
+    (np.zeros((2, 4)), ValueError, "shape (2, 4)"),
+    ("0 0 0 0", TypeError, "string"),
+    (["a", "b", "c", "d"], TypeError, "not a numeric state"),
+    ([0.0, 0.0, np.inf, 5.0], ValueError, "non-finite"),
+    (np.array([0.0, np.nan, 0.0, 5.0]), ValueError, "NaN/inf"),
+])
+def test_a_bad_state_is_refused_naming_the_problem(state, error, words):
+    ctrl, track = _deployed()
+    ctrl.reset(track)
+    with pytest.raises(error, match=None) as ei:
+        ctrl(state)
+    assert words in str(ei.value)
+    assert ctrl.last_result is None  # nothing was solved
+
+
+def test_a_state_far_from_the_track_is_refused_not_driven_at_full_lock():
+    ctrl, track = _deployed()
+    ctrl.reset(track)
+    far = np.r_[track.pose_at(0.0)[:2] + 1e6, 0.0, 5.0]
+    with pytest.raises(ValueError, match="from the centerline .* max_offset"):
+        ctrl(far)
+    on = np.r_[track.pose_at(0.0), 5.0]
+    assert np.all(np.abs(ctrl(on)) < np.array([1.2, 5.0]) + 1e-9)  # still usable after
+
+
+def test_a_step_before_reset_says_to_reset():
+    ctrl, _ = _deployed()
+    with pytest.raises(RuntimeError, match=r"reset\(track\)"):
+        ctrl(np.zeros(4))
+
+
+def test_a_residual_policy_gets_the_previous_plan_and_refuses_without_one():
+    from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
+    from torchrl_warmstart.learning.policy import make_policy
+
+    net = make_policy(25, 25, torch.tensor([1.2, 5.0]), hidden=(16, 16), residual=True)
+    fast = NumpyWarmStart(net)
+    with pytest.raises(ValueError, match="previous"):
+        fast.forward_numpy(np.zeros(25, dtype=np.float32))
+    ctrl, track = _deployed()
+    ctrl = WarmStartedMPC(ctrl.solver, fast.controller_warm_start(), io=PathTrackingIO())
+    ctrl.reset(track)
+    u = ctrl(np.r_[track.pose_at(0.0), 5.0])
+    assert ctrl.needs_previous and u.shape == (2,)

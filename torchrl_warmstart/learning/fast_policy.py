@@ -104,6 +104,10 @@ class NumpyWarmStart(TensorDictModuleBase):
         -> ``(..., H, 2)`` guesses."""
         x = np.clip((obs - self._mean) * self._inv_std, -self._clip, self._clip)
         if self.residual:
+            if previous is None:
+                raise ValueError("a residual policy corrects the previous plan: pass "
+                                 "previous= (the last solution, (..., H, 2); zeros at the start "
+                                 "of an episode), or use it through WarmStartedMPC, which keeps it")
             prev = np.concatenate([previous[..., 1:, :], previous[..., -1:, :]], axis=-2)
             prev = np.clip(prev.reshape(*prev.shape[:-2], -1).astype(np.float32), -self._high,
                            self._high)
