@@ -30,6 +30,7 @@ def test_the_lap_progress_bar_moves():
     pct = int(ep.records["progress"][-1] * 100)
     assert pct >= 1
     assert f"| {pct}/100 [" in err.getvalue()  # the bar reached the lap's progress
+    assert "%/s" not in err.getvalue()  # no rate unit that says nothing
 
 
 def test_the_expert_log_counts_what_the_expert_completed(tmp_path, caplog):

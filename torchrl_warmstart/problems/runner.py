@@ -171,8 +171,9 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
 
     torch.manual_seed(seed)
     problem.begin_episode(env, seed, start)
+    # per cent of the episode driven (no rate: "%/s" says nothing), or steps without a lap
     bar = tqdm(total=100, desc=desc, unit="%", leave=False, disable=not progress_bar,
-               mininterval=0.5)
+               mininterval=0.5, bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}]")
     shown = [0]
 
     def on_step(td: TensorDictBase) -> None:
