@@ -6,8 +6,9 @@ it measures, on zero-shot tracks (default Nuerburgring and BrandsHatch, closed l
 rest, the env's noise, the shipped ``pretrained:f1_cobyla`` policy, the default solver):
 
 - the deployed controller's step (:class:`~torchrl_warmstart.mpc.controller.WarmStartedMPC`
-  ``ctrl(state)`` with the problem's io) and its split: the policy, the solve, and the rest
-  (observation, query, the controller's own work), median per step, for ``learned@1``,
+  ``ctrl(state)`` with the problem's io; thread CPU time, median per step) and its split: the
+  policy, the solve, and the rest (observation, query, the controller's own work), for
+  ``learned@1``,
   ``learned@5``, ``previous@25``, ``previous@100``, ``zeros@100`` and
   ``learned+portfolio@100``, with the ratio of each to ``previous@100``;
 - the loops the library runs around a step (wall per step, and overhead = wall - solve -
@@ -67,7 +68,9 @@ def _controller(problem, learned, track, spec: str, steps: int) -> dict:
     pose = track.pose_at(0.0)
     x = np.array([pose[0], pose[1], pose[2], 0.0])
     u = np.zeros(2)
-    clock = time.perf_counter
+    # the step's thread CPU time: on a shared VM a wall clock also counts the time the
+    # thread waited for a core (the policy and solve shares are the controller's own clocks)
+    clock = time.thread_time if hasattr(time, "thread_time") else time.perf_counter
     wall, pol, solve, evals = (np.empty(steps) for _ in range(4))
     for i in range(steps):
         t0 = clock()
