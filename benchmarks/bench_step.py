@@ -126,11 +126,8 @@ def _loops(problem, learned, track, steps: int) -> dict:
     return out
 
 
-def _finetune(frames: int) -> dict:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from bench_controller import _finetune as finetune
-
-    return finetune(frames)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_controller import _best, _finetune  # noqa: E402  (the same run and merge rules)
 
 
 def measure(args) -> dict:
@@ -174,15 +171,6 @@ def _run(root: Path, args) -> dict:
     if res.returncode != 0:
         raise RuntimeError(f"measurement in {root} failed:\n{res.stderr[-3000:]}")
     return json.loads(res.stdout.strip().splitlines()[-1])
-
-
-def _best(a, b, key: str = ""):
-    """Per-metric best of two rounds: the minimum of a time, the maximum of a rate."""
-    if isinstance(a, dict):
-        return {k: _best(a[k], b[k], k) if k in b else a[k] for k in a}
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        return max(a, b) if key.endswith("per_s") else min(a, b)
-    return a
 
 
 def _rows(r: dict) -> list[tuple[str, float]]:

@@ -310,18 +310,10 @@ class CobylaSolver(SymmetricBounds):
             "had a non-finite cost; the state is invalid or the model diverged (check for "
             "NaN in the state or an unbounded control)")
 
-    @property
-    def _first_at_x0(self) -> bool:
-        """Whether the backend's first evaluation is at the start exactly (served from the
-        evaluation made before it runs)."""
-        return self._backend_traits()[0]
-
-    @property
-    def _bounded_start(self) -> bool:
-        """Whether the backend starts from the guess clipped to the box (nlopt's bounded)."""
-        return self._backend_traits()[1]
-
     def _backend_traits(self) -> tuple[bool, bool]:
+        """``(first_at_x0, bounded_start)`` of the configured backend (cached per backend):
+        whether its first evaluation is at the start exactly (served from the evaluation made
+        before it runs), and whether it starts from the guess clipped to the box."""
         traits = self.__dict__.get("_traits")
         if traits is None or traits[0] != self.backend:
             b = self._get_backend(self.horizon * self.control_dim if self.blocking is None
@@ -455,7 +447,8 @@ class CobylaSolver(SymmetricBounds):
         if blocking is not None:
             kernel, args = blocking.bind(kernel, args)
             z0 = blocking.project_into(z0, self._z_knots)
-        if self._bounded_start:
+        first_at_x0, bounded_start = self._backend_traits()
+        if bounded_start:
             z0 = np.clip(z0, -1.0, 1.0)  # where these backends evaluate first
         best_z = self._best_z
         if best_z.shape[0] != z0.shape[0]:
@@ -469,7 +462,7 @@ class CobylaSolver(SymmetricBounds):
         best = best_q = np.inf
         stopped = False
         first: list[float] = []
-        if self._first_at_x0:
+        if first_at_x0:
             # the first evaluation before the backend: a guess that meets the rule ends here;
             # otherwise the backend's first evaluation (at z0) is served from it
             c0, q0 = kernel(z0, *args)
