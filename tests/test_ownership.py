@@ -19,20 +19,7 @@ from tensordict import TensorDict
 from torchrl_warmstart.config import load_group
 from torchrl_warmstart.infra.errors import ConfigError
 
-REPO = Path(__file__).resolve().parents[1]
-CONF = str(REPO / "conf")
-ENV = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
-
-
-def _train_cfg(tmp_path, *overrides):
-    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        return compose("train", overrides=["+exp=smoke", "progress_bar=false",
-                                           f"data.dir={tmp_path / 'data'}", *overrides])
-
-
-def _cli(module, *args, cwd):
-    return subprocess.run([sys.executable, "-m", f"torchrl_warmstart.{module}", *args],
-                          capture_output=True, text=True, env=ENV, cwd=cwd, timeout=300)
+from tests.test_run_dirs import CONF, ENV, REPO, _cli, _train_cfg  # noqa: F401  (shared helpers)
 
 
 def _one_error_line(res) -> str:

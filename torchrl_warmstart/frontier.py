@@ -44,7 +44,6 @@ if __name__ == "__main__":  # --help answers before the heavy imports (no torch 
 
     exit_if_help("frontier")
 
-import csv
 import json
 import logging
 from collections import defaultdict
@@ -59,7 +58,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 
-from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.io import atomic_write, write_csv
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
@@ -268,16 +267,6 @@ def anytime_profile(c: Mapping, samples: Sequence[tuple[TensorDictBase, PathTrac
 
 
 # ----------------------------------------------------------------------------- outputs
-def _write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> None:
-    def w(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(fields), extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(rows)
-
-    atomic_write(path, w)
-
-
 def resolve_scene_keys(c: Mapping[str, Any]) -> dict:
     """A copy of ``c`` with the deprecated ``tracks`` / ``anytime.tracks`` moved into
     ``scenes`` / ``anytime.scenes`` (one warning line each).
@@ -397,8 +386,8 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     }
     atomic_write(out / "frontier.json",
                  lambda p: p.write_text(json.dumps(result, indent=2, default=str)))
-    _write_csv(out / "frontier_closed_loop.csv", table, CLOSED_LOOP_FIELDS)
-    _write_csv(out / "frontier_anytime.csv", anytime, ANYTIME_FIELDS)
+    write_csv(out / "frontier_closed_loop.csv", table, CLOSED_LOOP_FIELDS)
+    write_csv(out / "frontier_anytime.csv", anytime, ANYTIME_FIELDS)
     frontier_figure(table, ratios, budgets, out / "frontier.png",
                     taus=[float(t) for t in a["taus"]], headline=headline)
     return result

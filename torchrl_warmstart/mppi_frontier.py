@@ -29,7 +29,6 @@ Examples:
 """
 from __future__ import annotations
 
-import csv
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -37,7 +36,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from torchrl_warmstart.infra.io import atomic_write
+from torchrl_warmstart.infra.io import atomic_write, write_csv
 from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["LADDER", "LADDER_FIELDS", "navigation_ladder", "ladder_table", "smallest_matching_k",
@@ -191,16 +190,6 @@ def format_ladder(table: Sequence[Mapping], headline: Mapping | None = None) -> 
     return "\n".join(lines)
 
 
-def _write_csv(path: Path, rows: Sequence[Mapping], fields: Sequence[str]) -> None:
-    def w(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(fields), extrasaction="ignore")
-            writer.writeheader()
-            writer.writerows(rows)
-
-    atomic_write(path, w)
-
-
 def run_navigation_frontier(c: Mapping[str, Any], policies: Mapping[str, Any],
                             output_dir: str | Path, bar=None) -> dict:
     """The ladder of a resolved ``frontier`` config on navigation; writes JSON and CSV.
@@ -227,6 +216,6 @@ def run_navigation_frontier(c: Mapping[str, Any], policies: Mapping[str, Any],
               "meta": run_metadata(c, seed=int(c["seed"]))}
     atomic_write(out / "frontier_mppi.json",
                  lambda p: p.write_text(json.dumps(result, indent=2, default=str)))
-    _write_csv(out / "frontier_mppi.csv", table, LADDER_FIELDS)
+    write_csv(out / "frontier_mppi.csv", table, LADDER_FIELDS)
     log.info("MPPI frontier:\n%s", format_ladder(table, headline))
     return result

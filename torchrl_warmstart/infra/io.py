@@ -10,7 +10,7 @@ from typing import Callable
 
 from torchrl_warmstart.infra.errors import ConfigError
 
-__all__ = ["atomic_write", "atomic_write_bytes", "DiskFullError", "check_free_space",
+__all__ = ["atomic_write", "write_csv", "atomic_write_bytes", "DiskFullError", "check_free_space",
            "check_output_location"]
 
 
@@ -186,3 +186,24 @@ def check_output_location(path: str | os.PathLike, key: str, need_bytes: int = 0
             raise ConfigError(f"{key}={str(path)!r}: its file system has {free / 2**20:.1f} MiB "
                               f"free, the run writes about {need_bytes / 2**20:.1f} MiB; free "
                               "some space or choose another location")
+
+
+def write_csv(path: str | os.PathLike, rows, fields) -> None:
+    """``rows`` (mappings) as a CSV of ``fields`` (extra keys ignored), written atomically.
+
+    Examples:
+        >>> import tempfile
+        >>> p = Path(tempfile.mkdtemp()) / "t.csv"
+        >>> write_csv(p, [{"a": 1, "b": 2, "c": 3}], ["a", "b"])
+        >>> p.read_text().split()
+        ['a,b', '1,2']
+    """
+    import csv
+
+    def w(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(fields), extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+
+    atomic_write(Path(path), w)
