@@ -141,8 +141,9 @@ def test_collector_workers_give_valid_batches_and_a_resumable_checkpoint(tmp_pat
     valid = data["next", "expert", "valid"]
     assert valid.dtype == torch.bool and int(valid.sum()) == out["dagger_queries"]
     assert torch.isfinite(data["next", "reward"]).all()
-    # the workers' env steps are real: solver evaluations were counted
-    assert (data["next", "mpc", "n_evals"] > 0).all()
+    # the workers' env steps are real: solver evaluations were counted (the batch's metrics;
+    # the buffer keeps only what the loss reads)
+    assert all(m["train/n_evals"] > 0 for _, m in logged)
 
     cfg["collector"]["total_frames"] = 30
     policy = _policy(seed=7)
@@ -174,3 +175,36 @@ def test_step_metrics_read_domain_neutral_keys_only():
     old = TensorDict({("next", "mpc", "plan_xte"): torch.full((2, 1), 3.0),
                       ("next", "expert", "guess_xte"): torch.full((2, 1), 4.0)}, [2])
     assert step_metrics(old) == {}
+
+
+@pytest.mark.parametrize("actor_objective", ["critic", "cost"])
+def test_the_replay_buffer_keeps_what_the_loss_reads_and_the_loss_is_unchanged(
+        tmp_path, actor_objective):
+    """The buffer stores only the loss's entries (a collected batch has ~50); a loss on a
+    batch cut to those entries gives the same values, bit for bit, as on the whole batch."""
+    from torchrl_warmstart.learning.dagger import ensure_expert_keys
+    from torchrl_warmstart.learning.finetune import finetune, replay_keys
+
+    cfg = _cfg()
+    cfg["loss"]["actor_objective"] = actor_objective
+    policy = _policy(cfg=cfg)
+    parts = fb.make_finetune_parts(cfg, policy, seed=0, lambda_=0.5)
+    collector = fb.make_collector(cfg["collector"], parts["env"], parts["exploration"])
+    batch = next(iter(collector))
+    collector.shutdown()
+    batch = ensure_expert_keys(batch.reshape(-1), 25, 2)
+    keys = replay_keys(parts["loss"])
+    assert keys is not None and len(keys) < len(list(batch.keys(True, True))) / 3
+    cut = batch.select(*keys, strict=False)  # a key the batch lacks (priority_weight) stays out
+    torch.manual_seed(1)
+    whole = parts["loss"](batch.clone())
+    torch.manual_seed(1)
+    small = parts["loss"](cut.clone())
+    for k in ("loss_actor", "loss_imitation", "loss_value"):
+        if k in whole.keys():
+            assert torch.equal(whole[k], small[k]), k
+
+    rb = parts["replay_buffer"]
+    finetune(**parts, run_dir=tmp_path)
+    stored = set(rb.storage[0].keys(True, True)) - {"index"}  # the buffer's own entry
+    assert stored == set(cut.keys(True, True))

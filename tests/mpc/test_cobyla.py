@@ -166,3 +166,22 @@ def test_nlopt_backends_stop_at_the_cap_on_blocked_plans(gen_track, backend):
             q, np.zeros((25, 2)))
         assert res.n_evals == cap and res.status == SolveStatus.MAX_EVALS
         assert res.cost < c0
+
+
+def test_the_compiled_clip_and_scale_gives_numpys_bits():
+    """The solution's clip-and-scale is one compiled pass; its values must be
+    ``np.clip(plan, -1, 1) * u_scale`` bit for bit, NaN, infinities and -0.0 included."""
+    from torchrl_warmstart.mpc.cobyla import _clip_scale
+
+    rng = np.random.default_rng(3)
+    plan = rng.normal(0.0, 1.5, (2000, 2))
+    plan[::7] *= 1e-300
+    plan[1::11] = np.nan
+    plan[2::13] = np.inf
+    plan[3::17] = -np.inf
+    plan[4::19] = -0.0
+    scale = np.array([0.4188790204786391, 5.0])
+    want = np.multiply(np.clip(plan, -1.0, 1.0), scale)
+    got = plan.copy()
+    _clip_scale(got, scale)
+    assert got.tobytes() == want.tobytes()

@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import NestedKey, TensorDictBase, unravel_key
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.collectors import Collector
@@ -50,7 +50,7 @@ from torchrl_warmstart.learning.finetune_state import (buffer_state, load_buffer
                                                        save_finetune_state, set_rng_state)
 
 __all__ = ["FinetuneSettings", "FinetuneOptimizers", "make_finetune_collector", "finetune",
-           "step_metrics", "STATE_FILE"]
+           "replay_keys", "step_metrics", "STATE_FILE"]
 
 log = get_logger(__name__)
 
@@ -168,6 +168,45 @@ def _noise_modules(exploration: nn.Module) -> list[nn.Module]:
     return [m for m in exploration.modules()
             if m is not exploration and callable(getattr(m, "step", None))
             and hasattr(m, "sigma")]
+
+
+def replay_keys(loss: LossModule) -> list[NestedKey] | None:
+    """The entries of a collected batch that the replay buffer keeps: what ``loss`` reads.
+
+    A collected batch carries ~50 entries (the MPC's records, the query, the done flags of
+    both steps, the collector's ids); the losses read fewer than ten. Storing only those
+    makes every ``extend`` and ``sample`` (and the resume point) several times cheaper and
+    changes no value: the sampler draws the same indices, the loss sees the same tensors.
+    The loss's ``in_keys`` and its loss-mask entries; ``None`` (keep everything) for a loss
+    that does not declare ``in_keys``.
+
+    Examples:
+        >>> from torchrl.objectives import DDPGLoss  # doctest: +SKIP
+        >>> sorted(map(str, replay_keys(DDPGLoss(actor, value))))  # doctest: +SKIP
+        ["('next', 'done')", ..., 'action', 'observation']
+    """
+    try:
+        keys = list(loss.in_keys)
+    except (AttributeError, NotImplementedError):
+        return None
+    if not keys:
+        return None
+    mask_keys = getattr(loss, "_loss_mask_keys", None)
+    extra = list(mask_keys()) if callable(mask_keys) else []
+    out: list[NestedKey] = []
+    for key in (*keys, *extra):
+        key = unravel_key(key)
+        if key not in out:
+            out.append(key)
+    return out
+
+
+def _kept_keys(loss: LossModule, replay_buffer: ReplayBuffer) -> list[NestedKey] | None:
+    """:func:`replay_keys`, or the layout of a buffer restored from a resume point (which may
+    have been written with every entry)."""
+    if len(replay_buffer):
+        return [unravel_key(k) for k in replay_buffer.storage[0].keys(True, True)]
+    return replay_keys(loss)
 
 
 def _mean(values: Sequence[float]) -> float:
@@ -332,6 +371,7 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
     if st is not None:
         set_rng_state(st["rng"])  # last: building the collector may draw random numbers
 
+    keep = _kept_keys(loss, replay_buffer)
     t_start = time.time()
 
     def save_state() -> None:
@@ -362,7 +402,7 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
             m.step(n)
         data = ensure_expert_keys(data.reshape(-1), data["action"].shape[-2],
                                   data["action"].shape[-1])
-        replay_buffer.extend(data)
+        replay_buffer.extend(data if keep is None else data.select(*keep, strict=False))
         counters["frames"] += n
         counters["steps"] += n
         valid = data.get(("next", "expert", "valid"), default=None)

@@ -38,6 +38,7 @@ import threading
 import time
 from typing import Callable
 
+import numba
 import numpy as np
 from numba.core.errors import TypingError
 
@@ -51,6 +52,21 @@ __all__ = ["CobylaSolver", "COBYLA_BACKENDS", "available_backends"]
 
 COBYLA_BACKENDS = ("scipy_fortran", "scipy", "nlopt", "nlopt_bobyqa", "nlopt_newuoa",
                    "nlopt_sbplx")
+
+
+@numba.njit(cache=True)
+def _clip_scale(plan, scale):
+    """``plan[:] = clip(plan, -1, 1) * scale`` in place (``np.clip``'s values, NaN kept, then
+    one multiply: the same bits as the two numpy calls, in one compiled pass)."""
+    horizon, m = plan.shape
+    for h in range(horizon):
+        for j in range(m):
+            v = plan[h, j]
+            if v < -1.0:
+                v = -1.0
+            elif v > 1.0:
+                v = 1.0
+            plan[h, j] = v * scale[j]
 
 
 class _Stop(Exception):
@@ -393,8 +409,7 @@ class CobylaSolver(SymmetricBounds):
         else:
             b = self.blocking
             plan = np.matmul(b.basis, z.reshape(b.knots, b.control_dim))
-        np.clip(plan, -1.0, 1.0, out=plan)
-        np.multiply(plan, self.u_scale, out=plan)
+        _clip_scale(plan, self.u_scale)
         return plan
 
     def first_evaluation_plan(self, plan: np.ndarray) -> np.ndarray:
