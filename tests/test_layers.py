@@ -32,6 +32,17 @@ def test_problem_packages_do_not_import_each_other(report):
     assert report["cross_problem"] == [], report["cross_problem"]
 
 
+def test_the_report_package_imports_no_domain():
+    """``report/`` reaches a problem only through the registry and the problem interface
+    (its report spec names the figure functions); no problem package is imported."""
+    allowed = {"torchrl_warmstart.problems", "torchrl_warmstart.problems.base",
+               "torchrl_warmstart.problems.registry"}
+    bad = {m: sorted(d for d in deps if d.startswith("torchrl_warmstart.problems")
+                     and d not in allowed)
+           for m, deps in import_graph(PACKAGE).items() if m.startswith("torchrl_warmstart.report")}
+    assert {m: d for m, d in bad.items() if d} == {}
+
+
 def test_every_module_has_a_layer():
     for module in import_graph(PACKAGE):
         layer_of(module)  # raises KeyError naming the module otherwise

@@ -9,10 +9,15 @@ import pytest
 
 from torchrl_warmstart.problems.navigation.maps import get_map
 from torchrl_warmstart.problems.path_tracking.tracks import Track, save_track
-from torchrl_warmstart.report import figures
-from torchrl_warmstart.report.figures import (corner_window, evals_histograms, make_figures,
-                                              nav_paths, read_records, segment_paths,
-                                              track_overview, training_curves)
+from torchrl_warmstart.infra.plotting import read_records
+from torchrl_warmstart.problems.navigation import figures as nav_figures
+from torchrl_warmstart.problems.navigation import run_figures as nav_run_figures
+from torchrl_warmstart.problems.navigation.figures import nav_paths
+from torchrl_warmstart.problems.path_tracking import figures as track_figures
+from torchrl_warmstart.problems.path_tracking import run_figures as track_run_figures
+from torchrl_warmstart.problems.path_tracking.figures import (corner_window, evals_histograms,
+                                                              segment_paths, track_overview)
+from torchrl_warmstart.report.figures import make_figures, training_curves
 
 from tests.conftest import circle_track
 
@@ -143,7 +148,7 @@ def test_nav_paths_on_a_shipped_map(tmp_path, caplog):
 
 def test_nav_overview_skips_unknown_map(tmp_path, caplog):
     with caplog.at_level(logging.WARNING, logger="torchrl_warmstart"):
-        out = figures.nav_overview(["straight_0", "curved_2", "no_such_map"], tmp_path / "m.png")
+        out = nav_figures.nav_overview(["straight_0", "curved_2", "no_such_map"], tmp_path / "m.png")
     assert _png(out)
     assert _warned(caplog, "no_such_map")
 
@@ -227,17 +232,19 @@ def test_make_figures_writes_every_figure(tmp_path, toy_runs, caplog):
 def test_make_figures_names_methods_after_ablations(tmp_path, toy_runs, monkeypatch):
     seen: dict[str, dict] = {}
 
-    def spy(name, index):  # index: position of the {method: records} argument
-        real = getattr(figures, name)
+    def spy(module, name, index):  # index: position of the {method: records} argument
+        real = getattr(module, name)
 
         def wrapped(*args, **kwargs):
             seen[name] = dict(args[index])
             return real(*args, **kwargs)
 
-        monkeypatch.setattr(figures.discover, name, wrapped)  # where make_figures looks it up
+        monkeypatch.setattr(module, name, wrapped)  # where the problem's run figures look it up
 
-    for name, index in (("segment_paths", 0), ("evals_histograms", 0), ("nav_paths", 1)):
-        spy(name, index)
+    for module, name, index in ((track_run_figures, "segment_paths", 0),
+                                (track_run_figures, "evals_histograms", 0),
+                                (nav_run_figures, "nav_paths", 1)):
+        spy(module, name, index)
     make_figures([toy_runs["full"], toy_runs["no_bc"], toy_runs["nav"]], tmp_path / "figs",
                  segment_track="toy")
     assert set(seen["segment_paths"]) == {"full", "no_bc", "zeros", "previous"}
@@ -256,13 +263,13 @@ def test_make_figures_marks_failed_laps_from_summary(tmp_path, toy_runs, monkeyp
         {"track": "toy", "method": "zeros", "cap": 50, "seed": 0, "lap_completed": False},
         {"track": "toy", "method": "learned", "cap": 50, "seed": 0, "lap_completed": True}]}))
     got = {}
-    real = figures.segment_paths
+    real = track_figures.segment_paths
 
     def wrapped(rows, track, path, **kw):
         got.update(kw)
         return real(rows, track, path, **kw)
 
-    monkeypatch.setattr(figures.discover, "segment_paths", wrapped)
+    monkeypatch.setattr(track_run_figures, "segment_paths", wrapped)
     make_figures([toy_runs["full"]], tmp_path / "figs", segment_track="toy")
     assert list(got["failed"]) == ["zeros"]
 

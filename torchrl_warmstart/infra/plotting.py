@@ -16,7 +16,7 @@ import csv
 import math
 import os
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence, Union
+from typing import Any, Iterable, Mapping, Sequence, Union
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 
 __all__ = ["DPI", "METHOD_ORDER", "Records", "RecordSource", "method_color", "method_style",
-           "log_ticks", "read_records"]
+           "log_ticks", "read_records", "run_method", "first_per_method"]
 
 log = get_logger(__name__)
 
@@ -106,6 +106,31 @@ def log_ticks(ax, axis: str = "x") -> None:
     target.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     target.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     target.set_minor_formatter(NullFormatter())
+
+
+def run_method(ablation: str, raw: str) -> str:
+    """The name a report gives the method of a record file: a training run's learned records
+    (``learned_*``) are named after its ablation; baselines keep their names.
+
+    Examples:
+        >>> run_method("no_bc", "learned"), run_method("no_bc", "zeros")
+        ('no_bc', 'zeros')
+    """
+    return ablation if raw == "learned" else raw
+
+
+def first_per_method(items: Iterable[tuple[str, Any]]) -> dict[str, Any]:
+    """``{method: value}`` of the first value seen for each method (a baseline that several
+    runs evaluated counts once).
+
+    Examples:
+        >>> first_per_method([("zeros", 1), ("full", 2), ("zeros", 3)])
+        {'zeros': 1, 'full': 2}
+    """
+    out: dict[str, Any] = {}
+    for method, v in items:
+        out.setdefault(method, v)
+    return out
 
 
 def read_records(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -356,6 +356,6 @@ class NavigationProblem(Problem):
                           digits={"steer_std": 3, "steps": 1, "hit_steps": 2, "hit_events": 2},
                           cap_word="samples",
                           pair_word="map x seed x spawn", split_names=("train", "test"),
-                          figures="torchrl_warmstart.report.figures.discover:navigation_figures",
+                          figures="torchrl_warmstart.problems.navigation.run_figures:navigation_figures",
                           done_key="goal_reached", effort="steps", hits="hit_steps",
                           quality="steer_std", quality_label="steering std")

@@ -365,7 +365,7 @@ class PathTrackingProblem(Problem):
                           done_column="laps", done_key="lap_completed",
                           digits={"xte_abs_mean": 3, "policy_time_ms_mean": 3}, cap_word="evaluation cap", pair_word="track x seed",
                           split_names=("train", "zero-shot"),
-                          figures="torchrl_warmstart.report.figures.discover:tracking_figures",
-                          overview="torchrl_warmstart.report.figures.discover:tracking_overview",
+                          figures="torchrl_warmstart.problems.path_tracking.run_figures:tracking_figures",
+                          overview="torchrl_warmstart.problems.path_tracking.run_figures:tracking_overview",
                           effort="n_evals_mean",
                           quality="xte_abs_mean", quality_label="mean |xte| (m)")

@@ -24,12 +24,15 @@ The package, one concept a module:
 
 - :mod:`~torchrl_warmstart.infra.plotting`: resolution, colours and order of the
   warm starts, record CSV reading, atomic PNG writing;
-- :mod:`~torchrl_warmstart.problems.path_tracking.figures`: track overview, segment paths and
-  the tightest corner, evaluation histograms;
-- :mod:`~torchrl_warmstart.problems.navigation.figures`: navigation maps and paths;
+- each problem's figures, named by its ``report_spec()``: e.g.
+  :mod:`~torchrl_warmstart.problems.path_tracking.figures` (track overview, segment paths and
+  the tightest corner, evaluation histograms) drawn from run directories by
+  :mod:`~torchrl_warmstart.problems.path_tracking.run_figures`, and
+  :mod:`~torchrl_warmstart.problems.navigation.figures` (maps and paths) by
+  :mod:`~torchrl_warmstart.problems.navigation.run_figures` (this package imports no domain);
 - :mod:`~torchrl_warmstart.report.figures.training`: training curves;
 - :mod:`~torchrl_warmstart.report.figures.discover`: run discovery and
-  :func:`make_figures` (which looks the figure functions up in that module).
+  :func:`make_figures` (which calls the functions the problems' report specs name).
 
 Examples:
     >>> from torchrl_warmstart.report.figures import make_figures
@@ -38,9 +41,6 @@ Examples:
 from __future__ import annotations
 
 from torchrl_warmstart.infra.plotting import DPI, METHOD_ORDER, method_color, read_records
-from torchrl_warmstart.problems.navigation.figures import nav_overview, nav_paths
-from torchrl_warmstart.problems.path_tracking.figures import (corner_window, evals_histograms,
-                                                              segment_paths, track_overview)
 from torchrl_warmstart.report.figures.discover import make_figures
 from torchrl_warmstart.report.figures.training import DEFAULT_TRAIN_METRICS, training_curves
 
@@ -50,12 +50,6 @@ __all__ = [
     "DEFAULT_TRAIN_METRICS",
     "read_records",
     "method_color",
-    "corner_window",
-    "track_overview",
-    "segment_paths",
-    "nav_paths",
-    "nav_overview",
     "training_curves",
-    "evals_histograms",
     "make_figures",
 ]
