@@ -25,6 +25,7 @@ Usage::
     python benchmarks/bench_step.py                          # baseline 05875f2 vs this checkout
     python benchmarks/bench_step.py --no-baseline --frames 0
     python benchmarks/bench_step.py --baseline HEAD~3 --steps 1500 --rounds 3
+    python benchmarks/bench_step.py --no-baseline --frames 0 --evaluate   # + evaluate's ratios
 """
 from __future__ import annotations
 
@@ -162,6 +163,33 @@ def measure(args) -> dict:
     return out
 
 
+def evaluate_ratios(tracks: list[str]) -> dict:
+    """What ``evaluate`` prints for the same steps: full laps from rest on ``tracks``, the
+    shipped policy, the default solver, seed 0; mean ``step ms`` per method and cap, and each
+    one's ratio to previous@100 (the benchmark's ratios should agree within 20%)."""
+    import numpy as np
+
+    from torchrl_warmstart.config import load_group
+    from torchrl_warmstart.evaluate import evaluate
+
+    caps = sorted({int(s.partition("@")[2]) for s in METHODS})
+    cfg = {"env": load_group("env", "f1tenth"), "solver": load_group("solver", "cobyla"),
+           "scenes": list(tracks), "methods": ["learned", "previous", "zeros"], "caps": caps,
+           "seeds": [0], "checkpoint": "pretrained:f1_cobyla", "progress_bar": False,
+           "save_records": False, "verdict": False}
+    with tempfile.TemporaryDirectory(prefix="bench_step_eval_") as tmp:
+        summary = evaluate(cfg, tmp)
+    out: dict = {}
+    for spec in METHODS:
+        if "+" in spec:  # the portfolio is a solver option, not an evaluate method
+            continue
+        method, _, cap = spec.partition("@")
+        rows = [a for a in summary["aggregate"] if a["method"] == method and int(a["cap"]) == int(cap)]
+        out[spec] = float(np.mean([a["solve_time_ms_mean"] for a in rows]))
+    base = out["previous@100"]
+    return {spec: {"ms": ms, "ratio": ms / base} for spec, ms in out.items()}
+
+
 # ---------------------------------------------------------------------- driver
 def _run(root: Path, args) -> dict:
     env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1")
@@ -226,6 +254,9 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=500, help="fine-tuning frames (0: skip)")
     p.add_argument("--rounds", type=int, default=2, help="alternating measurements per revision")
     p.add_argument("--json", default=None, help="also write the results here")
+    p.add_argument("--evaluate", action="store_true",
+                   help="also run `evaluate` on the same tracks (this checkout) and compare its "
+                        "printed step ms ratios with the benchmark's")
     p.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.measure:
@@ -250,6 +281,19 @@ def main(argv=None) -> int:
                 subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(wt)],
                                capture_output=True)
     _print({k: results[k] for k in ("old", "new") if k in results})
+    if args.evaluate:
+        ev = evaluate_ratios(args.tracks)
+        new = results["new"]
+        base = new["previous@100"]["wall_us"]
+        print(f"\n{'evaluate vs this benchmark':30s}{'eval ms':>9s}{'eval ratio':>12s}"
+              f"{'bench ratio':>13s}{'agreement':>11s}")
+        for spec, e in ev.items():
+            bench = new[spec]["wall_us"] / base
+            print(f"{spec:30s}{e['ms']:9.3f}{e['ratio']:12.3f}{bench:13.3f}"
+                  f"{e['ratio'] / bench:11.2f}")
+        print("agreement = evaluate's ratio / the benchmark's (target: within 0.8-1.2); evaluate "
+              "times wall clock means over whole laps, the benchmark thread-CPU medians")
+        results["evaluate"] = ev
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0
