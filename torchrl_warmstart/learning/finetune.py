@@ -19,18 +19,20 @@ picklable (a module-level function with plain-data arguments, e.g. a
 :func:`functools.partial`). DAgger statistics are counted from the collected data
 (``("next", "expert", "valid")``), never from the gate objects, which live in the workers.
 
-Resume. Every ``checkpoint_every`` updates (and at the end) the whole state is written to
-``run_dir/finetune_state.pt`` (see :mod:`~torchrl_warmstart.learning.finetune_state`). With
-``num_workers=1`` a resumed run is bit-for-bit the uninterrupted one (same final weights):
-the env is restored mid-episode from its snapshot, with every RNG. With workers, the
-resumed collector starts fresh trajectories from new seeds (TorchRL's own collector resume
-semantics); the learner state and the cumulative metrics still continue exactly.
+The loop below is the whole algorithm: collect a batch, extend the buffer (only the entries
+the loss reads: :func:`replay_keys`), run ``updates_per_batch`` updates
+(:mod:`~torchrl_warmstart.learning.finetune_updates`: the critic's DDPG update, or the
+critic-free cost update), log, checkpoint. Resume is the
+:class:`~torchrl_warmstart.learning.finetune_checkpoint.FinetuneCheckpointer`'s: every
+``checkpoint_every`` updates (and at the end) the whole state goes to
+``run_dir/finetune_state.pt``; with ``num_workers=1`` a resumed run is bit-for-bit the
+uninterrupted one (same final weights), with workers the resumed collector starts fresh
+trajectories from new seeds (TorchRL's own collector resume semantics).
 """
 from __future__ import annotations
 
-import pickle
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -40,24 +42,19 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import ReplayBuffer
-from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs import EnvBase
 from torchrl.objectives import LossModule, SoftUpdate
 
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.dagger import ensure_expert_keys
-from torchrl_warmstart.learning.finetune_state import (buffer_state, load_buffer_state,
-                                                       load_finetune_state, rng_state,
-                                                       save_finetune_state, set_rng_state)
+from torchrl_warmstart.learning.finetune_checkpoint import STATE_FILE, FinetuneCheckpointer
+from torchrl_warmstart.learning.finetune_updates import LOGGED, update_for
 
 __all__ = ["FinetuneSettings", "FinetuneOptimizers", "make_finetune_collector", "finetune",
            "replay_keys", "step_metrics", "STATE_FILE"]
 
 log = get_logger(__name__)
 
-#: the resume point inside ``run_dir``
-STATE_FILE = "finetune_state.pt"
-#: seeds of a (re)started collector: ``seed + _SEED_STRIDE * (batches done + 1)``
-_SEED_STRIDE = 1000
 
 
 @dataclass
@@ -260,37 +257,21 @@ def step_metrics(batch: TensorDictBase) -> dict[str, float]:
     return out
 
 
-def _snapshot_env(collector) -> bytes | None:
-    """A pickled snapshot of a single-process collector's env and carrier (None if the
-    collector runs workers or its env cannot be pickled)."""
-    if not isinstance(collector, Collector) or not hasattr(collector, "_carrier"):
-        return None
-    env = collector.env
-    for t in env.transform.modules() if isinstance(env, TransformedEnv) else ():
-        if callable(getattr(t, "empty_cache", None)):
-            t.empty_cache()  # the cached parent env is rebuilt on demand
-    # the env's weak reference to its collector (register_collector) cannot be pickled
-    link = env.__dict__.pop("_collector", None)
-    try:
-        return pickle.dumps({"env": env, "carrier": collector._carrier.clone()})
-    except (pickle.PicklingError, TypeError, AttributeError) as err:
-        log.warning("the fine-tuning env cannot be pickled (%s): a resume will start fresh "
-                    "trajectories instead of continuing this one exactly", err)
-        return None
-    finally:
-        if link is not None:
-            env.__dict__["_collector"] = link
-
-
-def _restore_env(collector, snapshot: bytes) -> None:
-    """Puts a snapshot back into a freshly built single-process collector: its env (which
-    the collector reset on construction) is replaced by the saved one, and the carrier
-    (the observation the next step starts from) by the saved carrier."""
-    snap = pickle.loads(snapshot)
-    env = snap["env"]
-    env.register_collector(collector)
-    collector.env = env
-    collector._carrier = snap["carrier"]
+def _batch_log(logs: dict[str, list[float]], data: TensorDictBase,
+               batch_metrics: Callable[[TensorDictBase], dict[str, float]] | None,
+               noise: Sequence[nn.Module], actor_on: bool, counters: dict, t_sampled: float,
+               t_train: float) -> dict[str, Any]:
+    """The metrics of one batch: the updates' mean losses, the env's step metrics, the
+    problem's batch metrics, the exploration scale, the counters and the two times."""
+    return {**{f"train/{k}": _mean(v) for k, v in logs.items() if v},
+            **step_metrics(data),
+            **({f"train/{k}": v for k, v in batch_metrics(data["next"]).items()}
+               if batch_metrics is not None else {}),
+            "train/exploration_sigma": float(noise[-1].sigma) if noise else 0.0,
+            "train/actor_updates_on": float(actor_on),
+            "train/frames": counters["frames"],
+            "train/dagger_queries": counters["queries"],
+            "time/sampling_s": t_sampled, "time/training_s": t_train}
 
 
 def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBase]],
@@ -339,56 +320,20 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
     from tqdm.auto import tqdm
 
     s = settings
-    run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    state_path = run_dir / STATE_FILE
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
     noise = _noise_modules(exploration)
-    counters = {"frames": 0, "updates": 0, "queries": 0, "steps": 0, "wall_s": 0.0,
-                "last_ckpt": 0}
-    st = load_finetune_state(state_path) if resume and state_path.is_file() else None
-    if st is not None:
-        loss.load_state_dict(st["loss"])
-        optimizers.actor.load_state_dict(st["opt_actor"])
-        if optimizers.critic is not None:
-            optimizers.critic.load_state_dict(st["opt_critic"])
-        for m, sd in zip(noise, st["noise"]):
-            m.load_state_dict(sd)
-        load_buffer_state(replay_buffer, st["buffer"])
-        counters.update(st["counters"])
-        log.info("resumed fine-tuning at %d frames / %d updates (%s)", counters["frames"],
-                 counters["updates"], state_path)
-
-    fpb = s.frames_per_batch
+    ckpt = FinetuneCheckpointer(run_dir, loss, optimizers, noise, replay_buffer, s)
+    if resume:
+        ckpt.load()
+    counters = ckpt.counters
     if s.num_workers == 1 and not isinstance(env, EnvBase):
         env = env[0]() if isinstance(env, Sequence) else env()
-    collector = make_finetune_collector(env, exploration, fpb, s.num_workers,
+    collector = make_finetune_collector(env, exploration, s.frames_per_batch, s.num_workers,
                                         s.init_random_frames, s.sync)
-    if st is not None and st.get("env_snapshot") is not None and s.num_workers == 1:
-        _restore_env(collector, st["env_snapshot"])
-        collector.load_state_dict(st["collector"], strict=False)
-    else:  # a fresh start, or fresh trajectories from new seeds after a resume
-        collector.set_seed(s.seed + _SEED_STRIDE * (counters["frames"] // fpb + 1))
-    if st is not None:
-        set_rng_state(st["rng"])  # last: building the collector may draw random numbers
-
+    ckpt.restore_collector(collector)
     keep = _kept_keys(loss, replay_buffer)
-    t_start = time.time()
+    update = update_for(optimizers)
 
-    def save_state() -> None:
-        counters["wall_s"] = wall_before + time.time() - t_start
-        state = {"loss": loss.state_dict(), "opt_actor": optimizers.actor.state_dict(),
-                 "opt_critic": (optimizers.critic.state_dict()
-                                if optimizers.critic is not None else None),
-                 "noise": [m.state_dict() for m in noise],
-                 "buffer": buffer_state(replay_buffer),
-                 "collector": {k: v for k, v in collector.state_dict().items()
-                               if k in ("frames", "iter")} if s.num_workers == 1 else None,
-                 "env_snapshot": _snapshot_env(collector) if s.num_workers == 1 else None,
-                 "counters": dict(counters), "settings": asdict(s), "rng": rng_state()}
-        n = save_finetune_state(state_path, state)
-        log.debug("fine-tuning resume point %s: %.1f MB", state_path, n / 1e6)
-
-    wall_before = float(counters["wall_s"])
     bar = tqdm(total=s.total_frames, initial=min(counters["frames"], s.total_frames),
                desc="fine-tune", unit="frame", disable=not s.progress_bar, mininterval=1.0)
     t_frames_done = None  # wall time when total_frames was reached
@@ -412,28 +357,9 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
 
         t_train = time.time()
         actor_on = counters["frames"] > s.critic_warmup_frames
-        logs: dict[str, list[float]] = {"loss_value": [], "loss_actor": [], "loss_imitation": [],
-                                        "imitation_fraction": [], "plan_cost": [],
-                                        "plan_cost_median": [], "plan_quality": []}
+        logs: dict[str, list[float]] = {k: [] for k in LOGGED}
         for _ in range(s.updates_per_batch):
-            sample = replay_buffer.sample()
-            out = loss(sample)
-            # a critic-free loss (loss.actor_objective=cost) has no loss_value
-            total = out.get("loss_value", None)
-            if actor_on:
-                actor_total = out["loss_actor"] + out.get("loss_imitation", 0.0)
-                total = actor_total if total is None else total + actor_total
-            optimizers.actor.zero_grad()
-            if optimizers.critic is not None:
-                optimizers.critic.zero_grad()
-            if total is not None:
-                total.backward()
-            if optimizers.critic is not None:
-                optimizers.critic.step()
-            if actor_on:
-                optimizers.actor.step()
-            if target_updater is not None:
-                target_updater.step()
+            out = update(loss, replay_buffer.sample(), optimizers, target_updater, actor_on)
             counters["updates"] += 1
             for k in logs:
                 if k in out.keys():
@@ -442,15 +368,8 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
             collector.update_policy_weights_()
         t_train = time.time() - t_train
 
-        metrics = {**{f"train/{k}": _mean(v) for k, v in logs.items() if v},
-                   **step_metrics(data),
-                   **({f"train/{k}": v for k, v in batch_metrics(data["next"]).items()}
-                      if batch_metrics is not None else {}),
-                   "train/exploration_sigma": float(noise[-1].sigma) if noise else 0.0,
-                   "train/actor_updates_on": float(actor_on),
-                   "train/frames": counters["frames"],
-                   "train/dagger_queries": counters["queries"],
-                   "time/sampling_s": t_sampled, "time/training_s": t_train}
+        metrics = _batch_log(logs, data, batch_metrics, noise, actor_on, counters,
+                             t_sampled, t_train)
         if log_fn is not None:
             log_fn(metrics, counters["frames"])
         bar.set_postfix(evals=f"{metrics.get('train/n_evals', float('nan')):.1f}",
@@ -461,13 +380,13 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
             finished = time.time() - t_frames_done >= s.extra_time_s
         if counters["updates"] - counters["last_ckpt"] >= s.checkpoint_every and not finished:
             counters["last_ckpt"] = counters["updates"]
-            save_state()
+            ckpt.save(collector)
         if finished:
             break
         sample_time = time.time()
     bar.close()
     counters["last_ckpt"] = counters["updates"]
-    save_state()
+    ckpt.save(collector)
     collector.shutdown()
     return {"frames": counters["frames"], "updates": counters["updates"],
             "dagger_queries": counters["queries"],
