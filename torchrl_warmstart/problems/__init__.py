@@ -8,10 +8,22 @@
 """
 from __future__ import annotations
 
-from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec
-from torchrl_warmstart.problems.registry import (available_problems, get_problem_class,
-                                                 make_problem, problem_of_config,
-                                                 register_problem)
+from torchrl_warmstart.infra.lazy import lazy_package
+
+#: public name -> its module (imported on first use: ``problems.base`` imports torch and
+#: TorchRL, which ``python -m torchrl_warmstart.tracks --help`` never needs)
+_PUBLIC = {
+    "Problem": "torchrl_warmstart.problems.base",
+    "Episode": "torchrl_warmstart.problems.base",
+    "ReportSpec": "torchrl_warmstart.problems.base",
+    "make_problem": "torchrl_warmstart.problems.registry",
+    "register_problem": "torchrl_warmstart.problems.registry",
+    "get_problem_class": "torchrl_warmstart.problems.registry",
+    "available_problems": "torchrl_warmstart.problems.registry",
+    "problem_of_config": "torchrl_warmstart.problems.registry",
+}
 
 __all__ = ["Problem", "Episode", "ReportSpec", "make_problem", "register_problem",
            "get_problem_class", "available_problems", "problem_of_config"]
+
+lazy_package(__name__, _PUBLIC)

@@ -6,6 +6,10 @@ plant), ``problem`` (the :class:`NavigationProblem`) and ``figures``.
 """
 from __future__ import annotations
 
-from torchrl_warmstart.problems.navigation.problem import NavigationProblem
+from torchrl_warmstart.infra.lazy import lazy_package
 
 __all__ = ["NavigationProblem"]
+
+#: imported on first use (the maps' command line needs neither torch nor the problem)
+lazy_package(__name__,
+             {"NavigationProblem": "torchrl_warmstart.problems.navigation.problem"})

@@ -7,6 +7,10 @@ Everything of the domain, one concept a module: ``tracks/`` (the scenes), ``quer
 """
 from __future__ import annotations
 
-from torchrl_warmstart.problems.path_tracking.problem import PathTrackingProblem
+from torchrl_warmstart.infra.lazy import lazy_package
 
 __all__ = ["PathTrackingProblem"]
+
+#: imported on first use (the tracks need neither torch nor the problem)
+lazy_package(__name__,
+             {"PathTrackingProblem": "torchrl_warmstart.problems.path_tracking.problem"})
