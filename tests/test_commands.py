@@ -3,11 +3,11 @@ line), every launcher in the help, ``python -m torchrl_warmstart``, console scri
 ``--help`` that imports no torch, did-you-mean for scene names, and a quiet stdout."""
 from __future__ import annotations
 
+import json
 import logging
 import os
 import subprocess
 import sys
-import time
 import tomllib
 from pathlib import Path
 
@@ -55,39 +55,46 @@ def test_console_scripts_point_at_callables():
 
 
 # ------------------------------------------------------------------------ fast --help
+#: one interpreter asks every command for its --help (``python -m torchrl_warmstart NAME
+#: --help``, which runs the module as ``python -m`` does) and reports, after each, its exit
+#: status, its output and the heavy modules imported so far
 _PROBE = """
-import runpy, sys, time
-sys.argv = ["x", *sys.argv[1:]]
-t0 = time.perf_counter()
-try:
-    runpy.run_module(sys.argv.pop(1), run_name="__main__")
-except SystemExit as e:
-    code = e.code
-print("EXIT", code, "SECONDS", round(time.perf_counter() - t0, 3))
-print("HEAVY", sorted(m for m in sys.modules if m.split(".")[0] in %r))
+import contextlib, io, json, sys
+from torchrl_warmstart.cli import COMMANDS, main
+heavy = %r
+for name, module, _ in COMMANDS:
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main([name, "--help"])
+    print(json.dumps({"name": name, "module": module, "code": code, "out": out.getvalue(),
+                      "heavy": sorted(m for m in sys.modules if m.split(".")[0] in heavy)}))
 """ % (HEAVY,)
 
 
-@pytest.mark.parametrize("name", sorted(HYDRA_COMMANDS))
-def test_help_imports_no_torch(name):
-    out = _run("-c", _PROBE, f"torchrl_warmstart.{name}", "--help")
+def test_every_commands_help_answers_without_torch_torchrl_or_the_kernels():
+    """``--help`` answers before the heavy imports (what made it take 4-12 s): checked by
+    what the interpreter imported, not by a wall time (timings belong in benchmarks)."""
+    out = _run("-c", _PROBE, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert f"python -m torchrl_warmstart.{name}: " in out.stdout  # Hydra's help, as before
-    assert "== Config (" in out.stdout  # with the composed config
-    assert "EXIT 0" in out.stdout
-    assert "HEAVY []" in out.stdout, out.stdout.splitlines()[-1]
+    results = {r["name"]: r for r in map(json.loads, out.stdout.splitlines())}
+    assert sorted(results) == sorted(name for name, _, _ in COMMANDS)
+    for name, r in results.items():
+        assert r["code"] == 0, (name, r["out"])
+        if name in HYDRA_COMMANDS:  # Hydra's help, with the composed config
+            assert r["out"].startswith(f"python -m {r['module']}: "), name
+            assert "== Config (" in r["out"], name
+        else:
+            assert r["out"].startswith(f"usage: python -m {r['module']}"), name
+        assert r["heavy"] == [], f"{name} --help imported {r['heavy'][:5]}"
 
 
-def test_help_imports_neither_torch_nor_torchrl():
-    """``--help`` answers before the heavy imports (what made it take 5-12 s): checked by what
-    the interpreter imported, not by a wall time (timings belong in benchmarks)."""
-    for module in ("torchrl_warmstart.train", "torchrl_warmstart.evaluate"):
-        out = _run("-X", "importtime", "-m", module, "--help")
-        assert out.returncode == 0, out.stderr
-        imported = {ln.rsplit("|", 1)[-1].strip() for ln in out.stderr.splitlines()
-                    if ln.startswith("import time:")}
-        assert "torch" not in imported and "torchrl" not in imported, module
-        assert any(m.startswith("torchrl_warmstart") for m in imported)
+def test_an_unknown_command_names_the_closest_one(capsys):
+    from torchrl_warmstart.cli import main
+
+    assert main(["expor", "--help"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: unknown command 'expor'; did you mean 'export'?")
+    assert commands_text() in err
 
 
 def test_train_help_lists_every_launcher():

@@ -93,7 +93,7 @@ def test_cli_exports_checks_and_fails_on_mismatch(fmt, tmp_path, monkeypatch, ca
             y = torch.tanh(self.mlp(x)).reshape(-1, self.horizon, self.control_dim)
             return y * self.action_high + 1e-3
 
-    monkeypatch.setattr(export_mod, "ExportedWarmStart", Off)
+    monkeypatch.setattr("torchrl_warmstart.learning.policy.ExportedWarmStart", Off)
     assert main([str(ckpt), "--format", fmt, "--out", str(tmp_path / f"bad.{fmt}"),
                  "--check"]) == 1
     assert "MISMATCH" in capsys.readouterr().out

@@ -239,7 +239,7 @@ def test_calibrate_out_onto_a_checkpoint_is_refused_without_force(tmp_path, caps
                                                                   monkeypatch):
     from torchrl_warmstart import calibrate
 
-    monkeypatch.setattr(calibrate, "closed_loop_queries",
+    monkeypatch.setattr("torchrl_warmstart.problems.calibration.closed_loop_queries",
                         lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
     ckpt = tmp_path / "policy.pt"
     ckpt.write_bytes(b"\x80\x02a checkpoint")
@@ -254,7 +254,7 @@ def test_fit_value_head_out_onto_another_file_is_refused_without_force(tmp_path,
                                                                        monkeypatch):
     from torchrl_warmstart import fit_value_head
 
-    monkeypatch.setattr(fit_value_head, "collect_value_data",
+    monkeypatch.setattr("torchrl_warmstart.problems.path_tracking.value.collect_value_data",
                         lambda *a, **k: (_ for _ in ()).throw(AssertionError("collected")))
     other = tmp_path / "calibration.json"
     other.write_text('{"mine": 1}')

@@ -226,7 +226,7 @@ def test_frontier_refuses_before_any_lap(tmp_path, override, match, monkeypatch)
 def test_calibrate_refuses_bad_arguments_before_solving(argv, option, capsys, monkeypatch):
     from torchrl_warmstart import calibrate
 
-    monkeypatch.setattr(calibrate, "closed_loop_queries",
+    monkeypatch.setattr("torchrl_warmstart.problems.calibration.closed_loop_queries",
                         lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
     with pytest.raises(SystemExit) as info:
         calibrate.main(argv)

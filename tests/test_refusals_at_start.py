@@ -421,7 +421,7 @@ def test_fit_value_head_refuses_bad_numbers_before_labels(tmp_path, monkeypatch,
                                                           needle):
     from torchrl_warmstart import fit_value_head
 
-    monkeypatch.setattr(fit_value_head, "collect_value_data",
+    monkeypatch.setattr("torchrl_warmstart.problems.path_tracking.value.collect_value_data",
                         lambda *a, **k: pytest.fail("labels were collected"))
     with pytest.raises(SystemExit) as info:
         fit_value_head.main(["--out", str(tmp_path / "h.pt"), *argv])
@@ -436,7 +436,7 @@ def test_fit_value_head_refuses_tracks_in_one_error_line(tmp_path, monkeypatch, 
                                                          needle):
     from torchrl_warmstart import fit_value_head
 
-    monkeypatch.setattr(fit_value_head, "collect_value_data",
+    monkeypatch.setattr("torchrl_warmstart.problems.path_tracking.value.collect_value_data",
                         lambda *a, **k: pytest.fail("labels were collected"))
     assert fit_value_head.main(["--out", str(tmp_path / "h.pt"), "--tracks", *tracks]) == 2
     err = capsys.readouterr().err

@@ -28,14 +28,11 @@ import numpy as np
 from torchrl_warmstart.config import add_config_dir, load_group
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.ownership import check_out_file
-from torchrl_warmstart.problems import make_problem, problem_of_config
-from torchrl_warmstart.problems.calibration import (calibrate_stop, closed_loop_queries,
-                                                    expert_plan_stats)
 from torchrl_warmstart.config.checks import check_output_location, positive_int, probability
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.run_dirs import report_output_dir
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 
 def _is_calibration(path: str | Path) -> bool:
@@ -47,8 +44,8 @@ def _is_calibration(path: str | Path) -> bool:
     return isinstance(data, dict) and {"problem", "quality_unit", "states_per_scene"} <= set(data)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry point (prints the per-scene statistics and the thresholds)."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` imports no torch)."""
     ap = argparse.ArgumentParser(
         prog="python -m torchrl_warmstart.calibrate",
         description="Stop-rule thresholds from the expert's plans: the expert solves at "
@@ -80,6 +77,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="write the calibration (JSON) here")
     ap.add_argument("--force", action="store_true",
                     help="replace an existing --out file that is not a calibration")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point (prints the per-scene statistics and the thresholds)."""
+    ap = build_parser()
     args = ap.parse_args(argv)
     if args.out:
         try:
@@ -91,6 +94,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                            is_ours=_is_calibration(args.out))
         except ConfigError as err:
             ap.exit(2, f"error: {err}\n")
+    from torchrl_warmstart.problems import make_problem, problem_of_config  # torch, TorchRL
+    from torchrl_warmstart.problems.calibration import (calibrate_stop, closed_loop_queries,
+                                                        expert_plan_stats)
+
     t0 = time.perf_counter()
     for d in args.config_dir:
         add_config_dir(d)

@@ -1,8 +1,11 @@
 """The command line: every command, a fast ``--help`` and the deprecated key names.
 
-``python -m torchrl_warmstart`` prints :data:`COMMANDS`. The Hydra entry points call
-:func:`exit_if_help` before their heavy imports, so ``--help`` composes the config and
-prints it without importing torch or TorchRL (well under 2 s). Scene lists are named
+``python -m torchrl_warmstart`` prints :data:`COMMANDS`; ``python -m torchrl_warmstart
+COMMAND ARGS...`` runs one. ``--help`` answers without importing torch, TorchRL, tensordict,
+matplotlib or the numba kernels (about 1 s): the Hydra entry points call :func:`exit_if_help`
+before their heavy imports (it composes the config and prints Hydra's help), and the
+argparse commands build their parser (``build_parser()``) from light imports and import
+the rest after ``parse_args``. Scene lists are named
 ``scenes`` everywhere; the older ``tracks`` keys still work through
 :func:`resolve_scene_alias`, with a one-line deprecation message.
 
@@ -17,8 +20,9 @@ Examples:
 """
 from __future__ import annotations
 
+import contextlib
 import sys
-from typing import Any, MutableMapping, Sequence
+from typing import Any, Iterator, MutableMapping, Sequence
 
 from torchrl_warmstart.infra.logging import get_logger
 
@@ -91,10 +95,41 @@ def exit_if_help(name: str, argv: Sequence[str] | None = None) -> None:
     saved = sys.argv
     sys.argv = [f"torchrl_warmstart.{name}", *argv]
     try:
-        _help()
+        with _no_unused_group_listing():
+            _help()
     finally:
         sys.argv = saved
     raise SystemExit(0)
+
+
+@contextlib.contextmanager
+def _no_unused_group_listing() -> Iterator[None]:
+    """Hydra's help formats every config group (for ``$APP_CONFIG_GROUPS`` and
+    ``$HYDRA_CONFIG_GROUPS``) before it fills the template, even when the template shows
+    neither: for ``train`` (its structured configs in the ConfigStore) that is 131 copies of
+    the config repository, about 4 s of its 5. Our templates (``conf/hydra/help/``) list the
+    groups that apply by hand, so the listing is skipped for a template that does not use
+    it; any other template gets Hydra's own."""
+    try:
+        from hydra._internal.hydra import Hydra
+    except ImportError:  # pragma: no cover - another Hydra layout: its help as it is
+        yield
+        return
+    original = Hydra.get_help
+
+    def get_help(self: Any, help_cfg: Any, *args: Any, **kwargs: Any) -> str:
+        if "CONFIG_GROUPS" not in str(help_cfg.template):
+            self.format_config_groups = lambda *a, **k: ""  # this instance, this call
+        try:
+            return original(self, help_cfg, *args, **kwargs)
+        finally:
+            self.__dict__.pop("format_config_groups", None)
+
+    Hydra.get_help = get_help
+    try:
+        yield
+    finally:
+        Hydra.get_help = original
 
 
 def resolve_scene_alias(cfg: MutableMapping, key: str = "scenes", old: str = "tracks",
@@ -152,8 +187,30 @@ def commands_text() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m torchrl_warmstart``: prints the commands (exit status 0)."""
-    print(commands_text())
+    """``python -m torchrl_warmstart [COMMAND [ARGS...]]``: the commands, or one of them.
+
+    Without a command (or with ``--help``) it prints :func:`commands_text` (exit status 0);
+    ``python -m torchrl_warmstart export --help`` is ``python -m torchrl_warmstart.export
+    --help``; an unknown command is one ``error:`` line and the list (exit status 2).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in _HELP_FLAGS:
+        print(commands_text())
+        return 0
+    names = [n for n, _, _ in COMMANDS]
+    if argv[0] not in names:
+        import difflib
+
+        close = difflib.get_close_matches(argv[0], names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        sys.stderr.write(f"error: unknown command {argv[0]!r}{hint}\n\n{commands_text()}\n")
+        return 2
+    sys.argv = [sys.argv[0], *argv[1:]]
+    try:
+        _run(argv[0])
+    except SystemExit as done:  # the command's own exit status
+        code = done.code
+        return code if isinstance(code, int) else (0 if code is None else 1)
     return 0
 
 
@@ -218,5 +275,5 @@ def pretrained_script() -> Any:
 
 
 def commands_script() -> int:
-    """Console script ``torchrl-warmstart``: the commands."""
+    """Console script ``torchrl-warmstart [COMMAND [ARGS...]]``: the commands, or one of them."""
     return main()

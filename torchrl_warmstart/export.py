@@ -63,26 +63,27 @@ import warnings
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
-import numpy as np
-import torch
-from tensordict import TensorDict
-from tensordict.nn import TensorDictModule
-from torch import nn
+from typing import TYPE_CHECKING
 
+import numpy as np
 from omegaconf import OmegaConf
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.config.checks import nonnegative_float, positive_int
-from torchrl_warmstart.learning.checkpoint import is_pretrained, load_policy
-from torchrl_warmstart.learning.policy import WarmStartMLP
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import pretrained_card
-from torchrl_warmstart.problems.registry import get_problem_class
+from torchrl_warmstart.learning.shipped import is_pretrained
+
+if TYPE_CHECKING:  # torch and TensorDict are imported where a policy is exported
+    import torch
+    from tensordict.nn import TensorDictModule
+
+    from torchrl_warmstart.learning.policy import ExportedWarmStart, WarmStartMLP
 
 __all__ = ["FORMATS", "INPUT_NAME", "OUTPUT_NAME", "ExportedWarmStart", "export_policy",
            "load_exported", "check_export", "export_check", "export_metadata", "control_names",
-           "DEFAULT_ATOL", "DEFAULT_RTOL", "SUFFIXES", "check_out_suffix", "main"]
+           "DEFAULT_ATOL", "DEFAULT_RTOL", "SUFFIXES", "check_out_suffix", "build_parser", "main"]
 
 log = get_logger(__name__)
 
@@ -113,48 +114,13 @@ def _quiet_jit() -> Iterator[None]:
         yield
 
 
-class ExportedWarmStart(nn.Module):
-    """A :class:`WarmStartMLP` as one tensor function ``(B, obs_dim) -> (B, H, 2)``.
+def __getattr__(name: str) -> Any:
+    """``ExportedWarmStart`` lives beside the policy (torch); imported on first use."""
+    if name == "ExportedWarmStart":
+        from torchrl_warmstart.learning.policy import ExportedWarmStart
 
-    Same arithmetic as the policy (normalizer, MLP, ``tanh``, bounds), on a frozen copy of
-    its weights, with no TensorDict and no Python-side shape logic, so it scripts, traces
-    and exports.
-
-    Args:
-        policy: the policy from ``make_policy`` / ``load_policy`` (or its ``WarmStartMLP``).
-
-    Examples:
-        >>> from torchrl_warmstart.learning.policy import make_policy
-        >>> net = ExportedWarmStart(make_policy(24, 25, torch.tensor([0.6, 5.0]), hidden=(8,)))
-        >>> net(torch.zeros(3, 24)).shape
-        torch.Size([3, 25, 2])
-    """
-
-    def __init__(self, policy: TensorDictModule | WarmStartMLP) -> None:
-        super().__init__()
-        net = getattr(policy, "module", policy)
-        if getattr(net, "residual", False):
-            raise TypeError("export does not support residual policies (policy.residual=true: "
-                            "they read the previous solution too); export a plain policy")
-        if not isinstance(net, WarmStartMLP):
-            raise TypeError(f"export needs a policy from make_policy()/load_policy() (a "
-                            f"WarmStartMLP), got {type(net).__name__}")
-        import copy
-
-        self.obs_dim, self.horizon, self.control_dim = net.obs_dim, net.horizon, net.control_dim
-        self.clip = float(net.normalizer.clip)
-        self.register_buffer("mean", net.normalizer.mean.detach().clone().float())
-        self.register_buffer("std", net.normalizer.std.detach().clone().float())
-        self.register_buffer("action_high", net.action_high.detach().clone().float())
-        self.mlp = copy.deepcopy(net.mlp).float().eval()
-        for p in self.parameters():
-            p.requires_grad_(False)
-        self.eval()
-
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        x = ((observation - self.mean) / self.std).clamp(-self.clip, self.clip)
-        y = torch.tanh(self.mlp(x)).reshape(-1, self.horizon, self.control_dim)
-        return y * self.action_high
+        return ExportedWarmStart
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def control_names(source: str | os.PathLike | None, control_dim: int) -> tuple[str, ...]:
@@ -174,6 +140,8 @@ def control_names(source: str | os.PathLike | None, control_dim: int) -> tuple[s
         cfg = OmegaConf.load(Path(source).parent / "config.yaml")
         name = OmegaConf.select(cfg, "env.name", default=None)
     if name:
+        from torchrl_warmstart.problems import get_problem_class
+
         try:
             names = tuple(get_problem_class(str(name)).control_names)
         except ConfigError as err:
@@ -202,6 +170,8 @@ def export_metadata(module: ExportedWarmStart, source: str | None = None,
 def _as_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike
                ) -> tuple[TensorDictModule | WarmStartMLP, str | None]:
     if isinstance(policy, (str, os.PathLike)):
+        from torchrl_warmstart.learning.checkpoint import load_policy
+
         return load_policy(policy), str(policy)
     return policy, None
 
@@ -227,6 +197,10 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; choose one of {list(FORMATS)}")
     _require(fmt, "export")
+    import torch
+
+    from torchrl_warmstart.learning.policy import ExportedWarmStart
+
     policy, source = _as_policy(policy)
     module = ExportedWarmStart(policy)
     meta = export_metadata(module, source, controls)
@@ -271,6 +245,8 @@ def load_exported(path: str | os.PathLike, fmt: str):
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; choose one of {list(FORMATS)}")
     _require(fmt, "run")
+    import torch
+
     path = str(path)
     if fmt == "onnx":
         import onnxruntime as ort
@@ -297,6 +273,8 @@ def load_exported(path: str | os.PathLike, fmt: str):
 
 def _check_observations(net: WarmStartMLP, n: int, seed: int) -> torch.Tensor:
     """Seeded observations around the normalizer's statistics, some far outside (clipped)."""
+    import torch
+
     g = torch.Generator().manual_seed(int(seed))
     mean, std = net.normalizer.mean.float(), net.normalizer.std.float()
     obs = mean + std * 2.0 * torch.randn(n, net.obs_dim, generator=g)
@@ -306,6 +284,10 @@ def _check_observations(net: WarmStartMLP, n: int, seed: int) -> torch.Tensor:
 
 def _outputs(path, policy, fmt: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(torch reference, exported batched, exported first-alone) on seeded observations."""
+    import torch
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModule
+
     policy, _ = _as_policy(policy)
     net = getattr(policy, "module", policy)
     run = load_exported(path, fmt)
@@ -343,7 +325,7 @@ def export_check(path: str | os.PathLike, policy: TensorDictModule | WarmStartML
         ``worst_fraction`` is the largest ``|diff| / (atol + rtol |torch|)`` (ok: <= 1).
 
     Examples:
-        >>> import tempfile, pathlib
+        >>> import tempfile, pathlib, torch
         >>> from torchrl_warmstart.learning.policy import make_policy
         >>> policy = make_policy(25, 25, torch.tensor([1.2, 5.0]), hidden=(16,))
         >>> f = export_policy(policy, pathlib.Path(tempfile.mkdtemp()) / "p.ts", "torchscript")
@@ -405,8 +387,8 @@ def _check_out(checkpoint: str, out: str, force: bool) -> None:
         raise ValueError(f"--out {out} exists; pass --force to replace it, or choose another file")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: export a checkpoint, optionally check it; returns the exit status."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` imports no torch)."""
     parser = argparse.ArgumentParser(
         prog="python -m torchrl_warmstart.export",
         description="Export a trained warm-start policy checkpoint to ONNX or TorchScript.",
@@ -436,6 +418,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--opset", type=int, default=None, help="ONNX opset version")
     parser.add_argument("--controls", default=None,
                         help="comma-separated output names (default: the problem's control names)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: export a checkpoint, optionally check it; returns the exit status."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     controls = args.controls.split(",") if args.controls else None
     if args.atol == 0 and args.rtol == 0:
@@ -443,6 +431,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         check_out_suffix(args.out, args.format)
         _check_out(args.checkpoint, args.out, args.force)
+        from torchrl_warmstart.learning.checkpoint import load_policy  # torch, after the checks
+
         policy = load_policy(args.checkpoint)
         out = export_policy(args.checkpoint, args.out, args.format, opset=args.opset,
                             controls=controls)

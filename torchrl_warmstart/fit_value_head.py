@@ -24,19 +24,17 @@ from torchrl_warmstart.config.checks import positive_int, probability
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.ownership import check_out_file
-from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
-from torchrl_warmstart.problems.path_tracking.value import (VALUE_TRACKS, collect_value_data,
-                                                            fit_value_head, load_value_head,
-                                                            save_value_head)
 
-__all__ = ["main", "open_quantile"]
+__all__ = ["build_parser", "main", "open_quantile"]
 
 
 def _is_value_head(path: str | Path) -> bool:
     """Whether ``path`` holds a value head this command wrote (it may be replaced)."""
     if not Path(path).is_file():
         return False
+    from torchrl_warmstart.problems.path_tracking.value import load_value_head
+
     try:
         load_value_head(path)
     except Exception:  # noqa: BLE001 - anything else is not ours
@@ -44,18 +42,14 @@ def _is_value_head(path: str | Path) -> bool:
     return True
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Collects expert costs on the training tracks, fits a value head, saves it.
-
-    Every argument is checked before the first label is collected: a bad number is
-    argparse's error (exit 2), a zero-shot or unknown track, an unreadable ``--data`` or a
-    bad ``--env-override`` one ``error:`` line (exit 2).
-    """
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` imports no torch)."""
     ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.fit_value_head",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="where to write the value head (.pt)")
-    ap.add_argument("--tracks", nargs="+", default=list(VALUE_TRACKS),
-                    help="TRAINING tracks only (never zero-shot ones)")
+    ap.add_argument("--tracks", nargs="+", default=None,
+                    help="TRAINING tracks only (never zero-shot ones; default: the value "
+                         "head's training tracks)")
     ap.add_argument("--states", type=positive_int, default=500,
                     help="expert labels per track (>= 1)")
     ap.add_argument("--quantile", type=open_quantile, default=0.5,
@@ -67,7 +61,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--env-override", nargs="*", default=[], help="env key=value pairs")
     ap.add_argument("--force", action="store_true",
                     help="replace an existing --out file that is not a value head")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Collects expert costs on the training tracks, fits a value head, saves it.
+
+    Every argument is checked before the first label is collected: a bad number is
+    argparse's error (exit 2), a zero-shot or unknown track, an unreadable ``--data`` or a
+    bad ``--env-override`` one ``error:`` line (exit 2).
+    """
+    ap = build_parser()
     args = ap.parse_args(argv)
+    if args.tracks is None:
+        from torchrl_warmstart.problems.path_tracking.value import VALUE_TRACKS
+
+        args.tracks = list(VALUE_TRACKS)
     try:  # never replace someone's file (a checkpoint, a config) with a value head
         check_out_file(args.out, "--out", args.force, "fit_value_head",
                        is_ours=_is_value_head(args.out))
@@ -104,6 +113,10 @@ def _load_data(path: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from torchrl_warmstart.problems import make_problem  # torch, TorchRL: not for --help
+    from torchrl_warmstart.problems.path_tracking.value import (collect_value_data,
+                                                                fit_value_head, save_value_head)
+
     zero_shot = {t.lower() for t in ZERO_SHOT_TRACKS}
     bad = [t for t in args.tracks if t.lower() in zero_shot]
     if bad:

@@ -26,7 +26,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["scene_id", "scene_digest"]
+__all__ = ["SCENE_COLUMN", "scene_id", "scene_digest"]
+
+#: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
+SCENE_COLUMN = "track"
 
 _PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}")
 #: dataclass fields that name or locate a scene rather than describe it

@@ -19,7 +19,8 @@ from torch import nn
 
 from torchrl_warmstart.infra.logging import get_logger
 
-__all__ = ["ObservationNormalizer", "WarmStartMLP", "make_policy", "DEFAULT_HIDDEN"]
+__all__ = ["ObservationNormalizer", "WarmStartMLP", "make_policy", "ExportedWarmStart",
+           "DEFAULT_HIDDEN"]
 
 log = get_logger(__name__)
 
@@ -200,3 +201,46 @@ def make_policy(obs_dim: int, horizon: int, action_high: torch.Tensor | Sequence
     net = WarmStartMLP(obs_dim, horizon, high, hidden, residual=residual)
     in_keys = ["observation", ("mpc", "solution")] if residual else ["observation"]
     return TensorDictModule(net, in_keys=in_keys, out_keys=["action"])
+
+
+class ExportedWarmStart(nn.Module):
+    """A :class:`WarmStartMLP` as one tensor function ``(B, obs_dim) -> (B, H, 2)``.
+
+    Same arithmetic as the policy (normalizer, MLP, ``tanh``, bounds), on a frozen copy of
+    its weights, with no TensorDict and no Python-side shape logic, so it scripts, traces
+    and exports (what :mod:`torchrl_warmstart.export` writes as ONNX / TorchScript).
+
+    Args:
+        policy: the policy from ``make_policy`` / ``load_policy`` (or its ``WarmStartMLP``).
+
+    Examples:
+        >>> net = ExportedWarmStart(make_policy(24, 25, torch.tensor([0.6, 5.0]), hidden=(8,)))
+        >>> net(torch.zeros(3, 24)).shape
+        torch.Size([3, 25, 2])
+    """
+
+    def __init__(self, policy: TensorDictModule | WarmStartMLP) -> None:
+        super().__init__()
+        net = getattr(policy, "module", policy)
+        if getattr(net, "residual", False):
+            raise TypeError("export does not support residual policies (policy.residual=true: "
+                            "they read the previous solution too); export a plain policy")
+        if not isinstance(net, WarmStartMLP):
+            raise TypeError(f"export needs a policy from make_policy()/load_policy() (a "
+                            f"WarmStartMLP), got {type(net).__name__}")
+        import copy
+
+        self.obs_dim, self.horizon, self.control_dim = net.obs_dim, net.horizon, net.control_dim
+        self.clip = float(net.normalizer.clip)
+        self.register_buffer("mean", net.normalizer.mean.detach().clone().float())
+        self.register_buffer("std", net.normalizer.std.detach().clone().float())
+        self.register_buffer("action_high", net.action_high.detach().clone().float())
+        self.mlp = copy.deepcopy(net.mlp).float().eval()
+        for p in self.parameters():
+            p.requires_grad_(False)
+        self.eval()
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        x = ((observation - self.mean) / self.std).clamp(-self.clip, self.clip)
+        y = torch.tanh(self.mlp(x)).reshape(-1, self.horizon, self.control_dim)
+        return y * self.action_high

@@ -35,17 +35,15 @@ from typing import Any, Sequence
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.problems.base import SCENE_COLUMN
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.infra.errors import ConfigError
-from torchrl_warmstart.learning.checkpoint import (CARD_FILE, POLICY_FILE, PRETRAINED_PREFIX,
-                                                   is_pretrained, list_pretrained, load_checkpoint,
-                                                   pretrained_name,
-                                                   load_policy, pretrained_dir,
-                                                   resolve_checkpoint)
+from torchrl_warmstart.learning.shipped import (CARD_FILE, POLICY_FILE, PRETRAINED_PREFIX,
+                                                is_pretrained, list_pretrained, pretrained_dir,
+                                                pretrained_name, resolve_checkpoint)
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "check_publish_name", "publish_pretrained",
-           "card_evaluation", "recard", "CARD_ROW_KEYS", "main"]
+           "card_evaluation", "recard", "CARD_ROW_KEYS", "build_parser", "main"]
 
 log = get_logger(__name__)
 
@@ -99,6 +97,7 @@ def _reference_io(cfg: dict[str, Any], policy_file: Path) -> dict[str, Any] | No
     import torch
     from tensordict import TensorDict
 
+    from torchrl_warmstart.learning.checkpoint import load_policy
     from torchrl_warmstart.problems import make_problem
 
     if not cfg.get("env") or not cfg.get("solver"):
@@ -168,6 +167,8 @@ def publish_pretrained(run_dir: str | os.PathLike, name: str,
         ConfigError: a name that is not a plain identifier, or an existing one without
             ``force`` (:func:`check_publish_name`); checked before anything is written.
     """
+    from torchrl_warmstart.learning.checkpoint import load_checkpoint  # torch
+
     check_publish_name(name, root, force)
     run_dir = Path(run_dir)
     src, meta_file = run_dir / POLICY_FILE, run_dir / "meta.json"
@@ -271,8 +272,8 @@ def recard(name: str, eval_dir: str | os.PathLike, command: str, note: str = "",
     return path
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``list`` the shipped policies or ``publish`` a run as one; returns the exit status."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` and ``list`` import no torch)."""
     parser = argparse.ArgumentParser(prog="python -m torchrl_warmstart.learning.pretrained",
                                      description="Pretrained warm-start policies.")
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -291,7 +292,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     rec.add_argument("--command", required=True, help="the evaluate command that made it")
     rec.add_argument("--note", default="")
     rec.add_argument("--root", default=None, help="default: assets/policies")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``list`` the shipped policies or ``publish`` a run as one; returns the exit status."""
+    args = build_parser().parse_args(argv)
     try:
         if args.cmd == "list":
             for name in list_pretrained():

@@ -34,6 +34,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.solver import Solver
 
 __all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "SCENE_COLUMN"]
@@ -68,10 +69,6 @@ def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
     if unknown:
         raise ConfigError(f"unknown key(s) {unknown} in config group '{where}'; "
                           f"allowed keys: {sorted(allowed)}")
-
-
-#: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
-SCENE_COLUMN = "track"
 
 
 @dataclass

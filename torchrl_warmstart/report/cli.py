@@ -26,11 +26,8 @@ from typing import Sequence
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_info import run_metadata
-from torchrl_warmstart.problems import get_problem_class
-from torchrl_warmstart.report.rows import collect_rows, learned_methods, run_splits
-from torchrl_warmstart.report.tables import comparisons, markdown, spec_table
 
-__all__ = ["main", "find_run_dirs", "build_report"]
+__all__ = ["main", "build_parser", "find_run_dirs", "build_report"]
 
 log = get_logger(__name__)
 
@@ -101,6 +98,9 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
     """
     from torchrl_warmstart.infra.errors import ConfigError
     from torchrl_warmstart.infra.ownership import take_output_dir
+    from torchrl_warmstart.problems import get_problem_class  # torch: not for --help
+    from torchrl_warmstart.report.rows import collect_rows, learned_methods, run_splits
+    from torchrl_warmstart.report.tables import comparisons, markdown, spec_table
 
     dirs = find_run_dirs(run_dirs)
     rows, notes = collect_rows(dirs)
@@ -167,8 +167,8 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
     return result
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` imports no torch)."""
     ap = argparse.ArgumentParser(prog="python -m torchrl_warmstart.report",
                                  description="Tables and figures from finished runs.")
     ap.add_argument("runs", nargs="+", help="run directories, or folders above them")
@@ -181,7 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-figures", action="store_true", help="tables only")
     ap.add_argument("--force", action="store_true",
                     help="write into an --out directory that is not an earlier report's")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     from torchrl_warmstart.infra.errors import ConfigError
 

@@ -5,19 +5,15 @@ import argparse
 import logging
 import sys
 
-from torchrl_warmstart.problems.navigation.maps.generate import generate_map_sets
-from torchrl_warmstart.problems.navigation.maps.io import (MapFormatError, MapNotFoundError,
-                                                           get_map, list_maps, maps_dir)
-
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` imports no torch)."""
     parser = argparse.ArgumentParser(prog="python -m torchrl_warmstart.maps")
     sub = parser.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("generate", help="write the train/test map sets (JSON + PNG)")
-    g.add_argument("--dest", default=str(maps_dir()), help="root directory (default: assets/maps)")
+    g.add_argument("--dest", default=None, help="root directory (default: assets/maps)")
     g.add_argument("--no-plots", action="store_true", help="skip the PNG pictures")
     ls = sub.add_parser("list", help="list the shipped maps")
     ls.add_argument("--split", choices=("train", "test"), default=None)
@@ -25,13 +21,23 @@ def main(argv: list[str] | None = None) -> int:
     sh.add_argument("name", help="map name, e.g. straight_0 or test/curved_103, or the path "
                     "of a map file (.json)")
     sh.add_argument("--png", default=None, help="write a picture of the map to this file")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    args = build_parser().parse_args(argv)
+    from torchrl_warmstart.problems.navigation.maps.generate import generate_map_sets
+    from torchrl_warmstart.problems.navigation.maps.io import (MapFormatError, MapNotFoundError,
+                                                               get_map, list_maps, maps_dir)
+
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     out = sys.stdout
     if args.cmd == "generate":
-        res = generate_map_sets(args.dest, plots=not args.no_plots)
+        dest = args.dest or str(maps_dir())
+        res = generate_map_sets(dest, plots=not args.no_plots)
         for split, paths in res.items():
-            where = paths[0].parent if paths else args.dest
+            where = paths[0].parent if paths else dest
             out.write(f"{split}: {len(paths)} map(s) in {where}\n")
         return 0
     if args.cmd == "list":

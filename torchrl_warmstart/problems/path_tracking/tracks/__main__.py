@@ -7,18 +7,12 @@ import sys
 
 from torchrl_warmstart.problems.path_tracking.tracks.catalog import (F1TENTH_TRACKS,
                                                                      UPSTREAM_COMMIT, UPSTREAM_URL)
-from torchrl_warmstart.problems.path_tracking.tracks.download import (TrackDownloadError,
-                                                                      download_tracks)
-from torchrl_warmstart.problems.path_tracking.tracks.generate import generate_track
-from torchrl_warmstart.problems.path_tracking.tracks.io import save_track
-from torchrl_warmstart.problems.path_tracking.tracks.registry import (assets_track_dir,
-                                                                      list_tracks, search_dirs)
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Command-line entry point."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command's arguments (light imports only: ``--help`` loads no numba kernel)."""
     parser = argparse.ArgumentParser(prog="python -m torchrl_warmstart.tracks")
     sub = parser.add_subparsers(dest="cmd", required=True)
     d = sub.add_parser("download", help="fetch the F1TENTH tracks at the pinned commit")
@@ -31,8 +25,21 @@ def main(argv: list[str] | None = None) -> int:
     ls.add_argument("--track-dir", default=None)
     g = sub.add_parser("generate", help="write seeded generated tracks")
     g.add_argument("seeds", nargs="+", type=int)
-    g.add_argument("--dest", default=str(assets_track_dir()))
-    args = parser.parse_args(argv)
+    g.add_argument("--dest", default=None, help="target directory (default: assets/tracks)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    args = build_parser().parse_args(argv)
+    from torchrl_warmstart.problems.path_tracking.tracks.download import (TrackDownloadError,
+                                                                          download_tracks)
+    from torchrl_warmstart.problems.path_tracking.tracks.generate import generate_track
+    from torchrl_warmstart.problems.path_tracking.tracks.io import save_track
+    from torchrl_warmstart.problems.path_tracking.tracks.registry import (assets_track_dir,
+                                                                          list_tracks,
+                                                                          search_dirs)
+
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     out = sys.stdout
     if args.cmd == "download":
@@ -50,9 +57,10 @@ def main(argv: list[str] | None = None) -> int:
             where = f"{loc.path} [{loc.origin}]" if loc.path else "MISSING (run `python -m torchrl_warmstart.tracks download`)"
             out.write(f"{loc.name:16s} {where}\n")
         return 0
+    dest = args.dest or str(assets_track_dir())
     for seed in args.seeds:
         t = generate_track(seed)
-        p = save_track(t, f"{args.dest}/{t.name}_centerline.csv")
+        p = save_track(t, f"{dest}/{t.name}_centerline.csv")
         out.write(f"{t.name}: {t.num_points} points, {t.length:.1f} m, min radius "
                   f"{t.curvature_radius().min():.2f} m -> {p}\n")
     return 0
