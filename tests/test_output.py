@@ -33,6 +33,21 @@ def test_the_lap_progress_bar_moves():
     assert "%/s" not in err.getvalue()  # no rate unit that says nothing
 
 
+def test_a_completed_lap_ends_its_bar_at_100_of_100():
+    from torchrl_warmstart.mpc import PreviousSolutionWarmStart
+
+    p = _problem()
+    env = p.make_env(p.load_scenes(["generated_0"]), seed=0, solver=p.make_solver(budget=20))
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        ep = run_episode(p, env, PreviousSolutionWarmStart(), 0, progress_bar=True, desc="lap")
+    assert ep.success  # the lap was completed (about 900 steps)
+    shown = err.getvalue().split("\r")
+    last = [s for s in shown if s.strip()][-1]  # the bar's last state before it was cleared
+    assert "| 100/100 [" in last and "100%" in last, last
+    assert "%/s" not in err.getvalue()
+
+
 def test_the_expert_log_counts_what_the_expert_completed(tmp_path, caplog):
     from torchrl_warmstart.learning.expert import collect_expert_data
 

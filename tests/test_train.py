@@ -161,6 +161,11 @@ def test_cli_smoke_experiment_runs(tmp_path):
     assert res.stdout.strip().splitlines()[-1] == f"run directory: {(tmp_path / 'cli').resolve()}"
     assert (tmp_path / "cli" / ".hydra" / "overrides.yaml").is_file()
     assert (tmp_path / "cli" / "train.log").is_file()
+    # issue 27: other libraries' INFO lines (TorchRL's coloured storage note, matplotlib's
+    # font and backend notes) go to the run's log file, never to stdout
+    assert "LazyTensorStorage" in (tmp_path / "cli" / "train.log").read_text()
+    for noise in ("[torchrl]", "LazyTensorStorage", "matplotlib", "\x1b["):
+        assert noise not in res.stdout, noise
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
     assert summary["ablation"] == "no_dagger"
     assert summary["rl"]["dagger_queries"] == 0  # lambda = 1: the gate never asks the expert

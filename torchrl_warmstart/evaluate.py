@@ -348,7 +348,8 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
         results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out,
                         episode_key(keys.get(m, key), digests[t]), digests[t])
-                   for t, m, cap, s in tqdm(jobs, desc="episodes", disable=not c.get("progress_bar", True))]
+                   for t, m, cap, s in tqdm(jobs, desc="episodes", unit="episode",
+                                            disable=not c.get("progress_bar", True))]
     rows, episodes = [], {}
     for job in results:
         for row, ep, start in job:

@@ -418,7 +418,8 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None) -> dict:
     policies = _policies(c)
     scenes = problem.load_scenes(maps)
     n = sum(problem.num_starts(s) for s in scenes) * len(seeds) * len(policies) * len(c["caps"])
-    bar = tqdm(total=n, desc="mppi frontier", disable=not c.get("progress_bar", True))
+    bar = tqdm(total=n, desc="mppi frontier", unit="episode",
+               disable=not c.get("progress_bar", True))
     c = {**c, "nav_maps": maps, "seeds": seeds}
     result = run_navigation_frontier(c, policies, out, bar=bar)
     bar.close()

@@ -144,6 +144,34 @@ def test_bc_drives_validation_loss_down(tmp_path):
     assert torch.allclose(policy.module.normalizer.mean, torch.ones(OBS), atol=0.3)
 
 
+def test_bc_progress_bar_counts_each_epoch_as_it_ends(monkeypatch):
+    """The bar reads 1/3, 2/3, 3/3 as the epochs end (an iterating bar redrew 0/3 with
+    every epoch's loss until it closed)."""
+    import io
+
+    import tqdm.auto
+    import tqdm.std
+
+    bars = []
+
+    class Recorded(tqdm.std.tqdm):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, file=io.StringIO(), **kwargs)
+            bars.append(self)
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", Recorded)
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(64, OBS, generator=g)
+    data = TensorDict({"observation": obs, ("expert", "solution"): torch.zeros(64, H, 2)}, [64])
+    shown = []
+    train_bc(_policy(hidden=(8,)), data, epochs=3, batch_size=32, lr=1e-3, val_fraction=0.25,
+             seed=0, progress_bar=True, log_fn=lambda d, step: step and shown.append(
+                 (bars[0].n, bars[0].format_dict["postfix"])))
+    assert len(bars) == 1 and bars[0].total == 3 and bars[0].n == 3
+    assert [n for n, _ in shown] == [1, 2, 3]
+    assert all("loss=" in postfix for _, postfix in shown)  # each epoch's loss beside its count
+
+
 # ----------------------------------------------------------------------------- expert
 EXPERT = dict(track_names=["generated_0"], num_pairs=120, seed=3, shard_size=40,
               progress_bar=False)

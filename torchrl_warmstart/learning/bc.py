@@ -74,11 +74,8 @@ def _mlp_of(policy: TensorDictModule) -> WarmStartMLP:
 
 
 class _NoBar:
-    def __init__(self, n: int) -> None:
-        self._it = range(1, n + 1)
-
-    def __iter__(self):
-        return iter(self._it)
+    def update(self, n: int = 1) -> None:
+        pass
 
     def set_postfix(self, **kwargs) -> None:
         pass
@@ -88,11 +85,17 @@ class _NoBar:
 
 
 def _epoch_bar(epochs: int, enabled: bool):
+    """A bar over epochs, advanced as each one ends (``epochs/epochs`` after the last).
+
+    Not ``tqdm(range(...))``: an iterating bar counts an epoch only when the next one
+    starts and shows its count only at its own refreshes, so the loss postfix set after
+    every epoch redrew ``0/N`` until the end.
+    """
     if enabled and importlib.util.find_spec("tqdm") is not None:
         from tqdm.auto import tqdm
 
-        return tqdm(range(1, epochs + 1), desc="bc", unit="epoch")
-    return _NoBar(epochs)
+        return tqdm(total=epochs, desc="bc", unit="epoch")
+    return _NoBar()
 
 
 @torch.no_grad()
@@ -233,7 +236,7 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
     save(0, train0)
     train_loss = train0
     bar = _epoch_bar(int(epochs), progress_bar)
-    for epoch in bar:
+    for epoch in range(1, int(epochs) + 1):
         t0 = time.perf_counter()
         net.train()
         perm = torch.randperm(obs_tr.shape[0], generator=gen).to(dev)
@@ -263,9 +266,11 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
                    "train/bc_best_val_loss": best, "train/epoch": epoch,
                    "train/grad_steps": grad_steps, "train/lr": float(lr),
                    "train/epoch_time_s": time.perf_counter() - t0}
+        bar.set_postfix(loss=f"{train_loss:.4f}", val=f"{val:.4f}", best=f"{best:.4f}",
+                        refresh=False)
+        bar.update(1)
         if log_fn is not None:
             log_fn(metrics, epoch)
-        bar.set_postfix(loss=f"{train_loss:.4f}", val=f"{val:.4f}", best=f"{best:.4f}")
         log.debug("bc epoch %d: loss %.5f val %.5f", epoch, train_loss, val)
     bar.close()
     net.load_state_dict(best_state)
