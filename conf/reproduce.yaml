@@ -1,6 +1,6 @@
 # python -m torchrl_warmstart.reproduce [budget=default|full] [key=value ...]
 defaults:
-  - budget: default        # default: <= 2 h on a 2-core CPU; full: the paper's scale
+  - budget: default        # default: fits a 2-core CPU (its measured time: docs/guide.md "Reproducing the paper"); full: the paper's scale
   - override hydra/help: reproduce
   - _self_
 

@@ -223,11 +223,37 @@ def quoted_times(text: str) -> list[float]:
     return [float(v) * _UNIT_S[u] for v, u in _TIME.findall(text)]
 
 
+def _leading_comment(path: Path) -> str:
+    """The comment block a config file starts with (what it says it is and costs)."""
+    lines = path.read_text().splitlines()
+    head = [ln for ln in lines[:next((i for i, ln in enumerate(lines)
+                                      if not ln.startswith("#")), len(lines))]]
+    return "\n".join(head)
+
+
 def _time_sources() -> dict[str, str]:
-    out = {"README.md": README, "setup.sh": (REPO / "setup.sh").read_text()}
+    """Every text that may quote how long something takes: the README, setup.sh, the
+    commands' help (Hydra's templates and argparse's), the commands' docstrings, the header
+    comments of the experiments and budgets, and conf/reproduce.yaml. A line that calls its
+    time an estimate is not held to a measurement."""
+    import ast
+
+    from torchrl_warmstart.cli import COMMANDS, HYDRA_COMMANDS
+
+    out = {"README.md": README, "setup.sh": (REPO / "setup.sh").read_text(),
+           "conf/reproduce.yaml": (CONF / "reproduce.yaml").read_text()}
     for p in sorted((CONF / "hydra" / "help").glob("*.yaml")):
         out[str(p.relative_to(REPO))] = p.read_text()
-    return out
+    for group in ("exp", "budget"):
+        for p in sorted((CONF / group).glob("*.yaml")):
+            out[str(p.relative_to(REPO))] = _leading_comment(p)
+    for name, module, _ in COMMANDS:
+        origin = importlib.util.find_spec(module).origin
+        out[f"{module} docstring"] = ast.get_docstring(ast.parse(Path(origin).read_text())) or ""
+        if name not in HYDRA_COMMANDS:
+            out[f"{module} --help"] = importlib.import_module(module).build_parser().format_help()
+    return {k: "\n".join(ln for ln in v.splitlines() if "estimated" not in ln)
+            for k, v in out.items()}
 
 
 def test_the_recorded_measurements_are_sane():
@@ -251,7 +277,8 @@ def test_every_time_quoted_was_measured():
 
 def test_stale_times_would_be_caught():
     measured = [v["seconds"] for k, v in TIMINGS.items() if not k.startswith("_")]
-    for stale in ("a first collection adds about 13 min", "whole pipeline, ~3 min"):
+    for stale in ("a first collection adds about 13 min", "whole pipeline, ~3 min",
+                  "zero-shot on the other 7 (~1 h, 2 cores)"):
         ts = quoted_times(stale)
         assert ts and not any(m / 1.5 <= ts[0] <= m * 1.5 for m in measured), stale
 

@@ -181,7 +181,9 @@ def commands_text() -> str:
     lines = ["torchrl_warmstart: learned warm starts for MPC solvers. Commands "
              "(each explains itself with --help):", ""]
     lines += [f"  {'python -m ' + m:<{width}}  {what}" for _, m, what in COMMANDS]
-    lines += ["", "Start here: python -m torchrl_warmstart.train +exp=smoke "
+    lines += ["", "Or by name: python -m torchrl_warmstart NAME ARGS... (train, evaluate, ..., "
+              "pretrained).",
+              "Start here: python -m torchrl_warmstart.train +exp=smoke "
               "(the whole pipeline on generated tracks); README.md: \"Quick start\"."]
     return "\n".join(lines)
 

@@ -10,7 +10,7 @@ budget, versions, machine, and each job's command, status and wall time; each jo
 output goes to ``<out_dir>/logs/``.
 
 Example:
-    python -m torchrl_warmstart.reproduce                 # default budget, <= 2 h on 2 cores
+    python -m torchrl_warmstart.reproduce                 # default budget (fits 2 cores; docs/guide.md)
     python -m torchrl_warmstart.reproduce budget=full     # the paper's scale
     python -m torchrl_warmstart.reproduce dry_run=true    # list the jobs
     python -m torchrl_warmstart.reproduce launcher=submitit_slurm submitit.partition=cpu

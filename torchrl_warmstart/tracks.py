@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import sys
 
-from torchrl_warmstart.problems.path_tracking.tracks.__main__ import main
+from torchrl_warmstart.problems.path_tracking.tracks.__main__ import build_parser, main
 
-__all__ = ["main"]
+__all__ = ["build_parser", "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -10,7 +10,7 @@ expert:
   num_samples: 1000        # 0.155 s per solve on one CPU thread (2000 x 10: 0.87 s)
   iterations: 5
 data:
-  num_pairs: 4000          # ~5 min with 2 workers
+  num_pairs: 4000          # about 7 min with 2 workers (docs/guide.md)
   shard_size: 250
 collector:
   total_frames: 3000       # each frame: a K = 200 MPPI solve, plus an expert solve when gated

@@ -1,5 +1,5 @@
 # @package _global_
-# The whole pipeline in a few minutes on generated tracks (CI runs it).
+# The whole pipeline in about 40 s on generated tracks (CI runs it).
 exp_name: smoke
 env:
   train_tracks: [generated_0, generated_1]

@@ -8,6 +8,7 @@ from torchrl_warmstart.infra.lazy import lazy_package
 #: public name -> its module, imported on first use (``python -m
 #: torchrl_warmstart.report --help`` needs none of them)
 _PUBLIC = {
+    "build_parser": "torchrl_warmstart.report.cli",
     "build_report": "torchrl_warmstart.report.cli",
     "find_run_dirs": "torchrl_warmstart.report.cli",
     "main": "torchrl_warmstart.report.cli",
@@ -21,7 +22,7 @@ _PUBLIC = {
     "spec_table": "torchrl_warmstart.report.tables",
 }
 
-__all__ = ["build_report", "find_run_dirs", "main", "collect_rows", "domain_of", "run_splits",
+__all__ = ["build_parser", "build_report", "find_run_dirs", "main", "collect_rows", "domain_of", "run_splits",
            "episode_table", "spec_table", "compare", "comparisons", "markdown"]
 
 lazy_package(__name__, _PUBLIC)
