@@ -29,10 +29,9 @@ from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.policy import WarmStartMLP, make_policy
 from torchrl_warmstart.infra.errors import ConfigError
-from torchrl_warmstart.learning.shipped import (CARD_FILE, POLICY_FILE, PRETRAINED_PREFIX,
-                                                is_pretrained, list_pretrained,
-                                                pretrained_dir, pretrained_name,
-                                                resolve_checkpoint)
+from torchrl_warmstart.learning.shipped import (PRETRAINED_PREFIX, is_pretrained,
+                                                list_pretrained, pretrained_dir,
+                                                pretrained_name, resolve_checkpoint)
 
 __all__ = ["CheckpointError", "CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "TRAIN_HINT", "save_checkpoint",
            "load_checkpoint", "load_policy", "state_dict_sha256", "PRETRAINED_PREFIX",
