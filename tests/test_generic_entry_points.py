@@ -40,11 +40,11 @@ def test_a_problem_is_found_from_a_module_class_path():
 
 def test_the_generic_report_table_reads_generic_summary_rows():
     spec = ReportSpec(title="demo", table_prefix="demo")  # what Problem.report_spec() gives
-    rows = [{"track": "a", "method": m, "cap": 10, "seed": s, "success": s != 1,
+    rows = [{"scene": "a", "method": m, "cap": 10, "seed": s, "success": s != 1,
              "solve_time_ms_mean": 1.0 + s, "n_evals_mean": 10.0} for m in ("zeros", "full")
             for s in range(3)]
     table = spec_table(spec)(rows, 10, ["a"], [])
-    z = [r for r in table if r["track"] == "a" and r["method"] == "zeros"][0]
+    z = [r for r in table if r["scene"] == "a" and r["method"] == "zeros"][0]
     assert z["successes"] == "2/3" and z["status"] == "Failed (1/3)"
     assert z["solve_time_ms_mean"] == "2.00 +- 0.82"
 

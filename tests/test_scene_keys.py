@@ -42,7 +42,7 @@ def test_a_map_named_by_a_relative_path_writes_nothing_outside_output_dir(tmp_pa
     summary = evaluate(_cfg("nav", "mppi", tracks=["../../x/good.json"]), "out")
     new = _files(tmp_path) - before
     assert new and all(cwd / "out" in p.parents for p in new), sorted(map(str, new))
-    assert {r["track"] for r in summary["runs"]} == {"../../x/good.json"}
+    assert {r["scene"] for r in summary["runs"]} == {"../../x/good.json"}
     (folder,) = {p.parent for p in new if p.suffix == ".csv"}
     assert folder.parent == cwd / "out" / "episodes" and ".." not in folder.name
 
@@ -187,3 +187,28 @@ def test_a_map_dir_that_does_not_exist_is_an_error(tmp_path):
     env.map_dir = str(tmp_path / "typo")
     with pytest.raises(ConfigError, match=r"env\.map_dir=.*typo: not a directory"):
         make_problem(env, load_group("solver", "mppi")).load_scenes(["straight_0"])
+
+
+def test_episodes_written_with_the_old_track_column_are_still_reused(tmp_path):
+    """Rows and episode metas now name the scene ``"scene"``; an evaluation directory written
+    by an earlier version (``"track"``) is read, its episodes reused, not re-run."""
+    import json
+
+    from torchrl_warmstart.evaluate import evaluate
+
+    out = tmp_path / "out"
+    cfg = _cfg(tracks=["generated_0"])
+    first = evaluate(cfg, out)
+    assert {r["scene"] for r in first["runs"]} == {"generated_0"}
+    (row_file,) = (out / "laps").glob("*/*.json")
+    saved = json.loads(row_file.read_text())
+    for part in ("meta", "row"):  # what a file of the previous version holds
+        saved[part] = {("track" if k == "scene" else k): v for k, v in saved[part].items()}
+    row_file.write_text(json.dumps(saved))
+    csv = row_file.with_suffix(".csv")
+    csv.write_text(csv.read_text())  # same content; a re-run would rewrite it
+    stamp = csv.stat().st_mtime_ns
+    again = evaluate(cfg, out)
+    assert csv.stat().st_mtime_ns == stamp  # reused
+    assert [r["scene"] for r in again["runs"]] == ["generated_0"]
+    assert again["runs"][0]["n_evals_mean"] == first["runs"][0]["n_evals_mean"]

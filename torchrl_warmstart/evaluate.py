@@ -47,7 +47,7 @@ from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
-from torchrl_warmstart.infra.scene_keys import scene_digest, scene_id
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN, scene_digest, scene_id, upgrade_row
 from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
@@ -235,10 +235,10 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
                 saved = {}
             if saved.get("eval_key") == key:
                 ep = Episode(_read_records(base.with_suffix(".csv")), saved["_success"],
-                             saved["_failure"], saved["_truncated"], saved["meta"])
-                results.append((saved["row"], ep, start))
+                             saved["_failure"], saved["_truncated"], upgrade_row(saved["meta"]))
+                results.append((upgrade_row(saved["row"]), ep, start))
                 continue
-        meta = {"track": scene_name, "method": method, "cap": int(cap), "seed": int(seed),
+        meta = {SCENE_COLUMN: scene_name, "method": method, "cap": int(cap), "seed": int(seed),
                 **problem.episode_meta(start)}
         if not warmed and WARMUP_STEPS > 0:
             # a few untimed steps first: the first solve of a process compiles kernels (move
@@ -355,7 +355,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
         for row, ep, start in job:
             rows.append(row)
             m = ep.meta
-            episodes[(m["track"], m["method"], m["cap"], m["seed"], start)] = ep
+            episodes[(m[SCENE_COLUMN], m["method"], m["cap"], m["seed"], start)] = ep
     problem.episode_figures(episodes, scenes, methods, caps, seeds, out)
     summary = {"problem": problem.name, "runs": rows, "aggregate": problem.aggregate(rows),
                "config": c, "meta": run_metadata(c, seed=None)}

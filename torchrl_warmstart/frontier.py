@@ -61,6 +61,7 @@ from torchrl.envs.utils import step_mdp
 from torchrl_warmstart.infra.io import atomic_write, write_csv
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import make_problem
@@ -126,7 +127,7 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
                     problem.solver_cfg.get("stop"), method))
                 env = problem.make_env([track], seed=seed, solver=solver)
                 lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),
-                                  meta={"track": track.name, "method": method, "cap": int(cap),
+                                  meta={SCENE_COLUMN: track.name, "method": method, "cap": int(cap),
                                         "seed": seed})
                 row = problem.summarize(lap)
                 row["n_evals_max"] = int(lap.records["n_evals"].max())

@@ -38,6 +38,7 @@ import numpy as np
 
 from torchrl_warmstart.infra.io import atomic_write, write_csv
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 
 __all__ = ["LADDER", "LADDER_FIELDS", "navigation_ladder", "ladder_table", "smallest_matching_k",
            "run_navigation_frontier", "format_ladder"]
@@ -85,7 +86,7 @@ def navigation_ladder(problem, scene_names: Sequence[str], policies: Mapping[str
                         env = problem.make_env([scene], seed=int(seed), solver=solver)
                         ep = run_episode(problem, env, policy, int(seed), start=spawn,
                                          max_steps=max_steps,
-                                         meta={"track": scene.name, "method": method,
+                                         meta={SCENE_COLUMN: scene.name, "method": method,
                                                "cap": int(k), "seed": int(seed)})
                         row = problem.summarize(ep)
                         counts = getattr(solver, "start_counts", None) or {}

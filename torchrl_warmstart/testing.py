@@ -32,6 +32,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_warmstart.envs.mpc_transform import MPC_KEYS
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.learning.expert import collect_expert_data, load_expert_data
 from torchrl_warmstart.mpc.warmstart import ZerosWarmStart
 from torchrl_warmstart.problems.base import Episode, Problem
@@ -115,7 +116,7 @@ def check_records_and_summary(case: ConformanceCase) -> None:
     p = case.problem
     env = case.env()
     policy = ZerosWarmStart(*env.action_spec.shape[-2:])
-    meta = {"track": case.scene, "method": "zeros", "cap": 1, "seed": 0}
+    meta = {SCENE_COLUMN: case.scene, "method": "zeros", "cap": 1, "seed": 0}
     ep = run_episode(p, env, policy, seed=0, max_steps=4, meta=meta)
     assert isinstance(ep, Episode) and ep.steps == 4 and ep.truncated
     assert set(p.record_fields) <= set(ep.records)

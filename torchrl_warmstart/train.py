@@ -48,6 +48,7 @@ from torchrl_warmstart.infra.run_dirs import (STATE_FILE, RunExistsError, accept
                                               cli_errors, refuse_line, report_output_dir,
                                               start_over)
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.learning.bc import train_bc
 from torchrl_warmstart.learning.checkpoint import load_policy, save_checkpoint
 from torchrl_warmstart.learning.expert import (DATA_FORMAT_VERSION, collect_expert_data,
@@ -395,8 +396,8 @@ def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn, frame: int =
                 "progress_bar": bool(c["progress_bar"]), "save_records": True, "verdict": False}
     summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
     for a in summary["aggregate"]:
-        split = "train" if a["track"] in ev["scenes"] else "zero_shot"
-        prefix = f"eval/{split}/{a['track']}/{a['method']}/cap{a['cap']}"
+        split = "train" if a[SCENE_COLUMN] in ev["scenes"] else "zero_shot"
+        prefix = f"eval/{split}/{a[SCENE_COLUMN]}/{a['method']}/cap{a['cap']}"
         log_fn({f"{prefix}/{k}": v for k, v in problem.eval_metrics(a).items()}, frame)
     return summary
 

@@ -141,7 +141,7 @@ def _evaluate_card_rows(tmp_path, name, track, methods):
            "max_steps": ev["max_steps"], "progress_bar": False, "save_records": False,
            "verdict": False}
     got = {a["method"]: a for a in evaluate(cfg, tmp_path)["aggregate"]}
-    want = {r["method"]: r for r in ev["rows"] if r["track"] == track and r["cap"] == 100}
+    want = {r["method"]: r for r in ev["rows"] if r["scene"] == track and r["cap"] == 100}
     same_cpu = {k: cpu_signature()[k] for k in ("cpu_model", "cpu_features")} == ev["cpu"]
     for m in methods:
         assert got[m]["laps_completed"] == want[m]["laps_completed"], m

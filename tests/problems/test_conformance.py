@@ -115,4 +115,4 @@ def test_smoke_training_end_to_end(name, tmp_path):
     assert result["rl"]["frames"] >= int(cfg.collector.total_frames)
     assert {a["method"] for a in result["eval"]} == {"learned", *cfg.eval.baselines}
     scenes = set(cfg.eval.scenes) | set(cfg.eval.zero_shot_scenes)
-    assert {a["track"] for a in result["eval"]} == scenes
+    assert {a["scene"] for a in result["eval"]} == scenes

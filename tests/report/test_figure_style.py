@@ -44,7 +44,7 @@ def _rows(problem: str, done: dict[str, bool]) -> list[dict]:
     rows = []
     for j, scene in enumerate(("a", "b")):
         for i, m in enumerate(METHODS):
-            rows.append({"track": scene, "method": m, "cap": 200, "seed": 0, "episodes": 1,
+            rows.append({"scene": scene, "method": m, "cap": 200, "seed": 0, "episodes": 1,
                          "n_evals_mean": 200.0 - 50 * i, "steps": 100.0 - 10 * i,
                          "xte_abs_mean": 0.04 - 0.005 * i, "hit_steps": float(i + j),
                          "angle_error_mean": 0.3 - 0.05 * i, "steer_std": 0.2 - 0.02 * i,

@@ -11,6 +11,7 @@ def _run(tmp_path, name, ablation, seed, laps):
     d = tmp_path / name
     (d / "eval").mkdir(parents=True)
     (d / "config.yaml").write_text(f"ablation:\n  name: {ablation}\n")
+    # the summary as versions before 2026-12-19 wrote it ("track", read as "scene")
     runs = [{"track": t, "method": m, "cap": 100, "seed": seed, "lap_completed": ok,
              "solve_time_ms_mean": base + seed * 0.1, "n_evals_mean": 10 * base,
              "xte_abs_mean": 0.03} for (t, m, base, ok) in laps]
@@ -30,7 +31,7 @@ def test_tables_compare_and_notes(tmp_path, capsys):
     assert any("missing" in n for n in notes)
     assert {r["method"] for r in rows} == {"full", "no_rl", "zeros"}
     table = spec_table(PathTrackingProblem.report_spec())(rows, 100, ["Zandvoort"], ["IMS"])
-    ims_zeros = [r for r in table if r["track"] == "IMS" and r["method"] == "zeros"][0]
+    ims_zeros = [r for r in table if r["scene"] == "IMS" and r["method"] == "zeros"][0]
     assert ims_zeros["status"] == "Failed (1/3)" and ims_zeros["laps"] == "2/3"
     c = compare(rows, 100, "full", "no_rl", "solve_time_ms_mean", ["Zandvoort", "IMS"])
     assert c["n"] == 6 and c["ratio"] < 1 and c["improvement"] > 0
@@ -46,7 +47,7 @@ def _nav_run(tmp_path, name, ablation, seed, episodes):
     (d / "config.yaml").write_text(
         f"exp_name: nav\nseed: {seed}\nablation:\n  name: {ablation}\n"
         "eval:\n  tracks: [straight_0]\n  zero_shot_tracks: [curved_103]\n")
-    runs = [{"problem": "navigation", "track": t, "method": m, "cap": 200, "seed": seed,
+    runs = [{"problem": "navigation", "scene": t, "method": m, "cap": 200, "seed": seed,
              "spawn": sp, "goal_reached": ok,
              "steps": steps + sp, "steer_std": std, "hit_steps": hits, "hit_events": min(hits, 1),
              "solve_time_ms_mean": 5.0} for (t, m, sp, ok, steps, std, hits) in episodes]
@@ -67,9 +68,9 @@ def test_navigation_tables_pair_spawns_and_mark_failures(tmp_path):
     rows, notes = collect_rows(dirs)
     assert not notes and {r["domain"] for r in rows} == {"navigation"}
     table = spec_table(NavigationProblem.report_spec())(rows, 200, ["straight_0"], ["curved_103"])
-    z = [r for r in table if r["track"] == "curved_103" and r["method"] == "zeros"][0]
+    z = [r for r in table if r["scene"] == "curved_103" and r["method"] == "zeros"][0]
     assert z["goals"] == "5/6" and z["status"] == "Failed (1/6)"
-    tot = [r for r in table if r["split"] == "test" and r["track"] == "total" and r["method"] == "full"][0]
+    tot = [r for r in table if r["split"] == "test" and r["scene"] == "total" and r["method"] == "full"][0]
     assert tot["steps"].startswith("96.5")  # mean over 3 seeds x 2 spawns on the test map
     # pairs are (map, seed, spawn): 6 per map
     c = compare(rows, 200, "full", "zeros", "steps", ["straight_0", "curved_103"])

@@ -20,7 +20,7 @@ def _rows(evals: dict[str, float], n_tracks: int, seeds=(0, 1), fail=(), cap=100
     for t in range(n_tracks):
         for s in seeds:
             for m, e in evals.items():
-                rows.append({"track": f"T{t}", "method": m, "cap": cap, "seed": s,
+                rows.append({"scene": f"T{t}", "method": m, "cap": cap, "seed": s,
                              "lap_completed": (m, t) not in fail,
                              "n_evals_mean": e + rng.normal(0, 1.0),
                              "solve_time_ms_mean": e / 100, "policy_time_ms_mean": 0.1,
@@ -105,7 +105,7 @@ def _nav_rows(hits: dict[str, int], steps: dict[str, int], n_maps=6, hit_every=1
         for spawn in (0, 1):
             for m in steps:
                 k = 2 * i + spawn
-                rows.append({"track": f"M{i}", "method": m, "cap": 200, "seed": 0,
+                rows.append({"scene": f"M{i}", "method": m, "cap": 200, "seed": 0,
                              "spawn": spawn, "goal_reached": True,
                              "steps": steps[m] + (k % 3),
                              "hit_steps": hits[m] + (k % 2 if hits[m] else 0) if k % hit_every == 0 else 0,
@@ -137,7 +137,7 @@ def test_summary_md_prints_each_verdict_once_and_never_empty_parentheses(tmp_pat
     problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
     rows = _rows({"zeros": 80.0, "previous": 60.0, "learned": 50.0}, n_tracks=2)
     for r, name in zip(rows, [t for t in problem.scene_names("test") for _ in range(6)]):
-        r["track"] = name
+        r["scene"] = name
     md = write_verdict({"runs": rows}, problem, tmp_path, figure=False).read_text()
     (t,) = verdict_tables(rows, PT, {"train": problem.scene_names("train"),
                                      "zero-shot": problem.scene_names("test")})
@@ -149,7 +149,7 @@ def test_the_console_table_never_cuts_a_header(caplog, tmp_path):
     from torchrl_warmstart.problems import get_problem_class
 
     spec = get_problem_class("pendulum").report_spec()
-    rows = [{"track": "long", "method": m, "cap": 64, "seed": s, "swung_up": True,
+    rows = [{"scene": "long", "method": m, "cap": 64, "seed": s, "swung_up": True,
              "steps": 90 + s, "angle_error_mean": 0.5, "n_evals_mean": 64.0,
              "solve_time_ms_mean": 2.0, "policy_time_ms_mean": 0.1}
             for m in ("previous", "learned") for s in range(2)]
@@ -169,7 +169,7 @@ def test_write_verdict_writes_summary_md_and_the_overview_figure(tmp_path, caplo
     problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
     rows = _rows({"zeros": 80.0, "previous": 60.0, "learned": 50.0}, n_tracks=2)
     for r, name in zip(rows, [t for t in problem.scene_names("test") for _ in range(6)]):
-        r["track"] = name
+        r["scene"] = name
     with caplog.at_level("INFO", logger="torchrl_warmstart"):
         path = write_verdict({"runs": rows}, problem, tmp_path)
     md = path.read_text()
@@ -186,7 +186,7 @@ def test_an_mppi_summary_shows_samples_and_compares_steps(tmp_path):
     for i, name in enumerate(problem.scene_names("test")):
         for spawn in (0, 1):
             for m, steps in (("zeros", 130), ("previous", 92), ("learned", 88)):
-                rows.append({"track": name, "method": m, "cap": 200, "seed": 0, "spawn": spawn,
+                rows.append({"scene": name, "method": m, "cap": 200, "seed": 0, "spawn": spawn,
                              "goal_reached": True, "steps": steps + i + spawn,
                              "n_evals_mean": 200.0, "solve_time_ms_mean": 5.0,
                              "policy_time_ms_mean": 0.1, "hit_steps": 0})
@@ -200,7 +200,7 @@ def test_an_mppi_summary_shows_samples_and_compares_steps(tmp_path):
 def test_navigation_more_goals_with_more_hits_names_the_hits_beside_the_goals():
     rows = _nav_rows({"previous": 0, "learned": 4}, {"previous": 135, "learned": 85})
     for r in rows:  # previous gets stuck in 10 of 12 episodes, learned never
-        if r["method"] == "previous" and (2 * int(r["track"][1:]) + r["spawn"]) < 10:
+        if r["method"] == "previous" and (2 * int(r["scene"][1:]) + r["spawn"]) < 10:
             r["goal_reached"] = False
     (t,) = verdict_tables(rows, NAV, {"train": [], "test": [f"M{i}" for i in range(6)]})
     v = t["verdict"]

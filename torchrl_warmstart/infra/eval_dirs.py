@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN, upgrade_row
 
 __all__ = ["claim_output_dir", "episode_key"]
 
@@ -89,8 +90,8 @@ def _check_episodes(out: Path, records_dir: str, jobs: Sequence[tuple[str, str, 
     for f in sorted((out / records_dir).glob("*/*.json")):
         try:
             saved = json.loads(f.read_text())
-            meta = saved["meta"]
-            combo = (str(meta["track"]), str(meta["method"]), int(meta["cap"]), int(meta["seed"]))
+            meta = upgrade_row(saved["meta"])
+            combo = (str(meta[SCENE_COLUMN]), str(meta["method"]), int(meta["cap"]), int(meta["seed"]))
         except (OSError, ValueError, KeyError, TypeError):
             continue  # unreadable: re-run (and rewritten) as before
         if combo not in ours:
@@ -117,8 +118,8 @@ def _check_episodes(out: Path, records_dir: str, jobs: Sequence[tuple[str, str, 
     if summary.is_file():
         try:
             rows = json.loads(summary.read_text()).get("runs") or []
-            listed = {(str(r["track"]), str(r["method"]), int(r["cap"]), int(r["seed"]))
-                      for r in rows}
+            listed = {(str(r[SCENE_COLUMN]), str(r["method"]), int(r["cap"]), int(r["seed"]))
+                      for r in map(upgrade_row, rows)}
         except (OSError, ValueError, KeyError, TypeError, AttributeError):
             listed = set()
         dropped = sorted(listed - ours)

@@ -26,10 +26,27 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SCENE_COLUMN", "scene_id", "scene_digest"]
+__all__ = ["SCENE_COLUMN", "LEGACY_SCENE_COLUMN", "upgrade_row", "scene_id", "scene_digest"]
 
 #: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
-SCENE_COLUMN = "track"
+SCENE_COLUMN = "scene"
+#: its name in files written before 2026-12-19 (still read: :func:`upgrade_row`)
+LEGACY_SCENE_COLUMN = "track"
+
+
+def upgrade_row(row: dict) -> dict:
+    """``row`` (a summary row, an episode's meta, a card row) with its scene under
+    :data:`SCENE_COLUMN`: files written by earlier versions name it ``"track"``.
+
+    Examples:
+        >>> upgrade_row({"track": "IMS", "method": "zeros"})
+        {'scene': 'IMS', 'method': 'zeros'}
+        >>> upgrade_row({"scene": "IMS"})
+        {'scene': 'IMS'}
+    """
+    if SCENE_COLUMN in row or LEGACY_SCENE_COLUMN not in row:
+        return row
+    return {(SCENE_COLUMN if k == LEGACY_SCENE_COLUMN else k): v for k, v in row.items()}
 
 _PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}")
 #: dataclass fields that name or locate a scene rather than describe it

@@ -35,7 +35,7 @@ from typing import Any, Sequence
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN, upgrade_row
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.shipped import (CARD_FILE, POLICY_FILE, PRETRAINED_PREFIX,
                                                 is_pretrained, list_pretrained, pretrained_dir,
@@ -59,7 +59,16 @@ def pretrained_card(spec: str, root: str | os.PathLike | None = None) -> dict[st
     card = root / pretrained_name(spec, root) / CARD_FILE
     if not card.is_file():
         raise ConfigError(f"pretrained policy {spec!r} has no {CARD_FILE} in {card.parent}")
-    return json.loads(card.read_text())
+    return _upgraded_card(json.loads(card.read_text()))
+
+
+def _upgraded_card(card: dict[str, Any]) -> dict[str, Any]:
+    """A card's evaluation rows with the scene under ``"scene"`` (cards written before
+    2026-12-19 name it ``"track"``)."""
+    for ev in [card.get("evaluation"), *(card.get("earlier_evaluations") or [])]:
+        if isinstance(ev, dict) and isinstance(ev.get("rows"), list):
+            ev["rows"] = [upgrade_row(r) if isinstance(r, dict) else r for r in ev["rows"]]
+    return card
 
 
 def _expert_data_description(run_dir: Path) -> dict[str, Any] | None:
@@ -229,7 +238,7 @@ def card_evaluation(eval_dir: str | os.PathLike, command: str, note: str = "") -
         ...     "config": {"solver": {"name": "cobyla", "stop": {"rule": "converge"}},
         ...                "seeds": [0], "max_steps": None},
         ...     "meta": {"time_utc": "2026-12-18T00:00:00+00:00", "machine": {}},
-        ...     "aggregate": [{"track": "IMS", "method": "learned", "cap": 100,
+        ...     "aggregate": [{"scene": "IMS", "method": "learned", "cap": 100,
         ...                    "n_evals_mean": 20.123456, "seeds": 1}]}))
         >>> e = card_evaluation(d, "evaluate tracks=[IMS]")
         >>> e["rule"], e["rows"]

@@ -418,7 +418,7 @@ class Problem(ABC):
     def log_line(self, aggregate_row: Mapping) -> str:
         """One human-readable line of an aggregate row."""
         a = aggregate_row
-        return (f"{a['track']:<13} {a['method']:<9} cap {a['cap']:>4}: "
+        return (f"{a[SCENE_COLUMN]:<13} {a['method']:<9} cap {a['cap']:>4}: "
                 f"{a.get('solve_time_ms_mean', float('nan')):6.2f} ms/step, "
                 f"{a.get('success', 0)}/{a['episodes']} successes")
 

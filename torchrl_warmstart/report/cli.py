@@ -26,6 +26,7 @@ from typing import Sequence
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.run_info import run_metadata
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 
 __all__ = ["main", "build_parser", "find_run_dirs", "build_report"]
 
@@ -130,7 +131,7 @@ def build_report(run_dirs: Sequence[str | Path], out: str | Path, caps: Sequence
             if not table:
                 notes.append(f"{title}, cap {cap}: no episodes")
                 continue
-            cols = ["split", "track", "method", spec.done_column, "status", *spec.metrics]
+            cols = ["split", SCENE_COLUMN, "method", spec.done_column, "status", *spec.metrics]
             md.write(f"\n## {title}, {spec.cap_word} {cap}\n\n" + markdown(table, cols))
             me = ours or next(iter(learned_methods(r for r in drows if r["cap"] == cap)), None)
             comps = comparisons(drows, cap, me, splits, spec.compare_metrics) if me else []

@@ -7,6 +7,7 @@ from typing import Iterable
 
 from torchrl_warmstart.config.paths import config_dirs, load_group
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.scene_keys import upgrade_row
 from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class
 
 __all__ = ["collect_rows", "run_splits", "domain_of", "default_ablation", "learned_methods"]
@@ -135,7 +136,7 @@ def collect_rows(run_dirs: Iterable[str | Path]) -> tuple[list[dict], list[str]]
         cfg = _load_yaml(d / "config.yaml") if (d / "config.yaml").is_file() else {}
         ablation = (cfg.get("ablation") or {}).get("name")
         for r in s["runs"]:
-            r = dict(r)
+            r = dict(upgrade_row(r))
             if r["method"] == "learned" and ablation:
                 r["method"] = ablation
                 r["ablation"] = ablation

@@ -9,6 +9,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.problems.base import ReportSpec
 from torchrl_warmstart.report.stats import paired_wilcoxon, relative_improvement
 
@@ -32,7 +33,7 @@ def _table(rows: list[dict], cap: int, splits: Sequence[tuple[str, Sequence[str]
     by = defaultdict(list)
     for r in rows:
         if r["cap"] == cap:
-            by[(r["track"], r["method"])].append(r)
+            by[(r[SCENE_COLUMN], r["method"])].append(r)
     out = []
     for split, tracks in splits:
         for t in list(tracks) + ["total"]:
@@ -42,7 +43,7 @@ def _table(rows: list[dict], cap: int, splits: Sequence[tuple[str, Sequence[str]
                 if not rs:
                     continue
                 done = sum(bool(r.get("completed", r[done_key])) for r in rs)
-                row = {"split": split, "track": t, "method": m, done_name: f"{done}/{len(rs)}"}
+                row = {"split": split, SCENE_COLUMN: t, "method": m, done_name: f"{done}/{len(rs)}"}
                 for k in metrics:
                     vals = [r[k] for r in rs if r.get(k) is not None]
                     row[k] = _fmt(vals, digits.get(k, 2)) if vals else "n/a"
@@ -61,10 +62,10 @@ def episode_table(metrics: Sequence[str], done_key: str, done_name: str,
 
     Examples:
         >>> t = episode_table(("steps",), "swung_up", "upright")
-        >>> t([{"track": "long", "method": "zeros", "cap": 64, "swung_up": True, "steps": 9}],
+        >>> t([{"scene": "long", "method": "zeros", "cap": 64, "swung_up": True, "steps": 9}],
         ...   64, [], ["long"])[0]["upright"]
         '1/1'
-        >>> t([{"track": "long", "method": "zeros", "cap": 64, "swung_up": False, "steps": 9}],
+        >>> t([{"scene": "long", "method": "zeros", "cap": 64, "swung_up": False, "steps": 9}],
         ...   64, [], ["long"])[0]["status"]
         'Failed (1/1)'
     """
@@ -83,7 +84,7 @@ def spec_table(spec: ReportSpec):
 
     Examples:
         >>> t = spec_table(ReportSpec(title="demo", table_prefix="demo"))
-        >>> t([{"track": "a", "method": "zeros", "cap": 10, "success": True,
+        >>> t([{"scene": "a", "method": "zeros", "cap": 10, "success": True,
         ...     "solve_time_ms_mean": 1.0, "n_evals_mean": 10.0}], 10, ["a"], [])[0]["successes"]
         '1/1'
     """
@@ -92,7 +93,7 @@ def spec_table(spec: ReportSpec):
 
 
 def _pair_key(r: dict) -> tuple:
-    return (r["track"], r["seed"], r.get("spawn", 0))
+    return (r[SCENE_COLUMN], r["seed"], r.get("spawn", 0))
 
 
 def compare(rows: list[dict], cap: int, ours: str, baseline: str, metric: str,
@@ -102,7 +103,7 @@ def compare(rows: list[dict], cap: int, ours: str, baseline: str, metric: str,
     both have.
 
     Examples:
-        >>> rows = [{"track": "A", "seed": s, "cap": 1, "method": m, "x": v + s}
+        >>> rows = [{"scene": "A", "seed": s, "cap": 1, "method": m, "x": v + s}
         ...         for s in range(6) for m, v in (("full", 1.0), ("zeros", 2.0))]
         >>> c = compare(rows, 1, "full", "zeros", "x", ["A"])
         >>> c["n"], c["ratio"] < 1

@@ -19,7 +19,7 @@ a new problem gets its verdict without code here.
 Examples:
     >>> from torchrl_warmstart.problems import get_problem_class
     >>> spec = get_problem_class("path_tracking").report_spec()
-    >>> rows = [{"track": "Sochi", "method": m, "cap": 100, "seed": 0, "lap_completed": True,
+    >>> rows = [{"scene": "Sochi", "method": m, "cap": 100, "seed": 0, "lap_completed": True,
     ...          "n_evals_mean": e, "solve_time_ms_mean": 1.0, "policy_time_ms_mean": 0.1,
     ...          "xte_abs_mean": 0.03} for m, e in (("previous", 60.0), ("learned", 50.0))]
     >>> v = verdict_tables(rows, spec, {"train": ["Sochi"], "zero-shot": []})
@@ -41,6 +41,7 @@ import numpy as np
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.report.stats import paired_sign_test, paired_wilcoxon
 
 __all__ = ["MIN_PAIRS", "ALPHA", "BASELINES", "verdict_tables", "verdict_markdown",
@@ -112,7 +113,7 @@ def _done(row: Mapping, spec) -> bool:
 
 
 def _pair(row: Mapping) -> tuple:
-    return (row["track"], row.get("seed", 0), row.get("spawn", row.get("start", 0)))
+    return (row[SCENE_COLUMN], row.get("seed", 0), row.get("spawn", row.get("start", 0)))
 
 
 def _ours(methods: Sequence[str]) -> str | None:
@@ -277,7 +278,7 @@ def verdict_line(entry: Mapping, spec) -> str:
     Examples:
         >>> from torchrl_warmstart.problems import get_problem_class
         >>> spec = get_problem_class("path_tracking").report_spec()
-        >>> rows = [{"track": f"T{i}", "method": m, "cap": 1, "seed": 0, "lap_completed": ok,
+        >>> rows = [{"scene": f"T{i}", "method": m, "cap": 1, "seed": 0, "lap_completed": ok,
         ...          "n_evals_mean": 1.0} for i in range(13)
         ...         for m, ok in (("learned", True), ("previous", False))]
         >>> verdict_tables(rows, spec, {"train": [], "zero-shot": []})[0]["verdict"]
@@ -335,7 +336,7 @@ def verdict_tables(rows: Sequence[Mapping], spec, splits: Mapping[str, Sequence[
     scene_split = {s: name for name, scenes in splits.items() for s in scenes}
     groups: dict[tuple, list[Mapping]] = defaultdict(list)
     for r in rows:
-        groups[(scene_split.get(r["track"], "other"), int(r["cap"]))].append(r)
+        groups[(scene_split.get(r[SCENE_COLUMN], "other"), int(r["cap"]))].append(r)
     order = [*splits, "other"]
     out = []
     for (split, cap), rs in sorted(groups.items(), key=lambda kv: (order.index(kv[0][0]), kv[0][1])):
@@ -456,7 +457,7 @@ def verdict_markdown(tables: Sequence[Mapping], spec, title: str = "") -> str:
     Examples:
         >>> from torchrl_warmstart.problems import get_problem_class
         >>> spec = get_problem_class("pendulum").report_spec()
-        >>> rows = [{"track": "long", "method": m, "cap": 64, "seed": 0, "swung_up": True,
+        >>> rows = [{"scene": "long", "method": m, "cap": 64, "seed": 0, "swung_up": True,
         ...          "steps": 90, "angle_error_mean": 0.5} for m in ("previous", "learned")]
         >>> md = verdict_markdown(verdict_tables(rows, spec, {"train": [], "test": []}), spec)
         >>> md.count("learned vs previous"), "| mean \\\\|angle error\\\\| (rad) |" in md
@@ -560,7 +561,7 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
         metrics.append((spec.quality, spec.quality_label or spec.quality))
     n = len(caps) * len(metrics) + len(series)
     plt = _plt()
-    n_scenes = len({r["track"] for r in rows})
+    n_scenes = len({r[SCENE_COLUMN] for r in rows})
     cell = max(4.2, 0.45 * n_scenes + 1.8)
     fig, axes = plt.subplots(1, n, figsize=(cell * len(caps) * len(metrics) + 3.4 * len(series),
                                             4.0), squeeze=False)
@@ -569,14 +570,14 @@ def overview_figure(rows: Sequence[Mapping], spec, path: str | os.PathLike,
     panels = [(cap, key, label) for cap in caps for key, label in metrics]
     for ax, (cap, key, label) in zip(axes, panels):
         rs = [r for r in rows if int(r["cap"]) == cap]
-        scenes = list(dict.fromkeys(r["track"] for r in rs))
+        scenes = list(dict.fromkeys(r[SCENE_COLUMN] for r in rs))
         methods = _order(list(dict.fromkeys(r["method"] for r in rs)))
         width = 0.8 / max(len(methods), 1)
         any_failed, top = False, 0.0
         for i, m in enumerate(methods):
             xs, ys, failed = [], [], []
             for j, s in enumerate(scenes):
-                mr = [r for r in rs if r["track"] == s and r["method"] == m]
+                mr = [r for r in rs if r[SCENE_COLUMN] == s and r["method"] == m]
                 vals = [float(r[key]) for r in mr if r.get(key) is not None]
                 if not vals:
                     continue

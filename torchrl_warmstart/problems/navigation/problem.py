@@ -18,6 +18,7 @@ import numpy as np
 from tensordict import TensorDictBase
 
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.mppi import MPPISolver
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
@@ -292,12 +293,12 @@ class NavigationProblem(Problem):
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
         groups: dict[tuple, list[dict]] = defaultdict(list)
         for r in rows:
-            groups[(r["track"], r["method"], r["cap"])].append(r)
+            groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
         out = []
         for (track, method, cap), rs in sorted(groups.items()):
             reached = [r["time_to_goal_s"] for r in rs if r["goal_reached"]]
             out.append({
-                "track": track, "method": method, "cap": cap, "episodes": len(rs),
+                SCENE_COLUMN: track, "method": method, "cap": cap, "episodes": len(rs),
                 "goal_reached": int(sum(r["goal_reached"] for r in rs)),
                 "time_to_goal_s_mean": float(np.mean(reached)) if reached else None,
                 "hit_steps_mean": float(np.mean([r["hit_steps"] for r in rs])),
@@ -315,7 +316,7 @@ class NavigationProblem(Problem):
                 "time_to_goal_s": a["time_to_goal_s_mean"] or math.nan}
 
     def log_line(self, a: Mapping) -> str:
-        return (f"{a['track']:<13} {a['method']:<9} {a['cap']:4d} samples: goal {a['goal_reached']}/"
+        return (f"{a[SCENE_COLUMN]:<13} {a['method']:<9} {a['cap']:4d} samples: goal {a['goal_reached']}/"
                 f"{a['episodes']}, {a['time_to_goal_s_mean'] or float('nan'):.1f} s to goal, hit "
                 f"steps {a['hit_steps_mean']:.1f}, steer std {a['steer_std']:.3f}, "
                 f"{a['solve_time_ms_mean']:.2f} ms/step")

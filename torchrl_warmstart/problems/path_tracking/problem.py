@@ -16,6 +16,7 @@ import numpy as np
 from tensordict import TensorDictBase
 
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
@@ -245,14 +246,14 @@ class PathTrackingProblem(Problem):
 
         groups: dict[tuple, list[dict]] = defaultdict(list)
         for r in rows:
-            groups[(r["track"], r["method"], r["cap"])].append(r)
+            groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
         out = []
         for (track, method, cap), rs in sorted(groups.items()):
             def m(k):
                 return float(np.mean([r[k] for r in rs]))
 
             out.append({
-                "track": track, "method": method, "cap": cap, "seeds": len(rs), "episodes": len(rs),
+                SCENE_COLUMN: track, "method": method, "cap": cap, "seeds": len(rs), "episodes": len(rs),
                 "laps_completed": int(sum(r["lap_completed"] for r in rs)),
                 "completed": int(sum(r.get("completed", r["lap_completed"]) for r in rs)),
                 "solve_time_ms_mean": m("solve_time_ms_mean"),
@@ -271,7 +272,7 @@ class PathTrackingProblem(Problem):
                 "xte": a["xte_abs_mean"], "laps": a["laps_completed"]}
 
     def log_line(self, a: Mapping) -> str:
-        return (f"{a['track']:<13} {a['method']:<9} cap {a['cap']:3d}: "
+        return (f"{a[SCENE_COLUMN]:<13} {a['method']:<9} cap {a['cap']:3d}: "
                 f"{a['solve_time_ms_mean']:6.2f} ms/step (policy {a['policy_time_ms_mean']:.3f}), "
                 f"{a['n_evals_mean']:5.1f} evals, |xte| {a['xte_abs_mean']:.3f} m, "
                 f"{self._laps_text(a)}, early stop {100 * a['early_stop_rate']:.1f}%")

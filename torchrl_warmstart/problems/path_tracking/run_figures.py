@@ -20,6 +20,7 @@ from typing import Any, Mapping, Sequence
 
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.plotting import _records, first_per_method, run_method
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN, upgrade_row
 from torchrl_warmstart.problems.path_tracking.figures import (evals_histograms, segment_paths,
                                                               track_overview)
 from torchrl_warmstart.problems.path_tracking.tracks.track import Track
@@ -53,8 +54,8 @@ def _failed_laps(run: Any) -> set[tuple[str, str, int, int]]:
     except (OSError, ValueError) as err:
         log.warning("figures: %s unreadable (%s); failed laps not marked", f, err)
         return set()
-    return {(r["track"], run_method(run.ablation, r["method"]), int(r["cap"]), int(r["seed"]))
-            for r in rows if not r.get("completed", r.get("lap_completed", True))}
+    return {(r[SCENE_COLUMN], run_method(run.ablation, r["method"]), int(r["cap"]), int(r["seed"]))
+            for r in map(upgrade_row, rows) if not r.get("completed", r.get("lap_completed", True))}
 
 
 def _driven_arc(records: Mapping[str, Any], track: Track, half_size: float) -> float | None:

@@ -36,6 +36,7 @@ from torch import nn
 from torchrl.data import Composite, Unbounded
 
 from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
 from torchrl_warmstart.problems.state_space.env import StateSpaceEnv
@@ -287,8 +288,8 @@ class StateSpaceProblem(Problem):
 
     def summarize(self, episode: Episode) -> dict:
         r = episode.records
-        dt = self.load_scenes([episode.meta["track"]])[0].params._asdict().get("dt") \
-            if "track" in episode.meta and "dt" in self.params else None
+        dt = self.load_scenes([episode.meta[SCENE_COLUMN]])[0].params._asdict().get("dt") \
+            if SCENE_COLUMN in episode.meta and "dt" in self.params else None
         row = {**self.generic_summary(episode), self.success_name: episode.success,
                "time_to_success_s": (episode.steps * dt if episode.success and dt else None),
                "return": float(r["reward"].sum()),
@@ -304,9 +305,9 @@ class StateSpaceProblem(Problem):
         episodes that got there."""
         out = super().aggregate(rows)
         for a in out:
-            key = (a["track"], a["method"], a["cap"])
+            key = (a[SCENE_COLUMN], a["method"], a["cap"])
             times = [r["time_to_success_s"] for r in rows
-                     if (r["track"], r["method"], r["cap"]) == key and r["success"]
+                     if (r[SCENE_COLUMN], r["method"], r["cap"]) == key and r["success"]
                      and r.get("time_to_success_s") is not None]
             a.pop("time_to_success_s", None)
             a["success_rate"] = a["success"] / a["episodes"]
@@ -322,7 +323,7 @@ class StateSpaceProblem(Problem):
 
     def log_line(self, a: Mapping) -> str:
         signals = ", ".join(f"mean |{k}| {a[f'{k}_mean']:.3f}" for k in self.signal_names)
-        return (f"{a['track']:<10} {a['method']:<9} cap {a['cap']:>4}: {self.success_name} "
+        return (f"{a[SCENE_COLUMN]:<10} {a['method']:<9} cap {a['cap']:>4}: {self.success_name} "
                 f"{a['success']}/{a['episodes']}, {a['steps']:.0f} steps, "
                 f"{a['n_evals_mean']:.1f} evals, {a['solve_time_ms_mean']:.2f} ms/step"
                 + (f", {signals}" if signals else ""))
