@@ -1,7 +1,9 @@
 # python -m torchrl_warmstart.evaluate [key=value ...]
 defaults:
-  - env: f1tenth
+  # the solver before the env: env=<X> brings X's solver group (conf/env/<X>.yaml);
+  # an explicit solver= wins
   - solver: cobyla
+  - env: f1tenth
   - warmstart: classical      # classical | zeros | previous | learned | all
   - override hydra/job_logging: console   # the log file starts once the command accepts its dir
   - override hydra/help: evaluate

@@ -1,8 +1,11 @@
 # python -m torchrl_warmstart.train +exp=f1_cobyla [key=value ...]
 defaults:
-  - env: f1tenth
+  # the solver before the env: each env group names its problem's solver group
+  # (`override /solver@_global_.solver: ...` in conf/env/<env>.yaml), so env=pendulum brings
+  # solver=pendulum_mppi; an explicit solver= wins (docs/guide.md "Problem, solver, expert")
   - solver: cobyla          # the fast MPC the policy warm-starts (cap 100, early stop on)
-  - expert: cobyla          # the expert MPC: zeros, early stop off, high cap
+  - env: f1tenth
+  - expert: ${solver}       # the expert MPC of the same name: zeros, early stop off, high cap
   - policy: mlp
   - loss: ddpg_dagger
   - buffer: gated

@@ -298,7 +298,11 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
         >>> evaluate(cfg, tempfile.mkdtemp())["aggregate"][0]["n_evals_mean"] <= 20
         True
     """
+    from torchrl_warmstart.config.builders import with_problem_groups
+
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    if problem is None:  # no solver group given: the env's problem's own (as env=X brings it)
+        c = with_problem_groups(c)
     for k in ("env", "solver"):
         if hasattr(c[k], "keys") and not isinstance(c[k], dict):
             c[k] = OmegaConf.to_container(c[k], resolve=True) if isinstance(c[k], DictConfig) else dict(c[k])

@@ -351,7 +351,10 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
     from torchrl_warmstart.report.figures.frontier import frontier_figure
 
+    from torchrl_warmstart.config.builders import with_problem_groups
+
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    c = with_problem_groups(c)  # no solver group given: the env's problem's own
     out = Path(output_dir)
     c = resolve_scene_keys(c)
     if make_problem(c["env"], c["solver"]).name == "navigation":

@@ -412,6 +412,10 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         on_accept: called with the run directory once the run is accepted, before anything
             of the run is written (see :func:`_open_run_dir`).
     """
+    if not isinstance(cfg, DictConfig):  # a dict without solver / expert: the problem's own
+        from torchrl_warmstart.config.builders import with_problem_groups
+
+        cfg = with_problem_groups(cfg, ("solver", "expert"))
     c: dict[str, Any] = validate_structure(cfg)
     run_dir = Path(run_dir)
     problem = validate_config(c)

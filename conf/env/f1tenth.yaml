@@ -1,4 +1,7 @@
 # The race-track plant (Domain A). Vehicle: the paper's kinematic bicycle.
+defaults:  # this problem's solver group: what env=f1tenth brings without solver=
+  - override /solver@_global_.solver: cobyla
+  - _self_
 name: path_tracking
 track_dir: null            # extra directory searched first for <Track>_centerline.csv
 train_tracks: [Zandvoort, Sochi, Hockenheim]

@@ -1,4 +1,7 @@
 # The obstacle-map navigation plant (Domain B)
+defaults:  # this problem's solver group: what env=nav brings without solver=
+  - override /solver@_global_.solver: mppi
+  - _self_
 name: navigation
 map_dir: null              # a directory with train/ and test/ map JSONs; null: assets/maps
 train_maps: [straight_0, straight_1, curved_2, curved_3]

@@ -1,4 +1,7 @@
 # Pendulum swing-up: theta'' = -g/l sin(theta) - b theta' + u/(m l^2), theta = 0 down
+defaults:  # this problem's solver group: what env=pendulum brings without solver=
+  - override /solver@_global_.solver: pendulum_mppi
+  - _self_
 name: pendulum
 dt: 0.05                   # s: the control period and the model's step (H dt = 1.25 s)
 gravity: 9.81              # m/s^2

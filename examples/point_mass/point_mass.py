@@ -33,6 +33,8 @@ class PointMassProblem(StateSpaceProblem):
     """Tracking of a moving reference by a point mass."""
 
     name = "point_mass"
+    default_solver_group = "point_mass"  # conf/env/point_mass.yaml brings it; MPPI: the other
+    solver_groups = ("point_mass_mppi",)
     scene_word = "reference"
     quality_unit = "m of mean plan position error"
     state_names, control_names = ("x", "y", "vx", "vy", "t"), ("ax", "ay")

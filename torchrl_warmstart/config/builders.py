@@ -34,6 +34,7 @@ __all__ = [
     "make_plant",
     "make_env",
     "make_warmstart",
+    "with_problem_groups",
 ]
 
 
@@ -45,6 +46,43 @@ def _problem(env_cfg: Mapping, solver_cfg: Mapping | None = None,
 
         solver_cfg = load_group("solver", problem_of_config(env_cfg).default_solver_group)
     return make_problem(env_cfg, solver_cfg, expert_cfg)
+
+
+def with_problem_groups(c: Mapping, groups: Sequence[str] = ("solver",)) -> dict:
+    """``c`` with the problem's own ``solver`` (and ``expert``) group where it has none.
+
+    On the command line the env group brings its problem's solver group (``conf/env/<X>.yaml``:
+    ``override /solver@_global_.solver: <option>``, the solver listed before the env in the
+    commands' defaults lists) and ``train`` the expert of the same name (``expert:
+    ${solver}``); an explicit ``solver=`` / ``expert=`` wins. A config built in Python
+    (``evaluate(cfg)``, ``run_frontier(cfg)``) may leave the groups out (or ``None``): this
+    is the same choice, the problem's :attr:`~torchrl_warmstart.problems.base.Problem.default_solver_group`
+    for both. A group given is kept as it is (the problem refuses one that does not fit,
+    naming its own).
+
+    Examples:
+        >>> from torchrl_warmstart.config import load_group
+        >>> c = with_problem_groups({"env": load_group("env", "pendulum")}, ("solver", "expert"))
+        >>> c["solver"]["num_samples"], c["expert"]["iterations"]
+        (128, 5)
+    """
+    from torchrl_warmstart.config import load_group
+    from torchrl_warmstart.problems.registry import problem_of_config
+
+    out = dict(c)
+    missing = [g for g in groups if out.get(g) is None]
+    if not missing:
+        return out
+    option = problem_of_config(out["env"]).default_solver_group
+    if not option:
+        raise ConfigError(f"no {' / '.join(missing)} group given and env.name="
+                          f"{out['env'].get('name')!r} declares no default_solver_group; pass "
+                          f"{', '.join(g + '=...' for g in missing)}")
+    from omegaconf import OmegaConf
+
+    for g in missing:
+        out[g] = OmegaConf.to_container(load_group(g, option), resolve=True)
+    return out
 
 
 def scene_names(env_cfg: Mapping, split: str) -> list[str]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import difflib
 from typing import Iterable
 
-__all__ = ["ConfigError", "did_you_mean"]
+__all__ = ["ConfigError", "UnknownKeysError", "did_you_mean"]
 
 
 class ConfigError(ValueError):
@@ -16,6 +16,34 @@ class ConfigError(ValueError):
         ...
         torchrl_warmstart.infra.errors.ConfigError: solver.max_evals=0 must be >= 1
     """
+
+
+class UnknownKeysError(ConfigError):
+    """Keys a config group does not take: ``group`` names the group (``"solver"``,
+    ``"solver.weights"``), ``unknown`` the keys, ``allowed`` what the group takes.
+
+    Whoever knows more (a problem that knows its solver groups) can add the fix to the
+    message: :meth:`typos_only` tells a mistyped key from a group that belongs elsewhere.
+
+    Examples:
+        >>> err = UnknownKeysError("unknown key(s) ['max_evls'] in config group 'solver'",
+        ...                        "solver", ["max_evls"], ["max_evals", "horizon"])
+        >>> err.group, err.typos_only()
+        ('solver', True)
+        >>> UnknownKeysError("...", "solver", ["v_ref"], ["num_samples"]).typos_only()
+        False
+    """
+
+    def __init__(self, message: str, group: str, unknown: Iterable[str] = (),
+                 allowed: Iterable[str] = ()) -> None:
+        super().__init__(message)
+        self.group = str(group)
+        self.unknown = tuple(str(k) for k in unknown)
+        self.allowed = tuple(str(k) for k in allowed)
+
+    def typos_only(self) -> bool:
+        """Whether every unknown key is close to an allowed one (a typo, not another group's)."""
+        return all(did_you_mean(k, self.allowed) for k in self.unknown)
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str:

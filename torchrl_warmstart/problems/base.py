@@ -33,7 +33,7 @@ from torchrl.data import Composite
 from torchrl.envs import EnvBase, TransformedEnv
 
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
-from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.mpc.solver import Solver
 
 __all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "SCENE_COLUMN"]
@@ -63,11 +63,19 @@ def to_dict(cfg: Any) -> dict:
 
 
 def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
-    """Raises :class:`ConfigError` naming the unknown keys of ``cfg`` and the allowed ones."""
+    """Raises :class:`~torchrl_warmstart.infra.errors.UnknownKeysError` (a
+    :class:`ConfigError`) naming the unknown keys of ``cfg`` and the allowed ones.
+
+    Examples:
+        >>> check_keys({"horizon": 25, "max_evls": 3}, ["horizon", "max_evals"], "solver")
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.infra.errors.UnknownKeysError: unknown key(s) ['max_evls'] in config group 'solver'; allowed keys: ['horizon', 'max_evals']
+    """
     unknown = sorted(set(cfg) - set(allowed))
     if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} in config group '{where}'; "
-                          f"allowed keys: {sorted(allowed)}")
+        raise UnknownKeysError(f"unknown key(s) {unknown} in config group '{where}'; "
+                               f"allowed keys: {sorted(allowed)}", where, unknown, allowed)
 
 
 #: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
@@ -167,7 +175,13 @@ class Problem(ABC):
             step); ``failure_key=None``: a terminated episode that did not succeed failed.
         record_fields: the per-step records of an episode (CSV columns).
         records_dir: the evaluation's folder of per-episode records.
-        default_solver_group: the ``conf/solver`` option used when only scenes are needed.
+        default_solver_group: its ``conf/solver`` option: what ``env=<its env group>``
+            brings when no ``solver=`` is given (the env group declares it in its defaults
+            list, ``override /solver@_global_.solver: <option>``; tests/config check that the
+            two agree), and what scene-only uses and the Python API take when no solver
+            group is passed.
+        solver_groups: further ``conf/solver`` options it is solved with (named, with the
+            default, when a solver group that does not fit is refused).
         default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
         tracking_key: the plant entry whose magnitude the effort reward adds as its
             tracking term (``None``: effort only).
@@ -196,24 +210,60 @@ class Problem(ABC):
     record_fields: ClassVar[tuple[str, ...]] = ()
     records_dir: ClassVar[str] = "episodes"
     default_solver_group: ClassVar[str] = ""
+    solver_groups: ClassVar[tuple[str, ...]] = ()
     default_reward_mode: ClassVar[str] = "time"
     tracking_key: ClassVar[str | None] = None
     control_names: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, env: Mapping, solver: Mapping, expert: Mapping | None = None) -> None:
         self.env_cfg = to_dict(env)
+        # an env file read as is (OmegaConf.load) keeps its Hydra defaults list, the
+        # declaration of its solver group: not an env key
+        self.env_cfg.pop("defaults", None)
         self.solver_cfg = to_dict(solver)
         self.expert_cfg = to_dict(expert)
         self._scene_cache: dict[str, Any] = {}
-        self.validate()
+        try:
+            self.validate()
+        except UnknownKeysError as err:
+            group = err.group.split(".")[0]
+            if group not in ("solver", "expert") or err.typos_only():
+                raise
+            raise UnknownKeysError(f"{err}. These keys are not the {self.name} problem's (nor "
+                                   f"typos of them): {group}= names another problem's {group} "
+                                   f"group; {self.solver_fix(group)}", err.group, err.unknown,
+                                   err.allowed) from err
 
-    def __getstate__(self) -> dict:  # workers reload scenes (cheap) instead of unpickling them
-        state = dict(self.__dict__)
-        state["_scene_cache"] = {}
-        return state
+    @classmethod
+    def solver_options(cls) -> tuple[str, ...]:
+        """The ``conf/solver`` options this problem is solved with, its default first.
 
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(env={self.env_cfg.get('name')!r}, solver={self.solver_cfg.get('name')!r})"
+        Examples:
+            >>> from torchrl_warmstart.problems.registry import get_problem_class
+            >>> get_problem_class("pendulum").solver_options()
+            ('pendulum_mppi',)
+        """
+        return tuple(o for o in dict.fromkeys((cls.default_solver_group, *cls.solver_groups)) if o)
+
+    @classmethod
+    def solver_fix(cls, group: str = "solver") -> str:
+        """The fix a refusal of a solver (or expert) group that does not fit names.
+
+        Examples:
+            >>> from torchrl_warmstart.problems.registry import get_problem_class
+            >>> get_problem_class("navigation").solver_fix()
+            'use solver=mppi (env=nav brings solver=mppi when no solver= is given)'
+        """
+        options = cls.solver_options()
+        env = cls.default_env_group or cls.name
+        if not options:
+            return (f"pass a {group} group of the {cls.name} problem ({group}=...; "
+                    f"{cls.__name__}.default_solver_group names none)")
+        listed = " or ".join(f"{group}={o}" for o in options)
+        if group == "expert":  # train.yaml: expert=${solver}, the expert of the same name
+            return (f"use {listed} (train takes the expert group named like the solver group "
+                    "when no expert= is given)")
+        return f"use {listed} (env={env} brings {group}={options[0]} when no {group}= is given)"
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:

@@ -19,7 +19,7 @@ template: |
   ${hydra.help.header}
   == Config groups (group=option) ==
   env         the plant and its scenes: f1tenth (race tracks), nav (maps), pendulum
-  solver      the MPC: cobyla (with env=f1tenth), mppi (env=nav), pendulum_mppi (env=pendulum)
+  solver      the MPC (default: the env's own): cobyla (env=f1tenth), mppi (env=nav), pendulum_mppi (env=pendulum)
   solver/stop COBYLA's stop rule: cost_or_converge (default), cost, converge, near_target,
             stall, paper, quality, quality_and_cost (docs/stop_rules.md)
   warmstart   the starts compared: classical (zeros, previous), all (+ learned: needs

@@ -26,10 +26,11 @@ template: |
   +exp        the experiment: f1_cobyla, nav_mppi, smoke, nav_smoke, pendulum_smoke
   env         the plant and its scenes: f1tenth (race tracks), nav (maps), pendulum;
               the evaluation's scenes: eval.scenes, eval.zero_shot_scenes
-  solver      the fast MPC the policy warm-starts: cobyla, mppi, pendulum_mppi
+  solver      the fast MPC the policy warm-starts: cobyla, mppi, pendulum_mppi (default: the
+              env's own: f1tenth cobyla, nav mppi, pendulum pendulum_mppi)
   solver/stop COBYLA's stop rule: cost_or_converge (default), cost, converge, near_target,
             stall, paper, quality, quality_and_cost (docs/stop_rules.md)
-  expert      the expert MPC (data labels): cobyla, mppi, pendulum_mppi
+  expert      the expert MPC (data labels): cobyla, mppi, pendulum_mppi (default: the solver's name)
   ablation    which phases run: full, no_bc, no_rl, no_dagger, cost (the solver's own cost
               as the actor objective), self_supervised (cost objective, no BC, no DAgger)
   logger      the dashboard: csv (logs/<name>/dashboard.csv), tensorboard, wandb, none

@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.mpc.mppi import MPPISolver
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
@@ -58,8 +58,8 @@ def nav_cost_weights(solver_cfg: Mapping, env_cfg: Mapping) -> NavCostWeights:
     weights = dict(solver_cfg.get("weights") or {})
     unknown = sorted(set(weights) - set(_WEIGHT_KEYS))
     if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} in solver.weights; allowed: "
-                          f"{sorted(_WEIGHT_KEYS)}")
+        raise UnknownKeysError(f"unknown key(s) {unknown} in solver.weights; allowed: "
+                               f"{sorted(_WEIGHT_KEYS)}", "solver.weights", unknown, _WEIGHT_KEYS)
     radius = env_cfg.get("vehicle_radius")
     if radius is not None:
         if "vehicle_radius" in weights and float(weights["vehicle_radius"]) != float(radius):
@@ -99,15 +99,16 @@ class NavigationProblem(Problem):
         if self.solver_cfg.get("name", "mppi") != "mppi":
             raise ConfigError(f"solver={self.solver_cfg['name']} is not a navigation solver: it "
                               f"does not fit the {self.name} problem (env="
-                              f"{self.default_env_group}), whose solver is MPPI; use "
-                              "solver=mppi (and expert=mppi), or the env of that solver (e.g. "
-                              "env=f1tenth for solver=cobyla)")
+                              f"{self.default_env_group}), whose solver is MPPI; "
+                              f"{self.solver_fix()} and expert=mppi, or the env of that "
+                              "solver (e.g. env=f1tenth for solver=cobyla)")
         if self.expert_cfg.get("name", "mppi") != "mppi":
             raise ConfigError(f"expert={self.expert_cfg['name']} does not fit the {self.name} "
                               "problem: its expert is MPPI (expert=mppi)")
         check_keys(self.env_cfg, ENV_KEYS, "env")
         check_keys(self.env_cfg.get("reward") or {}, _REWARD_KEYS, "env.reward")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
+        nav_cost_weights(self.solver_cfg, self.env_cfg)  # another MPPI problem's weights: named
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
         map_dir = self.env_cfg.get("map_dir")
         if map_dir and not Path(str(map_dir)).expanduser().is_dir():

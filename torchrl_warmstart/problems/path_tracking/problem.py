@@ -66,8 +66,8 @@ class PathTrackingProblem(Problem):
             raise ConfigError(f"solver={self.solver_cfg['name']} is not a path-tracking solver: "
                               f"it does not fit the {self.name} problem (env="
                               f"{self.default_env_group}), whose solver is COBYLA; "
-                              "use solver=cobyla (and expert=cobyla), or the env of that solver "
-                              "(e.g. env=nav for solver=mppi)")
+                              f"{self.solver_fix()} and expert=cobyla, or the env of that "
+                              "solver (e.g. env=nav for solver=mppi)")
         check_keys(self.env_cfg, ENV_KEYS, "env")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")

@@ -174,7 +174,7 @@ class StateSpaceProblem(Problem):
         kind = str((cfg if cfg is not None else self.solver_cfg).get("name") or "mppi")
         if kind not in SOLVER_KEYS:
             raise ConfigError(f"solver.name={kind!r}: a state-space problem is solved by one of "
-                              f"{sorted(SOLVER_KEYS)}")
+                              f"{sorted(SOLVER_KEYS)}; {self.solver_fix()}")
         return kind
 
     def validate(self) -> None:

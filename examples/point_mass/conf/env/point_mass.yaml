@@ -1,4 +1,7 @@
 # A point mass tracking a moving reference (examples/point_mass/point_mass.py).
+defaults:  # this problem's solver group: what env=point_mass brings without solver=
+  - override /solver@_global_.solver: point_mass
+  - _self_
 name: point_mass:PointMassProblem  # module:Class, found on PYTHONPATH
 # A scene is a reference: kind 0 a circle, 1 a figure eight, of radius (m) at omega (rad/s).
 scenes:
