@@ -442,3 +442,98 @@ def test_fit_value_head_refuses_tracks_in_one_error_line(tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1 and needle in err
     assert not (tmp_path / "h.pt").exists()
+
+
+# ----------------------------------------------------------------------------- issue 28 B
+_NO_CODEC = ("from torchrl_warmstart.problems.path_tracking.problem import PathTrackingProblem\n"
+             "class P(PathTrackingProblem):\n    query_codec = None\n")
+
+
+@pytest.mark.parametrize("ablation", ["cost", "self_supervised"])
+def test_the_plan_cost_an_ablation_needs_is_checked_before_any_work(tmp_path, monkeypatch,
+                                                                    ablation):
+    """Once a NotImplementedError after expert data and cloning (the fine-tuning env's
+    query recorder asked for query_spec); now refused before the first shard."""
+    (tmp_path / "plug_nocodec.py").write_text(_NO_CODEC)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    run = tmp_path / "run"
+    cfg = _train_cfg(tmp_path, f"ablation={ablation}", "env.name=plug_nocodec:P")
+    with pytest.raises(ConfigError, match=rf"ablation={ablation} trains the guess on the "
+                                          r"solver's plan cost.*does not describe its MPC "
+                                          r"queries.*query_codec.*ablation=full"):
+        run_training(cfg, run)
+    _no_work(tmp_path, run)
+
+
+def test_the_shipped_problems_pass_the_plan_cost_check(caplog):
+    from torchrl_warmstart.config.finetune_builders import check_finetune_capabilities
+    from torchrl_warmstart.problems import make_problem
+
+    for exp in ("smoke", "pendulum_smoke"):
+        c = OmegaConf.to_container(_compose("train", f"+exp={exp}", "ablation=cost",
+                                            "data.dir=/nonexistent"), resolve=False)
+        problem = make_problem(c["env"], c["solver"], c["expert"])
+        with caplog.at_level("WARNING"):
+            check_finetune_capabilities(c, problem)
+    assert "slow path" not in caplog.text  # both plan costs are batched
+
+
+def test_a_plan_cost_without_assess_batch_is_logged_once_with_its_cost(caplog):
+    from torchrl_warmstart.mpc import plan_cost as pc
+    from torchrl_warmstart.problems import make_problem
+
+    p = make_problem(load_group("env", "pendulum"), load_group("solver", "pendulum_mppi"))
+    solver = p.make_solver()
+
+    class RowModel:  # the pendulum's model without its batched path
+        def __init__(self, model):
+            self._m = model
+
+        def __getattr__(self, name):
+            if name == "assess_batch":
+                raise AttributeError(name)
+            return getattr(self._m, name)
+
+    solver.model = RowModel(solver.model)
+    pc._LOGGED_SLOW.discard("RowModel")
+    with caplog.at_level("WARNING"):
+        cost = pc.MPPIPlanCost(solver, p.decode_query)
+        pc.MPPIPlanCost(solver, p.decode_query)
+    assert not cost.is_batched and pc.slow_path_of(cost) is not None
+    lines = [r for r in caplog.records if "RowModel has no assess_batch" in r.getMessage()]
+    assert len(lines) == 1 and "B sequential rollouts" in lines[0].getMessage()
+    assert pc.slow_path_of(pc.MPPIPlanCost(p.make_solver(), p.decode_query)) is None
+
+
+_NO_PORTFOLIO = (
+    "from torchrl_warmstart.mpc.mppi import MPPISolver\n"
+    "from torchrl_warmstart.problems.pendulum.problem import PendulumProblem\n"
+    "from torchrl_warmstart.problems.state_space.model import StateSpaceMPPIModel\n"
+    "class P(PendulumProblem):\n"
+    "    def make_solver(self, budget=None, seed=None, **overrides):  # no with_portfolio\n"
+    "        s = {**self.solver_cfg, **overrides}\n"
+    "        return MPPISolver(StateSpaceMPPIModel(self.callables(), self.cost_terms),\n"
+    "                          u_max=self.u_max(), horizon=int(s['horizon']),\n"
+    "                          num_samples=int(budget or s['num_samples']),\n"
+    "                          noise_sigma=list(s['noise_sigma']), seed=seed)\n")
+
+
+def test_a_portfolio_works_when_make_solver_does_not_wrap_it(tmp_path, monkeypatch):
+    from torchrl_warmstart.mpc.portfolio import PortfolioSolver
+    from torchrl_warmstart.problems import make_problem
+    from torchrl_warmstart.problems.base import holds_portfolio
+
+    (tmp_path / "plug_noportfolio.py").write_text(_NO_PORTFOLIO)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    env = dict(load_group("env", "pendulum"), name="plug_noportfolio:P")
+    solver = dict(load_group("solver", "pendulum_mppi"), portfolio=["guess", "zeros"])
+    p = make_problem(env, solver)
+    s = p.make_solver(budget=16)
+    assert isinstance(s, PortfolioSolver) and s.candidates == ("guess", "zeros")
+    assert not holds_portfolio(p.make_solver(portfolio=None))  # the expert / plan cost: none
+    # the built-in problems wrap it themselves: not twice
+    builtin = make_problem(load_group("env", "pendulum"), solver).make_solver()
+    assert isinstance(builtin, PortfolioSolver) and not isinstance(builtin.solver, PortfolioSolver)
+    with pytest.raises(ConfigError, match=r"solver\.portfolio=\['guess', 'bogus'\].*does not "
+                                          r"apply solver\.portfolio itself"):
+        make_problem(env, dict(solver, portfolio=["guess", "bogus"]))

@@ -33,7 +33,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart.config import validate_structure
 from torchrl_warmstart.config.checks import check_output_location, check_train_values
-from torchrl_warmstart.config.finetune_builders import make_finetune_settings, run_finetune
+from torchrl_warmstart.config.finetune_builders import (check_finetune_capabilities,
+                                                      make_finetune_settings, run_finetune)
 from torchrl_warmstart.config.warmstarts import WARMSTARTS
 from torchrl_warmstart.evaluate import evaluate, validate_evaluation
 from torchrl_warmstart.infra.errors import ConfigError
@@ -146,6 +147,8 @@ def validate_config(c: dict) -> Problem:
                              "max_steps": ev.get("max_steps")}, problem)
     except ConfigError as err:
         raise ConfigError(f"eval: {err}") from err
+    # what fine-tuning asks of the problem (the plan cost of ablation=cost), tried now
+    check_finetune_capabilities(c, problem)
     return problem
 
 

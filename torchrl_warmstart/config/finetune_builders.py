@@ -27,6 +27,8 @@ from torchrl.envs import (Compose, EnvBase, InitTracker, RewardSum, StepCounter,
 from torchrl.modules import AdditiveGaussianModule, ValueOperator
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
+from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.learning.critic import make_critic
 from torchrl_warmstart.learning.dagger import DAggerDDPGLoss, make_gated_replay_buffer
@@ -36,7 +38,10 @@ from torchrl_warmstart.learning.finetune import (FinetuneOptimizers, FinetuneSet
 
 __all__ = ["make_finetune_env", "make_env_factory", "make_exploration", "make_finetune_critic",
            "make_loss", "make_optimizers", "make_replay_buffer", "make_collector",
-           "make_finetune_settings", "make_finetune_parts", "make_cost_loss", "run_finetune"]
+           "make_finetune_settings", "make_finetune_parts", "make_cost_loss", "run_finetune",
+           "check_finetune_capabilities"]
+
+log = get_logger(__name__)
 
 #: worker ``i`` builds its env (its solvers' generators) from ``seed + i * stride``; the
 #: collector then reseeds every worker's plant
@@ -276,6 +281,73 @@ def _cost_parts(cfg: dict, policy: TensorDictModule, env: EnvBase, factory, sett
             "optimizers": optimizers, "replay_buffer": make_replay_buffer(cfg["buffer"]),
             "settings": settings,
             "batch_metrics": make_problem(cfg["env"], cfg["solver"], cfg["expert"]).step_metrics}
+
+
+def check_finetune_capabilities(cfg: Mapping, problem: Any) -> None:
+    """What fine-tuning will ask of the problem, tried once at start-up (before any work).
+
+    With ``loss.actor_objective=cost`` (``ablation=cost`` / ``self_supervised``) the run
+    needs the problem's queries (``query_spec`` / ``encode_query`` / ``decode_query``, the
+    ``query_codec``) and its differentiable plan cost: the fine-tuning env is built with
+    its query recorder, reset once, and the plan cost is evaluated and differentiated on
+    that query from a zero guess, as the first update will. A missing capability is a
+    :class:`ConfigError` naming it and the fix, instead of a ``NotImplementedError`` after
+    expert data and cloning; a plan cost on a slow path (no batched ``assess_batch``,
+    finite differences) is logged with what it costs per update, measured here.
+
+    Raises:
+        ConfigError: the problem cannot give what the config asks for.
+
+    Examples:
+        >>> check_finetune_capabilities({"ablation": {"rl": False}}, problem=None)
+    """
+    cfg = _plain(cfg)
+    ab, lc = cfg.get("ablation") or {}, cfg.get("loss") or {}
+    if not ab.get("rl", True) or lc.get("actor_objective", "critic") != "cost":
+        return
+    import time
+
+    from torchrl_warmstart.mpc.plan_cost import slow_path_of
+
+    what = (f"ablation={ab.get('name', '?')} trains the guess on the solver's plan cost "
+            "(loss.actor_objective=cost)")
+    names = problem.scene_names("train")
+    env = None
+    try:
+        env = make_finetune_env(cfg, seed=int(cfg.get("seed", 0)), dagger=False,
+                                record_query=True)
+        td = env.reset()
+        query = td.get("query").unsqueeze(0)
+        cost = problem.plan_cost(names)
+        plan = torch.zeros(1, *env.action_spec.shape[-2:], dtype=torch.float32,
+                           requires_grad=True)
+        t0 = time.perf_counter()
+        c, _ = cost(query, plan)
+        c.sum().backward()
+        per_state = time.perf_counter() - t0
+    except NotImplementedError as err:
+        raise ConfigError(
+            f"{what}, which the {problem.name} problem cannot give: {err}. Set "
+            f"{type(problem).__name__}.query_codec (a module with query_spec, encode_query and "
+            "decode_query) or override those three methods (docs/bring_your_own_problem.md), "
+            "or train on the critic: ablation=full") from err
+    finally:
+        if env is not None:
+            env.close()
+    grad = plan.grad
+    if c.shape != (1,) or not bool(torch.isfinite(c).all()) or grad is None \
+            or not bool(torch.isfinite(grad).all()):
+        raise ConfigError(
+            f"{what}, but the {problem.name} problem's plan_cost gave cost {c.detach().tolist()} "
+            f"and gradient {None if grad is None else 'non-finite'} for a zero guess at a "
+            "training start (expected one finite, differentiable cost per query); fix "
+            f"{type(problem).__name__}.plan_cost, or train on the critic: ablation=full")
+    why = slow_path_of(cost)
+    if why is not None:
+        batch = int((cfg.get("buffer") or {}).get("batch_size", 256))
+        log.warning("the plan cost takes a slow path (%s): measured %.1f ms per replayed state "
+                    "(cost and gradient), so about %.2f s per update of buffer.batch_size=%d",
+                    why, per_state * 1e3, per_state * batch, batch)
 
 
 def run_finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: int,

@@ -26,7 +26,27 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 
-__all__ = ["FiniteDifferencePlanCost", "MPPIPlanCost", "query_rows"]
+from torchrl_warmstart.infra.logging import get_logger
+
+__all__ = ["FiniteDifferencePlanCost", "MPPIPlanCost", "query_rows", "slow_path_of"]
+
+log = get_logger(__name__)
+
+#: model types whose missing ``assess_batch`` was logged already (once per process)
+_LOGGED_SLOW: set[str] = set()
+
+
+def slow_path_of(plan_cost: nn.Module) -> str | None:
+    """Why ``plan_cost`` is slow per replayed state (``None``: it is batched).
+
+    Plan-cost modules say so in ``slow_path`` (:class:`MPPIPlanCost` without the model's
+    ``assess_batch``, :class:`FiniteDifferencePlanCost` always); others are taken as batched.
+
+    Examples:
+        >>> slow_path_of(nn.Identity()) is None
+        True
+    """
+    return getattr(plan_cost, "slow_path", None)
 
 
 def query_rows(query: TensorDictBase) -> list[dict[str, np.ndarray]]:
@@ -81,6 +101,15 @@ class FiniteDifferencePlanCost(nn.Module):
         self.solver = solver
         self.decode = decode
         self.step = float(step)
+
+    @property
+    def slow_path(self) -> str:
+        """What each replayed state costs: one evaluation forward, two per variable backward."""
+        blocking = getattr(self.solver, "blocking", None)
+        m = int(np.asarray(self.solver.u_scale).reshape(-1).shape[0])
+        n = int(blocking.knots) * m if blocking is not None else int(self.solver.horizon) * m
+        return (f"finite differences: per replayed state 1 evaluate_plan forward and {2 * n} "
+                f"backward ({n} decision variables), one state after the other")
 
     def _evaluate(self, query: Any, plan: np.ndarray) -> tuple[float, float]:
         s = self.solver
@@ -156,6 +185,22 @@ class MPPIPlanCost(nn.Module):
         self.solver = getattr(solver, "solver", solver)  # unwrap a portfolio
         self.decode = decode
         self.batched = bool(batched)
+        why = self.slow_path
+        model = type(self.solver.model).__name__
+        if self.batched and why is not None and model not in _LOGGED_SLOW:
+            _LOGGED_SLOW.add(model)
+            log.warning("plan cost: %s; define %s.assess_batch(queries, controls) -> (cost, "
+                        "quality) for one batched rollout per batch", why, model)
+
+    @property
+    def slow_path(self) -> str | None:
+        """``None`` on the batched path; else what each replayed state costs."""
+        if self.is_batched:
+            return None
+        return (f"{type(self.solver.model).__name__} has no assess_batch, so the plan cost runs "
+                "the per-row path: per replayed state one solver.prepare(query) and one "
+                "rollout, one state after the other (a batch of B states: B sequential "
+                "rollouts instead of one batched rollout)")
 
     @property
     def is_batched(self) -> bool:

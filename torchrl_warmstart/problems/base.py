@@ -17,8 +17,8 @@ processes.
 """
 from __future__ import annotations
 
+import functools
 import importlib
-
 import math
 from abc import ABC, abstractmethod
 from collections import defaultdict
@@ -34,9 +34,14 @@ from torchrl.envs import EnvBase, TransformedEnv
 
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
 from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
+from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.mpc.portfolio import PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.solver import Solver
 
-__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "SCENE_COLUMN"]
+__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "holds_portfolio",
+           "SCENE_COLUMN"]
+
+log = get_logger(__name__)
 
 
 def to_dict(cfg: Any) -> dict:
@@ -80,6 +85,59 @@ def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
 
 #: the column naming an episode's scene in records, rows and summaries (a track, a map, ...)
 SCENE_COLUMN = "track"
+
+
+def holds_portfolio(solver: Any, depth: int = 16) -> bool:
+    """Whether ``solver`` is a :class:`~torchrl_warmstart.mpc.portfolio.PortfolioSolver` or
+    wraps one (through the ``solver`` attribute of its wrappers).
+
+    Examples:
+        >>> from types import SimpleNamespace
+        >>> holds_portfolio(SimpleNamespace(solver=SimpleNamespace()))
+        False
+    """
+    for _ in range(depth):
+        if isinstance(solver, PortfolioSolver):
+            return True
+        solver = solver.__dict__.get("solver") if hasattr(solver, "__dict__") else None
+        if solver is None:
+            return False
+    return False
+
+
+def _applying_portfolio(make_solver: Callable) -> Callable:
+    """``make_solver`` that also applies ``solver.portfolio`` when the problem's own did not.
+
+    The portfolio (``solver.portfolio`` / ``solver.portfolio_guard``, or the same keys
+    passed as overrides, ``portfolio=None`` turning it off) is a library option: a problem
+    whose ``make_solver`` does not wrap its solver with
+    :func:`~torchrl_warmstart.mpc.portfolio.with_portfolio` gets it wrapped here (said once
+    per class), one that does is left as it is.
+    """
+
+    @functools.wraps(make_solver)
+    def wrapped(self, budget: int | None = None, seed: int | None = None, **overrides: Any):
+        solver = make_solver(self, budget=budget, seed=seed, **overrides)
+        cfg = self.solver_cfg
+        candidates = overrides["portfolio"] if "portfolio" in overrides else cfg.get("portfolio")
+        guard = overrides["portfolio_guard"] if "portfolio_guard" in overrides \
+            else cfg.get("portfolio_guard")
+        if (not candidates and guard is None) or holds_portfolio(solver):
+            return solver
+        try:
+            out = with_portfolio(solver, candidates, guard)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{err} ({type(self).__name__}.make_solver does not apply "
+                              "solver.portfolio itself, so the library wraps its solver)") from err
+        cls = type(self)
+        if out is not solver and not cls.__dict__.get("_portfolio_said", False):
+            cls._portfolio_said = True
+            log.info("%s.make_solver does not apply solver.portfolio=%s: its solver is wrapped "
+                     "in the library's PortfolioSolver", cls.__name__, list(candidates))
+        return out
+
+    wrapped._applies_portfolio = True  # type: ignore[attr-defined]
+    return wrapped
 
 
 @dataclass
@@ -215,6 +273,13 @@ class Problem(ABC):
     tracking_key: ClassVar[str | None] = None
     control_names: ClassVar[tuple[str, ...]] = ()
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("make_solver")
+        if callable(own) and not getattr(own, "_applies_portfolio", False) \
+                and not getattr(own, "__isabstractmethod__", False):
+            cls.make_solver = _applying_portfolio(own)  # solver.portfolio works for every problem
+
     def __init__(self, env: Mapping, solver: Mapping, expert: Mapping | None = None) -> None:
         self.env_cfg = to_dict(env)
         # an env file read as is (OmegaConf.load) keeps its Hydra defaults list, the
@@ -311,7 +376,13 @@ class Problem(ABC):
     @abstractmethod
     def make_solver(self, budget: int | None = None, seed: int | None = None,
                     **overrides: Any) -> Solver:
-        """The fast MPC solver; ``budget`` replaces its evaluation budget (the report's cap)."""
+        """The fast MPC solver; ``budget`` replaces its evaluation budget (the report's cap).
+
+        ``solver.portfolio`` (and the ``portfolio`` / ``portfolio_guard`` overrides) is
+        applied by the library when the returned solver holds no
+        :class:`~torchrl_warmstart.mpc.portfolio.PortfolioSolver` (a subclass need not call
+        :func:`~torchrl_warmstart.mpc.portfolio.with_portfolio`; the built-in ones do).
+        """
 
     @abstractmethod
     def make_expert(self, seed: int | None = None) -> Solver:

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
@@ -113,8 +113,9 @@ class PathTrackingProblem(Problem):
         weights = s.get("weights") or {}
         unknown = sorted(set(weights) - set(CostWeights.__dataclass_fields__))
         if unknown:
-            raise ConfigError(f"unknown key(s) {unknown} in solver.weights; allowed: "
-                              f"{sorted(CostWeights.__dataclass_fields__)}")
+            raise UnknownKeysError(f"unknown key(s) {unknown} in solver.weights; allowed: "
+                                   f"{sorted(CostWeights.__dataclass_fields__)}",
+                                   "solver.weights", unknown, CostWeights.__dataclass_fields__)
         try:
             objective = PathTrackingObjective(
                 horizon=int(s["horizon"]), steer_max=float(e["steer_max"]),
