@@ -31,6 +31,7 @@ def main(argv=None) -> int:
 
     from torchrl_warmstart.config import load_group
     from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
+    from torchrl_warmstart.mpc.warmstart import shift_plan
     from torchrl_warmstart.problems import make_problem
     from torchrl_warmstart.problems.path_tracking.value import query_observation
     from torchrl_warmstart.problems.path_tracking.tracks.catalog import ZERO_SHOT_TRACKS
@@ -64,7 +65,7 @@ def main(argv=None) -> int:
             q = env.mpc_query()
             visited.append((q, guess.copy()))
             res = driver.solve(q, guess)
-            guess = np.concatenate([res.solution[1:], res.solution[-1:]])
+            guess = shift_plan(res.solution)
             td.set("action", torch.as_tensor(res.solution[0], dtype=torch.float32))
             td = env.step(td)["next"]
             if bool(td["done"]):

@@ -31,6 +31,7 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
     """One closed-loop lap with the ``start`` warm start (``previous`` | ``zeros``)."""
     import torch
 
+    from torchrl_warmstart.mpc.warmstart import shift_plan
     from torchrl_warmstart.problems.path_tracking.env import PathTrackingEnv
 
     env = PathTrackingEnv(track, seed=seed, v0=0.0)
@@ -40,7 +41,7 @@ def run_lap(track, solver, start: str, seed: int = 0) -> dict:
     while True:
         res = solver.solve(env.mpc_query(), guess)
         if start == "previous":
-            guess = np.concatenate([res.solution[1:], res.solution[-1:]])
+            guess = shift_plan(res.solution)
         evals.append(res.n_evals)
         ms.append(res.solve_time * 1e3)
         stops += res.early_stop

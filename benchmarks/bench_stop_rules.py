@@ -55,6 +55,7 @@ def run_lap(args: tuple) -> dict:
 
     from torchrl_warmstart.config import load_group
     from torchrl_warmstart.mpc.stop import start_solver_overrides
+    from torchrl_warmstart.mpc.warmstart import shift_plan
     from torchrl_warmstart.problems import make_problem
 
     env_cfg = OmegaConf.to_container(load_group("env", "f1tenth"), resolve=True)
@@ -81,7 +82,7 @@ def run_lap(args: tuple) -> dict:
         t_pol = time.perf_counter() - t0
         res = solver.solve(env.mpc_query(), guess)
         if start == "previous":
-            guess = np.concatenate([res.solution[1:], res.solution[-1:]])
+            guess = shift_plan(res.solution)
         evals.append(res.n_evals)
         ms.append((res.solve_time + t_pol) * 1e3)
         stops += res.early_stop

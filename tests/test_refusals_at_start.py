@@ -81,6 +81,9 @@ def _one_error_line(res, *needles):
     # item 8
     ("solver/stop=converge solver.stop.rhobeg_by_start.zeros=abc",
      r"rhobeg_by_start\.zeros='abc'"),
+    # issue 28 C: the map is keyed by the registry's start names (a misspelt one did nothing)
+    ("solver/stop=converge +solver.stop.rhobeg_by_start.previus=0.02",
+     r"rhobeg_by_start\.previus: 'previus' is not a start name"),
 ])
 def test_values_that_change_the_result_are_refused_before_any_work(tmp_path, override, match):
     run = tmp_path / "run"

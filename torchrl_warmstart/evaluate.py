@@ -43,12 +43,13 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import (is_pretrained, pretrained_card,
                                                    resolve_checkpoint)
-from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import Episode, Problem, make_problem
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.infra.scene_keys import scene_digest, scene_id
-from torchrl_warmstart.config.warmstarts import WARMSTARTS, load_learned, make_warmstart
+from torchrl_warmstart.config.warmstarts import (WARMSTARTS, load_learned, make_warmstart,
+                                                start_overrides)
+from torchrl_warmstart.mpc.warmstart import LEARNED, check_warm_start
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
 
@@ -125,8 +126,8 @@ def validate_evaluation(c: Mapping, problem: Problem):
     """
     methods = list(c["methods"]) if not isinstance(c["methods"], str) else [c["methods"]]
     for m in methods:
-        if m not in WARMSTARTS:
-            raise ConfigError(f"unknown warm start {m!r} in methods; choose from {WARMSTARTS}")
+        check_warm_start(m, WARMSTARTS, "methods")
+        start_overrides(problem.solver_cfg.get("stop"), m)  # its per-start solver settings
     if not methods:
         raise ConfigError("methods is empty; e.g. methods=[zeros,previous]")
     caps = _positive_ints(c["caps"], "caps")
@@ -141,7 +142,7 @@ def validate_evaluation(c: Mapping, problem: Problem):
     names = scene_names(c, problem)
     scenes = dict(zip([str(n) for n in names], problem.load_scenes([str(n) for n in names])))
     learned = None
-    if "learned" in methods:
+    if LEARNED in methods:
         if not c.get("checkpoint"):
             raise ConfigError("methods contains 'learned' but checkpoint is null; pass "
                               "checkpoint=PATH/TO/policy.pt")
@@ -212,16 +213,13 @@ WARMUP_STEPS = 3
 
 def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: int, seed: int,
          learned, out: Path, key: str, digest: str = "") -> list[tuple[dict, Episode, int]]:
-    solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_solver_overrides(
+    solver = problem.make_solver(budget=int(cap), seed=int(seed), **start_overrides(
         problem.solver_cfg.get("stop"), method))
     env = problem.make_env([scene], seed=int(seed), solver=solver)
-    if method == "learned" and c.get("fast_inference", True):
-        from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
-
-        policy = NumpyWarmStart(learned)  # same outputs, ~5x less inference time
-    else:
-        policy = make_warmstart(method, solver.horizon, policy=learned,
-                                control_dim=env.action_spec.shape[-1])
+    # fast_inference: a learned policy through its numpy twin (same outputs, ~5x less time)
+    policy = make_warmstart(method, solver.horizon, policy=learned,
+                            control_dim=env.action_spec.shape[-1],
+                            fast_inference=bool(c.get("fast_inference", True)))
     results = []
     warmed = False
     for start in range(problem.num_starts(scene)):
@@ -321,7 +319,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
         import hashlib
 
         key_cfg["checkpoint_sha256"] = hashlib.sha256(resolve_checkpoint(c["checkpoint"]).read_bytes()).hexdigest()
-    keys = {"learned": config_hash(key_cfg)}
+    keys = {LEARNED: config_hash(key_cfg)}
     key_cfg.pop("checkpoint_sha256", None)
     key = config_hash(key_cfg)
     jobs = [(t, m, cap, s) for t in scenes for cap in caps for m in methods for s in seeds]

@@ -76,6 +76,7 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.config.checks import nonnegative_float, positive_int
 from torchrl_warmstart.learning.checkpoint import is_pretrained, load_policy
 from torchrl_warmstart.learning.policy import WarmStartMLP
+from torchrl_warmstart.mpc.warmstart import reads_previous
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import pretrained_card
 from torchrl_warmstart.problems.registry import get_problem_class
@@ -133,7 +134,7 @@ class ExportedWarmStart(nn.Module):
     def __init__(self, policy: TensorDictModule | WarmStartMLP) -> None:
         super().__init__()
         net = getattr(policy, "module", policy)
-        if getattr(net, "residual", False):
+        if reads_previous(policy):
             raise TypeError("export does not support residual policies (policy.residual=true: "
                             "they read the previous solution too); export a plain policy")
         if not isinstance(net, WarmStartMLP):

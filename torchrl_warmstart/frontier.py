@@ -62,10 +62,9 @@ from torchrl_warmstart.infra.io import atomic_write, write_csv
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
-from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.problems.runner import run_episode
-from torchrl_warmstart.config.warmstarts import make_warmstart
+from torchrl_warmstart.config.warmstarts import make_warmstart, start_overrides
 from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
@@ -96,10 +95,8 @@ def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
         from torchrl_warmstart.learning.checkpoint import load_policy
 
         learned = load_policy(c["checkpoint"])  # a pretrained: name or a policy.pt path
-        if c.get("fast_inference", True):
-            from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
-
-            learned = NumpyWarmStart(learned)
+        if c.get("fast_inference", True):  # its numpy twin, built once for every cap
+            learned = make_warmstart("learned", horizon, policy=learned, fast_inference=True)
     return {m: make_warmstart(m, horizon, policy=learned) for m in c["methods"]}
 
 
@@ -122,7 +119,7 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
     for track in tracks:
         for method, policy in policies.items():
             for cap in c["caps"]:
-                solver = problem.make_solver(budget=int(cap), **start_solver_overrides(
+                solver = problem.make_solver(budget=int(cap), **start_overrides(
                     problem.solver_cfg.get("stop"), method))
                 env = problem.make_env([track], seed=seed, solver=solver)
                 lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),

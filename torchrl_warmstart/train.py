@@ -35,7 +35,7 @@ from torchrl_warmstart.config import validate_structure
 from torchrl_warmstart.config.checks import check_output_location, check_train_values
 from torchrl_warmstart.config.finetune_builders import (check_finetune_capabilities,
                                                       make_finetune_settings, run_finetune)
-from torchrl_warmstart.config.warmstarts import WARMSTARTS
+from torchrl_warmstart.mpc.warmstart import CLASSICAL
 from torchrl_warmstart.evaluate import evaluate, validate_evaluation
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.executors import check_executor
@@ -137,9 +137,9 @@ def validate_config(c: dict) -> Problem:
         if isinstance(ev.get(k), str):
             raise ConfigError(f"eval.{k}={ev[k]!r} must be a list, e.g. eval.{k}=[{ev[k]}]")
     for b in ev.get("baselines") or []:
-        if b not in WARMSTARTS or b == "learned":
+        if b not in CLASSICAL:  # the methods without a policy
             raise ConfigError(f"eval.baselines: unknown baseline {b!r}; choose from "
-                              f"{[w for w in WARMSTARTS if w != 'learned']}")
+                              f"{list(CLASSICAL)}")
     try:
         validate_evaluation({"scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                              "methods": list(ev.get("baselines") or []) or ["zeros"],

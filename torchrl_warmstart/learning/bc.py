@@ -27,6 +27,7 @@ from tensordict.nn import TensorDictModule
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.checkpoint import save_checkpoint
 from torchrl_warmstart.learning.policy import WarmStartMLP
+from torchrl_warmstart.mpc.warmstart import reads_previous
 
 __all__ = ["previous_expert_plans", "train_bc", "split_indices", "normalized_mse"]
 
@@ -177,7 +178,7 @@ def train_bc(policy: TensorDictModule, data: TensorDictBase, epochs: int, batch_
     obs = data.get("observation").reshape(-1, net.obs_dim).float()
     target = data.get(("expert", "solution")).float()
     target = target.reshape(obs.shape[0], net.horizon, net.control_dim)
-    residual = bool(getattr(net, "residual", False))
+    residual = reads_previous(net)
     if residual:  # the previous plan each guess corrects (see previous_expert_plans)
         if ("mpc", "solution") not in keys:
             raise KeyError("train_bc: a residual policy needs the previous plan ('mpc', "

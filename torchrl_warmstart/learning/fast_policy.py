@@ -16,6 +16,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 
 from torchrl_warmstart.learning.policy import WarmStartMLP
+from torchrl_warmstart.mpc.warmstart import reads_previous, shift_plan
 
 __all__ = ["NumpyWarmStart"]
 
@@ -95,7 +96,7 @@ class NumpyWarmStart(TensorDictModuleBase):
         self._shape = (net.horizon, net.control_dim)
         self._bufs = [np.empty(w.shape[1], dtype=f32) for w, _ in self._layers]
         self._x0 = np.empty(self._mean.shape[0], dtype=f32)
-        self.residual = bool(getattr(net, "residual", False))
+        self.residual = reads_previous(net)
         if self.residual:
             self.in_keys = ["observation", ("mpc", "solution")]
 
@@ -108,7 +109,7 @@ class NumpyWarmStart(TensorDictModuleBase):
                 raise ValueError("a residual policy corrects the previous plan: pass "
                                  "previous= (the last solution, (..., H, 2); zeros at the start "
                                  "of an episode), or use it through WarmStartedMPC, which keeps it")
-            prev = np.concatenate([previous[..., 1:, :], previous[..., -1:, :]], axis=-2)
+            prev = shift_plan(previous)
             prev = np.clip(prev.reshape(*prev.shape[:-2], -1).astype(np.float32), -self._high,
                            self._high)
             x = np.concatenate([x, prev / self._high], axis=-1)

@@ -18,6 +18,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.mpc.warmstart import shift_solution
 
 __all__ = ["ObservationNormalizer", "WarmStartMLP", "make_policy", "DEFAULT_HIDDEN"]
 
@@ -163,7 +164,7 @@ class WarmStartMLP(nn.Module):
         if previous is None:
             raise ValueError("a residual WarmStartMLP needs the previous solution "
                              "(forward(obs, previous), previous = ('mpc', 'solution'))")
-        prev = torch.cat([previous[..., 1:, :], previous[..., -1:, :]], dim=-2).to(x.dtype)
+        prev = shift_solution(previous).to(x.dtype)
         prev = torch.maximum(torch.minimum(prev, self.action_high), -self.action_high)
         feat = torch.cat([x, (prev / self.action_high).flatten(-2)], dim=-1)
         y = torch.tanh(self.mlp(feat)).reshape(*prev.shape)

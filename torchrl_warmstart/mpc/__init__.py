@@ -1,4 +1,4 @@
-"""MPC solvers (generic COBYLA and MPPI), stop rules, portfolio starts, classical warm starts.
+"""MPC solvers (generic COBYLA and MPPI), stop rules, portfolio starts, the warm-start registry.
 
 The solvers know nothing of TorchRL nor of any domain: COBYLA minimizes an objective
 ``z -> (cost, quality)``, MPPI samples an :class:`MPPIModel`; the problem-specific
@@ -18,14 +18,19 @@ from torchrl_warmstart.mpc.stop import (Converge, CostBelow, CostOrConverge, Nea
                                         QualityAndCost, QualityBelow, Stall, StopRule,
                                         make_stop_rule)
 from torchrl_warmstart.mpc.targeted import StopTargetSolver
-from torchrl_warmstart.mpc.warmstart import (PreviousSolutionWarmStart, ZerosWarmStart,
-                                             shift_solution)
+from torchrl_warmstart.mpc.warmstart import (WARM_STARTS, WARMSTARTS, PreviousSolutionWarmStart,
+                                             WarmStartKind, ZerosWarmStart, reads_previous,
+                                             shift_plan, shift_solution)
 
 __all__ = [
     "COBYLA_BACKENDS",
     "PORTFOLIO_CANDIDATES",
     "available_backends",
+    "WARM_STARTS",
+    "WARMSTARTS",
     "make_stop_rule",
+    "reads_previous",
+    "shift_plan",
     "shift_solution",
     "with_portfolio",
     "CobylaSolver",
@@ -52,6 +57,7 @@ __all__ = [
     "Stall",
     "StopRule",
     "StopTargetSolver",
+    "WarmStartKind",
     "WarmStartedMPC",
     "ZerosWarmStart",
 ]

@@ -20,25 +20,13 @@ from typing import Any, Callable, Protocol, runtime_checkable
 import numpy as np
 
 from torchrl_warmstart.mpc.solver import SolveResult, Solver
+from torchrl_warmstart.mpc.warmstart import CLASSICAL, PREVIOUS, ZEROS, reads_previous, shift_plan
 
 __all__ = ["ControllerIO", "WarmStartedMPC", "GUESS_SOURCES", "shift_plan"]
 
-#: the built-in warm starts (besides a policy function)
-GUESS_SOURCES = ("zeros", "previous")
-
-
-def shift_plan(plan: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Drops the first step of ``plan[H, m]`` and repeats the last one (numpy twin of
-    :func:`~torchrl_warmstart.mpc.warmstart.shift_solution`).
-
-    Examples:
-        >>> shift_plan(np.arange(6.).reshape(3, 2)).tolist()
-        [[2.0, 3.0], [4.0, 5.0], [4.0, 5.0]]
-    """
-    out = np.empty_like(plan) if out is None else out
-    out[:-1] = plan[1:]
-    out[-1] = plan[-1]
-    return out
+#: the built-in warm starts (besides a policy function): the registry's classical starts
+#: (:data:`~torchrl_warmstart.mpc.warmstart.CLASSICAL`; ``shift_plan`` is re-exported too)
+GUESS_SOURCES = CLASSICAL
 
 
 @runtime_checkable
@@ -98,13 +86,13 @@ class WarmStartedMPC:
         ((2,), True)
     """
 
-    def __init__(self, solver: Solver, warm_start: str | Callable[[np.ndarray], np.ndarray] = "previous",
+    def __init__(self, solver: Solver, warm_start: str | Callable[[np.ndarray], np.ndarray] = PREVIOUS,
                  io: ControllerIO | None = None, previous_dtype=np.float32) -> None:
-        if isinstance(warm_start, str) and warm_start not in GUESS_SOURCES:
-            raise ValueError(f"warm_start={warm_start!r}; use one of {GUESS_SOURCES} or a policy "
+        if isinstance(warm_start, str) and warm_start not in CLASSICAL:
+            raise ValueError(f"warm_start={warm_start!r}; use one of {CLASSICAL} or a policy "
                              "function obs -> guess[H, m]")
         if not isinstance(warm_start, str) and not callable(warm_start):
-            raise TypeError(f"warm_start must be {GUESS_SOURCES} or callable, got "
+            raise TypeError(f"warm_start must be {CLASSICAL} or callable, got "
                             f"{type(warm_start).__name__}")
         self.solver = solver
         self.warm_start = warm_start
@@ -115,7 +103,7 @@ class WarmStartedMPC:
         self._shifted = np.zeros_like(self._prev)
         self._zeros = np.zeros((self.horizon, self.control_dim))
         #: the warm start reads the previous solution too (a residual policy)
-        self.needs_previous = bool(getattr(warm_start, "needs_previous", False))
+        self.needs_previous = not isinstance(warm_start, str) and reads_previous(warm_start)
         self._mode = warm_start if isinstance(warm_start, str) else "policy"
         self.last_result: SolveResult | None = None
         self.last_guess: np.ndarray | None = None
@@ -143,9 +131,9 @@ class WarmStartedMPC:
         """The warm start's initial guess ``(H, m)`` (timed into :attr:`policy_time`)."""
         t0 = time.perf_counter()
         mode = self._mode
-        if mode == "previous":
+        if mode == PREVIOUS:
             g = shift_plan(self._prev, self._shifted)
-        elif mode == "zeros":
+        elif mode == ZEROS:
             g = self._zeros
         else:
             if obs is None:

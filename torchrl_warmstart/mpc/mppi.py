@@ -48,6 +48,7 @@ import torch
 
 from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDivergedError,
                                           SolveStatus, SymmetricBounds)
+from torchrl_warmstart.mpc.warmstart import GUESS, PREVIOUS, shift_solution
 
 __all__ = ["MPPIModel", "FunctionalMPPIModel", "StepwiseMPPIModel", "MPPISolver", "resolve_device"]
 
@@ -352,7 +353,7 @@ class MPPISolver(SymmetricBounds):
         if len(noise_sigma) != m or min(noise_sigma) <= 0:
             raise ValueError(f"noise_sigma must be {m} positive stds (one per control), got "
                              f"{list(noise_sigma)}")
-        if fallback not in (None, "previous", "split"):
+        if fallback not in (None, PREVIOUS, "split"):
             raise ValueError(f"fallback must be None, 'previous' or 'split', got {fallback!r}")
         if fallback == "split" and (perturbation_cost or num_samples < 2):
             raise ValueError("fallback='split' needs num_samples >= 2 and no perturbation cost "
@@ -365,7 +366,7 @@ class MPPISolver(SymmetricBounds):
         self.horizon = int(horizon)
         self.num_samples = int(num_samples)
         self.iterations = int(iterations)
-        self.max_evals = self.num_samples * self.iterations + (fallback == "previous")
+        self.max_evals = self.num_samples * self.iterations + (fallback == PREVIOUS)
         self.temperature = float(temperature)
         self.perturbation_cost = bool(perturbation_cost)
         self.device = resolve_device(device)
@@ -381,7 +382,7 @@ class MPPISolver(SymmetricBounds):
         self._batch = torch.empty(self.num_samples + 1, self.horizon, m, **kw)
         self._previous: torch.Tensor | None = None
         #: with a fallback: how many solves returned the plan from the guess / the previous plan
-        self.start_counts = {"guess": 0, "previous": 0}
+        self.start_counts = {GUESS: 0, PREVIOUS: 0}
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
@@ -536,8 +537,8 @@ class MPPISolver(SymmetricBounds):
         shifted = None
         if self.fallback is not None and self._previous is not None:
             prev = self._previous
-            shifted = torch.cat([prev[1:], prev[-1:]])  # shifted by one step
-            if self.fallback == "previous":
+            shifted = shift_solution(prev)  # shifted by one step
+            if self.fallback == PREVIOUS:
                 extra = shifted[None]
             elif torch.equal(shifted, nominal):
                 shifted = None  # the previous start: the plain solve
@@ -561,15 +562,15 @@ class MPPISolver(SymmetricBounds):
             raise SolverDivergedError(
                 f"every MPPI sample from the {type(query).__name__} had a non-finite cost; the "
                 "state is invalid or the model diverged (check for NaN in the state)")
-        start = "guess"
+        start = GUESS
         if split_mass is not None:
             parts_np_split = split_mass.cpu().numpy()
-            start = "guess" if parts_np_split[0] >= 0.5 else "previous"
+            start = GUESS if parts_np_split[0] >= 0.5 else PREVIOUS
         if extra is not None:
             fb_cost = parts_np[-1]
             guarded = self.fallback_guard is not None and parts_np[1] <= self.fallback_guard
             if not guarded and fb_cost < parts_np[0]:  # the previous plan is cheaper: keep it
-                start = "previous"
+                start = PREVIOUS
                 nominal = extra[0]
                 cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal),
                                                          nominal)

@@ -51,13 +51,12 @@ import numpy as np
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.mpc.solver import SolveResult, SolveStatus, Solver, SolverWrapper
 from torchrl_warmstart.mpc.stop import NoStop
+from torchrl_warmstart.mpc.warmstart import (GUESS, PORTFOLIO_CANDIDATES, PREVIOUS, ZEROS,
+                                             shift_plan)
 
 __all__ = ["PORTFOLIO_CANDIDATES", "PortfolioSolver", "with_portfolio"]
 
 log = get_logger(__name__)
-
-#: the candidate starts a portfolio can hold, in their default order (the first wins ties)
-PORTFOLIO_CANDIDATES = ("guess", "previous", "zeros")
 
 
 class PortfolioSolver(SolverWrapper):
@@ -133,10 +132,9 @@ class PortfolioSolver(SolverWrapper):
         if guess.size != shape[0] * shape[1]:
             raise ValueError(f"initial guess has shape {guess.shape}, expected {shape} "
                              "(horizon, controls)")
-        plans = {"guess": guess.reshape(shape), "zeros": np.zeros(shape)}
+        plans = {GUESS: guess.reshape(shape), ZEROS: np.zeros(shape)}
         if self._previous is not None:
-            prev = self._previous
-            plans["previous"] = np.concatenate([prev[1:], prev[-1:]], axis=0)
+            plans[PREVIOUS] = shift_plan(self._previous)
         out: list[tuple[str, np.ndarray]] = []
         for name in self.candidates:
             plan = plans.get(name)

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping, Protocol, runtime_checkable
+from typing import Any, Collection, Mapping, Protocol, runtime_checkable
 
 __all__ = ["StopRule", "NoStop", "QualityBelow", "CostBelow", "QualityAndCost", "Stall",
            "Converge", "CostOrConverge", "NearTarget", "MissingStopTargetError", "STOP_RULES", "make_stop_rule",
@@ -166,8 +166,9 @@ class Converge:
     The solver takes ``rhobeg`` and ``rhoend`` from this rule instead of its own settings.
     ``rhobeg`` is the initial trust radius, in the solver's normalized units; match it to
     the start's typical distance from the optimum (a start already near the optimum needs
-    a small one, zeros a large one). :func:`start_solver_overrides` sets it per start from
-    ``rhobeg_by_start`` in the rule's config.
+    a small one, from scratch a large one). :func:`start_solver_overrides` sets it per start
+    from ``rhobeg_by_start`` in the rule's config (keyed by the start names the builder
+    passes in: the warm-start registry's, :mod:`torchrl_warmstart.mpc.warmstart`).
 
     Examples:
         >>> Converge(rhobeg=0.05, rhoend=0.01)(0.0, 0.0, 1)
@@ -339,8 +340,8 @@ def _check_rhobeg_by_start(cfg: Mapping[str, Any], name: str) -> None:
     if by_start is None:
         return
     if not isinstance(by_start, Mapping):
-        raise ValueError(f"solver.stop.rhobeg_by_start={by_start!r} must map warm-start names "
-                         "to initial trust radii, e.g. {zeros: 0.27, previous: 0.07}")
+        raise ValueError(f"solver.stop.rhobeg_by_start={by_start!r} must map start names to "
+                         "initial trust radii, e.g. {<start>: 0.27, <other start>: 0.07}")
     if name != "converge" and by_start:
         raise ValueError(f"solver.stop.rhobeg_by_start is read by the converge rule only, not "
                          f"by {name!r}; drop it or use solver/stop=converge")
@@ -365,25 +366,41 @@ def stop_rule_config(rule: StopRule) -> dict:
     raise TypeError(f"{type(rule).__name__} is not a built-in stop rule")
 
 
-def start_solver_overrides(stop_cfg: Mapping[str, Any] | None, start: str) -> dict:
-    """Solver overrides for one warm start: the ``converge`` rule's ``rhobeg`` matched to it.
+def start_solver_overrides(stop_cfg: Mapping[str, Any] | None, start: str,
+                           starts: Collection[str] | None = None) -> dict:
+    """Solver overrides for one start: the ``converge`` rule's ``rhobeg`` matched to it.
 
-    A ``converge`` config may hold ``rhobeg_by_start: {zeros: 0.1, previous: 0.02, ...}``:
+    A ``converge`` config may hold ``rhobeg_by_start: {<start>: 0.1, <other>: 0.02, ...}``:
     the initial trust radius matched to each start's typical distance from the optimum
     (one rule for every start; only the radius follows the start). Any other rule, or a
-    start not in the map, keeps the config as it is (``{}``).
+    start not in the map, keeps the config as it is (``{}``). The rules know no start
+    names: the builder passes them (``starts``, the warm-start registry's
+    :data:`~torchrl_warmstart.mpc.warmstart.WARMSTARTS`), and a map key that is none of
+    them is refused (a misspelt start would silently keep the default radius).
+
+    Raises:
+        ValueError: a ``rhobeg_by_start`` key that is not one of ``starts``.
 
     Examples:
         >>> cfg = {"rule": "converge", "rhobeg": 0.1, "rhoend": 0.01,
-        ...        "rhobeg_by_start": {"previous": 0.02}}
-        >>> start_solver_overrides(cfg, "previous")["stop"]["rhobeg"]
+        ...        "rhobeg_by_start": {"b": 0.02}}
+        >>> start_solver_overrides(cfg, "b", starts=("a", "b"))["stop"]["rhobeg"]
         0.02
-        >>> start_solver_overrides(cfg, "zeros")
+        >>> start_solver_overrides(cfg, "a")
         {}
+        >>> start_solver_overrides(cfg, "a", starts=("a", "c"))
+        Traceback (most recent call last):
+        ...
+        ValueError: solver.stop.rhobeg_by_start.b: 'b' is not a start name; the map is keyed by ('a', 'c')
     """
     if not stop_cfg or not isinstance(stop_cfg, Mapping) or stop_cfg.get("rule") != "converge":
         return {}
     by_start = stop_cfg.get("rhobeg_by_start") or {}
+    if starts is not None:
+        for key in by_start:
+            if key not in starts:
+                raise ValueError(f"solver.stop.rhobeg_by_start.{key}: {key!r} is not a start "
+                                 f"name; the map is keyed by {tuple(starts)}")
     if start not in by_start:
         return {}
     return {"stop": {**dict(stop_cfg), "rhobeg": float(by_start[start])}}

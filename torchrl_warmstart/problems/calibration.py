@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.mpc.warmstart import shift_plan
 
 __all__ = ["closed_loop_queries", "expert_plan_stats", "calibrate_stop"]
 
@@ -40,7 +41,7 @@ def closed_loop_queries(plant, solver, n_states: int) -> tuple[list[Any], list[n
         queries.append(q)
         guesses.append(guess.copy())
         res = solver.solve(q, guess)
-        guess = np.concatenate([res.solution[1:], res.solution[-1:]])
+        guess = shift_plan(res.solution)
         td.set("action", torch.as_tensor(res.solution[0], dtype=torch.float32))
         td = plant.step(td)["next"]
         if bool(td["done"]):
