@@ -63,10 +63,9 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
-from torchrl_warmstart.mpc.stop import start_solver_overrides
 from torchrl_warmstart.problems import make_problem
 from torchrl_warmstart.problems.runner import run_episode
-from torchrl_warmstart.config.warmstarts import make_warmstart
+from torchrl_warmstart.config.warmstarts import make_warmstart, start_overrides
 from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
                                               command_output_dir, report_output_dir)
@@ -97,10 +96,8 @@ def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
         from torchrl_warmstart.learning.checkpoint import load_policy
 
         learned = load_policy(c["checkpoint"])  # a pretrained: name or a policy.pt path
-        if c.get("fast_inference", True):
-            from torchrl_warmstart.learning.fast_policy import NumpyWarmStart
-
-            learned = NumpyWarmStart(learned)
+        if c.get("fast_inference", True):  # its numpy twin, built once for every cap
+            learned = make_warmstart("learned", horizon, policy=learned, fast_inference=True)
     return {m: make_warmstart(m, horizon, policy=learned) for m in c["methods"]}
 
 
@@ -123,7 +120,7 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
     for track in tracks:
         for method, policy in policies.items():
             for cap in c["caps"]:
-                solver = problem.make_solver(budget=int(cap), **start_solver_overrides(
+                solver = problem.make_solver(budget=int(cap), **start_overrides(
                     problem.solver_cfg.get("stop"), method))
                 env = problem.make_env([track], seed=seed, solver=solver)
                 lap = run_episode(problem, env, policy, seed, max_steps=c.get("max_steps"),
@@ -352,7 +349,10 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
     from torchrl_warmstart.report.figures.frontier import frontier_figure
 
+    from torchrl_warmstart.config.builders import with_problem_groups
+
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    c = with_problem_groups(c)  # no solver group given: the env's problem's own
     out = Path(output_dir)
     c = resolve_scene_keys(c)
     if make_problem(c["env"], c["solver"]).name == "navigation":

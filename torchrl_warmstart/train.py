@@ -33,8 +33,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart.config import validate_structure
 from torchrl_warmstart.config.checks import check_output_location, check_train_values
-from torchrl_warmstart.config.finetune_builders import make_finetune_settings, run_finetune
-from torchrl_warmstart.config.warmstarts import WARMSTARTS
+from torchrl_warmstart.config.finetune_builders import (check_finetune_capabilities,
+                                                      make_finetune_settings, run_finetune)
+from torchrl_warmstart.mpc.warmstart import CLASSICAL
 from torchrl_warmstart.evaluate import evaluate, validate_evaluation
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.executors import check_executor
@@ -137,9 +138,9 @@ def validate_config(c: dict) -> Problem:
         if isinstance(ev.get(k), str):
             raise ConfigError(f"eval.{k}={ev[k]!r} must be a list, e.g. eval.{k}=[{ev[k]}]")
     for b in ev.get("baselines") or []:
-        if b not in WARMSTARTS or b == "learned":
+        if b not in CLASSICAL:  # the methods without a policy
             raise ConfigError(f"eval.baselines: unknown baseline {b!r}; choose from "
-                              f"{[w for w in WARMSTARTS if w != 'learned']}")
+                              f"{list(CLASSICAL)}")
     try:
         validate_evaluation({"scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                              "methods": list(ev.get("baselines") or []) or ["zeros"],
@@ -147,6 +148,8 @@ def validate_config(c: dict) -> Problem:
                              "max_steps": ev.get("max_steps")}, problem)
     except ConfigError as err:
         raise ConfigError(f"eval: {err}") from err
+    # what fine-tuning asks of the problem (the plan cost of ablation=cost), tried now
+    check_finetune_capabilities(c, problem)
     return problem
 
 
@@ -413,6 +416,10 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
         on_accept: called with the run directory once the run is accepted, before anything
             of the run is written (see :func:`_open_run_dir`).
     """
+    if not isinstance(cfg, DictConfig):  # a dict without solver / expert: the problem's own
+        from torchrl_warmstart.config.builders import with_problem_groups
+
+        cfg = with_problem_groups(cfg, ("solver", "expert"))
     c: dict[str, Any] = validate_structure(cfg)
     run_dir = Path(run_dir)
     problem = validate_config(c)

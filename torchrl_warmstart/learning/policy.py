@@ -18,6 +18,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from torchrl_warmstart.infra.logging import get_logger
+from torchrl_warmstart.mpc.warmstart import reads_previous, shift_solution
 
 __all__ = ["ObservationNormalizer", "WarmStartMLP", "make_policy", "ExportedWarmStart",
            "DEFAULT_HIDDEN"]
@@ -164,7 +165,7 @@ class WarmStartMLP(nn.Module):
         if previous is None:
             raise ValueError("a residual WarmStartMLP needs the previous solution "
                              "(forward(obs, previous), previous = ('mpc', 'solution'))")
-        prev = torch.cat([previous[..., 1:, :], previous[..., -1:, :]], dim=-2).to(x.dtype)
+        prev = shift_solution(previous).to(x.dtype)
         prev = torch.maximum(torch.minimum(prev, self.action_high), -self.action_high)
         feat = torch.cat([x, (prev / self.action_high).flatten(-2)], dim=-1)
         y = torch.tanh(self.mlp(feat)).reshape(*prev.shape)
@@ -222,7 +223,7 @@ class ExportedWarmStart(nn.Module):
     def __init__(self, policy: TensorDictModule | WarmStartMLP) -> None:
         super().__init__()
         net = getattr(policy, "module", policy)
-        if getattr(net, "residual", False):
+        if reads_previous(policy):
             raise TypeError("export does not support residual policies (policy.residual=true: "
                             "they read the previous solution too); export a plain policy")
         if not isinstance(net, WarmStartMLP):

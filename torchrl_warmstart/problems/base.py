@@ -17,8 +17,8 @@ processes.
 """
 from __future__ import annotations
 
+import functools
 import importlib
-
 import math
 from abc import ABC, abstractmethod
 from collections import defaultdict
@@ -33,11 +33,16 @@ from torchrl.data import Composite
 from torchrl.envs import EnvBase, TransformedEnv
 
 from torchrl_warmstart.envs.mpc_transform import MPCTransform
-from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
+from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
+from torchrl_warmstart.mpc.portfolio import PortfolioSolver, with_portfolio
 from torchrl_warmstart.mpc.solver import Solver
 
-__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "SCENE_COLUMN"]
+__all__ = ["Problem", "Episode", "ReportSpec", "to_dict", "check_keys", "holds_portfolio",
+           "SCENE_COLUMN"]
+
+log = get_logger(__name__)
 
 
 def to_dict(cfg: Any) -> dict:
@@ -64,11 +69,73 @@ def to_dict(cfg: Any) -> dict:
 
 
 def check_keys(cfg: Mapping, allowed: Sequence[str], where: str) -> None:
-    """Raises :class:`ConfigError` naming the unknown keys of ``cfg`` and the allowed ones."""
+    """Raises :class:`~torchrl_warmstart.infra.errors.UnknownKeysError` (a
+    :class:`ConfigError`) naming the unknown keys of ``cfg`` and the allowed ones.
+
+    Examples:
+        >>> check_keys({"horizon": 25, "max_evls": 3}, ["horizon", "max_evals"], "solver")
+        Traceback (most recent call last):
+        ...
+        torchrl_warmstart.infra.errors.UnknownKeysError: unknown key(s) ['max_evls'] in config group 'solver'; allowed keys: ['horizon', 'max_evals']
+    """
     unknown = sorted(set(cfg) - set(allowed))
     if unknown:
-        raise ConfigError(f"unknown key(s) {unknown} in config group '{where}'; "
-                          f"allowed keys: {sorted(allowed)}")
+        raise UnknownKeysError(f"unknown key(s) {unknown} in config group '{where}'; "
+                               f"allowed keys: {sorted(allowed)}", where, unknown, allowed)
+
+
+
+def holds_portfolio(solver: Any, depth: int = 16) -> bool:
+    """Whether ``solver`` is a :class:`~torchrl_warmstart.mpc.portfolio.PortfolioSolver` or
+    wraps one (through the ``solver`` attribute of its wrappers).
+
+    Examples:
+        >>> from types import SimpleNamespace
+        >>> holds_portfolio(SimpleNamespace(solver=SimpleNamespace()))
+        False
+    """
+    for _ in range(depth):
+        if isinstance(solver, PortfolioSolver):
+            return True
+        solver = solver.__dict__.get("solver") if hasattr(solver, "__dict__") else None
+        if solver is None:
+            return False
+    return False
+
+
+def _applying_portfolio(make_solver: Callable) -> Callable:
+    """``make_solver`` that also applies ``solver.portfolio`` when the problem's own did not.
+
+    The portfolio (``solver.portfolio`` / ``solver.portfolio_guard``, or the same keys
+    passed as overrides, ``portfolio=None`` turning it off) is a library option: a problem
+    whose ``make_solver`` does not wrap its solver with
+    :func:`~torchrl_warmstart.mpc.portfolio.with_portfolio` gets it wrapped here (said once
+    per class), one that does is left as it is.
+    """
+
+    @functools.wraps(make_solver)
+    def wrapped(self, budget: int | None = None, seed: int | None = None, **overrides: Any):
+        solver = make_solver(self, budget=budget, seed=seed, **overrides)
+        cfg = self.solver_cfg
+        candidates = overrides["portfolio"] if "portfolio" in overrides else cfg.get("portfolio")
+        guard = overrides["portfolio_guard"] if "portfolio_guard" in overrides \
+            else cfg.get("portfolio_guard")
+        if (not candidates and guard is None) or holds_portfolio(solver):
+            return solver
+        try:
+            out = with_portfolio(solver, candidates, guard)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"{err} ({type(self).__name__}.make_solver does not apply "
+                              "solver.portfolio itself, so the library wraps its solver)") from err
+        cls = type(self)
+        if out is not solver and not cls.__dict__.get("_portfolio_said", False):
+            cls._portfolio_said = True
+            log.info("%s.make_solver does not apply solver.portfolio=%s: its solver is wrapped "
+                     "in the library's PortfolioSolver", cls.__name__, list(candidates))
+        return out
+
+    wrapped._applies_portfolio = True  # type: ignore[attr-defined]
+    return wrapped
 
 
 @dataclass
@@ -164,7 +231,13 @@ class Problem(ABC):
             step); ``failure_key=None``: a terminated episode that did not succeed failed.
         record_fields: the per-step records of an episode (CSV columns).
         records_dir: the evaluation's folder of per-episode records.
-        default_solver_group: the ``conf/solver`` option used when only scenes are needed.
+        default_solver_group: its ``conf/solver`` option: what ``env=<its env group>``
+            brings when no ``solver=`` is given (the env group declares it in its defaults
+            list, ``override /solver@_global_.solver: <option>``; tests/config check that the
+            two agree), and what scene-only uses and the Python API take when no solver
+            group is passed.
+        solver_groups: further ``conf/solver`` options it is solved with (named, with the
+            default, when a solver group that does not fit is refused).
         default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
         tracking_key: the plant entry whose magnitude the effort reward adds as its
             tracking term (``None``: effort only).
@@ -193,24 +266,67 @@ class Problem(ABC):
     record_fields: ClassVar[tuple[str, ...]] = ()
     records_dir: ClassVar[str] = "episodes"
     default_solver_group: ClassVar[str] = ""
+    solver_groups: ClassVar[tuple[str, ...]] = ()
     default_reward_mode: ClassVar[str] = "time"
     tracking_key: ClassVar[str | None] = None
     control_names: ClassVar[tuple[str, ...]] = ()
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        own = cls.__dict__.get("make_solver")
+        if callable(own) and not getattr(own, "_applies_portfolio", False) \
+                and not getattr(own, "__isabstractmethod__", False):
+            cls.make_solver = _applying_portfolio(own)  # solver.portfolio works for every problem
+
     def __init__(self, env: Mapping, solver: Mapping, expert: Mapping | None = None) -> None:
         self.env_cfg = to_dict(env)
+        # an env file read as is (OmegaConf.load) keeps its Hydra defaults list, the
+        # declaration of its solver group: not an env key
+        self.env_cfg.pop("defaults", None)
         self.solver_cfg = to_dict(solver)
         self.expert_cfg = to_dict(expert)
         self._scene_cache: dict[str, Any] = {}
-        self.validate()
+        try:
+            self.validate()
+        except UnknownKeysError as err:
+            group = err.group.split(".")[0]
+            if group not in ("solver", "expert") or err.typos_only():
+                raise
+            raise UnknownKeysError(f"{err}. These keys are not the {self.name} problem's (nor "
+                                   f"typos of them): {group}= names another problem's {group} "
+                                   f"group; {self.solver_fix(group)}", err.group, err.unknown,
+                                   err.allowed) from err
 
-    def __getstate__(self) -> dict:  # workers reload scenes (cheap) instead of unpickling them
-        state = dict(self.__dict__)
-        state["_scene_cache"] = {}
-        return state
+    @classmethod
+    def solver_options(cls) -> tuple[str, ...]:
+        """The ``conf/solver`` options this problem is solved with, its default first.
 
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(env={self.env_cfg.get('name')!r}, solver={self.solver_cfg.get('name')!r})"
+        Examples:
+            >>> from torchrl_warmstart.problems.registry import get_problem_class
+            >>> get_problem_class("pendulum").solver_options()
+            ('pendulum_mppi',)
+        """
+        return tuple(o for o in dict.fromkeys((cls.default_solver_group, *cls.solver_groups)) if o)
+
+    @classmethod
+    def solver_fix(cls, group: str = "solver") -> str:
+        """The fix a refusal of a solver (or expert) group that does not fit names.
+
+        Examples:
+            >>> from torchrl_warmstart.problems.registry import get_problem_class
+            >>> get_problem_class("navigation").solver_fix()
+            'use solver=mppi (env=nav brings solver=mppi when no solver= is given)'
+        """
+        options = cls.solver_options()
+        env = cls.default_env_group or cls.name
+        if not options:
+            return (f"pass a {group} group of the {cls.name} problem ({group}=...; "
+                    f"{cls.__name__}.default_solver_group names none)")
+        listed = " or ".join(f"{group}={o}" for o in options)
+        if group == "expert":  # train.yaml: expert=${solver}, the expert of the same name
+            return (f"use {listed} (train takes the expert group named like the solver group "
+                    "when no expert= is given)")
+        return f"use {listed} (env={env} brings {group}={options[0]} when no {group}= is given)"
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
@@ -258,7 +374,13 @@ class Problem(ABC):
     @abstractmethod
     def make_solver(self, budget: int | None = None, seed: int | None = None,
                     **overrides: Any) -> Solver:
-        """The fast MPC solver; ``budget`` replaces its evaluation budget (the report's cap)."""
+        """The fast MPC solver; ``budget`` replaces its evaluation budget (the report's cap).
+
+        ``solver.portfolio`` (and the ``portfolio`` / ``portfolio_guard`` overrides) is
+        applied by the library when the returned solver holds no
+        :class:`~torchrl_warmstart.mpc.portfolio.PortfolioSolver` (a subclass need not call
+        :func:`~torchrl_warmstart.mpc.portfolio.with_portfolio`; the built-in ones do).
+        """
 
     @abstractmethod
     def make_expert(self, seed: int | None = None) -> Solver:

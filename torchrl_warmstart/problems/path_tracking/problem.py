@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.infra.errors import ConfigError
+from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
 from torchrl_warmstart.mpc.portfolio import with_portfolio
@@ -67,8 +67,8 @@ class PathTrackingProblem(Problem):
             raise ConfigError(f"solver={self.solver_cfg['name']} is not a path-tracking solver: "
                               f"it does not fit the {self.name} problem (env="
                               f"{self.default_env_group}), whose solver is COBYLA; "
-                              "use solver=cobyla (and expert=cobyla), or the env of that solver "
-                              "(e.g. env=nav for solver=mppi)")
+                              f"{self.solver_fix()} and expert=cobyla, or the env of that "
+                              "solver (e.g. env=nav for solver=mppi)")
         check_keys(self.env_cfg, ENV_KEYS, "env")
         check_keys(self.solver_cfg, SOLVER_KEYS, "solver")
         check_keys(self.expert_cfg, EXPERT_KEYS, "expert")
@@ -114,8 +114,9 @@ class PathTrackingProblem(Problem):
         weights = s.get("weights") or {}
         unknown = sorted(set(weights) - set(CostWeights.__dataclass_fields__))
         if unknown:
-            raise ConfigError(f"unknown key(s) {unknown} in solver.weights; allowed: "
-                              f"{sorted(CostWeights.__dataclass_fields__)}")
+            raise UnknownKeysError(f"unknown key(s) {unknown} in solver.weights; allowed: "
+                                   f"{sorted(CostWeights.__dataclass_fields__)}",
+                                   "solver.weights", unknown, CostWeights.__dataclass_fields__)
         try:
             objective = PathTrackingObjective(
                 horizon=int(s["horizon"]), steer_max=float(e["steer_max"]),
