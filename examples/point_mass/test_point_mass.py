@@ -80,6 +80,6 @@ def test_trains_end_to_end(tmp_path):
     assert (tmp_path / "run" / "policy.pt").is_file()
     assert result["bc"]["train/bc_val_loss"] < result["bc"]["train/bc_val_loss_initial"]
     assert {a["method"] for a in result["eval"]} == {"learned", "zeros", "previous"}
-    assert {a["track"] for a in result["eval"]} == {"circle", "eight", "fast_circle"}
-    zeros = {a["track"]: a for a in result["eval"] if a["method"] == "zeros"}
+    assert {a["scene"] for a in result["eval"]} == {"circle", "eight", "fast_circle"}
+    zeros = {a["scene"]: a for a in result["eval"] if a["method"] == "zeros"}
     assert zeros["circle"]["success"] == 1  # the MPC tracks the slow circle from rest

@@ -10,8 +10,8 @@ solver computes for that guess at its first evaluation. Problems return one from
   :class:`~torchrl_warmstart.problems.path_tracking.plan_cost.PathTrackingPlanCost`);
 - :class:`MPPIPlanCost` for MPPI problems, whose model *is* torch code: the solver's own
   ``model.rollout`` and ``model.cost`` on the clipped guess, with gradients on
-  (navigation with its obstacles, batched over the queries by its model's
-  ``assess_batch``; the pendulum row by row);
+  (batched over the queries by the model's ``assess_batch``: navigation's, and the
+  state-space base's for the pendulum and every problem on it);
 - :class:`FiniteDifferencePlanCost`, the fallback for a problem without a twin: the
   solver's ``evaluate_plan`` forward, central finite differences backward (``2 n``
   evaluations per sample, ``n`` the solver's decision variables: the move-blocking knots
