@@ -56,13 +56,15 @@ def _load_run(d: Path) -> _Run | None:
     except Exception as err:  # an invalid YAML file: report and skip the run
         log.warning("figures: %s unreadable (%s); skipped", cfg_file, err)
         return None
-    from torchrl_warmstart.problems import available_problems
+    from torchrl_warmstart.problems import available_problems, get_problem_class
     from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM
 
     env = OmegaConf.select(cfg, "env.name", default=None) or DEFAULT_PROBLEM
-    if env not in available_problems():
-        log.warning("figures: %s: env.name is %r, not a registered problem %s; skipped", d, env,
-                    available_problems())
+    try:  # a registered name, or a plug-in's module:Class path (imported here)
+        get_problem_class(env)
+    except Exception as err:  # noqa: BLE001 - any failure to find the problem skips the run
+        log.warning("figures: %s: env.name is %r, not a problem (%s; registered: %s); skipped",
+                    d, env, err, available_problems())
         return None
     ablation, seed, exp = _run_label(d)
     return _Run(d, env, ablation, seed, exp or d.parent.parent.name, cfg)
