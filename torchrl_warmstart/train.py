@@ -137,15 +137,15 @@ def validate_config(c: dict) -> Problem:
     for k in ("scenes", "zero_shot_scenes", "baselines"):
         if isinstance(ev.get(k), str):
             raise ConfigError(f"eval.{k}={ev[k]!r} must be a list, e.g. eval.{k}=[{ev[k]}]")
-    for b in ev.get("baselines") or []:
+    for b in ev["baselines"] or []:
         if b not in CLASSICAL:  # the methods without a policy
             raise ConfigError(f"eval.baselines: unknown baseline {b!r}; choose from "
                               f"{list(CLASSICAL)}")
     try:
         validate_evaluation({"scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
-                             "methods": list(ev.get("baselines") or []) or ["zeros"],
+                             "methods": list(ev["baselines"] or []) or ["zeros"],
                              "caps": ev["caps"], "seeds": ev["seeds"],
-                             "max_steps": ev.get("max_steps")}, problem)
+                             "max_steps": ev["max_steps"]}, problem)
     except ConfigError as err:
         raise ConfigError(f"eval: {err}") from err
     # what fine-tuning asks of the problem (the plan cost of ablation=cost), tried now
@@ -297,7 +297,7 @@ def _open_run_dir(c: dict, run_dir: Path, forked_from: str | None,
         start_over(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_marker(run_dir, "train")
-    scratch = c["buffer"].get("scratch_dir")
+    scratch = c["buffer"]["scratch_dir"]
     if scratch and c["ablation"]["rl"]:  # one run's replay buffer: a second run is refused now
         claim_scratch_dir(scratch, owner=str(run_dir))
     meta = run_metadata(c, seed=int(c["seed"]))
@@ -334,7 +334,7 @@ def _behaviour_cloning(c: dict, problem: Problem, policy, run_dir: Path, state: 
         else:
             t0 = time.time()
             data = load_expert_data(data_dir)
-            if c["policy"].get("residual"):
+            if c["policy"]["residual"]:
                 from torchrl_warmstart.learning.bc import previous_expert_plans
 
                 data = previous_expert_plans(data)
@@ -354,9 +354,10 @@ def _behaviour_cloning(c: dict, problem: Problem, policy, run_dir: Path, state: 
     return policy, collection_time
 
 
-def _fine_tune(c: dict, policy, run_dir: Path, state: dict, meta: dict, timings: dict,
-               collection_time: float, log_fn):
-    """Phase 2: DDPG + gated DAgger (Algorithm 2); writes ``policy.pt``."""
+def _fine_tune(c: dict, problem: Problem, policy, run_dir: Path, state: dict, meta: dict,
+               timings: dict, collection_time: float, log_fn):
+    """Phase 2: DDPG + gated DAgger (Algorithm 2) on the run's ``problem`` (the one
+    :func:`validate_config` built: not rebuilt); writes ``policy.pt``."""
     ab, seed = c["ablation"], int(c["seed"])
     policy.train()
     if ab["rl"]:
@@ -365,8 +366,8 @@ def _fine_tune(c: dict, policy, run_dir: Path, state: dict, meta: dict, timings:
         t0 = time.time()
         extra = collection_time if ab["extra_rl_time_from_collection"] else 0.0
         ft = run_finetune(c, policy, run_dir, seed=seed, lambda_=float(c["loss"]["lambda_"]),
-                          extra_time_s=extra, resume=bool(c.get("resume")), log_fn=log_fn,
-                          progress_bar=bool(c["progress_bar"]))
+                          extra_time_s=extra, resume=bool(c["resume"]), log_fn=log_fn,
+                          progress_bar=bool(c["progress_bar"]), problem=problem)
         timings["rl_s"] = time.time() - t0
         state.update(rl_done=True, rl_metrics=ft, timings=timings)
         save_checkpoint(run_dir / "policy.pt", policy,
@@ -388,14 +389,14 @@ def _evaluate_run(c: dict, problem: Problem, run_dir: Path, log_fn, frame: int =
     ev, ab = c["eval"], c["ablation"]
     # the baselines come with the methods a default run trains (the paper's full, ours cost);
     # ablation.eval_baselines=true|false decides for any other
-    with_baselines = ab["eval_baselines"] if ab.get("eval_baselines") is not None \
+    with_baselines = ab["eval_baselines"] if ab["eval_baselines"] is not None \
         else ab["name"] in _BASELINE_ABLATIONS
-    baselines = list(ev.get("baselines") or []) if with_baselines else []
+    baselines = list(ev["baselines"] or []) if with_baselines else []
     eval_cfg = {"env": c["env"], "solver": c["solver"],
                 "scenes": list(ev["scenes"]) + list(ev["zero_shot_scenes"]),
                 "methods": ["learned", *baselines], "caps": list(ev["caps"]),
                 "seeds": list(ev["seeds"]), "checkpoint": str(run_dir / "policy.pt"),
-                "max_steps": ev.get("max_steps"), "n_jobs": 1,
+                "max_steps": ev["max_steps"], "n_jobs": 1,
                 "progress_bar": bool(c["progress_bar"]), "save_records": True, "verdict": False}
     summary = evaluate(eval_cfg, run_dir / "eval", problem=problem)
     for a in summary["aggregate"]:
@@ -437,7 +438,7 @@ def run_training(cfg: DictConfig | dict, run_dir: str | Path, forked_from: str |
     seed = int(c["seed"])
     torch.manual_seed(seed)
     np.random.seed(seed)
-    torch.set_num_threads(int(c.get("threads", 1)))
+    torch.set_num_threads(int(c["threads"]))
     ab = c["ablation"]
     logger = make_logger(c["logger"], run_dir / "logs", f"{c['exp_name']}_{ab['name']}_s{seed}",
                          config=c, fresh=bool(c.get("overwrite")) and not c.get("resume"))
@@ -466,11 +467,12 @@ def _train_logged(c: dict, problem: Problem, run_dir: Path, state: dict, meta: d
     policy = make_policy(probe.observation_spec["observation"].shape[-1],
                          probe.action_spec.shape[-2], probe.action_spec.space.high[0].clone(),
                          hidden=tuple(c["policy"]["hidden"]),
-                         residual=bool(c["policy"].get("residual", False)))
+                         residual=bool(c["policy"]["residual"]))
 
     policy, collection_time = _behaviour_cloning(c, problem, policy, run_dir, state, meta,
                                                  timings, bc_log_fn)
-    policy = _fine_tune(c, policy, run_dir, state, meta, timings, collection_time, log_fn)
+    policy = _fine_tune(c, problem, policy, run_dir, state, meta, timings, collection_time,
+                        log_fn)
     last_frame = int((state.get("rl_metrics") or {}).get("frames", 0))
     t0 = time.time()
     summary = _evaluate_run(c, problem, run_dir, log_fn, frame=last_frame)

@@ -6,6 +6,14 @@ The entry-point layer, as in TorchRL's ``sota-implementations/ddpg/utils.py``: e
 :class:`~torchrl_warmstart.learning.finetune.FinetuneSettings`.
 :func:`run_finetune` assembles them the way ``train`` does.
 
+Every key is read as ``cfg[group][key]``: the config is the composed (and validated,
+:func:`~torchrl_warmstart.config.schema.validate_structure`) train config, whose defaults
+live in one place, the structured groups of :mod:`torchrl_warmstart.config.schema` (``loss``,
+``buffer``, ``collector``, ``policy``) or the problem's group files (``env``, ``solver``,
+``expert``); nothing here repeats them. The run's
+:class:`~torchrl_warmstart.problems.Problem` is built once by the caller and passed along
+(``problem=``); a builder called without one builds it from the config.
+
 Examples:
     >>> from torchrl_warmstart.config import finetune_builders as fb  # doctest: +SKIP
     >>> parts = fb.make_finetune_parts(cfg, policy, seed=0, lambda_=0.02)  # doctest: +SKIP
@@ -29,7 +37,7 @@ from torchrl.objectives import SoftUpdate, ValueEstimators
 
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.problems import make_problem
+from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.learning.critic import make_critic
 from torchrl_warmstart.learning.dagger import DAggerDDPGLoss, make_gated_replay_buffer
 from torchrl_warmstart.envs.dagger_gate import DAggerGate
@@ -54,8 +62,15 @@ def _plain(cfg: Mapping) -> dict:
     return dict(cfg)
 
 
+def _problem_of(cfg: Mapping, problem: Problem | None) -> Problem:
+    """``problem``, or the config's own when the caller has none (built from its groups)."""
+    return problem if problem is not None else make_problem(cfg["env"], cfg["solver"],
+                                                            cfg["expert"])
+
+
 def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
-                      record_query: bool = False) -> TransformedEnv:
+                      record_query: bool = False, problem: Problem | None = None
+                      ) -> TransformedEnv:
     """The training env: random-start segments of the training scenes, the fast MPC as the
     transform, and the DAgger gate querying the expert when a guess is poor.
 
@@ -63,9 +78,10 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
     ``record_query`` (``loss.actor_objective=cost``) a
     :class:`~torchrl_warmstart.envs.plan_query.PlanQueryRecorder` writes each step's
     encoded MPC query (scenes indexed into the training scenes) for the plan cost.
+    ``problem``: the run's problem (default: built from ``cfg``'s groups).
     """
     cfg = _plain(cfg)
-    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
+    problem = _problem_of(cfg, problem)
     scenes = problem.load_scenes(problem.scene_names("train"))
     # sampling solvers draw from their own generator: seed the fast solver and the expert
     solver = problem.make_solver(seed=seed)
@@ -89,9 +105,11 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
 
 
 def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True,
-                     record_query: bool = False) -> Callable[[], TransformedEnv]:
+                     record_query: bool = False, problem: Problem | None = None
+                     ) -> Callable[[], TransformedEnv]:
     """A picklable factory of :func:`make_finetune_env` (a :func:`functools.partial` of a
-    module-level function on the plain config), as multi-process collectors need.
+    module-level function on the plain config and the run's ``problem``, which pickles
+    with its config groups and loaded scenes), as multi-process collectors need.
 
     Examples:
         >>> import pickle  # doctest: +SKIP
@@ -99,7 +117,7 @@ def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True,
         >>> env = pickle.loads(pickle.dumps(f))()  # doctest: +SKIP
     """
     return functools.partial(make_finetune_env, _plain(cfg), seed=int(seed), dagger=bool(dagger),
-                             record_query=bool(record_query))
+                             record_query=bool(record_query), problem=problem)
 
 
 def make_exploration(policy: TensorDictModule, action_spec, collector_cfg: Mapping,
@@ -130,7 +148,7 @@ def make_loss(loss_cfg: Mapping, policy: TensorDictModule, critic: TensorDictMod
     """DDPG + DAgger loss from the ``loss`` group (labels read from ``"next"``, where the
     gate writes them) and its target-network updater."""
     loss = DAggerDDPGLoss(policy, critic, lambda_=float(lambda_), action_scale=action_high,
-                          normalize_q=bool(loss_cfg.get("normalize_q", True)),
+                          normalize_q=bool(loss_cfg["normalize_q"]),
                           loss_function=str(loss_cfg["loss_function"]), delay_actor=True,
                           delay_value=True)
     # the label of the guess action[t] is written by the gate at step t, i.e. in "next"
@@ -156,7 +174,7 @@ def make_replay_buffer(buffer_cfg: Mapping) -> ReplayBuffer:
     :func:`~torchrl_warmstart.infra.ownership.claim_scratch_dir`)."""
     from torchrl_warmstart.infra.ownership import claim_scratch_dir
 
-    scratch = buffer_cfg.get("scratch_dir")
+    scratch = buffer_cfg["scratch_dir"]
     return make_gated_replay_buffer(int(buffer_cfg["capacity"]), int(buffer_cfg["batch_size"]),
                                     scratch_dir=claim_scratch_dir(scratch) if scratch else None)
 
@@ -167,9 +185,9 @@ def make_collector(collector_cfg: Mapping, env: EnvBase | Callable[[], EnvBase],
     ``sync``, ``init_random_frames``); ``env`` must be a picklable factory for several
     workers."""
     return make_finetune_collector(env, policy, int(collector_cfg["frames_per_batch"]),
-                                   int(collector_cfg.get("num_workers", 1)),
-                                   int(collector_cfg.get("init_random_frames", 0)),
-                                   bool(collector_cfg.get("sync", True)))
+                                   int(collector_cfg["num_workers"]),
+                                   int(collector_cfg["init_random_frames"]),
+                                   bool(collector_cfg["sync"]))
 
 
 def make_finetune_settings(collector_cfg: Mapping, seed: int, extra_time_s: float = 0.0,
@@ -194,35 +212,39 @@ def _settings(c: Mapping, seed: int, extra_time_s: float, progress_bar: bool
               ) -> FinetuneSettings:
     return FinetuneSettings(
         total_frames=int(c["total_frames"]), frames_per_batch=int(c["frames_per_batch"]),
-        utd_ratio=float(c["utd_ratio"]), critic_warmup_frames=int(c.get("critic_warmup_frames", 0)),
-        init_random_frames=int(c.get("init_random_frames", 0)),
+        utd_ratio=float(c["utd_ratio"]), critic_warmup_frames=int(c["critic_warmup_frames"]),
+        init_random_frames=int(c["init_random_frames"]),
         checkpoint_every=int(c["checkpoint_every"]), extra_time_s=float(extra_time_s),
-        seed=int(seed), num_workers=int(c.get("num_workers", 1)),
-        sync=bool(c.get("sync", True)), progress_bar=bool(progress_bar))
+        seed=int(seed), num_workers=int(c["num_workers"]),
+        sync=bool(c["sync"]), progress_bar=bool(progress_bar))
 
 
 def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambda_: float,
                         extra_time_s: float = 0.0, progress_bar: bool = True,
-                        dagger: bool | None = None) -> dict[str, Any]:
+                        dagger: bool | None = None, problem: Problem | None = None
+                        ) -> dict[str, Any]:
     """Every argument of :func:`~torchrl_warmstart.learning.finetune.finetune` but
     ``run_dir`` (and ``resume`` / ``log_fn``), built from the train config.
 
     Seeds torch with ``seed`` first (the critic's initialization). ``dagger`` defaults to
     ``loss.dagger`` and ``lambda_ < 1`` (with ``lambda_ = 1`` there is no imitation term,
-    so the gate never queries).
+    so the gate never queries). ``problem``: the run's problem, shared by every env and
+    the loss (default: built once from ``cfg``'s groups).
     """
     cfg = _plain(cfg)
+    problem = _problem_of(cfg, problem)
     torch.manual_seed(int(seed))
-    cost_objective = cfg["loss"].get("actor_objective", "critic") == "cost"
+    cost_objective = cfg["loss"]["actor_objective"] == "cost"
     if cost_objective:
-        lambda_ = float(cfg["loss"].get("cost_lambda", 0.5))
+        lambda_ = float(cfg["loss"]["cost_lambda"])
     if dagger is None:
-        dagger = bool(cfg["loss"].get("dagger", True)) and float(lambda_) < 1.0
+        dagger = bool(cfg["loss"]["dagger"]) and float(lambda_) < 1.0
     settings = make_finetune_settings(cfg["collector"], seed, extra_time_s, progress_bar)
-    factory = make_env_factory(cfg, seed=seed, dagger=dagger, record_query=cost_objective)
+    factory = make_env_factory(cfg, seed=seed, dagger=dagger, record_query=cost_objective,
+                               problem=problem)
     env = factory()
     if cost_objective:
-        return _cost_parts(cfg, policy, env, factory, settings, seed, lambda_, dagger)
+        return _cost_parts(cfg, policy, env, factory, settings, seed, lambda_, dagger, problem)
     critic = make_finetune_critic(cfg, policy, env)
     exploration = make_exploration(policy, env.action_spec, cfg["collector"],
                                    annealing_frames=settings.total_frames)
@@ -231,36 +253,36 @@ def make_finetune_parts(cfg: Mapping, policy: TensorDictModule, seed: int, lambd
     if settings.num_workers > 1:
         env.close()  # every worker builds its own env; its solvers get their own seeds
         env = [factory] + [make_env_factory(cfg, seed=seed + _WORKER_SEED_STRIDE * i,
-                                            dagger=dagger)
+                                            dagger=dagger, problem=problem)
                            for i in range(1, settings.num_workers)]
     return {"env": env, "exploration": exploration,
             "loss": loss, "target_updater": updater,
             "optimizers": make_optimizers(cfg["loss"], loss),
             "replay_buffer": make_replay_buffer(cfg["buffer"]), "settings": settings,
-            "batch_metrics": make_problem(cfg["env"], cfg["solver"], cfg["expert"]).step_metrics}
+            "batch_metrics": problem.step_metrics}
 
 
 def make_cost_loss(cfg: Mapping, policy: TensorDictModule, lambda_: float,
-                   action_high: torch.Tensor):
+                   action_high: torch.Tensor, problem: Problem | None = None):
     """The critic-free :class:`~torchrl_warmstart.learning.plan_cost_loss.PlanCostLoss` of
     ``loss.actor_objective=cost``: the problem's plan cost on the training scenes (the
-    scenes the env's recorded queries index), labels read from ``"next"``."""
+    scenes the env's recorded queries index), labels read from ``"next"``. ``problem``: the
+    run's problem (default: built from ``cfg``'s groups)."""
     from torchrl_warmstart.learning.plan_cost_loss import PlanCostLoss
 
     cfg = _plain(cfg)
-    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
+    problem = _problem_of(cfg, problem)
     lc = cfg["loss"]
     loss = PlanCostLoss(policy, problem.plan_cost(problem.scene_names("train")),
                         lambda_=float(lambda_), action_scale=action_high,
-                        eps=float(lc.get("cost_eps", 0.01)),
-                        transform=str(lc.get("cost_transform", "log")))
+                        eps=float(lc["cost_eps"]), transform=str(lc["cost_transform"]))
     loss.set_keys(expert_action=("next", "expert", "solution"),
                   expert_valid=("next", "expert", "valid"))
     return loss
 
 
 def _cost_parts(cfg: dict, policy: TensorDictModule, env: EnvBase, factory, settings,
-                seed: int, lambda_: float, dagger: bool) -> dict[str, Any]:
+                seed: int, lambda_: float, dagger: bool, problem: Problem) -> dict[str, Any]:
     """:func:`make_finetune_parts` for ``loss.actor_objective=cost``: no critic, no target
     networks, no critic warm-up (the cost's gradient is exact from the first update)."""
     import dataclasses
@@ -268,19 +290,19 @@ def _cost_parts(cfg: dict, policy: TensorDictModule, env: EnvBase, factory, sett
     settings = dataclasses.replace(settings, critic_warmup_frames=0)
     exploration = make_exploration(policy, env.action_spec, cfg["collector"],
                                    annealing_frames=settings.total_frames)
-    loss = make_cost_loss(cfg, policy, lambda_, env.action_spec.space.high[0].clone())
+    loss = make_cost_loss(cfg, policy, lambda_, env.action_spec.space.high[0].clone(), problem)
     params = list(loss.actor_network_params.flatten_keys().values())
     optimizers = FinetuneOptimizers(
-        actor=torch.optim.Adam(params, lr=float(cfg["loss"].get("cost_lr", 1e-4))), critic=None)
+        actor=torch.optim.Adam(params, lr=float(cfg["loss"]["cost_lr"])), critic=None)
     if settings.num_workers > 1:
         env.close()
         env = [factory] + [make_env_factory(cfg, seed=seed + _WORKER_SEED_STRIDE * i,
-                                            dagger=dagger, record_query=True)
+                                            dagger=dagger, record_query=True, problem=problem)
                            for i in range(1, settings.num_workers)]
     return {"env": env, "exploration": exploration, "loss": loss, "target_updater": None,
             "optimizers": optimizers, "replay_buffer": make_replay_buffer(cfg["buffer"]),
             "settings": settings,
-            "batch_metrics": make_problem(cfg["env"], cfg["solver"], cfg["expert"]).step_metrics}
+            "batch_metrics": problem.step_metrics}
 
 
 def check_finetune_capabilities(cfg: Mapping, problem: Any) -> None:
@@ -302,20 +324,19 @@ def check_finetune_capabilities(cfg: Mapping, problem: Any) -> None:
         >>> check_finetune_capabilities({"ablation": {"rl": False}}, problem=None)
     """
     cfg = _plain(cfg)
-    ab, lc = cfg.get("ablation") or {}, cfg.get("loss") or {}
-    if not ab.get("rl", True) or lc.get("actor_objective", "critic") != "cost":
+    if not cfg["ablation"]["rl"] or cfg["loss"]["actor_objective"] != "cost":
         return
     import time
 
     from torchrl_warmstart.mpc.plan_cost import slow_path_of
 
-    what = (f"ablation={ab.get('name', '?')} trains the guess on the solver's plan cost "
+    what = (f"ablation={cfg['ablation']['name']} trains the guess on the solver's plan cost "
             "(loss.actor_objective=cost)")
     names = problem.scene_names("train")
     env = None
     try:
-        env = make_finetune_env(cfg, seed=int(cfg.get("seed", 0)), dagger=False,
-                                record_query=True)
+        env = make_finetune_env(cfg, seed=int(cfg["seed"]), dagger=False,
+                                record_query=True, problem=problem)
         td = env.reset()
         query = td.get("query").unsqueeze(0)
         cost = problem.plan_cost(names)
@@ -344,7 +365,7 @@ def check_finetune_capabilities(cfg: Mapping, problem: Any) -> None:
             f"{type(problem).__name__}.plan_cost, or train on the critic: ablation=full")
     why = slow_path_of(cost)
     if why is not None:
-        batch = int((cfg.get("buffer") or {}).get("batch_size", 256))
+        batch = int(cfg["buffer"]["batch_size"])
         log.warning("the plan cost takes a slow path (%s): measured %.1f ms per replayed state "
                     "(cost and gradient), so about %.2f s per update of buffer.batch_size=%d",
                     why, per_state * 1e3, per_state * batch, batch)
@@ -353,7 +374,7 @@ def check_finetune_capabilities(cfg: Mapping, problem: Any) -> None:
 def run_finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, seed: int,
                  lambda_: float, extra_time_s: float = 0.0, resume: bool = True,
                  log_fn: Callable[[dict, int], None] | None = None,
-                 progress_bar: bool = True) -> dict:
+                 progress_bar: bool = True, problem: Problem | None = None) -> dict:
     """Builds the fine-tuning objects from ``cfg`` and runs
     :func:`~torchrl_warmstart.learning.finetune.finetune` (``policy`` is trained in place).
 
@@ -368,9 +389,12 @@ def run_finetune(cfg: Mapping, policy: TensorDictModule, run_dir: str | Path, se
         resume: continue from ``run_dir/finetune_state.pt`` when it exists.
         log_fn: ``log_fn(metrics, step)``.
         progress_bar: a tqdm bar over collected frames.
+        problem: the run's problem (``train`` passes the one it validated the config
+            with); default: built once from ``cfg``'s groups.
 
     Returns:
         :func:`finetune`'s final metrics.
     """
-    parts = make_finetune_parts(cfg, policy, seed, lambda_, extra_time_s, progress_bar)
+    parts = make_finetune_parts(cfg, policy, seed, lambda_, extra_time_s, progress_bar,
+                                problem=problem)
     return finetune(**parts, run_dir=run_dir, resume=resume, log_fn=log_fn)
