@@ -63,7 +63,7 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
-from torchrl_warmstart.problems import make_problem
+from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.config.warmstarts import make_warmstart, start_overrides
 from torchrl_warmstart.infra.run_info import run_metadata
@@ -103,7 +103,8 @@ def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
 
 # ----------------------------------------------------------------------------- closed loop
 def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
-                       bar=None) -> tuple[list[dict], list[dict]]:
+                       bar=None, problem: Problem | None = None
+                       ) -> tuple[list[dict], list[dict]]:
     """Full laps of every (track, method, cap); returns ``(per_lap_rows, per_method_cap_rows)``.
 
     Args:
@@ -111,9 +112,11 @@ def closed_loop_ladder(c: Mapping, policies: Mapping[str, TensorDictModuleBase],
             ``seed``, ``max_steps``).
         policies: warm starts by method name.
         bar: an optional tqdm bar advanced once per lap.
+        problem: the run's problem (:func:`run_frontier` builds it once); default: built
+            from ``c``'s ``env`` and ``solver`` groups.
     """
     c = resolve_scene_keys(c)
-    problem = make_problem(c["env"], c["solver"])
+    problem = _problem_of(c, problem)
     tracks = problem.load_scenes(list(c["scenes"]))
     seed = int(c["seed"])
     laps = []
@@ -181,7 +184,13 @@ def speedup_at_equal_quality(table: Sequence[Mapping], baseline: str, candidate:
 
 
 # ----------------------------------------------------------------------------- open loop
-def sample_states(c: Mapping, bar=None) -> list[tuple[TensorDictBase, PathTrackingQuery]]:
+def _problem_of(c: Mapping, problem: Problem | None) -> Problem:
+    """``problem``, or the one of ``c``'s ``env`` and ``solver`` groups when none is given."""
+    return problem if problem is not None else make_problem(c["env"], c["solver"])
+
+
+def sample_states(c: Mapping, bar=None, problem: Problem | None = None
+                  ) -> list[tuple[TensorDictBase, PathTrackingQuery]]:
     """The fixed, seeded states of the anytime profile, with the TensorDict each start reads.
 
     On each ``anytime.scenes`` track, a previous-solution MPC (cap ``anytime.sample_cap``)
@@ -189,11 +198,12 @@ def sample_states(c: Mapping, bar=None) -> list[tuple[TensorDictBase, PathTracki
     ``anytime.states_per_track`` of the visited steps (after the first ``anytime.skip``)
     are drawn without replacement with ``anytime.seed``. Each sample keeps the observation
     and the previous solution at that step, so every warm start, the learned one included,
-    sees exactly what it would see in closed loop.
+    sees exactly what it would see in closed loop. ``problem``: as in
+    :func:`closed_loop_ladder`.
     """
     c = resolve_scene_keys(c)
     a = c["anytime"]
-    problem = make_problem(c["env"], c["solver"])
+    problem = _problem_of(c, problem)
     rng = np.random.default_rng(int(a["seed"]))
     prev = make_warmstart("previous")
     samples = []
@@ -222,17 +232,19 @@ def sample_states(c: Mapping, bar=None) -> list[tuple[TensorDictBase, PathTracki
 
 
 def anytime_profile(c: Mapping, samples: Sequence[tuple[TensorDictBase, PathTrackingQuery]],
-                    policies: Mapping[str, TensorDictModuleBase], bar=None
+                    policies: Mapping[str, TensorDictModuleBase], bar=None,
+                    problem: Problem | None = None
                     ) -> tuple[dict[str, np.ndarray], np.ndarray, list[dict]]:
     """Best cost after each ``anytime.evals`` budget, per state and start, over a reference.
 
     Returns:
         ``(ratios, reference, table)``: ``ratios[method]`` is ``(states, budgets)``,
         ``reference`` the ``(states,)`` reference costs, ``table`` the quartiles of the
-        ratio per (method, budget) (:data:`ANYTIME_FIELDS`).
+        ratio per (method, budget) (:data:`ANYTIME_FIELDS`). ``problem``: as in
+        :func:`closed_loop_ladder`.
     """
     a = c["anytime"]
-    problem = make_problem(c["env"], c["solver"])
+    problem = _problem_of(c, problem)
     budgets = sorted(int(k) for k in a["evals"])
     solvers = {k: problem.make_solver(budget=k, stop=None) for k in budgets}
     expert = problem.make_solver(budget=int(a["reference_cap"]), stop=None)
@@ -283,7 +295,7 @@ def resolve_scene_keys(c: Mapping[str, Any]) -> dict:
     return c
 
 
-def validate_frontier(c: Mapping[str, Any]) -> None:
+def validate_frontier(c: Mapping[str, Any], problem: Problem | None = None) -> Problem:
     """Checks a frontier config before the first lap; raises :class:`ConfigError`.
 
     Unknown top-level keys, the methods, caps and checkpoint (its problem and its fit to
@@ -291,6 +303,9 @@ def validate_frontier(c: Mapping[str, Any]) -> None:
     ``evaluate``), ``candidate`` / ``baseline`` (warm-start names), ``reference_cap`` (one
     of ``caps``) and the anytime profile's scenes, budgets and counts; the deprecated ``tracks`` keys are
     moved to ``scenes`` (:func:`resolve_scene_keys`).
+
+    Returns:
+        The problem it validated with (``problem``, or the one of ``c``'s groups).
     """
     from torchrl_warmstart.config.checks import FRONTIER_KEYS, check_known_keys
     from torchrl_warmstart.evaluate import validate_evaluation
@@ -298,7 +313,7 @@ def validate_frontier(c: Mapping[str, Any]) -> None:
 
     check_known_keys(c, FRONTIER_KEYS, "frontier")
     c = resolve_scene_keys(c)
-    problem = make_problem(c["env"], c["solver"])
+    problem = _problem_of(c, problem)
     validate_evaluation({"scenes": c["scenes"], "methods": c["methods"], "caps": c["caps"],
                          "seeds": [c["seed"]], "checkpoint": c.get("checkpoint"),
                          "max_steps": c.get("max_steps")}, problem)
@@ -320,6 +335,7 @@ def validate_frontier(c: Mapping[str, Any]) -> None:
             raise ConfigError(f"anytime.{key}={a[key]} must be >= 1")
     if int(a["skip"]) < 0:
         raise ConfigError(f"anytime.skip={a['skip']} must be >= 0")
+    return problem
 
 
 def _take_output_dir(out: Path, overwrite: bool) -> None:
@@ -355,9 +371,10 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     c = with_problem_groups(c)  # no solver group given: the env's problem's own
     out = Path(output_dir)
     c = resolve_scene_keys(c)
-    if make_problem(c["env"], c["solver"]).name == "navigation":
-        return _run_navigation_frontier(c, out, on_accept)
-    validate_frontier(c)
+    problem = make_problem(c["env"], c["solver"])  # the one problem of this run
+    if problem.name == "navigation":
+        return _run_navigation_frontier(c, out, on_accept, problem)
+    validate_frontier(c, problem)
     from torchrl_warmstart.config.checks import check_output_location
 
     check_output_location(out, "output_dir", need_bytes=1 << 20)
@@ -371,10 +388,10 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     n_jobs = (len(c["scenes"]) * len(policies) * len(caps) + len(a["scenes"])
               + len(a["scenes"]) * int(a["states_per_track"]))
     bar = tqdm(total=n_jobs, desc="frontier", disable=not c.get("progress_bar", True))
-    laps, table = closed_loop_ladder(c, policies, bar=bar)
-    samples = sample_states(c, bar=bar)
+    laps, table = closed_loop_ladder(c, policies, bar=bar, problem=problem)
+    samples = sample_states(c, bar=bar, problem=problem)
     bar.total = bar.n + len(samples)  # a drive that leaves the track gives fewer states
-    ratios, reference, anytime = anytime_profile(c, samples, policies, bar=bar)
+    ratios, reference, anytime = anytime_profile(c, samples, policies, bar=bar, problem=problem)
     bar.close()
     headline = speedup_at_equal_quality(table, str(c["baseline"]), str(c["candidate"]),
                                         int(c["reference_cap"]))
@@ -394,7 +411,8 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     return result
 
 
-def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None) -> dict:
+def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
+                             problem: Problem | None = None) -> dict:
     """The MPPI sample ladder (:mod:`torchrl_warmstart.mppi_frontier`) for ``env=nav``."""
     from tqdm.auto import tqdm
 
@@ -404,7 +422,7 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None) -> dict:
     from torchrl_warmstart.mppi_frontier import run_navigation_frontier
 
     check_known_keys(c, FRONTIER_KEYS, "frontier")
-    problem = make_problem(c["env"], c["solver"])
+    problem = _problem_of(c, problem)
     maps = list(c.get("nav_maps") or problem.scene_names("test"))
     seeds = list(c.get("seeds") or [c["seed"]])
     validate_evaluation({"tracks": maps, "methods": c["methods"], "caps": c["caps"],
@@ -422,7 +440,7 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None) -> dict:
     bar = tqdm(total=n, desc="mppi frontier", unit="episode",
                disable=not c.get("progress_bar", True))
     c = {**c, "nav_maps": maps, "seeds": seeds}
-    result = run_navigation_frontier(c, policies, out, bar=bar)
+    result = run_navigation_frontier(c, policies, out, bar=bar, problem=problem)
     bar.close()
     return result
 

@@ -192,18 +192,21 @@ def format_ladder(table: Sequence[Mapping], headline: Mapping | None = None) -> 
 
 
 def run_navigation_frontier(c: Mapping[str, Any], policies: Mapping[str, Any],
-                            output_dir: str | Path, bar=None) -> dict:
+                            output_dir: str | Path, bar=None, problem: Any = None) -> dict:
     """The ladder of a resolved ``frontier`` config on navigation; writes JSON and CSV.
 
     Reads ``caps`` (the ladder), ``nav_maps`` (``None``: ``env.test_maps``), ``seeds``
     (``None``: ``[seed]``), ``max_steps``, ``baseline``, ``candidate`` and
     ``reference_cap``. Writes ``frontier_mppi.json`` (table, headline, episodes, config)
-    and ``frontier_mppi.csv`` into ``output_dir``.
+    and ``frontier_mppi.csv`` into ``output_dir``. ``problem``: the run's
+    :class:`~torchrl_warmstart.problems.Problem` (``frontier`` passes the one it validated
+    with); default: built from ``c``'s ``env`` and ``solver`` groups.
     """
     from torchrl_warmstart.infra.run_info import run_metadata
     from torchrl_warmstart.problems import make_problem
 
-    problem = make_problem(c["env"], c["solver"])
+    if problem is None:
+        problem = make_problem(c["env"], c["solver"])
     maps = c.get("nav_maps") or problem.scene_names("test")
     seeds = c.get("seeds") or [int(c["seed"])]
     episodes, table = navigation_ladder(

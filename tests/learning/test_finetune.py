@@ -208,3 +208,24 @@ def test_the_replay_buffer_keeps_what_the_loss_reads_and_the_loss_is_unchanged(
     finetune(**parts, run_dir=tmp_path)
     stored = set(rb.storage[0].keys(True, True)) - {"index"}  # the buffer's own entry
     assert stored == set(cut.keys(True, True))
+
+
+@pytest.mark.parametrize("actor_objective", ["critic", "cost"])
+def test_fine_tuning_uses_the_problem_it_is_given_and_builds_none(monkeypatch, actor_objective):
+    """``train`` builds its problem once: the envs, the loss and the batch metrics of
+    fine-tuning take that one (no ``make_problem`` of their own)."""
+    from torchrl_warmstart.problems import make_problem
+
+    cfg = _cfg()
+    cfg["loss"]["actor_objective"] = actor_objective
+    problem = make_problem(cfg["env"], cfg["solver"], cfg["expert"])
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("make_problem called again")
+
+    monkeypatch.setattr(fb, "make_problem", refuse)
+    parts = fb.make_finetune_parts(cfg, _policy(), seed=0, lambda_=0.5, problem=problem)
+    assert parts["batch_metrics"] == problem.step_metrics
+    if actor_objective == "cost":
+        fb.check_finetune_capabilities({**cfg, "ablation": {"rl": True, "name": "cost"}}, problem)
+    parts["env"].close()

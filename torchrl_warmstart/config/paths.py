@@ -16,7 +16,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart.infra.errors import ConfigError
 
-__all__ = ["conf_dir", "config_dirs", "add_config_dir", "load_group", "CONFIG_PATH_ENV"]
+__all__ = ["conf_dir", "config_dirs", "add_config_dir", "load_group", "group_declaration",
+           "CONFIG_PATH_ENV"]
 
 #: the environment variable listing the user's config dirs
 CONFIG_PATH_ENV = "TORCHRL_WARMSTART_CONFIG_PATH"
@@ -65,7 +66,7 @@ def config_dirs() -> list[Path]:
     return [*env, *_EXTRA_DIRS, conf_dir()]
 
 
-def load_group(group: str, name: str) -> DictConfig:
+def load_group(group: str, name: str, _dirs: list[Path] | None = None) -> DictConfig:
     """One config group option, e.g. ``load_group("env", "f1tenth")``, from any directory.
 
     The option is looked up in :func:`config_dirs` (the user's dirs first).
@@ -77,7 +78,8 @@ def load_group(group: str, name: str) -> DictConfig:
         >>> load_group("solver", "cobyla").max_evals
         100
     """
-    dirs = [d / group for d in config_dirs()]
+    roots = config_dirs() if _dirs is None else _dirs
+    dirs = [d / group for d in roots]
     f = next((d / f"{name}.yaml" for d in dirs if (d / f"{name}.yaml").is_file()), None)
     if f is None:
         options = sorted({p.stem for d in dirs if d.is_dir() for p in d.glob("*.yaml")})
@@ -96,7 +98,36 @@ def load_group(group: str, name: str) -> DictConfig:
                 sub = str(sub).lstrip("/")
                 if sub.startswith("override "):
                     continue
-                node = load_group(f"{group}/{sub}", str(opt))
+                node = load_group(f"{group}/{sub}", str(opt), _dirs)
                 base = OmegaConf.merge(base, {sub: node})
         cfg = OmegaConf.merge(base, cfg)
     return cfg
+
+
+_DECLARATIONS: dict[tuple[str, str], dict] = {}
+
+
+def group_declaration(group: str, name: str) -> dict:
+    """The project's own ``conf/<group>/<name>.yaml`` as a plain dict: a problem's declaration
+    of its group, every key it takes and each key's default, written once in the file.
+
+    Read from :func:`conf_dir` only (a user's config dir may hold an option of the same
+    name, but it does not change what the problem accepts), sub-groups composed, the Hydra
+    defaults list left out; cached, and a fresh copy returned on each call.
+
+    Raises:
+        ConfigError: the project has no such group file.
+
+    Examples:
+        >>> group_declaration("solver", "mppi")["num_samples"]
+        200
+        >>> "defaults" in group_declaration("env", "nav")
+        False
+    """
+    import copy
+
+    key = (group, name)
+    if key not in _DECLARATIONS:
+        cfg = load_group(group, name, [conf_dir()])
+        _DECLARATIONS[key] = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
+    return copy.deepcopy(_DECLARATIONS[key])

@@ -17,6 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
+from torchrl_warmstart.config.paths import group_declaration
 from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.mppi import MPPISolver
@@ -32,14 +33,14 @@ from torchrl_warmstart.problems.vehicle.plant import bicycle_params, bicycle_rec
 
 __all__ = ["NavigationProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS", "nav_cost_weights"]
 
-ENV_KEYS = ("name", "map_dir", "train_maps", "test_maps", "wheelbase", "dt", "v_max",
-            "v_min", "noise_std", "steer_max", "throttle_max", "vehicle_radius", "n_beams",
-            "max_range", "fov", "random_start", "v0", "max_steps", "terminate_on_hit",
-            "reward")
-_REWARD_KEYS = ("progress", "goal_bonus")
-SOLVER_KEYS = ("name", "horizon", "num_samples", "iterations", "temperature",
-               "noise_sigma", "perturbation_cost", "weights", "v_ref", "device", "seed",
-               "reward_mode", "portfolio", "portfolio_guard", "fallback", "fallback_guard")
+#: the declaration of the ``env`` and ``solver`` groups: ``conf/env/nav.yaml`` and
+#: ``conf/solver/mppi.yaml``, every key and its default written once there; the allowed
+#: keys below and the values of keys a config built in Python leaves out are read from them
+_ENV_DECLARED = group_declaration("env", "nav")
+_SOLVER_DECLARED = group_declaration("solver", "mppi")
+ENV_KEYS = tuple(_ENV_DECLARED)
+_REWARD_KEYS = tuple(_ENV_DECLARED["reward"])
+SOLVER_KEYS = tuple(_SOLVER_DECLARED)
 #: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
 EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
 _WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
@@ -161,7 +162,8 @@ class NavigationProblem(Problem):
             s["num_samples"] = int(budget)
         check_keys(s, SOLVER_KEYS, "solver")
         e = self.env_cfg
-        sigma = s.get("noise_sigma", (0.3, 1.5))
+        d = {**_SOLVER_DECLARED, **s}  # a key left out: its declared default
+        sigma = d["noise_sigma"]
         if sigma is None or len(sigma) != 2:
             raise ConfigError(f"solver.noise_sigma={sigma!r} must be two stds [steer, throttle]")
         solver_seed = s.get("seed") if s.get("seed") is not None else seed
@@ -177,14 +179,12 @@ class NavigationProblem(Problem):
         fb_guard = s.get("fallback_guard")
         try:
             return with_portfolio(navigation_mppi(
-                horizon=int(s.get("horizon", 25)), num_samples=int(s.get("num_samples", 200)),
-                iterations=int(s.get("iterations", 1)),
-                temperature=float(s.get("temperature", 1.0)),
+                horizon=int(d["horizon"]), num_samples=int(d["num_samples"]),
+                iterations=int(d["iterations"]), temperature=float(d["temperature"]),
                 noise_sigma=(float(sigma[0]), float(sigma[1])),
                 steer_max=float(e["steer_max"]), throttle_max=float(e["throttle_max"]),
                 weights=nav_cost_weights(s, e), params=bicycle_params(e),
-                v_ref=float(s.get("v_ref", 8.0)),
-                perturbation_cost=bool(s.get("perturbation_cost", False)),
+                v_ref=float(d["v_ref"]), perturbation_cost=bool(d["perturbation_cost"]),
                 device=s.get("device"), seed=None if solver_seed is None else int(solver_seed),
                 fallback=fallback, fallback_guard=None if fb_guard is None else float(fb_guard)),
                 portfolio, guard)
@@ -213,20 +213,21 @@ class NavigationProblem(Problem):
         if solver is not None:
             weights, v_ref = solver.model.weights, solver.model.v_ref
         else:
-            weights, v_ref = nav_cost_weights(self.solver_cfg, e), float(self.solver_cfg.get("v_ref", 8.0))
-        reward = e.get("reward") or {}
+            weights = nav_cost_weights(self.solver_cfg, e)
+            v_ref = float({**_SOLVER_DECLARED, **self.solver_cfg}["v_ref"])
+        d = {**_ENV_DECLARED, **e}  # a key left out: its declared default
+        reward = {**_ENV_DECLARED["reward"], **(e.get("reward") or {})}
         max_steps = e.get("max_steps")
         try:
             return NavigationEnv(
                 list(scenes), params=bicycle_params(e), steer_max=float(e["steer_max"]),
-                throttle_max=float(e["throttle_max"]), n_beams=int(e.get("n_beams", 16)),
-                max_range=float(e.get("max_range", 15.0)),
+                throttle_max=float(e["throttle_max"]), n_beams=int(d["n_beams"]),
+                max_range=float(d["max_range"]),
                 fov=float(e.get("fov") if e.get("fov") is not None else 2 * math.pi),
                 cost_weights=weights, v_ref=float(v_ref),
-                progress_weight=float(reward.get("progress", 1.0)),
-                goal_bonus=float(reward.get("goal_bonus", 10.0)),
-                terminate_on_hit=bool(e.get("terminate_on_hit", False)),
-                random_start=bool(e.get("random_start", False)), v0=float(e.get("v0", 0.0)),
+                progress_weight=float(reward["progress"]), goal_bonus=float(reward["goal_bonus"]),
+                terminate_on_hit=bool(d["terminate_on_hit"]),
+                random_start=bool(d["random_start"]), v0=float(d["v0"]),
                 max_steps=None if max_steps is None else int(max_steps), seed=seed)
         except ValueError as err:
             raise ConfigError(f"env config: {err}") from err

@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
+from torchrl_warmstart.config.paths import group_declaration
 from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
@@ -28,11 +29,10 @@ from torchrl_warmstart.problems.vehicle.plant import bicycle_params, bicycle_rec
 
 __all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS"]
 
-ENV_KEYS = ("name", "track_dir", "train_tracks", "test_tracks", "wheelbase", "dt", "v_max",
-            "v_min", "noise_std", "steer_max", "throttle_max", "lookahead_points",
-            "lookahead_spacing", "random_start", "v0", "max_steps")
-SOLVER_KEYS = ("name", "backend", "horizon", "max_evals", "stop", "blocking", "rhobeg", "rhoend",
-               "v_ref", "speed_profile", "weights", "reward_mode", "portfolio", "portfolio_guard")
+#: the allowed ``env`` / ``solver`` keys: those of the groups' declarations,
+#: ``conf/env/f1tenth.yaml`` and ``conf/solver/cobyla.yaml`` (its ``stop`` sub-group included)
+ENV_KEYS = tuple(group_declaration("env", "f1tenth"))
+SOLVER_KEYS = tuple(group_declaration("solver", "cobyla"))
 EXPERT_KEYS = ("max_evals", "stop", "rhobeg", "gate_threshold")
 
 
