@@ -32,6 +32,7 @@ from typing import Any, Sequence
 import torch
 from omegaconf import OmegaConf
 
+from torchrl_warmstart.config.schema import CollectorConfig
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class
 
@@ -121,7 +122,10 @@ def finetune_diagnostics(run_dir: str | os.PathLike, sigma: float | None = None,
         raise ValueError(f"{path} holds an empty replay buffer")
     cfg = OmegaConf.load(run_dir / "config.yaml") if (run_dir / "config.yaml").is_file() else None
     if sigma is None:
-        sigma = 0.05 if cfg is None else float(cfg.collector.get("exploration_sigma_init", 0.05))
+        # the schema's default where the run's config.yaml does not say (written once there)
+        default = CollectorConfig.exploration_sigma_init
+        sigma = default if cfg is None else float(cfg.collector.get("exploration_sigma_init",
+                                                                    default))
     tracking = None
     if cfg is not None:
         tracking = get_problem_class(OmegaConf.select(cfg, "env.name", default=None)
