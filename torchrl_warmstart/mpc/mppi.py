@@ -17,9 +17,15 @@ scores them ``[K]``, ``quality`` is the problem's plan-quality measure. As in
 ``terminal_cost``). Each problem builds its own model.
 
 All ``K`` rollouts and their costs are evaluated at once (float32 by default, on CUDA
-when asked); the model decides how its rollout avoids a Python loop over the horizon.
-A solve allocates little: the perturbations and the batch of sampled plans live in
-buffers kept across solves (one batched rollout and cost per iteration).
+when asked), by the model's ``rollout_cost`` (``cost(rollout(...))`` unless the model
+fuses the two; ``rollout_assess`` likewise for the returned plan); the model decides how
+its rollout avoids a Python loop over the horizon. A solve allocates little: the
+perturbations, the batch of sampled plans, their offsets from the nominal sequence and
+the weights live in buffers kept across solves (one batched rollout and cost per
+iteration). On CPU the update's elementwise steps (perturb and clip, the softmax
+logits) run compiled on numpy views of those buffers, each operation rounded as the
+torch op rounds it; ``exp``, the sums and the weighted mean stay torch's, so a solve
+gives the same numbers, bit for bit, as the plain torch ops (the CUDA path).
 
 **Safe fallback** (``fallback="previous"``): the solver keeps its last solution and
 appends it, shifted by one step, as one extra row to the first iteration's batch, so it
@@ -40,9 +46,11 @@ the shifted previous plan (the previous start) is the plain solve.
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Callable, Sequence
 
+import numba
 import numpy as np
 import torch
 
@@ -50,6 +58,45 @@ from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDiv
                                           SolveStatus, SymmetricBounds)
 
 __all__ = ["MPPIModel", "FunctionalMPPIModel", "StepwiseMPPIModel", "MPPISolver", "resolve_device"]
+
+
+@numba.njit(cache=True)
+def _perturb(nominal, noise, low, high, samples, eps):
+    """``samples = clamp(nominal + noise, low, high)``, ``eps = samples - nominal`` (the
+    torch ops of :meth:`MPPISolver.iterate`, each rounded as torch rounds it)."""
+    k, h, m = noise.shape
+    for i in range(k):
+        for t in range(h):
+            for j in range(m):
+                v = nominal[t, j] + noise[i, t, j]
+                if v < low[j]:
+                    v = low[j]
+                if v > high[j]:
+                    v = high[j]
+                samples[i, t, j] = v
+                eps[i, t, j] = v - nominal[t, j]
+
+
+@numba.njit(cache=True)
+def _logits(costs, k, c, w):
+    """``nan_to_num_(costs, nan=inf, posinf=inf)`` in place, then ``w = (min(costs[:k]) -
+    costs[:k]) / temperature`` (the softmax weights before ``exp``); ``c`` is ``temperature,
+    lowest`` in the costs' dtype (``lowest``: where ``nan_to_num_`` puts ``-inf``)."""
+    inf = np.inf
+    temperature = c[0]
+    lowest = c[1]
+    for i in range(costs.shape[0]):
+        x = costs[i]
+        if x != x or x == inf:
+            costs[i] = inf
+        elif x == -inf:
+            costs[i] = lowest
+    mn = costs[0]
+    for i in range(1, k):
+        if costs[i] < mn:
+            mn = costs[i]
+    for i in range(k):
+        w[i] = (mn - costs[i]) / temperature
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
@@ -139,6 +186,16 @@ class MPPIModel:
         """``(cost, quality, cost_terms)`` of a plan; ``cost_terms`` (named parts of the
         cost, reported in ``SolveResult.info``) may be empty. Override to share work."""
         return (self.cost(context, states, controls), self.quality(context, states, controls), {})
+
+    def rollout_cost(self, context: Any, controls: torch.Tensor) -> torch.Tensor:
+        """Costs ``[...]`` of ``controls[..., H, m]``: ``cost(rollout(controls))``, the solver's
+        batched evaluation. Override to fuse the two (the same numbers)."""
+        return self.cost(context, self.rollout(context, controls), controls)
+
+    def rollout_assess(self, context: Any, controls: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """:meth:`assess` of the rollout of ``controls``. Override to fuse the two."""
+        return self.assess(context, self.rollout(context, controls), controls)
 
     def describe(self, context: Any) -> dict:
         """Extra ``SolveResult.info`` entries about the prepared context (default: none)."""
@@ -369,6 +426,7 @@ class MPPISolver(SymmetricBounds):
         self.temperature = float(temperature)
         self.perturbation_cost = bool(perturbation_cost)
         self.device = resolve_device(device)
+        self._device_name = str(self.device)
         self.dtype = dtype
         kw = dict(device=self.device, dtype=dtype)
         self._u_max = torch.as_tensor(self.u_scale, **kw)
@@ -379,6 +437,21 @@ class MPPISolver(SymmetricBounds):
         # (the K samples, then the shifted previous plan when there is a fallback)
         self._noise = torch.empty(self.num_samples, self.horizon, m, **kw)
         self._batch = torch.empty(self.num_samples + 1, self.horizon, m, **kw)
+        self._eps = torch.empty(self.num_samples, self.horizon, m, **kw)
+        self._w = torch.empty(self.num_samples, **kw)
+        self._guess64 = torch.empty(self.horizon * m, dtype=torch.float64)
+        self._guess64_np = self._guess64.numpy()  # the sanitizer writes the guess here
+        self._unit_scale = np.ones(m)
+        # on CPU the update's elementwise ops run compiled, on numpy views of the buffers
+        self._compiled = self.device.type == "cpu" and dtype in (torch.float32, torch.float64)
+        self._guess = self._guess64.view(self.horizon, m)
+        self._samples = self._batch[: self.num_samples]
+        self._eps_flat = self._eps.view(self.num_samples, -1)
+        if self._compiled:
+            self._views = (self._noise.numpy(), self._batch.numpy(), self._eps.numpy(),
+                           self._w.numpy(), self._neg_u_max.numpy(), self._u_max.numpy(),
+                           np.array([self.temperature, torch.finfo(dtype).min],
+                                    dtype=self._w.numpy().dtype))
         self._previous: torch.Tensor | None = None
         #: with a fallback: how many solves returned the plan from the guess / the previous plan
         self.start_counts = {"guess": 0, "previous": 0}
@@ -422,7 +495,7 @@ class MPPISolver(SymmetricBounds):
 
     def evaluate(self, context: Any, controls: torch.Tensor) -> torch.Tensor:
         """Costs ``[...]`` of control sequences ``[..., H, m]`` from a prepared context."""
-        return self.model.cost(context, self.model.rollout(context, controls), controls)
+        return self.model.rollout_cost(context, controls)
 
     def iterate(self, context: Any, nominal: torch.Tensor, noise: torch.Tensor,
                 extra: torch.Tensor | None = None
@@ -439,6 +512,10 @@ class MPPISolver(SymmetricBounds):
         """
         k = noise.shape[0]
         e = 0 if extra is None else extra.shape[0]
+        if self._compiled and noise is self._noise and (e == 0 or e == 1) \
+                and nominal.dtype == self.dtype and nominal.device.type == "cpu" \
+                and not nominal.requires_grad:
+            return self._iterate_compiled(context, nominal, extra)
         if noise.shape[1:] == self._batch.shape[1:] and k + e <= self._batch.shape[0]:
             batch = self._batch[: k + e]  # a view of the kept buffer: no allocation
         else:
@@ -457,6 +534,38 @@ class MPPISolver(SymmetricBounds):
         w = torch.exp_((sample_costs.min() - sample_costs).div_(self.temperature))
         w.div_(w.sum())
         new = nominal + (w @ eps.view(k, -1)).view_as(nominal)
+        return new, costs, samples
+
+    def _iterate_compiled(self, context: Any, nominal: torch.Tensor,
+                          extra: torch.Tensor | None
+                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`iterate` on the solver's own noise buffer, its elementwise ops compiled
+        (the same numbers as the torch ops, bit for bit; ``exp``, the sums and the matrix
+        product stay torch's)."""
+        noise_np, batch_np, eps_np, w_np, low_np, high_np, c = self._views
+        k = self.num_samples
+        samples = self._samples
+        eps = self._eps
+        _perturb(nominal.numpy(), noise_np, low_np, high_np, batch_np, eps_np)
+        if extra is None:
+            batch = samples
+        else:
+            batch = self._batch
+            batch[k:] = extra
+        costs = self.evaluate(context, batch)
+        if self.perturbation_cost:
+            costs[:k].add_(self.temperature * (nominal * eps * self._sigma_inv2).sum((-2, -1)))
+        if costs.dtype != self.dtype or costs.device.type != "cpu" or costs.dim() != 1 \
+                or costs.requires_grad:  # a model's cost of another dtype: the torch ops
+            costs = torch.nan_to_num_(costs, nan=float("inf"), posinf=float("inf"))
+            sample_costs = costs[:k]
+            w = torch.exp_((sample_costs.min() - sample_costs).div_(self.temperature))
+        else:
+            w = self._w
+            _logits(costs.numpy(), k, c, w_np)
+            torch.exp_(w)
+        w.div_(w.sum())
+        new = nominal + (w @ self._eps_flat).view_as(nominal)
         return new, costs, samples
 
     def _split_iterate(self, context: Any, guess: torch.Tensor, previous: torch.Tensor,
@@ -497,7 +606,7 @@ class MPPISolver(SymmetricBounds):
         """
         u = self._plans(plans)
         ctx = self.prepare(query)
-        cost, quality, _ = self.model.assess(ctx, self.model.rollout(ctx, u), u)
+        cost, quality, _ = self.model.rollout_assess(ctx, u)
         out = torch.stack([cost, quality]).cpu().numpy().astype(np.float64)
         return out[0], out[1]
 
@@ -529,9 +638,9 @@ class MPPISolver(SymmetricBounds):
                 trajectory's cost is non-finite.
         """
         t0 = time.perf_counter()
-        guess = self.sanitizer(initial_guess)
+        self.sanitizer.normalized(initial_guess, self._unit_scale, self._guess64_np)
         ctx = self.prepare(query)
-        nominal = torch.as_tensor(guess, device=self.device, dtype=self.dtype)
+        nominal = self._guess.to(self.device, self.dtype, copy=True)
         extra = None
         shifted = None
         if self.fallback is not None and self._previous is not None:
@@ -549,15 +658,15 @@ class MPPISolver(SymmetricBounds):
                 nominal, costs, split_mass = self._split_iterate(ctx, nominal, shifted, noise)
             else:
                 nominal, costs, _ = self.iterate(ctx, nominal, noise, extra if i == 0 else None)
-            low = costs[: self.num_samples].min()
+            low = (costs if costs.shape[0] == self.num_samples else costs[: self.num_samples]).min()
             best_sample = low if best_sample is None else torch.minimum(best_sample, low)
         nominal = torch.clamp(nominal, self._neg_u_max, self._u_max)
-        cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal), nominal)
+        cost, quality, terms = self.model.rollout_assess(ctx, nominal)
         parts = [cost, quality, best_sample, *terms.values()]
         if extra is not None:
             parts.append(costs[self.num_samples])  # the shifted previous plan's cost
         parts_np = torch.stack(parts).cpu().numpy().astype(np.float64)  # one device sync
-        if not np.isfinite(parts_np[2]):
+        if not math.isfinite(parts_np[2]):
             raise SolverDivergedError(
                 f"every MPPI sample from the {type(query).__name__} had a non-finite cost; the "
                 "state is invalid or the model diverged (check for NaN in the state)")
@@ -571,22 +680,22 @@ class MPPISolver(SymmetricBounds):
             if not guarded and fb_cost < parts_np[0]:  # the previous plan is cheaper: keep it
                 start = "previous"
                 nominal = extra[0]
-                cost, quality, terms = self.model.assess(ctx, self.model.rollout(ctx, nominal),
-                                                         nominal)
+                cost, quality, terms = self.model.rollout_assess(ctx, nominal)
                 parts_np[0:2] = torch.stack([cost, quality]).cpu().numpy()
                 if terms:
                     parts_np[3:3 + len(terms)] = torch.stack(list(terms.values())).cpu().numpy()
         if self.fallback is not None:
             self._previous = nominal
             self.start_counts[start] += 1
-        solution = np.clip(nominal.cpu().numpy().astype(np.float64), -self.u_scale, self.u_scale)
+        solution = nominal.cpu().numpy().astype(np.float64)
+        np.minimum(np.maximum(solution, -self.u_scale, out=solution), self.u_scale, out=solution)
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         elapsed = time.perf_counter() - t0
-        status = SolveStatus.MAX_EVALS if np.isfinite(parts_np[0]) else SolveStatus.FAILED
+        status = SolveStatus.MAX_EVALS if math.isfinite(parts_np[0]) else SolveStatus.FAILED
         info = {"cost_terms": dict(zip(terms, parts_np[3:3 + len(terms)].tolist())),
                 "best_sample_cost": float(parts_np[2]), **self.model.describe(ctx),
-                "device": str(self.device)}
+                "device": self._device_name}
         if self.fallback is not None:
             info["start"] = start
             if extra is not None:

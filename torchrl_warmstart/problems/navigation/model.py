@@ -8,9 +8,17 @@ control sequences are rolled through :func:`fast_bicycle_rollout` and scored by
 :func:`~torchrl_warmstart.problems.navigation.cost.navigation_cost`. The plan quality is the
 unweighted obstacle + border cost summed over the horizon (0 for a plan that keeps the
 vehicle disc beyond every margin, at least ``weights.collision`` per step in contact).
+
+On CPU the solver's evaluations (:meth:`NavigationMPPIModel.rollout_cost`, ``rollout_assess``)
+are fused: three compiled kernels (:mod:`~torchrl_warmstart.problems.navigation.kernels`) on
+buffers kept by the model, and the few torch ops they cannot reproduce (``tan``, ``cos``,
+``sin``, ``sqrt``, the goal norm, the sums); the numbers are those of ``rollout`` and
+``cost``/``assess``, bit for bit. Elsewhere (CUDA, autograd, another dtype, a subclass
+with its own ``rollout``/``cost``/``assess``) the torch ops run.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -18,8 +26,10 @@ import torch
 
 from torchrl_warmstart.mpc.mppi import MPPIModel, MPPISolver
 from torchrl_warmstart.mpc.solver import SolverDivergedError
-from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, local_map, navigation_cost,
-                                                        navigation_cost_terms, prepare_map)
+from torchrl_warmstart.problems.navigation import kernels
+from torchrl_warmstart.problems.navigation.cost import (NavCostWeights, _kernel_constants,
+                                                        _kernel_geometry, cost_term_stack,
+                                                        local_map, navigation_cost, prepare_map)
 from torchrl_warmstart.problems.navigation.query import NavigationQuery
 from torchrl_warmstart.problems.vehicle.dynamics import BicycleParams
 
@@ -37,9 +47,12 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
 
     The same model as :func:`~torchrl_warmstart.problems.vehicle.dynamics.bicycle_rollout_torch`
     (equal up to float round-off), with the position and yaw updates as cumulative sums: only
-    the clamped speed is stepped in a Python loop, and on CPU only when a speed would
+    the clamped speed is stepped sequentially, and on CPU only when a speed would
     leave ``[v_min, v_max]`` (a scan would change the plans' last bits, and with them the
-    closed loop). ``state`` is ``[4]`` or has the batch dims of ``controls``.
+    closed loop). ``state`` is ``[4]`` or has the batch dims of ``controls``. On CPU without
+    autograd the chain runs as two compiled kernels around torch's ``tan``/``cos``/``sin``
+    (:func:`~torchrl_warmstart.problems.navigation.kernels.bicycle_speed_yaw`: no Python loop
+    over the horizon), the same numbers bit for bit.
 
     Examples:
         >>> from torchrl_warmstart.problems.vehicle.dynamics import bicycle_rollout_torch
@@ -48,6 +61,8 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
         >>> torch.allclose(fast_bicycle_rollout(s0, u), bicycle_rollout_torch(s0, u), atol=1e-4)
         True
     """
+    if _compiled_rollout(state, controls):
+        return _rollout_compiled(state, controls, params)
     dt = params.dt
     steer = controls[..., 0]
     dv = controls[..., 1] * dt
@@ -71,6 +86,87 @@ def fast_bicycle_rollout(state: torch.Tensor, controls: torch.Tensor,
     x = torch.cumsum(step * torch.cos(yaw_prev), -1).add_(x0)
     y = torch.cumsum(step * torch.sin(yaw_prev), -1).add_(y0)
     return torch.stack([x, y, yaw, v], -1)
+
+
+def _compiled_rollout(state: torch.Tensor, controls: torch.Tensor) -> bool:
+    """Whether the compiled rollout (CPU, one dtype, no autograd) may roll these controls out."""
+    return (controls.dim() >= 2 and controls.shape[-1] >= 2 and controls.shape[-2] > 0
+            and controls.numel() > 0 and state.shape[-1] == 4
+            and (state.dim() == 1 or state.shape[:-1] == controls.shape[:-2])
+            and kernels.cpu_exact(controls, state))
+
+
+#: the rollout kernels' constants per (params, dtype)
+_ROLLOUT_CONSTANTS: dict[tuple, np.ndarray] = {}
+
+
+def _rollout_constants(params: BicycleParams, dtype: torch.dtype) -> np.ndarray:
+    """``dt, v_min, v_max, dt / wheelbase`` in ``dtype`` (rounded as torch rounds a scalar)."""
+    key = (params, dtype)
+    c = _ROLLOUT_CONSTANTS.get(key)
+    if c is None:
+        c = _ROLLOUT_CONSTANTS[key] = np.asarray(
+            [params.dt, params.v_min, params.v_max, params.dt / params.wheelbase],
+            dtype=kernels.NUMPY_DTYPES[dtype])
+    return c
+
+
+def _rollout_compiled(state: torch.Tensor, controls: torch.Tensor,
+                      params: BicycleParams) -> torch.Tensor:
+    """:func:`fast_bicycle_rollout` by the compiled twins of its ops (the same numbers, bit
+    for bit): the speed, its clamp and the yaw in one kernel, ``tan``/``cos``/``sin`` by torch,
+    the positions in a second kernel."""
+    c = _rollout_constants(params, controls.dtype)
+    h = controls.shape[-2]
+    u = controls.reshape(-1, h, controls.shape[-1])
+    n = u.shape[0]
+    s0 = state.reshape(-1, 4).numpy()
+    states = torch.empty(controls.shape[:-1] + (4,), dtype=controls.dtype)
+    out = states.view(n, h, 4).numpy()
+    tan = torch.tan(controls[..., 0]).reshape(n, h)
+    v_prev = torch.empty(n, h, dtype=controls.dtype)
+    yaw_prev = torch.empty(n, h, dtype=controls.dtype)
+    kernels.bicycle_speed_yaw(u.numpy(), tan.numpy(), s0, c, out, v_prev.numpy(), yaw_prev.numpy())
+    kernels.bicycle_positions(v_prev.numpy(), torch.cos(yaw_prev).numpy(),
+                              torch.sin(yaw_prev).numpy(), s0, c, out)
+    return states
+
+
+class _Workspace:
+    """The buffers of the fused rollout and cost of plans ``[*batch, h, m]`` (CPU), kept
+    across solves with their flat numpy views (nothing here leaves the model: the costs are
+    fresh tensors)."""
+
+    def __init__(self, batch: tuple, h: int, g: int, dtype: torch.dtype) -> None:
+        n = int(np.prod(batch, dtype=np.int64))
+        self.n, self.h, self.g, self.dtype = n, h, g, dtype
+        self.states = torch.empty(n, h, 4, dtype=dtype)
+        self.tan = torch.empty(batch + (h,), dtype=dtype)  # tan of the steering
+        self.v_prev = torch.empty(n, h, dtype=dtype)  # the speed before each step
+        self.yaw_prev = torch.empty(n, h, dtype=dtype)  # the yaw before each step
+        self.cos = torch.empty(n, h, dtype=dtype)
+        self.sin = torch.empty(n, h, dtype=dtype)
+        self.goal_offset = torch.empty(n, g, 2, dtype=dtype)
+        self.gd = torch.empty(n, g, dtype=dtype)  # the goal-centre distances
+        self.running = torch.empty(batch + (h,), dtype=dtype)
+        self.goal = torch.empty(batch + (g,), dtype=dtype)
+        self.terms = torch.empty((len(COST_TERMS),) + batch + (h,), dtype=dtype)
+        for name in ("states", "v_prev", "yaw_prev", "cos", "sin", "goal_offset", "gd"):
+            setattr(self, name + "_np", getattr(self, name).numpy())
+        self.tan_np = self.tan.view(n, h).numpy()
+        self.running_np = self.running.view(n, h).numpy()
+        self.goal_np = self.goal.view(n, g).numpy()
+        self.terms_np = self.terms.view(len(COST_TERMS), n, h).numpy()
+        self.m = -1
+        self.c = self.u = self.u_of = None
+
+    def set_obstacles(self, m: int) -> None:
+        """Sizes the distance buffers for ``m`` polygons (the road's distance is column 0)."""
+        if m != self.m:
+            self.m = m
+            self.d2 = torch.empty(self.n * self.h, 1 + m, dtype=self.dtype)
+            self.parity = torch.empty(self.n * self.h, m, dtype=torch.uint8)
+            self.d2_np, self.parity_np = self.d2.numpy(), self.parity.numpy()
 
 
 class NavigationContext(NamedTuple):
@@ -111,9 +207,17 @@ class NavigationMPPIModel(MPPIModel):
         self.params = params
         self.v_ref = float(v_ref)
         self._map_cache: tuple[int, torch.device, torch.dtype, dict] | None = None
-        self._weights_t: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
+        self._weights_t: dict[tuple[torch.device, torch.dtype, int], torch.Tensor] = {}
         #: full prepared maps of :meth:`assess_batch`, by (map, device, dtype)
         self._full_maps: dict[tuple[int, torch.device, torch.dtype], tuple[dict, dict]] = {}
+        #: the fused rollout and cost's buffers, by (plans' shape but the controls, dtype)
+        self._workspaces: dict[tuple, _Workspace] = {}
+        self._state_np: tuple | None = None
+        self._cost_c: tuple | None = None
+        cls = type(self)
+        self._fusable = (cls.rollout is NavigationMPPIModel.rollout
+                         and cls.cost is NavigationMPPIModel.cost
+                         and cls.assess is NavigationMPPIModel.assess)
 
     def _on_device(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
         cached = self._map_cache
@@ -131,7 +235,7 @@ class NavigationMPPIModel(MPPIModel):
         Raises:
             SolverDivergedError: if the state is not finite.
         """
-        if not np.all(np.isfinite(query.state)):
+        if not all(map(math.isfinite, query.state.tolist())):
             raise SolverDivergedError(
                 f"the vehicle state {query.state.tolist()} is non-finite; every plan from it "
                 "would have a non-finite cost (check the simulator / state estimate)")
@@ -144,6 +248,96 @@ class NavigationMPPIModel(MPPIModel):
     def rollout(self, context: NavigationContext, controls: torch.Tensor) -> torch.Tensor:
         return fast_bicycle_rollout(context.state, controls, self.params)
 
+    def rollout_cost(self, context: NavigationContext, controls: torch.Tensor) -> torch.Tensor:
+        """``cost(rollout(controls))`` in one pass on CPU (three compiled kernels and the few
+        torch ops they cannot reproduce: ``tan``, ``cos``, ``sin``, ``sqrt``, the goal norm
+        and the sums), the same numbers bit for bit; elsewhere the two calls."""
+        ws = self._fused(context, controls)
+        if ws is None:
+            return self.cost(context, self.rollout(context, controls), controls)
+        kernels.navigation_running(ws.u, ws.states_np, ws.d2_np, ws.parity_np, ws.gd_np, ws.c,
+                                   ws.running_np, ws.goal_np)
+        running = ws.running.sum(-1)
+        w = self.weights
+        if ws.g > 0 and w.goal != 0:
+            running = running + w.goal * ws.goal.sum(-1)
+        return running
+
+    def rollout_assess(self, context: NavigationContext, controls: torch.Tensor
+                       ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """``assess(rollout(controls))`` in one pass on CPU (see :meth:`rollout_cost`)."""
+        ws = self._fused(context, controls)
+        if ws is None:
+            return self.assess(context, self.rollout(context, controls), controls)
+        kernels.navigation_terms(ws.u, ws.states_np, ws.d2_np, ws.parity_np, ws.gd_np, ws.c,
+                                 ws.terms_np)
+        return self._weigh(ws.terms.sum(-1))
+
+    def _fused(self, context: NavigationContext, controls: torch.Tensor) -> _Workspace | None:
+        """Rolls ``controls`` out into a workspace and computes the distances the cost needs
+        (its first two kernels and torch's ``tan``/``cos``/``sin``/``sqrt``/norm); ``None``
+        where the fused path does not apply (not CPU, autograd, another dtype, a subclass
+        with its own rollout or cost, a map without the precomputed fields)."""
+        state, local = context
+        if not self._fusable or controls.dim() < 2 or controls.shape[-1] < 2 \
+                or controls.device.type != "cpu" or controls.dtype not in kernels.NUMPY_DTYPES \
+                or controls.numel() == 0 or controls.requires_grad \
+                or not (state.dim() == 1 or state.shape[:-1] == controls.shape[:-2]):
+            return None
+        s0 = self._state_array(state, controls.dtype)
+        geo = None if s0 is None else _kernel_geometry(local, controls)
+        if geo is None:
+            return None
+        key = (controls.shape[:-1], controls.dtype)
+        ws = self._workspaces.get(key)
+        if ws is None:
+            if len(self._workspaces) >= 8:
+                self._workspaces.clear()
+            h = controls.shape[-2]
+            ws = self._workspaces[key] = _Workspace(controls.shape[:-2], h,
+                                                    min(self.weights.goal_steps, h),
+                                                    controls.dtype)
+        n, h = ws.n, ws.h
+        ws.set_obstacles(geo.polygons)
+        ws.c = self._cost_constants(local, controls)
+        c = _rollout_constants(self.params, controls.dtype)
+        if ws.u_of is not controls:  # the solver passes its one sample buffer each time
+            ws.u = controls.numpy() if controls.dim() == 3 else controls.reshape(n, h, -1).numpy()
+            ws.u_of = controls
+        torch.tan(controls[..., 0], out=ws.tan)
+        kernels.bicycle_speed_yaw(ws.u, ws.tan_np, s0, c, ws.states_np, ws.v_prev_np,
+                                  ws.yaw_prev_np)
+        torch.cos(ws.yaw_prev, out=ws.cos)
+        torch.sin(ws.yaw_prev, out=ws.sin)
+        kernels.positions_distances(ws.v_prev_np, ws.cos_np, ws.sin_np, s0, c, ws.states_np,
+                                    *geo.distances, geo.goal_center, ws.d2_np, ws.parity_np,
+                                    ws.goal_offset_np)
+        ws.d2.sqrt_()
+        torch.linalg.vector_norm(ws.goal_offset, dim=-1, out=ws.gd)
+        return ws
+
+    def _state_array(self, state: torch.Tensor, dtype: torch.dtype) -> np.ndarray | None:
+        """``state`` as a numpy ``[1 or B, 4]`` view for the kernels (``None`` where they
+        cannot take it); the last one is kept (a solve's evaluations share it)."""
+        cached = self._state_np
+        if cached is not None and cached[0] is state and cached[1] == dtype:
+            return cached[2]
+        ok = state.shape[-1] == 4 and kernels.cpu_exact(state) and state.dtype == dtype
+        arr = state.reshape(-1, 4).numpy() if ok else None
+        self._state_np = (state, dtype, arr)
+        return arr
+
+    def _cost_constants(self, local: dict, like: torch.Tensor) -> np.ndarray:
+        """:func:`~torchrl_warmstart.problems.navigation.cost._kernel_constants` of the map,
+        kept for the map's scalars (a crop shares them with its map)."""
+        hw, gr = local["half_width"], local["goal_radius"]
+        cached = self._cost_c
+        if cached is not None and cached[0] is hw and cached[1] is gr and cached[2] == like.dtype:
+            return cached[3]
+        c = _kernel_constants(local, self.weights, self.v_ref, like)
+        self._cost_c = (hw, gr, like.dtype, c)
+        return c
+
     def cost(self, context: NavigationContext, states: torch.Tensor,
              controls: torch.Tensor) -> torch.Tensor:
         return navigation_cost(states, controls, context.local, self.weights, self.v_ref)
@@ -155,21 +349,26 @@ class NavigationMPPIModel(MPPIModel):
     def assess(self, context: NavigationContext, states: torch.Tensor, controls: torch.Tensor
                ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         """Cost, quality and the weighted cost terms of ``states`` / ``controls``, in one pass."""
-        t = navigation_cost_terms(states, controls, context.local, self.weights, self.v_ref)
-        sums = torch.stack([t[k] for k in COST_TERMS]).sum(-1)  # [6, ...]: one reduction
-        w = self._term_weights(sums)
-        weighted = sums * w.view((len(COST_TERMS),) + (1,) * (sums.dim() - 1))
+        sums = cost_term_stack(states, controls, context.local, self.weights,
+                               self.v_ref).sum(-1)  # [6, ...]: one reduction
+        return self._weigh(sums)
+
+    def _weigh(self, sums: torch.Tensor
+               ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """``(cost, quality, weighted terms)`` from the terms' horizon sums ``[6, ...]``."""
+        weighted = sums * self._term_weights(sums)
         cost = weighted.sum(0)
         return cost, sums[_OBSTACLE] + sums[_BORDER], dict(zip(COST_TERMS, weighted.unbind(0)))
 
     def _term_weights(self, like: torch.Tensor) -> torch.Tensor:
-        """The weights of :data:`COST_TERMS` as a tensor on ``like``'s device and dtype (cached)."""
-        key = (like.device, like.dtype)
+        """The weights of :data:`COST_TERMS` as a tensor on ``like``'s device and dtype, shaped
+        to broadcast over ``like[6, ...]`` (cached)."""
+        key = (like.device, like.dtype, like.dim())
         w = self._weights_t.get(key)
         if w is None:
             w = self._weights_t[key] = torch.tensor(
                 [float(getattr(self.weights, k)) for k in COST_TERMS], device=like.device,
-                dtype=like.dtype)
+                dtype=like.dtype).view((len(COST_TERMS),) + (1,) * (like.dim() - 1))
         return w
 
     def full_map(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:

@@ -23,6 +23,10 @@ __all__ = [
     "polygon_sdf",
     "edge_table",
     "min_polygon_sdf",
+    "polygon_fields",
+    "min_sdf_from_fields",
+    "segment_fields",
+    "road_distance_from_fields",
     "road_offset",
     "road_distance",
     "road_borders",
@@ -59,12 +63,12 @@ def _sqrt(x: torch.Tensor) -> torch.Tensor:
     return x.sqrt() if x.requires_grad else x.sqrt_()
 
 
-def _sdf_core(points: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
-    """Signed distance to the closed edge set(s) ``e[..., E, 8]`` (reduced over ``E``)."""
+def _sdf_parts(points: torch.Tensor, e: torch.Tensor):
+    """Distance to the nearest edge of each edge set ``e[..., E, 8]`` and the crossing test's
+    operands ``(dist, wy, dy, cross)`` (``cross < 0``: the crossing is right of the point)."""
     ax, ay, dx, dy, dxn, dyn, ady, dxs = e.unbind(-1)
     extra = e.dim() - 2  # polygon dims between the point dims and the edge dim
-    px = points[..., 0].reshape(points.shape[:-1] + (1,) * (extra + 1))
-    py = points[..., 1].reshape(points.shape[:-1] + (1,) * (extra + 1))
+    px, py = points.reshape(points.shape[:-1] + (1,) * (extra + 1) + (2,)).unbind(-1)
     wx = px - ax
     wy = py - ay
     t = torch.addcmul(wx * dxn, wy, dyn).clamp_(0.0, 1.0)  # projection onto each edge
@@ -74,10 +78,46 @@ def _sdf_core(points: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
     # crossing number of a ray towards +x: an edge crosses the horizontal line through p
     # when exactly one endpoint is above it (a above: wy < 0; b above: wy < dy); the
     # crossing is right of p when ((p - a) x d) sign(dy) < 0
+    cross = torch.addcmul(wx * ady, wy, dxs, value=-1.0)
+    return dist, wy, dy, cross
+
+
+def _sdf_core(points: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+    """Signed distance to the closed edge set(s) ``e[..., E, 8]`` (reduced over ``E``)."""
+    dist, wy, dy, cross = _sdf_parts(points, e)
     straddles = (wy < 0) ^ (wy < dy)
-    right = torch.addcmul(wx * ady, wy, dxs, value=-1.0) < 0
-    inside = (straddles & right).sum(-1, dtype=torch.int32) & 1
+    inside = (straddles & (cross < 0)).sum(-1, dtype=torch.int32) & 1
     return torch.where(inside.bool(), -dist, dist)
+
+
+def polygon_fields(obstacles: torch.Tensor) -> torch.Tensor:
+    """Per-edge constants ``[M, Vmax, 8]`` of padded polygons, for :func:`min_sdf_from_fields`.
+
+    What :func:`polygon_sdf` computes from ``obstacles`` on every call: compute it once
+    per map (in the points' dtype) and the distances are the same, bit for bit.
+    """
+    a, d = polygon_edges(obstacles)
+    return _edge_fields(a, d)
+
+
+def min_sdf_from_fields(points: torch.Tensor, fields: torch.Tensor) -> torch.Tensor:
+    """Signed distance to the nearest polygon, from precomputed edge constants: ``[...]``.
+
+    ``fields`` is :func:`polygon_fields` ``[M, Vmax, 8]`` (then this is
+    ``polygon_sdf(points, obstacles).amin(-1)``, ``M >= 1``) or an :func:`edge_table`
+    ``[E, 8]`` of pairwise disjoint polygons (then :func:`min_polygon_sdf`), equal bit
+    for bit.
+
+    Examples:
+        >>> sq = torch.tensor([[[0., 0.], [2., 0.], [2., 2.], [0., 2.]]])
+        >>> pts = torch.tensor([[1., 1.], [4., 1.]])
+        >>> torch.equal(min_sdf_from_fields(pts, polygon_fields(sq)), polygon_sdf(pts, sq).amin(-1))
+        True
+    """
+    if fields.dim() == 2 and fields.shape[0] == 0:
+        return torch.full(points.shape[:-1], math.inf, dtype=points.dtype, device=points.device)
+    sdf = _sdf_core(points, fields)
+    return sdf.amin(-1) if fields.dim() == 3 else sdf
 
 
 def polygon_sdf(points: torch.Tensor, obstacles: torch.Tensor,
@@ -152,19 +192,28 @@ def _segment_clamps(n_seg: int, extend_ends: tuple[bool, bool], like: torch.Tens
     return lo, hi
 
 
-def _segment_projection(points: torch.Tensor, centerline: torch.Tensor,
-                        extend_ends: tuple[bool, bool]):
-    cl = centerline.to(points.dtype)
-    a = cl[:-1]
-    d = cl[1:] - a
+def segment_fields(centerline: torch.Tensor) -> torch.Tensor:
+    """Per-segment constants ``[6, N - 1]`` of a centerline: ``ax, ay, dx, dy, dx/|d|^2,
+    dy/|d|^2`` (segment starts, vectors, scaled vectors), as :func:`road_distance` computes
+    them on every call; computed once per map, the distances are the same, bit for bit."""
+    a = centerline[:-1]
+    d = centerline[1:] - a
     ax, ay, dx, dy = a[:, 0], a[:, 1], d[:, 0], d[:, 1]
     inv_len2 = 1.0 / (dx * dx + dy * dy).clamp_min(_EPS)
-    px = points[..., 0, None]
-    py = points[..., 1, None]
+    return torch.stack([ax, ay, dx, dy, dx * inv_len2, dy * inv_len2])
+
+
+def _segment_projection(points: torch.Tensor, centerline: torch.Tensor | None,
+                        extend_ends: tuple[bool, bool], fields: torch.Tensor | None = None,
+                        clamps: tuple | None = None):
+    if fields is None:
+        fields = segment_fields(centerline.to(points.dtype))
+    ax, ay, dx, dy, dxn, dyn = fields.unbind(0)
+    px, py = points.unsqueeze(-2).unbind(-1)  # [..., 1] each
     wx = px - ax  # [..., S]
     wy = py - ay
-    lo, hi = _segment_clamps(a.shape[0], extend_ends, cl)
-    t = torch.addcmul(wx * (dx * inv_len2), wy, dy * inv_len2)
+    lo, hi = _segment_clamps(ax.shape[0], extend_ends, fields) if clamps is None else clamps
+    t = torch.addcmul(wx * dxn, wy, dyn)
     t = t.clamp_(lo, hi) if isinstance(lo, float) else torch.clamp(t, lo, hi)
     ex = torch.addcmul(wx, t, dx, value=-1.0)
     ey = torch.addcmul(wy, t, dy, value=-1.0)
@@ -182,6 +231,14 @@ def road_distance(points: torch.Tensor, centerline: torch.Tensor,
         [1.5]
     """
     return _sqrt(_segment_projection(points, centerline, extend_ends)[-1].amin(-1))
+
+
+def road_distance_from_fields(points: torch.Tensor, fields: torch.Tensor,
+                              clamps: tuple) -> torch.Tensor:
+    """:func:`road_distance` from precomputed :func:`segment_fields` and the projection's
+    per-segment ``clamps`` (``(lo, hi)``: floats ``0, 1`` or tensors with ``-inf``/``inf``
+    at an extended end), equal bit for bit."""
+    return _sqrt(_segment_projection(points, None, (False, False), fields, clamps)[-1].amin(-1))
 
 
 def road_offset(points: torch.Tensor, centerline: torch.Tensor,
