@@ -4,7 +4,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
+import torchrl_warmstart  # noqa: F401  (first: it pins numpy's vector dispatch, see infra.simd)
+
+import numpy as np  # noqa: E402
 import pytest
 import torch
 

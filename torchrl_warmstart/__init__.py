@@ -26,6 +26,10 @@ from __future__ import annotations
 
 import importlib
 
+from torchrl_warmstart.infra.simd import pin_numpy_simd
+
+pin_numpy_simd()  # before numpy is imported: the same counts on AVX2 and AVX-512 CPUs
+
 __version__ = "0.1.0"
 
 #: public name -> the module that defines it (imported on first attribute access)

@@ -45,11 +45,13 @@ def cpu_signature() -> dict[str, Any]:
     Closed-loop counts (evaluations, laps) are bit-for-bit reproducible on one machine, but
     compiled kernels (numba, BLAS) round differently on CPUs with other instruction sets,
     and a closed loop of thousands of steps amplifies one ulp into a different count: a
-    result compares exactly only with one from the same signature.
+    result compares exactly only with one from the same signature. ``numpy_simd`` is the
+    dispatch numpy used (pinned at X86_V3 on x86-64 by :mod:`~torchrl_warmstart.infra.simd`,
+    so AVX-512 and AVX2 machines give the same counts).
 
     Examples:
         >>> sorted(cpu_signature())
-        ['cpu_features', 'cpu_model']
+        ['cpu_features', 'cpu_model', 'numpy_simd']
     """
     model = platform.processor() or platform.machine()
     try:
@@ -64,8 +66,11 @@ def cpu_signature() -> dict[str, Any]:
         from numpy._core._multiarray_umath import __cpu_features__ as feats
     except ImportError:  # pragma: no cover - older numpy
         feats = {}
+    from torchrl_warmstart.infra.simd import numpy_simd
+
     wanted = ("AVX2", "FMA3", "AVX512F", "AVX512_SKX")
-    return {"cpu_model": model, "cpu_features": [f for f in wanted if feats.get(f)]}
+    return {"cpu_model": model, "cpu_features": [f for f in wanted if feats.get(f)],
+            "numpy_simd": numpy_simd()["dispatch"]}
 
 
 def run_metadata(cfg: Mapping[str, Any], seed: int | None = None) -> dict[str, Any]:

@@ -240,9 +240,9 @@ def card_evaluation(eval_dir: str | os.PathLike, command: str, note: str = "") -
         ...     "meta": {"time_utc": "2026-12-18T00:00:00+00:00", "machine": {}},
         ...     "aggregate": [{"scene": "IMS", "method": "learned", "cap": 100,
         ...                    "n_evals_mean": 20.123456, "seeds": 1}]}))
-        >>> e = card_evaluation(d, "evaluate tracks=[IMS]")
+        >>> e = card_evaluation(d, "evaluate scenes=[IMS]")
         >>> e["rule"], e["rows"]
-        ('converge', [{'track': 'IMS', 'method': 'learned', 'cap': 100, 'n_evals_mean': 20.1235}])
+        ('converge', [{'scene': 'IMS', 'method': 'learned', 'cap': 100, 'n_evals_mean': 20.1235}])
     """
     summary = json.loads((Path(eval_dir) / "summary.json").read_text())
     cfg, meta = summary.get("config") or {}, summary.get("meta") or {}

@@ -441,24 +441,42 @@ class MPPISolver(SymmetricBounds):
         self._eps = torch.empty(self.num_samples, self.horizon, m, **kw)
         self._w = torch.empty(self.num_samples, **kw)
         self._guess64 = torch.empty(self.horizon * m, dtype=torch.float64)
-        self._guess64_np = self._guess64.numpy()  # the sanitizer writes the guess here
         self._unit_scale = np.ones(m)
         # on CPU the update's elementwise ops run compiled, on numpy views of the buffers
         self._compiled = self.device.type == "cpu" and dtype in (torch.float32, torch.float64)
-        self._guess = self._guess64.view(self.horizon, m)
-        self._samples = self._batch[: self.num_samples]
-        self._eps_flat = self._eps.view(self.num_samples, -1)
-        if self._compiled:
-            self._views = (self._noise.numpy(), self._batch.numpy(), self._eps.numpy(),
-                           self._w.numpy(), self._neg_u_max.numpy(), self._u_max.numpy(),
-                           np.array([self.temperature, torch.finfo(dtype).min],
-                                    dtype=self._w.numpy().dtype))
+        self._make_views()
         self._previous: torch.Tensor | None = None
         #: with a fallback: how many solves returned the plan from the guess / the previous plan
         self.start_counts = {GUESS: 0, PREVIOUS: 0}
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
+
+    _VIEWS = ("_guess", "_samples", "_eps_flat", "_guess64_np", "_views")
+
+    def _make_views(self) -> None:
+        """The views of the kept buffers (torch views, and the numpy views the compiled
+        steps write through)."""
+        self._guess = self._guess64.view(self.horizon, -1)
+        self._samples = self._batch[: self.num_samples]
+        self._eps_flat = self._eps.view(self.num_samples, -1)
+        self._guess64_np = self._guess64.numpy()  # the sanitizer writes the guess here
+        self._views = None
+        if self._compiled:
+            self._views = (self._noise.numpy(), self._batch.numpy(), self._eps.numpy(),
+                           self._w.numpy(), self._neg_u_max.numpy(), self._u_max.numpy(),
+                           np.array([self.temperature, torch.finfo(self.dtype).min],
+                                    dtype=self._w.numpy().dtype))
+
+    def __getstate__(self) -> dict:
+        # pickled, a view (torch's or numpy's) becomes a copy: unpickled, it would no longer
+        # be the buffer the other ops read (a resumed run would solve from stale samples),
+        # so the views are rebuilt instead
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._make_views()
 
     def reset(self) -> None:
         """Forgets the last solution (the fallback's previous plan); call it per episode."""

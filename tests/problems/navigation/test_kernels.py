@@ -352,3 +352,31 @@ def _check_solves(nav_map, solver):
             "fallback_cost" in res.info)
         guess = np.clip(np.concatenate([res.solution[1:], res.solution[-1:]])
                         + rng.normal(0.0, [0.05, 0.3], (25, 2)), -solver.u_scale, solver.u_scale)
+
+
+@pytest.mark.parametrize("fallback", [None, "previous"])
+def test_a_pickled_solver_continues_as_the_original(fallback):
+    """A resumed fine-tuning run unpickles the env and its solver mid-episode. Pickling
+    turns a view (torch's or numpy's) into a copy, so the buffers the compiled steps write
+    and the ones the torch ops read must be views again afterwards. Otherwise the unpickled
+    solver silently solves from stale samples."""
+    import pickle
+
+    from torchrl_warmstart.mpc.mppi import MPPISolver
+
+    m = generate_map(0)
+    solver = MPPISolver(NavigationMPPIModel(), u_max=(0.6, 5.0), noise_sigma=(0.3, 1.5),
+                        num_samples=64, seed=0, fallback=fallback)
+    s0 = m.spawn_states(v0=5.0)[0]
+    queries = [NavigationQuery.from_map(m, s0 + np.array([0.1 * i, 0.02 * i, 0.0, 0.0]))
+               for i in range(7)]
+    guess = np.zeros((25, 2))
+    for q in queries[:3]:
+        guess = solver.solve(q, guess).solution
+    copy = pickle.loads(pickle.dumps(solver))
+    g1 = g2 = guess
+    for q in queries[3:]:
+        r1, r2 = solver.solve(q, g1), copy.solve(q, g2)
+        np.testing.assert_array_equal(r1.solution, r2.solution)
+        assert r1.cost == r2.cost and r1.n_evals == r2.n_evals
+        g1, g2 = r1.solution, r2.solution

@@ -444,13 +444,27 @@ class _CropArrays:
         self.s_diff = torch.empty(n_seg, 2, dtype=center.dtype)
         self.c_norm = torch.empty(m, dtype=center.dtype)
         self.s_norm = torch.empty(n_seg, dtype=center.dtype)
-        self.c_diff_np, self.s_diff_np = self.c_diff.numpy(), self.s_diff.numpy()
-        self.c_norm_np, self.s_norm_np = self.c_norm.numpy(), self.s_norm.numpy()
+        self._make_views()
         self.keep = np.empty(m, dtype=np.bool_)
         self.constants: dict[tuple, np.ndarray] = {}
         #: ``((kept obstacles, i0, i1), crop)`` of the last call: consecutive states of an
         #: episode mostly keep the same parts
         self.last: tuple | None = None
+
+    def _make_views(self) -> None:
+        """The numpy views of the scratch tensors (the compiled kernels write through them)."""
+        self.c_diff_np, self.s_diff_np = self.c_diff.numpy(), self.s_diff.numpy()
+        self.c_norm_np, self.s_norm_np = self.c_norm.numpy(), self.s_norm.numpy()
+
+    def __getstate__(self) -> dict:
+        # a pickled numpy view is a copy of its tensor: the views are rebuilt on unpickling
+        # (the map's constants stay as pickled: nothing writes them)
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("c_diff_np", "s_diff_np", "c_norm_np", "s_norm_np")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._make_views()
 
 
 def _compiled_crop(map_tensors: dict, p: torch.Tensor, reach: float,

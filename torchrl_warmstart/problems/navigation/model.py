@@ -219,6 +219,15 @@ class NavigationMPPIModel(MPPIModel):
                          and cls.cost is NavigationMPPIModel.cost
                          and cls.assess is NavigationMPPIModel.assess)
 
+    def __getstate__(self) -> dict:
+        # the workspaces and the kept state hold numpy views of tensors; a pickled view is a
+        # copy, which the kernels would then read instead of the tensor (a resumed run
+        # would drift): both are rebuilt on first use after unpickling
+        state = self.__dict__.copy()
+        state["_workspaces"] = {}
+        state["_state_np"] = None
+        return state
+
     def _on_device(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
         cached = self._map_cache
         if cached is not None and cached[0] is map_tensors and cached[1:3] == (device, dtype):
