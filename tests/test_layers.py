@@ -6,6 +6,8 @@ The figures (modules, arrows, cycles, climbing imports) print with
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -33,14 +35,63 @@ def test_problem_packages_do_not_import_each_other(report):
 
 
 def test_the_report_package_imports_no_domain():
-    """``report/`` reaches a problem only through the registry and the problem interface
-    (its report spec names the figure functions); no problem package is imported."""
-    allowed = {"torchrl_warmstart.problems", "torchrl_warmstart.problems.base",
+    """``report/`` reaches a problem only through the registry and the reporting half of the
+    problem interface (its report spec names the figure functions); no problem package, and
+    not the defining half, is imported."""
+    allowed = {"torchrl_warmstart.problems", "torchrl_warmstart.problems.reporting",
                "torchrl_warmstart.problems.registry"}
     bad = {m: sorted(d for d in deps if d.startswith("torchrl_warmstart.problems")
                      and d not in allowed)
            for m, deps in import_graph(PACKAGE).items() if m.startswith("torchrl_warmstart.report")}
     assert {m: d for m, d in bad.items() if d} == {}
+
+
+def _runtime_imports(path: Path) -> set[str]:
+    """The top-level names of what ``path`` imports at run time (an ``if TYPE_CHECKING:``
+    block, annotations only, is not)."""
+    tree = ast.parse(path.read_text())
+    hidden = {id(n) for b in ast.walk(tree) if isinstance(b, ast.If)
+              and "TYPE_CHECKING" in ast.unparse(b.test) for s in b.body for n in ast.walk(s)}
+    out: set[str] = set()
+    for n in ast.walk(tree):
+        if id(n) in hidden:
+            continue
+        if isinstance(n, ast.Import):
+            out |= {a.name for a in n.names}
+        elif isinstance(n, ast.ImportFrom) and n.module and not n.level:
+            out.add(n.module)
+    return out
+
+
+def test_the_reporting_half_imports_no_torchrl_solver_or_env():
+    """``problems/reporting.py`` (records, summary rows, report spec) imports neither torch,
+    TorchRL nor tensordict at run time, nor a solver, an env, the defining half or a problem
+    package: only the infra layer. So what only reports cannot come to depend on MPC, and
+    importing it (with ``report.tables``) loads no torch."""
+    imports = _runtime_imports(PACKAGE / "problems" / "reporting.py")
+    assert imports, "reporting.py imports something (numpy, the scene column)"
+    heavy = sorted(m for m in imports if m.split(".")[0] in ("torch", "torchrl", "tensordict"))
+    assert heavy == [], heavy
+    ours = sorted(m for m in imports if m.startswith("torchrl_warmstart.")
+                  and not m.startswith("torchrl_warmstart.infra."))
+    assert ours == [], ours
+    graph = import_graph(PACKAGE)
+    assert all(d.startswith("torchrl_warmstart.infra.")
+               for d in graph["torchrl_warmstart.problems.reporting"])
+    code = ("import sys, torchrl_warmstart.problems.reporting, torchrl_warmstart.report.tables\n"
+            "print(sorted(m for m in ('torch', 'torchrl', 'tensordict') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=PACKAGE.parent, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_defining_half_imports_no_report():
+    """``problems/definition.py`` (scenes, plant, solver, expert) reaches the reporting half
+    only for :class:`Episode` (what ``controller_episode`` returns) and never ``report/``."""
+    deps = import_graph(PACKAGE)["torchrl_warmstart.problems.definition"]
+    assert not [d for d in deps if d.startswith("torchrl_warmstart.report")], deps
+    assert not [d for d in deps if d.startswith("torchrl_warmstart.problems.")
+                and d != "torchrl_warmstart.problems.reporting"], deps
 
 
 def test_every_module_has_a_layer():
@@ -57,7 +108,7 @@ def test_the_generic_layers_name_no_domain():
     for m in generic:
         domains = [d for d in graph[m] if d.split(".")[1:2] == ["problems"]
                    and d.split(".")[2:3] not in ([], ["base"], ["registry"], ["runner"],
-                                                ["calibration"])]
+                                                ["calibration"], ["definition"], ["reporting"])]
         assert not domains, (m, domains)
     words = {"xte", "steer", "throttle", "track", "tracks", "map", "maps", "plan_xte",
              "guess_xte", "lap", "laps"}

@@ -6,9 +6,9 @@ The package, by layer (each imports only the layers below it):
   ``calibrate`` (Hydra), with their builders in :mod:`torchrl_warmstart.config`;
 - :mod:`~torchrl_warmstart.report`: tables, Wilcoxon tests, figures;
 - :mod:`~torchrl_warmstart.learning`: policy, expert data, BC, DDPG + DAgger fine-tuning;
-- :mod:`~torchrl_warmstart.problems`: the :class:`Problem` interface, its registry, the
-  episode runner, and one package per problem (``path_tracking``, ``navigation``,
-  ``pendulum``);
+- :mod:`~torchrl_warmstart.problems`: the :class:`Problem` interface (its two halves,
+  :class:`ProblemDefinition` and :class:`ProblemReporting`), its registry, the episode
+  runner, and one package per problem (``path_tracking``, ``navigation``, ``pendulum``);
 - :mod:`~torchrl_warmstart.envs`: the MPC transform and the DAgger gate (generic);
 - :mod:`~torchrl_warmstart.mpc`: solvers (COBYLA, MPPI), stop rules, warm starts (generic);
 - :mod:`~torchrl_warmstart.infra`: executors, locking, loggers, atomic io, run info, errors.
@@ -32,8 +32,10 @@ __version__ = "0.1.0"
 _PUBLIC = {
     # problems
     "Problem": "torchrl_warmstart.problems.base",
-    "Episode": "torchrl_warmstart.problems.base",
-    "ReportSpec": "torchrl_warmstart.problems.base",
+    "ProblemDefinition": "torchrl_warmstart.problems.definition",
+    "ProblemReporting": "torchrl_warmstart.problems.reporting",
+    "Episode": "torchrl_warmstart.problems.reporting",
+    "ReportSpec": "torchrl_warmstart.problems.reporting",
     "make_problem": "torchrl_warmstart.problems.registry",
     "register_problem": "torchrl_warmstart.problems.registry",
     "get_problem_class": "torchrl_warmstart.problems.registry",

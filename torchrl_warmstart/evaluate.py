@@ -43,7 +43,8 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import (is_pretrained, pretrained_card,
                                                    resolve_checkpoint)
-from torchrl_warmstart.problems import Episode, Problem, make_problem
+from torchrl_warmstart.problems import (Episode, Problem, ProblemDefinition, ProblemReporting,
+                                        make_problem)
 from torchrl_warmstart.infra.run_info import config_hash, run_metadata
 from torchrl_warmstart.problems.runner import run_episode
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN, scene_digest, scene_id, upgrade_row
@@ -62,7 +63,7 @@ log = get_logger(__name__)
 _EPISODE_KEYS = ("env", "solver", "max_steps", "fast_inference")
 
 
-def episode_stem(problem: Problem, method: str, cap: int, seed: int, start: int) -> str:
+def episode_stem(problem: ProblemReporting, method: str, cap: int, seed: int, start: int) -> str:
     """File stem of one episode's records: ``<method>_cap<cap>[_spawn<i>]_seed<seed>``.
 
     Examples:
@@ -93,7 +94,7 @@ def _positive_ints(values: Any, key: str, example: str = "[100]") -> list[int]:
     return out
 
 
-def scene_names(c: Mapping, problem: Problem) -> list[str]:
+def scene_names(c: Mapping, problem: ProblemDefinition) -> list[str]:
     """The evaluation's scenes: ``scenes`` (``tracks``: its deprecated name), else the env
     group's test scenes.
 
@@ -113,7 +114,7 @@ def scene_names(c: Mapping, problem: Problem) -> list[str]:
     return [str(n) for n in names]
 
 
-def validate_evaluation(c: Mapping, problem: Problem):
+def validate_evaluation(c: Mapping, problem: ProblemDefinition):
     """Checks everything an evaluation needs before its first episode.
 
     Returns:

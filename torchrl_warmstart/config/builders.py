@@ -56,8 +56,9 @@ def with_problem_groups(c: Mapping, groups: Sequence[str] = ("solver",)) -> dict
     commands' defaults lists) and ``train`` the expert of the same name (``expert:
     ${solver}``); an explicit ``solver=`` / ``expert=`` wins. A config built in Python
     (``evaluate(cfg)``, ``run_frontier(cfg)``) may leave the groups out (or ``None``): this
-    is the same choice, the problem's :attr:`~torchrl_warmstart.problems.base.Problem.default_solver_group`
-    for both. A group given is kept as it is (the problem refuses one that does not fit,
+    is the same choice, the problem's
+    :attr:`~torchrl_warmstart.problems.definition.ProblemDefinition.default_solver_group` for
+    both. A group given is kept as it is (the problem refuses one that does not fit,
     naming its own).
 
     Examples:

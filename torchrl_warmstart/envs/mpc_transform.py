@@ -53,7 +53,8 @@ class MPCTransform(Transform):
         solver: the MPC solver.
         reward_mode: ``"time"``, ``"evals"`` or ``"plant"``.
         tracking_key: the base env's entry whose magnitude is the reward's tracking term
-            (the problem's :attr:`~torchrl_warmstart.problems.base.Problem.tracking_key`);
+            (the problem's
+            :attr:`~torchrl_warmstart.problems.definition.ProblemDefinition.tracking_key`);
             ``None``: the reward is the effort alone.
         time_scale: multiplies the solve time (s) in the reward.
         tracking_scale: multiplies ``|next[tracking_key]|`` in the reward.

@@ -1,12 +1,12 @@
 """Records the MPC query of every step, so that replay data carries what a plan cost needs.
 
 :class:`PlanQueryRecorder` writes the problem's encoding of ``plant.mpc_query()`` (state,
-last control, scene index, ... : :meth:`Problem.encode_query
-<torchrl_warmstart.problems.base.Problem.encode_query>`) under ``"query"`` at every reset
-and step, so that in a rollout the root ``("query", ...)[t]`` is the problem the guess
-``action[t]`` was solved at (like ``"observation"[t]``), and a sampled replay batch can
-be scored by :meth:`Problem.plan_cost <torchrl_warmstart.problems.base.Problem.plan_cost>`
-without the env.
+last control, scene index, ... : :meth:`ProblemDefinition.encode_query
+<torchrl_warmstart.problems.definition.ProblemDefinition.encode_query>`) under ``"query"``
+at every reset and step, so that in a rollout the root ``("query", ...)[t]`` is the
+problem the guess ``action[t]`` was solved at (like ``"observation"[t]``), and a sampled
+replay batch can be scored by :meth:`ProblemDefinition.plan_cost
+<torchrl_warmstart.problems.definition.ProblemDefinition.plan_cost>` without the env.
 """
 from __future__ import annotations
 

@@ -134,7 +134,9 @@ def first_per_method(items: Iterable[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def read_records(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Reads a per-step record CSV (lap or episode) into ``{column: float array}``.
+    """Reads a per-step record CSV (lap or episode) into ``{column: float array}``: the
+    columns of a problem's :attr:`~torchrl_warmstart.problems.ProblemReporting.record_fields`
+    (its reporting half's ``records``, as the evaluation writes them).
 
     Cells that are not numbers read as NaN.
 

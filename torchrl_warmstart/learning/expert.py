@@ -64,7 +64,7 @@ from torchrl_warmstart.infra.executors import TaskExecutor, check_executor, make
 from torchrl_warmstart.infra.locking import DirectoryLock
 
 if TYPE_CHECKING:  # pragma: no cover
-    from torchrl_warmstart.problems import Problem
+    from torchrl_warmstart.problems import Problem, ProblemDefinition
 
 __all__ = ["ExpertDataError", "expert_solver_key", "collect_expert_data", "load_expert_data",
            "shard_name", "scene_digests", "MANIFEST", "COLLECTION", "DATA_FORMAT_VERSION"]
@@ -109,8 +109,9 @@ def _shard_sizes(num_pairs: int, shard_size: int) -> list[int]:
 
 
 # ---------------------------------------------------------------------------- collection
-def _collect_shard(config: dict, problem: "Problem", index: int, n_pairs: int, path: str,
-                   on_step: Callable[[], None] | None = None, in_worker: bool = False) -> dict:
+def _collect_shard(config: dict, problem: "ProblemDefinition", index: int, n_pairs: int,
+                   path: str, on_step: Callable[[], None] | None = None,
+                   in_worker: bool = False) -> dict:
     """Collects shard ``index`` (``n_pairs`` pairs) and writes it atomically to ``path``.
 
     The expert (``problem.make_expert``, seeded from ``(seed, shard)``: sampling solvers
@@ -265,7 +266,7 @@ def _read_json(path: Path) -> dict:
                               f"{path.parent} or choose another out_dir") from err
 
 
-def scene_digests(problem: "Problem", names: Sequence[str]) -> list[str]:
+def scene_digests(problem: "ProblemDefinition", names: Sequence[str]) -> list[str]:
     """The content hash of each scene (:func:`~torchrl_warmstart.infra.scene_keys.scene_digest`):
     expert data is keyed by what the scenes are, not by their names."""
     from torchrl_warmstart.infra.scene_keys import scene_digest
@@ -404,9 +405,11 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
     records the settings, so that a resume with other settings is refused.
 
     Args:
-        problem: the :class:`~torchrl_warmstart.problems.Problem`; its expert
+        problem: the :class:`~torchrl_warmstart.problems.Problem`; its defining half
+            (:class:`~torchrl_warmstart.problems.ProblemDefinition`) collects: its expert
             (``make_expert``) drives its expert env (``expert_env``: random starts). It is
-            sent to the workers (a problem pickles as its config groups).
+            sent to the workers (a problem pickles as its config groups); its report spec
+            names the successes in the log.
         track_names: training scenes (round robin over episodes and shards).
         num_pairs: total pairs to collect.
         out_dir: dataset directory (created).
@@ -529,7 +532,7 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
     return out
 
 
-def _dispatch(config: dict, problem: "Problem", out: Path, sizes: Sequence[int],
+def _dispatch(config: dict, problem: "ProblemDefinition", out: Path, sizes: Sequence[int],
               todo: Sequence[int], stats: dict[int, dict], names: Sequence[str], n_workers: int,
               executor: str | TaskExecutor, executor_options: Mapping[str, Any] | None,
               progress_bar: bool) -> None:
@@ -564,7 +567,7 @@ def _dispatch(config: dict, problem: "Problem", out: Path, sizes: Sequence[int],
         bar.close()
 
 
-def _shard_job(config: dict, problem: "Problem", index: int, n_pairs: int, path: str
+def _shard_job(config: dict, problem: "ProblemDefinition", index: int, n_pairs: int, path: str
                ) -> tuple[int, dict]:
     """A worker's job: one whole shard; returns ``(index, stats)``."""
     return index, _collect_shard(config, problem, index, n_pairs, path, in_worker=True)

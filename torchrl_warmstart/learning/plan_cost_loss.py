@@ -1,9 +1,9 @@
 """The self-supervised actor objective: minimize the solver's own cost of the guess.
 
 ``loss.actor_objective=cost`` replaces DDPG's critic by the problem's differentiable plan
-cost (:meth:`Problem.plan_cost <torchrl_warmstart.problems.base.Problem.plan_cost>`): the
-value the MPC computes for the guess at its first evaluation, at the very state the guess
-is made for (the replay data carries the query, see
+cost (:meth:`ProblemDefinition.plan_cost
+<torchrl_warmstart.problems.definition.ProblemDefinition.plan_cost>`): the value the MPC
+computes for the guess at its first evaluation, at the very state the guess is made for (the replay data carries the query, see
 :class:`~torchrl_warmstart.envs.plan_query.PlanQueryRecorder`). The loss is scale free,
 ``log(J + eps)`` (every state weighs by its relative improvement, whatever its cost
 level), and is combined with the gated DAgger imitation term exactly as the critic path
@@ -74,7 +74,7 @@ class PlanCostLoss(LossModule):
     Args:
         actor_network: the deterministic warm-start policy (writes ``"action"``).
         plan_cost: ``plan_cost(query_td, plan) -> (cost, quality)`` (the problem's
-            :meth:`~torchrl_warmstart.problems.base.Problem.plan_cost`).
+            :meth:`~torchrl_warmstart.problems.definition.ProblemDefinition.plan_cost`).
         lambda_: weight of the cost term in ``[0, 1]`` (``1``: purely self-supervised).
         action_scale: per-control normalization of the MSE, ``(m,)`` or ``(H, m)``.
         eps: the offset of ``log(J + eps)`` (in the cost's units) or of the ratio's

@@ -1,10 +1,12 @@
 """The solver's own plan cost as a differentiable training signal.
 
 A plan cost maps a batch of queries (a TensorDict of the problem's ``"query"`` entries,
-see :meth:`Problem.encode_query <torchrl_warmstart.problems.base.Problem.encode_query>`)
-and initial guesses ``(B, H, m)`` to ``(cost, quality)``, each ``(B,)``: the value the
-solver computes for that guess at its first evaluation. Problems return one from
-:meth:`Problem.plan_cost <torchrl_warmstart.problems.base.Problem.plan_cost>`:
+see :meth:`ProblemDefinition.encode_query
+<torchrl_warmstart.problems.definition.ProblemDefinition.encode_query>`) and initial
+guesses ``(B, H, m)`` to ``(cost, quality)``, each ``(B,)``: the value the solver computes
+for that guess at its first evaluation. Problems return one from
+:meth:`ProblemDefinition.plan_cost
+<torchrl_warmstart.problems.definition.ProblemDefinition.plan_cost>`:
 
 - a torch twin of the compiled kernel (path tracking:
   :class:`~torchrl_warmstart.problems.path_tracking.plan_cost.PathTrackingPlanCost`);

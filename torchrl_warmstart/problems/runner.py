@@ -155,7 +155,10 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
     """Seeds torch and the problem's episode, drives it, and returns its :class:`Episode`.
 
     Args:
-        problem: the problem the env belongs to (seeding, start, records, outcome).
+        problem: the problem the env belongs to: its defining half
+            (:class:`~torchrl_warmstart.problems.definition.ProblemDefinition`) seeds, starts
+            and judges the episode (``begin_episode``, ``controller_episode``, ``outcome``),
+            its reporting half records it (``records``).
         env: the MPC env from ``problem.make_env``.
         policy: the warm-start policy.
         seed: seeds torch, the plant's noise and the problem's solver streams.

@@ -1,5 +1,12 @@
 """Reports of finished runs: a table per problem (from its report spec), comparisons with
 paired Wilcoxon tests, and figures. Command line: ``python -m torchrl_warmstart.report RUN_DIR...``.
+
+What the report reads of a problem is its reporting half
+(:class:`~torchrl_warmstart.problems.ProblemReporting`; besides, only the default scene
+splits, through the registry): the rows it wrote and its
+:class:`~torchrl_warmstart.problems.ReportSpec`, whose ``figures`` / ``overview`` name the
+figure functions. This package imports no problem package and not the defining half
+(``tests/test_layers.py``).
 """
 from __future__ import annotations
 

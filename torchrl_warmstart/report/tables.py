@@ -1,7 +1,7 @@
 """The report's tables for any problem: per scene and method, mean +- std over seeds, with
 totals and "compared with" rows (relative improvement, paired Wilcoxon signed-rank test,
 stars). What a table shows comes from the problem's
-:class:`~torchrl_warmstart.problems.base.ReportSpec`."""
+:class:`~torchrl_warmstart.problems.reporting.ReportSpec`."""
 from __future__ import annotations
 
 from collections import defaultdict
@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
-from torchrl_warmstart.problems.base import ReportSpec
+from torchrl_warmstart.problems.reporting import ReportSpec
 from torchrl_warmstart.report.stats import paired_wilcoxon, relative_improvement
 
 __all__ = ["METHOD_ORDER", "episode_table", "spec_table", "compare", "comparisons", "markdown"]
@@ -79,8 +79,8 @@ def episode_table(metrics: Sequence[str], done_key: str, done_name: str,
 
 
 def spec_table(spec: ReportSpec):
-    """The :func:`episode_table` a problem's :class:`~torchrl_warmstart.problems.base.ReportSpec`
-    describes.
+    """The :func:`episode_table` a problem's
+    :class:`~torchrl_warmstart.problems.reporting.ReportSpec` describes.
 
     Examples:
         >>> t = spec_table(ReportSpec(title="demo", table_prefix="demo"))

@@ -632,7 +632,9 @@ def write_verdict(summary: Mapping[str, Any], problem, out_dir: str | os.PathLik
     Args:
         summary: an evaluation summary (``runs`` rows), as :func:`~torchrl_warmstart.evaluate.evaluate`
             returns it.
-        problem: the run's :class:`~torchrl_warmstart.problems.Problem`.
+        problem: the run's :class:`~torchrl_warmstart.problems.Problem`: its reporting half
+            (:class:`~torchrl_warmstart.problems.ProblemReporting`: ``report_spec``,
+            ``name``) and, for the splits, its ``scene_names`` (the defining half's).
         out_dir: where ``summary.md`` and ``overview.png`` go.
         run_dir: a training run directory whose dashboard's curves join the figure.
         figure: also draw ``overview.png``.
