@@ -47,6 +47,10 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 #: problem packages every problem may import (the shared kinematic bicycle)
 SHARED_PROBLEM_PACKAGES: tuple[str, ...] = ("vehicle",)
+#: the generic modules of problems/ (beside the problem packages): the interface's two halves
+#: and what joins them, the registry, the runner, the calibration, the callables base
+_GENERIC_PROBLEM_MODULES: tuple[str, ...] = ("base", "definition", "reporting", "registry",
+                                             "runner", "calibration", "state_space")
 
 
 def _module_name(path: Path, root: Path) -> str:
@@ -150,9 +154,7 @@ def _cycles(graph: Mapping[str, set[str]]) -> list[list[str]]:
 def _problem_package(module: str) -> str | None:
     parts = module.split(".")
     # the generic modules of problems/ (files beside the problem packages)
-    if len(parts) >= 3 and parts[1] == "problems" and parts[2] not in ("base", "registry",
-                                                                       "runner", "calibration",
-                                                                       "state_space"):
+    if len(parts) >= 3 and parts[1] == "problems" and parts[2] not in _GENERIC_PROBLEM_MODULES:
         return parts[2]
     return None
 
