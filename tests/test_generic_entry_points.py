@@ -35,7 +35,7 @@ def test_a_problem_is_found_from_a_module_class_path():
     with pytest.raises(ConfigError, match="cannot import"):
         get_problem_class("no_such_module_xyz:Problem")
     with pytest.raises(ConfigError, match="not a subclass"):
-        get_problem_class("torchrl_warmstart.problems.pendulum.problem:upright_error")
+        get_problem_class("torchrl_warmstart.problems.state_space.ops:angle_error")
 
 
 def test_the_generic_report_table_reads_generic_summary_rows():

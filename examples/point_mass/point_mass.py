@@ -33,15 +33,13 @@ class PointMassProblem(StateSpaceProblem):
     """Tracking of a moving reference by a point mass."""
 
     name = "point_mass"
-    default_solver_group = "point_mass"  # conf/env/point_mass.yaml brings it; MPPI: the other
-    solver_groups = ("point_mass_mppi",)
+    solver_groups = ("point_mass", "point_mass_mppi")  # the first: what env=point_mass brings
     scene_word = "reference"
     quality_unit = "m of mean plan position error"
     state_names, control_names = ("x", "y", "vx", "vy", "t"), ("ax", "ay")
-    params = {"kind": 0.0, "radius": 2.0, "omega": 0.5, "dt": 0.1, "lost_distance": 2.0}
+    params = ("kind", "radius", "omega", "dt", "lost_distance")  # values: conf/env/point_mass.yaml
     cost_terms, noise_on, signal_names = ("position", "control"), ("vx", "vy"), ("error",)
-    success_name, failure_name, success_at_timeout = "tracked", "lost", True
-    tracking_key = "error"
+    success_name, failure_name, success_at_timeout = "tracked", "lost", True  # tracks "error"
 
     @staticmethod
     def step(x, u, p):

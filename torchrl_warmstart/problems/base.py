@@ -237,7 +237,8 @@ class Problem(ABC):
             two agree), and what scene-only uses and the Python API take when no solver
             group is passed.
         solver_groups: further ``conf/solver`` options it is solved with (named, with the
-            default, when a solver group that does not fit is refused).
+            default, when a solver group that does not fit is refused); the first is the
+            ``default_solver_group`` when the class names none.
         default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
         tracking_key: the plant entry whose magnitude the effort reward adds as its
             tracking term (``None``: effort only).
@@ -273,6 +274,8 @@ class Problem(ABC):
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
+        if not cls.default_solver_group and cls.solver_groups:
+            cls.default_solver_group = cls.solver_groups[0]
         own = cls.__dict__.get("make_solver")
         if callable(own) and not getattr(own, "_applies_portfolio", False) \
                 and not getattr(own, "__isabstractmethod__", False):

@@ -10,7 +10,8 @@ import torch
 from torchrl_warmstart.config import load_group
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.problems import make_problem
-from torchrl_warmstart.problems.pendulum.problem import PendulumProblem, upright_error
+from torchrl_warmstart.problems.pendulum.problem import PendulumProblem
+from torchrl_warmstart.problems.state_space import ops
 
 
 def _problem(**env):
@@ -46,7 +47,7 @@ def test_cost_terms_are_weighted_by_the_solver_group():
     assert terms["torque"].item() == pytest.approx(0.1 * 5.0)
     assert cost.item() == pytest.approx(sum(t.item() for t in terms.values()))
     assert quality.item() == pytest.approx(0.2, rel=1e-5)
-    assert float(upright_error(torch.tensor(3 * math.pi))) == pytest.approx(0.0, abs=1e-6)
+    assert float(ops.angle_error(torch.tensor(3 * math.pi), math.pi)) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_plant_clips_the_torque_and_succeeds_when_held_upright():

@@ -2,10 +2,11 @@
 
 ``theta'' = -g/l sin(theta) - b theta' + u / (m l^2)`` (``theta = 0`` hanging down, ``pi``
 upright), one semi-implicit Euler step of ``dt`` per control; the running cost
-``angle e^2 + velocity theta'^2 + torque u^2`` (``e``: the angle error to the upright,
-weights in ``solver.weights``); an episode starts hanging at rest and succeeds once held
-upright (``|e| < upright_tol``) for ``hold_steps`` steps. Scenes are mass / length /
-damping presets (``conf/env/pendulum.yaml``).
+``angle e^2 + velocity theta'^2 + torque u^2`` (``e = ops.angle_error(theta, pi)``, the
+angle error to the upright; weights in ``solver.weights``); an episode starts hanging at
+rest and succeeds once held upright (``|e| < upright_tol``) for ``hold_steps`` steps.
+Scenes are mass / length / damping presets; every parameter's value is in
+``conf/env/pendulum.yaml``.
 """
 from __future__ import annotations
 
@@ -13,18 +14,7 @@ import math
 
 from torchrl_warmstart.problems.state_space import StateSpaceProblem, ops
 
-__all__ = ["PendulumProblem", "upright_error"]
-
-
-@ops.helper
-def upright_error(theta):
-    """Signed angle error to the upright, in ``[-pi, pi)``.
-
-    Examples:
-        >>> round(float(upright_error(math.pi + 0.2)), 6), round(float(upright_error(0.0)), 6)
-        (0.2, -3.141593)
-    """
-    return ops.remainder(theta, 2.0 * math.pi) - math.pi
+__all__ = ["PendulumProblem"]
 
 
 class PendulumProblem(StateSpaceProblem):
@@ -42,8 +32,7 @@ class PendulumProblem(StateSpaceProblem):
     scene_word = "pendulum"
     quality_unit = "rad of mean plan angle error to the upright"
     state_names, control_names = ("theta", "theta_dot"), ("torque",)
-    params = {"mass": 1.0, "length": 1.0, "damping": 0.1, "gravity": 9.81, "dt": 0.05,
-              "upright_tol": 0.1, "random_speed": 2.0}
+    params = ("mass", "length", "damping", "gravity", "dt", "upright_tol", "random_speed")
     cost_terms = ("angle", "velocity", "torque")
     noise_on, signal_names = ("theta_dot",), ("angle_error",)
     goal_name, success_name = "upright", "swung_up"
@@ -59,12 +48,12 @@ class PendulumProblem(StateSpaceProblem):
 
     @staticmethod
     def running_cost(x, u, p):
-        e = upright_error(x[..., 0])
+        e = ops.angle_error(x[..., 0], math.pi)
         return e * e, x[..., 1] ** 2, u[..., 0] ** 2
 
     @staticmethod
     def quality(x, u, p):
-        return ops.abs(upright_error(x[..., 0]))
+        return ops.abs(ops.angle_error(x[..., 0], math.pi))
 
     def initial_state(self, rng, p, random):
         if not random:
@@ -72,10 +61,10 @@ class PendulumProblem(StateSpaceProblem):
         return [rng.uniform(-math.pi, math.pi), rng.uniform(-p.random_speed, p.random_speed)]
 
     def succeeded(self, x, p):
-        return abs(float(upright_error(x[0]))) < p.upright_tol
+        return abs(float(ops.angle_error(x[0], math.pi))) < p.upright_tol
 
     def observe(self, x, u_last, p):
         return [math.cos(x[0]), math.sin(x[0]), x[1], u_last[0]]
 
     def signals(self, x, p):
-        return (float(upright_error(x[0])),)
+        return (float(ops.angle_error(x[0], math.pi)),)

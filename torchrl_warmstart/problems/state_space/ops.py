@@ -18,17 +18,19 @@ Examples:
 """
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 import torch
 from numba.extending import overload, register_jitable
 
 __all__ = ["helper", "sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "abs", "remainder", "atan2",
-           "minimum", "maximum", "stack"]
+           "minimum", "maximum", "angle_error", "stack"]
 
 
 def helper(fn):
-    """Decorates a helper of the callables (``upright_error(theta)``) so that the compiled
+    """Decorates a helper of the callables (``reference(t, p)``) so that the compiled
     objective can call it too (numba's ``register_jitable``); in Python it is unchanged.
 
     Examples:
@@ -81,6 +83,17 @@ remainder = _binary("remainder", torch.remainder, np.remainder)
 atan2 = _binary("atan2", torch.atan2, np.arctan2)
 minimum = _binary("minimum", torch.minimum, np.minimum)
 maximum = _binary("maximum", torch.maximum, np.maximum)
+
+
+@helper
+def angle_error(theta, target):
+    """The signed angle from ``target`` to ``theta``, wrapped into ``[-pi, pi)``.
+
+    Examples:
+        >>> round(float(angle_error(math.pi + 0.2, math.pi)), 6), float(angle_error(0.0, math.pi))
+        (0.2, -3.141592653589793)
+    """
+    return remainder(theta + (math.pi - target), 2.0 * math.pi) - math.pi
 
 
 def stack(parts):

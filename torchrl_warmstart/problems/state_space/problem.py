@@ -2,10 +2,10 @@
 
 A user writes, as in ``pytorch_mppi``, a batched per-step ``step(x, u, p) -> x_next`` and
 ``running_cost(x, u, p)`` (plain functions of arrays: ``x[..., i]`` indexing, arithmetic
-and :mod:`~torchrl_warmstart.problems.state_space.ops`), names the states and controls,
-gives the scene parameters' defaults, an initial-state sampler and when an episode
-succeeds (and fails). Everything else is built here from the ``env``, ``solver`` and
-``expert`` groups: the plant env (:class:`~torchrl_warmstart.problems.state_space.env.StateSpaceEnv`),
+and :mod:`~torchrl_warmstart.problems.state_space.ops`), names the states, the controls
+and the scene parameters (their values: the env group's), gives an initial-state sampler
+and when an episode succeeds (and fails). Everything else is built here from the ``env``,
+``solver`` and ``expert`` groups: the plant env (:class:`~torchrl_warmstart.problems.state_space.env.StateSpaceEnv`),
 the solver (``solver.name: mppi`` or ``cobyla``, on the same callables), the expert, the
 query codec, the differentiable plan cost, the portfolio (``solver.portfolio``), the
 records, the summary rows and the report table (``docs/bring_your_own_problem.md``).
@@ -13,19 +13,22 @@ records, the summary rows and the report table (``docs/bring_your_own_problem.md
 Config keys:
 
 - ``env``: ``name``, ``scenes`` (``{name: {param: value}}``), ``train_scenes``,
-  ``test_scenes``, ``u_max`` (one bound per control), ``noise_std``, ``hold_steps``,
-  ``max_steps``, ``random_start``, and any parameter name (its value for every scene);
+  ``test_scenes``, ``u_max`` (one bound per control), and any parameter name (its value
+  for every scene); optional, with the values of :data:`ENV_DEFAULTS`: ``noise_std``,
+  ``hold_steps``, ``max_steps``, ``random_start``;
 - ``solver``: ``name`` (``mppi`` | ``cobyla``), ``horizon``, ``weights`` (one per
   ``cost_terms``), ``reward_mode``, ``portfolio``, ``portfolio_guard``, and the solver's
-  own arguments (MPPI: ``num_samples``, ``iterations``, ``temperature``,
-  ``noise_sigma``, ``perturbation_cost``, ``device``, ``seed``; COBYLA: ``max_evals``,
-  ``stop``, ``blocking``, ``backend``, ``rhobeg``, ``rhoend``);
+  own arguments (:data:`SOLVER_KEYS`, read from the solver's signature; MPPI:
+  ``num_samples``, ``iterations``, ``temperature``, ``noise_sigma``, ``perturbation_cost``,
+  ``device``, ``seed``, ``fallback``, ``fallback_guard``; COBYLA: ``max_evals``, ``stop``,
+  ``blocking``, ``backend``, ``rhobeg``, ``rhoend``);
 - ``expert``: ``gate_threshold`` and the solver arguments it changes (its budget).
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 import math
 from typing import Any, ClassVar, Mapping, Sequence
 
@@ -37,6 +40,8 @@ from torchrl.data import Composite, Unbounded
 
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
+from torchrl_warmstart.mpc.cobyla import CobylaSolver
+from torchrl_warmstart.mpc.mppi import MPPISolver
 from torchrl_warmstart.mpc.portfolio import with_portfolio
 from torchrl_warmstart.problems.base import Episode, Problem, ReportSpec, check_keys
 from torchrl_warmstart.problems.state_space.env import StateSpaceEnv
@@ -44,17 +49,31 @@ from torchrl_warmstart.problems.state_space.model import (Callables, Scene, Stat
                                                           StateSpaceObjective, StateSpaceQuery,
                                                           params_type)
 
-__all__ = ["StateSpaceProblem", "ENV_KEYS", "SOLVER_KEYS"]
+__all__ = ["StateSpaceProblem", "ENV_KEYS", "ENV_DEFAULTS", "SOLVER_KEYS"]
 
+#: the generic ``env`` keys a problem's env group must give (plus its parameters, unless
+#: :attr:`StateSpaceProblem.params` gives their defaults)
+_ENV_REQUIRED = ("name", "scenes", "train_scenes", "test_scenes", "u_max")
+#: the generic ``env`` keys it may leave out, and their values then (written once, here)
+ENV_DEFAULTS = {"noise_std": 0.0, "hold_steps": 1, "max_steps": 200, "random_start": False}
 #: the generic ``env`` keys (plus the problem's parameter names)
-ENV_KEYS = ("name", "scenes", "train_scenes", "test_scenes", "u_max", "noise_std", "hold_steps",
-            "max_steps", "random_start")
+ENV_KEYS = _ENV_REQUIRED + tuple(ENV_DEFAULTS)
 _COMMON = ("name", "horizon", "weights", "reward_mode", "portfolio", "portfolio_guard")
-#: the ``solver`` keys of each solver (``solver.name``)
+#: what the problem supplies to a solver (its callables, bounds, dtype): no config keys
+_SUPPLIED = ("model", "dynamics", "rollout", "running_cost", "terminal_cost", "prepare",
+             "quality", "u_max", "dtype", "objective")
+
+
+def _arguments(solver: type) -> tuple[str, ...]:
+    """The config keys of a solver: its constructor's arguments, less what the problem supplies."""
+    return tuple(k for k in inspect.signature(solver).parameters if k not in _SUPPLIED)
+
+
+#: the ``solver`` keys of each solver (``solver.name``): the common ones and the solver's
+#: own arguments (its signature, where each default is written)
 SOLVER_KEYS = {
-    "mppi": _COMMON + ("num_samples", "iterations", "temperature", "noise_sigma",
-                       "perturbation_cost", "device", "seed"),
-    "cobyla": _COMMON + ("max_evals", "stop", "blocking", "backend", "rhobeg", "rhoend"),
+    "mppi": tuple(dict.fromkeys(_COMMON + _arguments(MPPISolver))),
+    "cobyla": _COMMON + _arguments(CobylaSolver),
 }
 _BUDGET = {"mppi": "num_samples", "cobyla": "max_evals"}
 
@@ -82,7 +101,9 @@ class StateSpaceProblem(Problem):
     Class attributes (besides :class:`~torchrl_warmstart.problems.base.Problem`'s ``name``,
     ``default_env_group``, ``default_solver_group``, ``control_names``):
         state_names: one name per state (records, noise, the ``"state"`` entry).
-        params: the scene parameters and their defaults (``p.<name>`` in the callables).
+        params: the scene parameters (``p.<name>`` in the callables): their names, each
+            value then given by the env group (at its top level, or in each scene), or
+            ``{name: default}``.
         cost_terms: names of the terms a tuple-valued ``running_cost`` returns (weighted
             by ``solver.weights``); ``()``: it returns the total.
         noise_on: the states that get ``env.noise_std`` Gaussian noise per plant step.
@@ -91,7 +112,8 @@ class StateSpaceProblem(Problem):
         goal_name / success_name / failure_name: the plant's flags (this step's
             :meth:`succeeded`; the episode's success; its failure).
         success_at_timeout: an episode succeeds by lasting ``max_steps`` without failing
-            (tracking), instead of by holding :meth:`succeeded`.
+            (tracking), instead of by holding :meth:`succeeded`; the effort reward's
+            ``tracking_key`` is then the first signal unless the class sets one.
         report: :class:`~torchrl_warmstart.problems.base.ReportSpec` fields to change.
 
     Callables (``staticmethod``\\ s, compiled by numba for COBYLA): :meth:`step`,
@@ -101,7 +123,7 @@ class StateSpaceProblem(Problem):
     """
 
     state_names: ClassVar[tuple[str, ...]] = ()
-    params: ClassVar[Mapping[str, float]] = {}
+    params: ClassVar[Sequence[str] | Mapping[str, float]] = ()
     cost_terms: ClassVar[tuple[str, ...]] = ()
     noise_on: ClassVar[tuple[str, ...]] = ()
     signal_names: ClassVar[tuple[str, ...]] = ()
@@ -120,12 +142,16 @@ class StateSpaceProblem(Problem):
         if not cls.state_names:
             return
         cls.Params = params_type(cls, tuple(cls.params))
+        cls.param_defaults = dict(cls.params) if isinstance(cls.params, Mapping) else {}
         cls.success_key = cls.success_name
         cls.has_failure = cls.failed is not StateSpaceProblem.failed
         cls.failure_key = cls.failure_name if cls.has_failure else None
         cls.record_fields = ("step", *cls.state_names, *cls.control_names, *cls.signal_names,
                              "reward", "n_evals", "solve_time", "policy_time", "plan_quality")
         cls.default_env_group = cls.default_env_group or cls.name
+        if cls.success_at_timeout and cls.signal_names and cls.tracking_key is None \
+                and "tracking_key" not in cls.__dict__:
+            cls.tracking_key = cls.signal_names[0]
 
     # ------------------------------------------------------------------ the callables
     @staticmethod
@@ -212,8 +238,14 @@ class StateSpaceProblem(Problem):
         if name not in presets:
             raise ConfigError(f"unknown {self.scene_word} {name!r}; env.scenes defines "
                               f"{sorted(presets)} (add a preset there)")
-        values = {**self.params, **{k: v for k, v in self.env_cfg.items() if k in self.params},
+        values = {**self.param_defaults,
+                  **{k: v for k, v in self.env_cfg.items() if k in self.params},
                   **(presets[name] or {})}
+        missing = [k for k in self.params if k not in values]
+        if missing:
+            raise ConfigError(f"{self.scene_word} {name!r} has no value of the parameter(s) "
+                              f"{missing}: set them in env.scenes.{name}, or for every scene at "
+                              f"the env group's top level ({missing[0]}: ...)")
         return Scene(str(name), self.Params(**{k: float(v) for k, v in values.items()}))
 
     # ------------------------------------------------------------------ solvers and envs
@@ -232,8 +264,6 @@ class StateSpaceProblem(Problem):
             s.pop(k, None)
         try:
             if kind == "mppi":
-                from torchrl_warmstart.mpc.mppi import MPPISolver
-
                 if s.get("seed") is None:
                     s["seed"] = seed
                 if s.get("noise_sigma") is not None:
@@ -242,8 +272,6 @@ class StateSpaceProblem(Problem):
                                                            else sigma)]
                 solver = MPPISolver(StateSpaceMPPIModel(fns, self.cost_terms), u_max=self.u_max(), **s)
             else:
-                from torchrl_warmstart.mpc.cobyla import CobylaSolver
-
                 objective = StateSpaceObjective(fns, int(s.pop("horizon", 15)), self.u_max())
                 solver = CobylaSolver(objective, **s)
             return with_portfolio(solver, portfolio, guard)
@@ -262,11 +290,11 @@ class StateSpaceProblem(Problem):
                    **overrides: Any) -> StateSpaceEnv:
         e = {**self.env_cfg, **overrides}
         check_keys(e, ENV_KEYS + tuple(self.params), "env")
+        e = {**ENV_DEFAULTS, **{k: v for k, v in e.items() if v is not None}}  # null: the default
         try:
-            return StateSpaceEnv(self, list(scenes), self.u_max(), noise_std=float(e.get("noise_std") or 0.0),
-                                 hold_steps=int(e.get("hold_steps") or 1),
-                                 max_steps=int(e.get("max_steps") or 200),
-                                 random_start=bool(e.get("random_start", False)), seed=seed)
+            return StateSpaceEnv(self, list(scenes), self.u_max(), noise_std=float(e["noise_std"]),
+                                 hold_steps=int(e["hold_steps"]), max_steps=int(e["max_steps"]),
+                                 random_start=bool(e["random_start"]), seed=seed)
         except ValueError as err:
             raise ConfigError(f"env config: {err}") from err
 
