@@ -41,8 +41,9 @@ _SOLVER_DECLARED = group_declaration("solver", "mppi")
 ENV_KEYS = tuple(_ENV_DECLARED)
 _REWARD_KEYS = tuple(_ENV_DECLARED["reward"])
 SOLVER_KEYS = tuple(_SOLVER_DECLARED)
-#: what the ``expert`` group may change on the ``solver`` group for the MPPI expert
-EXPERT_KEYS = ("name", "num_samples", "iterations", "temperature", "noise_sigma", "gate_threshold")
+#: what the ``expert`` group may change on the ``solver`` group for the MPPI expert: the
+#: keys ``conf/expert/mppi.yaml`` declares, and the sampling noise and its weighting
+EXPERT_KEYS = tuple(group_declaration("expert", "mppi")) + ("temperature", "noise_sigma")
 _WEIGHT_KEYS = tuple(NavCostWeights.__dataclass_fields__)
 
 

@@ -29,11 +29,12 @@ from torchrl_warmstart.problems.vehicle.plant import bicycle_params, bicycle_rec
 
 __all__ = ["PathTrackingProblem", "ENV_KEYS", "SOLVER_KEYS", "EXPERT_KEYS"]
 
-#: the allowed ``env`` / ``solver`` keys: those of the groups' declarations,
-#: ``conf/env/f1tenth.yaml`` and ``conf/solver/cobyla.yaml`` (its ``stop`` sub-group included)
+#: the allowed ``env`` / ``solver`` / ``expert`` keys: those of the groups' declarations,
+#: ``conf/env/f1tenth.yaml``, ``conf/solver/cobyla.yaml`` (its ``stop`` sub-group included)
+#: and ``conf/expert/cobyla.yaml``
 ENV_KEYS = tuple(group_declaration("env", "f1tenth"))
 SOLVER_KEYS = tuple(group_declaration("solver", "cobyla"))
-EXPERT_KEYS = ("max_evals", "stop", "rhobeg", "gate_threshold")
+EXPERT_KEYS = tuple(group_declaration("expert", "cobyla"))
 
 
 class PathTrackingProblem(Problem):
