@@ -219,7 +219,7 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
     # fast_inference: a learned policy through its numpy twin (same outputs, ~5x less time)
     policy = make_warmstart(method, solver.horizon, policy=learned,
                             control_dim=env.action_spec.shape[-1],
-                            fast_inference=bool(c.get("fast_inference", True)))
+                            fast_inference=bool(c["fast_inference"]))
     results = []
     warmed = False
     for start in range(problem.num_starts(scene)):
@@ -244,11 +244,11 @@ def _job(c: dict, problem: Problem, scene_name: str, scene, method: str, cap: in
             # method runs first; the episode below is re-seeded, so its records are the same
             run_episode(problem, env, policy, int(seed), start=start, max_steps=WARMUP_STEPS)
             warmed = True
-        ep = run_episode(problem, env, policy, int(seed), start=start, max_steps=c.get("max_steps"),
-                         progress_bar=bool(c.get("progress_bar", True)),
+        ep = run_episode(problem, env, policy, int(seed), start=start, max_steps=c["max_steps"],
+                         progress_bar=bool(c["progress_bar"]),
                          desc=f"{scene_name} {method} cap{cap} s{seed}", meta=meta)
         row = {**problem.summarize(ep), "problem": problem.name}
-        if c.get("save_records", True):
+        if c["save_records"]:
             _write_records(base.with_suffix(".csv"), ep, problem.record_fields)
             atomic_write(row_file, lambda p, r=row, e=ep: p.write_text(json.dumps(
                 {"eval_key": key, "scene_sha256": digest, "row": r, "meta": e.meta,
@@ -304,9 +304,13 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     for k in ("env", "solver"):
         if hasattr(c[k], "keys") and not isinstance(c[k], dict):
             c[k] = OmegaConf.to_container(c[k], resolve=True) if isinstance(c[k], DictConfig) else dict(c[k])
-    from torchrl_warmstart.config.checks import EVALUATE_KEYS, check_known_keys
+    from torchrl_warmstart.config.checks import (EVALUATE_EXTRA_DEFAULTS, EVALUATE_KEYS,
+                                                 check_known_keys)
+    from torchrl_warmstart.config.paths import command_defaults
 
     check_known_keys(c, EVALUATE_KEYS, "evaluate")
+    # the keys a config built in Python leaves out: conf/evaluate.yaml's values
+    c = {**command_defaults("evaluate"), **EVALUATE_EXTRA_DEFAULTS, **c}
     from torchrl_warmstart.cli import resolve_scene_alias
 
     resolve_scene_alias(c, "scenes", "tracks")  # the deprecated name, with a warning
@@ -314,7 +318,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     problem = problem or make_problem(c["env"], c["solver"])
     scenes, caps, seeds, learned = validate_evaluation(c, problem)
     methods = list(c["methods"])
-    key_cfg = {k: c.get(k) for k in _EPISODE_KEYS}
+    key_cfg = {k: c[k] for k in _EPISODE_KEYS}
     if learned is not None:  # a learned episode also depends on the checkpoint's bytes
         import hashlib
 
@@ -326,7 +330,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     from torchrl_warmstart.infra.eval_dirs import claim_output_dir, episode_key
 
     digests = {t: scene_digest(scenes[t]) for t in scenes}  # the episodes' key: the content
-    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c.get("overwrite")),
+    claim_output_dir(out, problem.records_dir, jobs, keys, key, bool(c["overwrite"]),
                      scene_digests=digests)
     portfolio = portfolio_note(problem.solver_cfg, methods)
     if portfolio:
@@ -335,7 +339,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
         on_accept(out)
     log.info("evaluating %d job(s) on %s %s", len(jobs), problem.scene_word + "s",
              ", ".join(scenes))
-    n_jobs = int(c.get("n_jobs", 1))
+    n_jobs = int(c["n_jobs"])
     if n_jobs > 1:  # worker processes that die with this one (kill -9 leaves no orphan)
         from torchrl_warmstart.infra.executors import LocalExecutor
 
@@ -351,7 +355,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
         results = [_job(c, problem, t, scenes[t], m, cap, s, learned, out,
                         episode_key(keys.get(m, key), digests[t]), digests[t])
                    for t, m, cap, s in tqdm(jobs, desc="episodes", unit="episode",
-                                            disable=not c.get("progress_bar", True))]
+                                            disable=not c["progress_bar"])]
     rows, episodes = [], {}
     for job in results:
         for row, ep, start in job:
@@ -367,7 +371,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
                  lambda p: p.write_text(json.dumps(summary, indent=2, default=str)))
     for a in summary["aggregate"]:
         log.info("%s", problem.log_line(a))
-    if c.get("verdict", True):  # the table, summary.md and overview.png (train: its own)
+    if c["verdict"]:  # the table, summary.md and overview.png (train: its own)
         from torchrl_warmstart.report.verdict import write_verdict
 
         write_verdict(summary, problem, out)
@@ -382,7 +386,7 @@ def main(cfg: DictConfig) -> None:
     from torchrl_warmstart.config.checks import check_threads
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
-    torch.set_num_threads(check_threads(cfg.get("threads", 1)))
+    torch.set_num_threads(check_threads(cfg["threads"]))
     out = command_output_dir(cfg)  # output_dir, else hydra.run.dir (a multirun: the job's)
     evaluate(cfg, out, on_accept=lambda d: accept_output_dir(d, cfg))
     report_output_dir(out)

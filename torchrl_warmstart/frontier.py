@@ -65,6 +65,7 @@ from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.problems.runner import run_episode
+from torchrl_warmstart.config.paths import command_defaults
 from torchrl_warmstart.config.warmstarts import make_warmstart, start_overrides
 from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
@@ -87,6 +88,7 @@ ANYTIME_FIELDS = ("method", "evals", "states", "ratio_median", "ratio_q25", "rat
 # ----------------------------------------------------------------------------- policies
 def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
     """One warm-start module per method (the learned one loaded once)."""
+    c = {**command_defaults("frontier"), **c}  # the keys a config built in Python leaves out
     horizon = int(c["solver"]["horizon"])
     learned = None
     if "learned" in c["methods"]:
@@ -96,7 +98,7 @@ def _policies(c: Mapping) -> dict[str, TensorDictModuleBase]:
         from torchrl_warmstart.learning.checkpoint import load_policy
 
         learned = load_policy(c["checkpoint"])  # a pretrained: name or a policy.pt path
-        if c.get("fast_inference", True):  # its numpy twin, built once for every cap
+        if c["fast_inference"]:  # its numpy twin, built once for every cap
             learned = make_warmstart("learned", horizon, policy=learned, fast_inference=True)
     return {m: make_warmstart(m, horizon, policy=learned) for m in c["methods"]}
 
@@ -370,7 +372,9 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     c = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
     c = with_problem_groups(c)  # no solver group given: the env's problem's own
     out = Path(output_dir)
-    c = resolve_scene_keys(c)
+    # the keys a config built in Python leaves out: conf/frontier.yaml's values (after the
+    # deprecated tracks= moved to scenes=, which the declared scenes must not contradict)
+    c = resolve_scene_keys({**command_defaults("frontier"), **resolve_scene_keys(c)})
     problem = make_problem(c["env"], c["solver"])  # the one problem of this run
     if problem.name == "navigation":
         return _run_navigation_frontier(c, out, on_accept, problem)
@@ -379,7 +383,7 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
 
     check_output_location(out, "output_dir", need_bytes=1 << 20)
     caps = [int(k) for k in c["caps"]]
-    _take_output_dir(out, bool(c.get("overwrite")))
+    _take_output_dir(out, bool(c["overwrite"]))
     if on_accept is not None:
         on_accept(out)
     policies = _policies(c)
@@ -387,7 +391,7 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     a = c["anytime"]
     n_jobs = (len(c["scenes"]) * len(policies) * len(caps) + len(a["scenes"])
               + len(a["scenes"]) * int(a["states_per_track"]))
-    bar = tqdm(total=n_jobs, desc="frontier", disable=not c.get("progress_bar", True))
+    bar = tqdm(total=n_jobs, desc="frontier", disable=not c["progress_bar"])
     laps, table = closed_loop_ladder(c, policies, bar=bar, problem=problem)
     samples = sample_states(c, bar=bar, problem=problem)
     bar.total = bar.n + len(samples)  # a drive that leaves the track gives fewer states
@@ -423,8 +427,8 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
 
     check_known_keys(c, FRONTIER_KEYS, "frontier")
     problem = _problem_of(c, problem)
-    maps = list(c.get("nav_maps") or problem.scene_names("test"))
-    seeds = list(c.get("seeds") or [c["seed"]])
+    maps = list(c["nav_maps"] or problem.scene_names("test"))
+    seeds = list(c["seeds"] or [c["seed"]])
     validate_evaluation({"tracks": maps, "methods": c["methods"], "caps": c["caps"],
                          "seeds": seeds, "checkpoint": c.get("checkpoint"),
                          "max_steps": c.get("max_steps")}, problem)
@@ -438,7 +442,7 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
     scenes = problem.load_scenes(maps)
     n = sum(problem.num_starts(s) for s in scenes) * len(seeds) * len(policies) * len(c["caps"])
     bar = tqdm(total=n, desc="mppi frontier", unit="episode",
-               disable=not c.get("progress_bar", True))
+               disable=not c["progress_bar"])
     c = {**c, "nav_maps": maps, "seeds": seeds}
     result = run_navigation_frontier(c, policies, out, bar=bar, problem=problem)
     bar.close()
@@ -481,7 +485,7 @@ def main(cfg: DictConfig) -> None:
     from torchrl_warmstart.config.checks import check_threads
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
-    torch.set_num_threads(check_threads(cfg.get("threads", 1)))
+    torch.set_num_threads(check_threads(cfg["threads"]))
     out = command_output_dir(cfg)  # output_dir, else hydra.run.dir (a multirun: the job's)
     _print_summary(run_frontier(cfg, out, on_accept=lambda d: accept_output_dir(d, cfg)))
     report_output_dir(out)

@@ -19,32 +19,27 @@ Examples:
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Iterable, Mapping
 
+from torchrl_warmstart.config.paths import command_declaration
+from torchrl_warmstart.config.schema import REMOVED_KEYS, AblationConfig, LossConfig
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import check_output_location
 
 __all__ = ["check_train_values", "check_ablation", "check_known_keys", "check_output_location", "check_threads",
            "positive_int", "nonnegative_float", "probability", "REMOVED_KEYS",
-           "EVALUATE_KEYS", "FRONTIER_KEYS"]
+           "EVALUATE_KEYS", "EVALUATE_EXTRA_DEFAULTS", "FRONTIER_KEYS"]
 
-#: keys that no longer exist, and what to do instead (named when they are passed)
-REMOVED_KEYS = {
-    "device": ("the top-level `device` key was removed: it was never read. Training runs "
-               "on the CPU (the MPC solves dominate and are numpy/Fortran; the policy is a "
-               "small MLP). MPPI solves run on CUDA with solver.device=auto / "
-               "expert.device=auto (navigation); drop device=..."),
-}
-#: the top-level keys of ``conf/evaluate.yaml`` (and of the dict :func:`evaluate` takes)
-EVALUATE_KEYS = ("env", "solver", "warmstart", "scenes", "tracks", "methods", "caps", "seeds",
-                 "checkpoint", "max_steps", "n_jobs", "threads", "fast_inference",
-                 "progress_bar", "save_records", "output_dir", "overwrite", "verdict")
-#: the top-level keys of ``conf/frontier.yaml``
-FRONTIER_KEYS = ("env", "solver", "warmstart", "methods", "checkpoint", "fast_inference",
-                 "seed", "scenes", "tracks", "caps", "max_steps", "candidate", "baseline",
-                 "reference_cap", "anytime", "threads", "progress_bar", "output_dir",
-                 "overwrite", "nav_maps", "seeds")
+#: what :func:`~torchrl_warmstart.evaluate.evaluate` takes besides ``conf/evaluate.yaml``'s
+#: keys, and its default (``train`` passes ``verdict=False``: it writes its own)
+EVALUATE_EXTRA_DEFAULTS = {"verdict": True}
+#: the top-level keys of ``conf/evaluate.yaml`` (read from it) and of the dict
+#: :func:`~torchrl_warmstart.evaluate.evaluate` takes
+EVALUATE_KEYS = command_declaration("evaluate") + tuple(EVALUATE_EXTRA_DEFAULTS)
+#: the top-level keys of ``conf/frontier.yaml`` (read from it)
+FRONTIER_KEYS = command_declaration("frontier")
 
 
 def _get(c: Mapping, key: str) -> Any:
@@ -155,28 +150,33 @@ def check_ablation(c: Mapping) -> None:
         ...
         torchrl_warmstart.infra.errors.ConfigError: ablation=self_supervised uses no expert labels ...
     """
-    ab, loss = c.get("ablation") or {}, c.get("loss") or {}
-    name = ab.get("name")
-    rl = ab.get("rl", True)
-    if not rl and loss.get("actor_objective", "critic") != "critic":
+    ab, loss = _group(c, "ablation", AblationConfig), _group(c, "loss", LossConfig)
+    name, rl = ab["name"], ab["rl"]
+    if not rl and loss["actor_objective"] != "critic":
         raise ConfigError(f"ablation={name} does no fine-tuning (ablation.rl=false), so "
                           f"loss.actor_objective={loss['actor_objective']} would change nothing "
                           "and the run would be reported as behaviour cloning only; drop "
                           "loss.actor_objective, or use ablation=cost (BC, then fine-tuning on "
                           "the plan cost)")
-    if name == "self_supervised" and (loss.get("dagger") or ab.get("bc")):
-        what = " and ".join(k for k, on in (("loss.dagger=true", loss.get("dagger")),
-                                            ("ablation.bc=true", ab.get("bc"))) if on)
+    if name == "self_supervised" and (loss["dagger"] or ab["bc"]):
+        what = " and ".join(k for k, on in (("loss.dagger=true", loss["dagger"]),
+                                            ("ablation.bc=true", ab["bc"])) if on)
         raise ConfigError(f"ablation=self_supervised uses no expert labels at all, but {what} "
                           "trains on them, so the run would no longer be what its name says; "
                           "drop the override, or use ablation=cost (BC + the plan cost + "
                           "DAgger)")
-    if rl and loss.get("actor_objective") == "cost" and loss.get("cost_transform") == "ratio":
+    if rl and loss["actor_objective"] == "cost" and loss["cost_transform"] == "ratio":
         raise ConfigError("loss.cost_transform=ratio needs the expert's plan cost at every "
                           "replayed state, which the fine-tuning buffer does not hold (only "
                           "DAgger-labelled states are solved by the expert), so it would fail "
                           "at the first update after expert data and cloning; use "
                           "loss.cost_transform=log (the default)")
+
+
+def _group(c: Mapping, key: str, schema: type) -> dict:
+    """``c[key]`` over its structured config's defaults (each written once, in the schema),
+    so that a partial config is checked as the run would see it."""
+    return {**dataclasses.asdict(schema()), **(c.get(key) or {})}
 
 
 def check_threads(value: Any) -> int:

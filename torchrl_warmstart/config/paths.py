@@ -17,7 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["conf_dir", "config_dirs", "add_config_dir", "load_group", "group_declaration",
-           "CONFIG_PATH_ENV"]
+           "command_declaration", "command_defaults", "CONFIG_PATH_ENV"]
 
 #: the environment variable listing the user's config dirs
 CONFIG_PATH_ENV = "TORCHRL_WARMSTART_CONFIG_PATH"
@@ -131,3 +131,63 @@ def group_declaration(group: str, name: str) -> dict:
         cfg = load_group(group, name, [conf_dir()])
         _DECLARATIONS[key] = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
     return copy.deepcopy(_DECLARATIONS[key])
+
+
+
+_COMMANDS: dict[str, tuple[tuple[str, ...], dict]] = {}
+
+
+def _command(command: str) -> tuple[tuple[str, ...], dict]:
+    """``(groups of its defaults list, top-level values as written)`` of ``conf/<command>.yaml``."""
+    if command not in _COMMANDS:
+        f = conf_dir() / f"{command}.yaml"
+        if not f.is_file():
+            raise ConfigError(f"no command config {f}; the commands' configs are "
+                              f"{sorted(p.stem for p in conf_dir().glob('*.yaml'))}")
+        raw: dict = OmegaConf.to_container(OmegaConf.load(f))  # type: ignore[assignment]
+        groups = tuple(str(k).lstrip("/") for entry in raw.pop("defaults", [])
+                       if isinstance(entry, dict) for k in entry
+                       if not str(k).startswith("override "))
+        raw.pop("hydra", None)
+        _COMMANDS[command] = (groups, raw)
+    return _COMMANDS[command]
+
+
+def command_declaration(command: str) -> tuple[str, ...]:
+    """The top-level keys of a command's ``conf/<command>.yaml``: the groups of its defaults
+    list (``solver``, ``env``, ``warmstart``) and its own keys (``hydra`` left out).
+
+    Raises:
+        ConfigError: the project has no such command config.
+
+    Examples:
+        >>> keys = command_declaration("evaluate")
+        >>> keys[:3], "n_jobs" in keys, "hydra" in keys
+        (('solver', 'env', 'warmstart'), True, False)
+    """
+    groups, values = _command(command)
+    return groups + tuple(values)
+
+
+def _interpolates(value: object) -> bool:
+    if isinstance(value, str):
+        return "${" in value
+    if isinstance(value, (dict, list)):
+        return any(_interpolates(v) for v in (value.values() if isinstance(value, dict) else value))
+    return False
+
+
+def command_defaults(command: str) -> dict:
+    """The values a config built in Python (``evaluate(cfg)``, ``run_frontier(cfg)``) takes
+    from ``conf/<command>.yaml`` for the keys it leaves out: the top-level values written
+    there, each default once, less what only Hydra resolves (interpolations) and the groups.
+
+    Examples:
+        >>> d = command_defaults("evaluate")
+        >>> d["progress_bar"], d["max_steps"], "methods" in d, "env" in d
+        (True, None, False, False)
+    """
+    import copy
+
+    _, values = _command(command)
+    return {k: copy.deepcopy(v) for k, v in values.items() if not _interpolates(v)}

@@ -23,9 +23,16 @@ from torchrl_warmstart.infra.errors import ConfigError
 
 __all__ = ["DataConfig", "PolicyConfig", "LossConfig", "BufferConfig", "CollectorConfig",
            "BCConfig", "LoggerConfig", "AblationConfig", "EvalConfig", "TrainConfig",
-           "register_configs", "validate_structure", "LOGGER_BACKENDS"]
+           "register_configs", "validate_structure", "LOGGER_BACKENDS", "REMOVED_KEYS"]
 
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
+#: keys that no longer exist, and what to do instead (named when they are passed)
+REMOVED_KEYS = {
+    "device": ("the top-level `device` key was removed: it was never read. Training runs "
+               "on the CPU (the MPC solves dominate and are numpy/Fortran; the policy is a "
+               "small MLP). MPPI solves run on CUDA with solver.device=auto / "
+               "expert.device=auto (navigation); drop device=..."),
+}
 
 
 @dataclass
@@ -292,8 +299,6 @@ def validate_structure(cfg: Any) -> dict:
         ...
         torchrl_warmstart.infra.errors.ConfigError: unknown config key 'bogus_key' ...
     """
-    from torchrl_warmstart.config.checks import REMOVED_KEYS
-
     for key, why in REMOVED_KEYS.items():  # named with the reason, not as an unknown key
         if key in cfg:
             raise ConfigError(f"{key}={cfg[key]!r}: {why}")

@@ -45,6 +45,7 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase
 from torchrl.objectives import LossModule, SoftUpdate
 
+from torchrl_warmstart.config.schema import CollectorConfig, TrainConfig
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.dagger import ensure_expert_keys
 from torchrl_warmstart.learning.finetune_checkpoint import STATE_FILE, FinetuneCheckpointer
@@ -59,7 +60,8 @@ log = get_logger(__name__)
 
 @dataclass
 class FinetuneSettings:
-    """Plain settings of the fine-tuning loop (no objects, no config).
+    """Plain settings of the fine-tuning loop (no objects, no config); the defaults are the
+    train config's (:class:`~torchrl_warmstart.config.schema.CollectorConfig`).
 
     Attributes:
         total_frames: env steps to collect (each one a real MPC solve).
@@ -86,15 +88,17 @@ class FinetuneSettings:
 
     total_frames: int
     frames_per_batch: int
-    utd_ratio: float = 0.5
-    critic_warmup_frames: int = 0
-    init_random_frames: int = 0
-    checkpoint_every: int = 500
+    # the defaults are the train config's (``collector.*``, ``seed``, ``progress_bar``),
+    # written once, in :mod:`torchrl_warmstart.config.schema`
+    utd_ratio: float = CollectorConfig.utd_ratio
+    critic_warmup_frames: int = CollectorConfig.critic_warmup_frames
+    init_random_frames: int = CollectorConfig.init_random_frames
+    checkpoint_every: int = CollectorConfig.checkpoint_every
     extra_time_s: float = 0.0
-    seed: int = 0
-    num_workers: int = 1
-    sync: bool = True
-    progress_bar: bool = True
+    seed: int = TrainConfig.seed
+    num_workers: int = CollectorConfig.num_workers
+    sync: bool = CollectorConfig.sync
+    progress_bar: bool = TrainConfig.progress_bar
 
     def __post_init__(self) -> None:
         for name in ("total_frames", "frames_per_batch", "checkpoint_every", "num_workers"):
