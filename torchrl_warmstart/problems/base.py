@@ -83,7 +83,8 @@ class Problem(ProblemDefinition, ProblemReporting, ABC):
             two agree), and what scene-only uses and the Python API take when no solver
             group is passed.
         solver_groups: further ``conf/solver`` options it is solved with (named, with the
-            default, when a solver group that does not fit is refused).
+            default, when a solver group that does not fit is refused); the first is the
+            ``default_solver_group`` when the class names none.
         default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
         tracking_key: the plant entry whose magnitude the effort reward adds as its
             tracking term (``None``: effort only).
