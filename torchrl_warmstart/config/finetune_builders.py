@@ -30,8 +30,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import ReplayBuffer
-from torchrl.envs import (Compose, EnvBase, InitTracker, RewardSum, StepCounter,
-                          TransformedEnv)
+from torchrl.envs import Compose, EnvBase, InitTracker, RewardSum, StepCounter
 from torchrl.modules import AdditiveGaussianModule, ValueOperator
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
@@ -41,6 +40,7 @@ from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.learning.critic import make_critic
 from torchrl_warmstart.learning.dagger import DAggerDDPGLoss, make_gated_replay_buffer
 from torchrl_warmstart.envs.dagger_gate import DAggerGate
+from torchrl_warmstart.envs.resumable import ResumableEnv
 from torchrl_warmstart.learning.finetune import (FinetuneOptimizers, FinetuneSettings,
                                                  finetune, make_finetune_collector)
 
@@ -70,9 +70,12 @@ def _problem_of(cfg: Mapping, problem: Problem | None) -> Problem:
 
 def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
                       record_query: bool = False, problem: Problem | None = None
-                      ) -> TransformedEnv:
+                      ) -> ResumableEnv:
     """The training env: random-start segments of the training scenes, the fast MPC as the
     transform, and the DAgger gate querying the expert when a guess is poor.
+
+    A :class:`~torchrl_warmstart.envs.resumable.ResumableEnv` (a ``TransformedEnv`` that a
+    fine-tuning resume point saves mid-episode and continues bit-for-bit).
 
     With ``dagger=False`` the gate never queries (threshold = inf) but keeps the keys. With
     ``record_query`` (``loss.actor_objective=cost``) a
@@ -94,7 +97,7 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
         from torchrl_warmstart.envs.plan_query import PlanQueryRecorder
 
         extra.append(PlanQueryRecorder(problem, scenes))
-    return TransformedEnv(plant, Compose(
+    return ResumableEnv(plant, Compose(
         problem.mpc_transform(solver),
         DAggerGate(expert, threshold),
         *extra,
@@ -106,7 +109,7 @@ def make_finetune_env(cfg: Mapping, seed: int, dagger: bool = True,
 
 def make_env_factory(cfg: Mapping, seed: int, dagger: bool = True,
                      record_query: bool = False, problem: Problem | None = None
-                     ) -> Callable[[], TransformedEnv]:
+                     ) -> Callable[[], ResumableEnv]:
     """A picklable factory of :func:`make_finetune_env` (a :func:`functools.partial` of a
     module-level function on the plain config and the run's ``problem``, which pickles
     with its config groups and loaded scenes), as multi-process collectors need.

@@ -30,7 +30,8 @@ from tensordict.nn import TensorDictModule, dispatch
 from tensordict.utils import NestedKey, unravel_key
 from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import RandomSampler
-from torchrl.objectives import DDPGLoss
+from torchrl.objectives import DDPGLoss, LossModule
+from torchrl.objectives.common import AUTO_LOSS_MASK_KEYS
 
 from torchrl_warmstart.infra.io import check_free_space
 from torchrl_warmstart.infra.logging import get_logger
@@ -41,6 +42,7 @@ __all__ = [
     "GUESS_QUALITY_KEY",
     "align_expert_labels",
     "ensure_expert_keys",
+    "loss_mask_keys",
     "make_gated_replay_buffer",
 ]
 
@@ -51,6 +53,24 @@ GUESS_QUALITY_KEY = "guess_quality"
 #: the entries :class:`~torchrl_warmstart.envs.dagger_gate.DAggerGate` writes under
 #: ``"expert"``, with their per-sample shapes (``H`` for ``"solution"``) and dtypes
 EXPERT_KEYS = ("solution", "valid", GUESS_QUALITY_KEY, "solve_time")
+
+
+def loss_mask_keys(loss: LossModule) -> tuple[NestedKey, ...]:
+    """The input entries a TorchRL loss reads as loss masks, from its public
+    :attr:`~torchrl.objectives.LossModule.loss_mask_key`: none (``None``), TorchRL's own
+    validity masks (``"auto"``: :data:`torchrl.objectives.common.AUTO_LOSS_MASK_KEYS`) or
+    that one entry.
+
+    Examples:
+        >>> loss_mask_keys(DAggerDDPGLoss(actor, value))  # doctest: +SKIP
+        (('collector', 'mask'), 'shifted_valid')
+    """
+    key = getattr(loss, "loss_mask_key", None)
+    if key is None:
+        return ()
+    if isinstance(key, str) and key == "auto":
+        return tuple(AUTO_LOSS_MASK_KEYS)
+    return (key,)
 
 
 def _expert_zeros(batch_size: torch.Size, horizon: int, control_dim: int,
@@ -314,7 +334,7 @@ class DAggerDDPGLoss(DDPGLoss):
         elif mask.shape != batch:
             raise ValueError(f"{keys.expert_valid!r} has shape {tuple(valid.shape)}; "
                              f"expected the batch {tuple(batch)} or batch + (1,)")
-        for mask_key in self._loss_mask_keys():
+        for mask_key in loss_mask_keys(self):
             extra = tensordict.get(mask_key, default=None)
             if extra is not None:
                 mask = mask & self._expand_loss_mask(extra.to(torch.bool), mask)

@@ -46,7 +46,7 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import LossModule, SoftUpdate
 
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.learning.dagger import ensure_expert_keys
+from torchrl_warmstart.learning.dagger import ensure_expert_keys, loss_mask_keys
 from torchrl_warmstart.learning.finetune_checkpoint import STATE_FILE, FinetuneCheckpointer
 from torchrl_warmstart.learning.finetune_updates import LOGGED, update_for
 
@@ -160,6 +160,14 @@ def make_finetune_collector(env: EnvBase | Callable[[], EnvBase] | Sequence[Call
     return Collector(factories, policy, num_collectors=n, sync=bool(sync), **common)
 
 
+def _built(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBase]]
+           ) -> EnvBase:
+    """``env``, or the env its factory (the first of a list of factories) builds."""
+    if isinstance(env, EnvBase):
+        return env
+    return env[0]() if isinstance(env, Sequence) else env()
+
+
 def _noise_modules(exploration: nn.Module) -> list[nn.Module]:
     """The annealed exploration modules (``AdditiveGaussianModule`` and the like)."""
     return [m for m in exploration.modules()
@@ -188,10 +196,8 @@ def replay_keys(loss: LossModule) -> list[NestedKey] | None:
         return None
     if not keys:
         return None
-    mask_keys = getattr(loss, "_loss_mask_keys", None)
-    extra = list(mask_keys()) if callable(mask_keys) else []
     out: list[NestedKey] = []
-    for key in (*keys, *extra):
+    for key in (*keys, *loss_mask_keys(loss)):
         key = unravel_key(key)
         if key not in out:
             out.append(key)
@@ -257,13 +263,26 @@ def step_metrics(batch: TensorDictBase) -> dict[str, float]:
     return out
 
 
-def _batch_log(logs: dict[str, list[float]], data: TensorDictBase,
+def _loss_means(logs: Sequence[dict[str, float]]) -> dict[str, float]:
+    """``train/<output>``: the mean of each logged loss output over a batch's updates (in
+    :data:`~torchrl_warmstart.learning.finetune_updates.LOGGED` order; absent outputs are
+    left out)."""
+    out = {}
+    for k in LOGGED:
+        values = [log_[k] for log_ in logs if k in log_]
+        if values:
+            out[f"train/{k}"] = _mean(values)
+    return out
+
+
+def _batch_log(logs: Sequence[dict[str, float]], data: TensorDictBase,
                batch_metrics: Callable[[TensorDictBase], dict[str, float]] | None,
                noise: Sequence[nn.Module], actor_on: bool, counters: dict, t_sampled: float,
                t_train: float) -> dict[str, Any]:
-    """The metrics of one batch: the updates' mean losses, the env's step metrics, the
-    problem's batch metrics, the exploration scale, the counters and the two times."""
-    return {**{f"train/{k}": _mean(v) for k, v in logs.items() if v},
+    """The metrics of one batch: the updates' mean losses (``logs``: one dict per update),
+    the env's step metrics, the problem's batch metrics, the exploration scale, the
+    counters and the two times."""
+    return {**_loss_means(logs),
             **step_metrics(data),
             **({f"train/{k}": v for k, v in batch_metrics(data["next"]).items()}
                if batch_metrics is not None else {}),
@@ -325,45 +344,34 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
     ckpt = FinetuneCheckpointer(run_dir, loss, optimizers, noise, replay_buffer, s)
     if resume:
         ckpt.load()
-    counters = ckpt.counters
-    if s.num_workers == 1 and not isinstance(env, EnvBase):
-        env = env[0]() if isinstance(env, Sequence) else env()
+    if s.num_workers == 1:  # the resume point's env (mid-episode), or the one given
+        env = ckpt.env(_built(env))
     collector = make_finetune_collector(env, exploration, s.frames_per_batch, s.num_workers,
                                         s.init_random_frames, s.sync)
     ckpt.restore_collector(collector)
     keep = _kept_keys(loss, replay_buffer)
     update = update_for(optimizers)
+    counters = ckpt.counters
 
     bar = tqdm(total=s.total_frames, initial=min(counters["frames"], s.total_frames),
                desc="fine-tune", unit="frame", disable=not s.progress_bar, mininterval=1.0)
-    t_frames_done = None  # wall time when total_frames was reached
     metrics: dict[str, Any] = {}
-    done = counters["frames"] >= s.total_frames and s.extra_time_s <= 0
     sample_time = time.time()
-    for data in ([] if done else collector):
+    for data in ([] if ckpt.already_done() else collector):
         t_sampled = time.time() - sample_time
-        n = data.numel()
         for m in noise:
-            m.step(n)
-        data = ensure_expert_keys(data.reshape(-1), data["action"].shape[-2],
-                                  data["action"].shape[-1])
+            m.step(data.numel())
+        data = ensure_expert_keys(data.reshape(-1), *data["action"].shape[-2:])
         replay_buffer.extend(data if keep is None else data.select(*keep, strict=False))
-        counters["frames"] += n
-        counters["steps"] += n
-        valid = data.get(("next", "expert", "valid"), default=None)
-        if valid is not None:
-            counters["queries"] += int(valid.sum())
-        bar.update(n)
+        bar.update(ckpt.count(data))
 
         t_train = time.time()
         actor_on = counters["frames"] > s.critic_warmup_frames
-        logs: dict[str, list[float]] = {k: [] for k in LOGGED}
+        logs: list[dict[str, float]] = []
         for _ in range(s.updates_per_batch):
             out = update(loss, replay_buffer.sample(), optimizers, target_updater, actor_on)
-            counters["updates"] += 1
-            for k in logs:
-                if k in out.keys():
-                    logs[k].append(float(out[k].detach()))
+            logs.append({k: float(out[k].detach()) for k in LOGGED if k in out.keys()})
+        counters["updates"] += len(logs)
         if s.num_workers > 1:
             collector.update_policy_weights_()
         t_train = time.time() - t_train
@@ -374,22 +382,11 @@ def finetune(env: EnvBase | Callable[[], EnvBase] | Sequence[Callable[[], EnvBas
             log_fn(metrics, counters["frames"])
         bar.set_postfix(evals=f"{metrics.get('train/n_evals', float('nan')):.1f}",
                         dagger=f"{metrics.get('train/dagger_query_rate', 0.0):.2f}")
-        finished = False
-        if counters["frames"] >= s.total_frames:
-            t_frames_done = t_frames_done or time.time()
-            finished = time.time() - t_frames_done >= s.extra_time_s
-        if counters["updates"] - counters["last_ckpt"] >= s.checkpoint_every and not finished:
-            counters["last_ckpt"] = counters["updates"]
-            ckpt.save(collector)
-        if finished:
+        if ckpt.finished():
             break
+        ckpt.save_if_due(collector)
         sample_time = time.time()
     bar.close()
-    counters["last_ckpt"] = counters["updates"]
     ckpt.save(collector)
     collector.shutdown()
-    return {"frames": counters["frames"], "updates": counters["updates"],
-            "dagger_queries": counters["queries"],
-            "dagger_query_rate": counters["queries"] / max(counters["steps"], 1),
-            "wall_s": counters["wall_s"],
-            **{k: v for k, v in metrics.items() if k.startswith("train/")}}
+    return ckpt.summary(metrics)

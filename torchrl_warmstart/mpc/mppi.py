@@ -441,24 +441,34 @@ class MPPISolver(SymmetricBounds):
         self._eps = torch.empty(self.num_samples, self.horizon, m, **kw)
         self._w = torch.empty(self.num_samples, **kw)
         self._guess64 = torch.empty(self.horizon * m, dtype=torch.float64)
-        self._guess64_np = self._guess64.numpy()  # the sanitizer writes the guess here
         self._unit_scale = np.ones(m)
         # on CPU the update's elementwise ops run compiled, on numpy views of the buffers
         self._compiled = self.device.type == "cpu" and dtype in (torch.float32, torch.float64)
-        self._guess = self._guess64.view(self.horizon, m)
-        self._samples = self._batch[: self.num_samples]
-        self._eps_flat = self._eps.view(self.num_samples, -1)
-        if self._compiled:
-            self._views = (self._noise.numpy(), self._batch.numpy(), self._eps.numpy(),
-                           self._w.numpy(), self._neg_u_max.numpy(), self._u_max.numpy(),
-                           np.array([self.temperature, torch.finfo(dtype).min],
-                                    dtype=self._w.numpy().dtype))
+        self._bind_views()
         self._previous: torch.Tensor | None = None
         #: with a fallback: how many solves returned the plan from the guess / the previous plan
         self.start_counts = {GUESS: 0, PREVIOUS: 0}
         self.generator = torch.Generator(device=self.device)
         self.reseed(seed)
         self.sanitizer = GuessSanitizer(-self.u_scale, self.u_scale, horizon=self.horizon)
+
+    def _bind_views(self) -> None:
+        """The views of the per-solve buffers (torch views and numpy views: a pickle copies
+        each view on its own, so an unpickled solver binds them again)."""
+        m = self._guess64.shape[0] // self.horizon
+        self._guess64_np = self._guess64.numpy()  # the sanitizer writes the guess here
+        self._guess = self._guess64.view(self.horizon, m)
+        self._samples = self._batch[: self.num_samples]
+        self._eps_flat = self._eps.view(self.num_samples, -1)
+        if self._compiled:
+            self._views = (self._noise.numpy(), self._batch.numpy(), self._eps.numpy(),
+                           self._w.numpy(), self._neg_u_max.numpy(), self._u_max.numpy(),
+                           np.array([self.temperature, torch.finfo(self.dtype).min],
+                                    dtype=self._w.numpy().dtype))
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def reset(self) -> None:
         """Forgets the last solution (the fallback's previous plan); call it per episode."""

@@ -11,6 +11,7 @@ the safe fallback, several iterations, the perturbation cost).
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -336,6 +337,24 @@ def test_the_torch_path_of_other_devices_gives_the_same_plans(monkeypatch, cfg):
     _check_solves(MAPS["curved_2"], solver)
     assert solver.model._fused(solver.prepare(NavigationQuery.from_map(
         MAPS["curved_2"], _states(MAPS["curved_2"])[0])), torch.zeros(4, 25, 2)) is None
+
+
+def test_a_pickled_solver_and_query_solve_as_the_originals():
+    """A fine-tuning resume point pickles the env's solver with its buffers, workspaces and
+    the map's crop arrays: the copy's numpy views are views of its own buffers again, and
+    the same plans follow."""
+    nav_map = MAPS["curved_2"]
+    solver = navigation_mppi(seed=5, params=P, num_samples=64, fallback="previous")
+    states = _states(nav_map, n=6, seed=2)
+    guess = np.zeros((25, 2))
+    for s in states[:2]:  # the buffers, workspaces and crop arrays exist and hold values
+        guess = solver.solve(NavigationQuery.from_map(nav_map, s), guess).solution
+    for s in states[2:]:
+        q = NavigationQuery.from_map(nav_map, s)
+        copy, q_copy = pickle.loads(pickle.dumps((solver, q)))
+        a, b = solver.solve(q, guess), copy.solve(q_copy, guess)
+        assert np.array_equal(a.solution, b.solution) and a.cost == b.cost
+        guess = a.solution
 
 
 def _check_solves(nav_map, solver):

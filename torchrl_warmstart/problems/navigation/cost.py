@@ -444,13 +444,22 @@ class _CropArrays:
         self.s_diff = torch.empty(n_seg, 2, dtype=center.dtype)
         self.c_norm = torch.empty(m, dtype=center.dtype)
         self.s_norm = torch.empty(n_seg, dtype=center.dtype)
-        self.c_diff_np, self.s_diff_np = self.c_diff.numpy(), self.s_diff.numpy()
-        self.c_norm_np, self.s_norm_np = self.c_norm.numpy(), self.s_norm.numpy()
+        self._bind_views()
         self.keep = np.empty(m, dtype=np.bool_)
         self.constants: dict[tuple, np.ndarray] = {}
         #: ``((kept obstacles, i0, i1), crop)`` of the last call: consecutive states of an
         #: episode mostly keep the same parts
         self.last: tuple | None = None
+
+    def _bind_views(self) -> None:
+        """The numpy views of the offset and norm buffers (a pickle copies each view on its
+        own, so unpickled arrays bind them again)."""
+        self.c_diff_np, self.s_diff_np = self.c_diff.numpy(), self.s_diff.numpy()
+        self.c_norm_np, self.s_norm_np = self.c_norm.numpy(), self.s_norm.numpy()
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
 
 def _compiled_crop(map_tensors: dict, p: torch.Tensor, reach: float,

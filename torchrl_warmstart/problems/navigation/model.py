@@ -219,6 +219,13 @@ class NavigationMPPIModel(MPPIModel):
                          and cls.cost is NavigationMPPIModel.cost
                          and cls.assess is NavigationMPPIModel.assess)
 
+    def __setstate__(self, state: dict) -> None:
+        # the caches hold views and identities (``is`` checks, ``id()`` keys) of objects a
+        # pickle copies: an unpickled model starts them afresh (the same numbers)
+        self.__dict__.update(state)
+        self._map_cache = self._state_np = self._cost_c = None
+        self._full_maps, self._workspaces = {}, {}
+
     def _on_device(self, map_tensors: dict, device: torch.device, dtype: torch.dtype) -> dict:
         cached = self._map_cache
         if cached is not None and cached[0] is map_tensors and cached[1:3] == (device, dtype):
