@@ -129,11 +129,15 @@ def test_episodes_keyed_by_name_only_are_not_reused(tmp_path):
 
 
 def _base_key() -> str:
+    """The episode key without the scene's content, as ``evaluate`` computes it (the keys a
+    Python dict leaves out filled with the command's defaults)."""
+    from torchrl_warmstart.config.checks import EVALUATE_EXTRA_DEFAULTS
+    from torchrl_warmstart.config.paths import command_defaults
     from torchrl_warmstart.evaluate import _EPISODE_KEYS
     from torchrl_warmstart.infra.run_info import config_hash
 
-    c = _cfg(tracks=["generated_0"])
-    return config_hash({k: c.get(k) for k in _EPISODE_KEYS})
+    c = {**command_defaults("evaluate"), **EVALUATE_EXTRA_DEFAULTS, **_cfg(tracks=["generated_0"])}
+    return config_hash({k: c[k] for k in _EPISODE_KEYS})
 
 
 def test_expert_data_is_keyed_by_the_scenes_content(tmp_path, monkeypatch):
