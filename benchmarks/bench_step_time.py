@@ -28,7 +28,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from torchrl_warmstart.config.paths import load_group  # noqa: E402
+from torchrl_warmstart.infra.config_files import load_group  # noqa: E402
 from torchrl_warmstart.config.warmstarts import load_learned, make_warmstart  # noqa: E402
 from torchrl_warmstart.learning.fast_policy import NumpyWarmStart  # noqa: E402
 from torchrl_warmstart.mpc.portfolio import with_portfolio  # noqa: E402

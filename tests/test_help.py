@@ -27,7 +27,7 @@ HYDRA_ENTRY_POINTS = {
 
 
 def _help(name: str) -> tuple[str, str]:
-    from torchrl_warmstart.config.schema import register_configs
+    from torchrl_warmstart.infra.config_schema import register_configs
 
     register_configs()  # train's structured groups
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):

@@ -30,6 +30,26 @@ def test_no_import_climbs_a_layer(report):
     assert report["climbing"] == [], report["climbing"]
 
 
+def test_every_top_level_folder_is_one_layer():
+    """Each subpackage directly under the package holds modules of one layer only, so that,
+    folder by folder, imports point down too (``config/`` once held the bottom-layer config
+    files and schema beside the top-layer builders: ``learning`` and ``problems`` imported
+    it while its builders imported them)."""
+    names = [n for n, _ in LAYERS]
+    folders = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file())
+    assert "config" in folders and "infra" in folders
+    modules = import_graph(PACKAGE)
+    mixed = {}
+    for folder in folders:
+        prefix = f"torchrl_warmstart.{folder}"
+        inside = [m for m in modules if m == prefix or m.startswith(prefix + ".")]
+        assert inside, folder
+        layers = {names[layer_of(m)] for m in inside}
+        if len(layers) > 1:
+            mixed[folder] = {m: names[layer_of(m)] for m in sorted(inside)}
+    assert mixed == {}, mixed
+
+
 def test_problem_packages_do_not_import_each_other(report):
     assert report["cross_problem"] == [], report["cross_problem"]
 

@@ -62,7 +62,7 @@ def test_bad_training_values_are_refused_before_any_work(tmp_path, override, mat
 
 def test_the_device_key_is_gone_from_the_train_config():
     cfg = _compose("train", "+exp=smoke")
-    assert "device" not in cfg  # never read: removed (config/schema.py REMOVED_KEYS says why)
+    assert "device" not in cfg  # never read: removed (infra/config_schema.py REMOVED_KEYS says why)
 
 
 def test_nav_problem_with_the_race_solver_says_the_solver_does_not_fit(tmp_path):

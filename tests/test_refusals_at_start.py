@@ -93,7 +93,7 @@ def test_values_that_change_the_result_are_refused_before_any_work(tmp_path, ove
 
 
 def test_the_shipped_stop_rules_and_ablations_still_pass():
-    from torchrl_warmstart.config.checks import check_ablation
+    from torchrl_warmstart.infra.config_checks import check_ablation
     from torchrl_warmstart.mpc.stop import make_stop_rule
 
     for f in sorted((REPO / "conf" / "solver" / "stop").glob("*.yaml")):

@@ -28,7 +28,7 @@ import numpy as np
 from torchrl_warmstart.config import add_config_dir, load_group
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.ownership import check_out_file
-from torchrl_warmstart.config.checks import check_output_location, positive_int, probability
+from torchrl_warmstart.infra.config_checks import check_output_location, positive_int, probability
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.run_dirs import report_output_dir
 

@@ -80,7 +80,7 @@ def exit_if_help(name: str, argv: Sequence[str] | None = None) -> None:
     import hydra
 
     if name == "train":
-        from torchrl_warmstart.config.schema import register_configs
+        from torchrl_warmstart.infra.config_schema import register_configs
 
         register_configs()
 

@@ -305,9 +305,9 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     for k in ("env", "solver"):
         if hasattr(c[k], "keys") and not isinstance(c[k], dict):
             c[k] = OmegaConf.to_container(c[k], resolve=True) if isinstance(c[k], DictConfig) else dict(c[k])
-    from torchrl_warmstart.config.checks import (EVALUATE_EXTRA_DEFAULTS, EVALUATE_KEYS,
+    from torchrl_warmstart.infra.config_checks import (EVALUATE_EXTRA_DEFAULTS, EVALUATE_KEYS,
                                                  check_known_keys)
-    from torchrl_warmstart.config.paths import command_defaults
+    from torchrl_warmstart.infra.config_files import command_defaults
 
     check_known_keys(c, EVALUATE_KEYS, "evaluate")
     # the keys a config built in Python leaves out: conf/evaluate.yaml's values
@@ -384,7 +384,7 @@ def evaluate(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
                    "episodes are reused", where=command_output_dir)
 def main(cfg: DictConfig) -> None:
     """Hydra entry point."""
-    from torchrl_warmstart.config.checks import check_threads
+    from torchrl_warmstart.infra.config_checks import check_threads
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     torch.set_num_threads(check_threads(cfg["threads"]))

@@ -70,7 +70,7 @@ from omegaconf import OmegaConf
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
-from torchrl_warmstart.config.checks import nonnegative_float, positive_int
+from torchrl_warmstart.infra.config_checks import nonnegative_float, positive_int
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.pretrained import pretrained_card
 from torchrl_warmstart.learning.shipped import is_pretrained
@@ -369,7 +369,7 @@ def check_out_suffix(out: str, fmt: str) -> None:
 def _check_out(checkpoint: str, out: str, force: bool) -> None:
     """Refuses an ``--out`` that is the checkpoint, exists (without ``--force``) or cannot be
     written; raises ``ValueError`` (printed as one ``error:`` line)."""
-    from torchrl_warmstart.config.checks import check_output_location
+    from torchrl_warmstart.infra.config_checks import check_output_location
     from torchrl_warmstart.infra.errors import ConfigError
     from torchrl_warmstart.learning.pretrained import resolve_checkpoint
 

@@ -20,7 +20,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from torchrl_warmstart.config import load_group
-from torchrl_warmstart.config.checks import positive_int, probability
+from torchrl_warmstart.infra.config_checks import positive_int, probability
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.ownership import check_out_file

@@ -65,7 +65,7 @@ from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
 from torchrl_warmstart.problems import Problem, make_problem
 from torchrl_warmstart.problems.runner import run_episode
-from torchrl_warmstart.config.paths import command_defaults
+from torchrl_warmstart.infra.config_files import command_defaults
 from torchrl_warmstart.config.warmstarts import make_warmstart, start_overrides
 from torchrl_warmstart.infra.run_info import run_metadata
 from torchrl_warmstart.infra.run_dirs import (accept_output_dir, cli_errors,
@@ -309,7 +309,7 @@ def validate_frontier(c: Mapping[str, Any], problem: Problem | None = None) -> P
     Returns:
         The problem it validated with (``problem``, or the one of ``c``'s groups).
     """
-    from torchrl_warmstart.config.checks import FRONTIER_KEYS, check_known_keys
+    from torchrl_warmstart.infra.config_checks import FRONTIER_KEYS, check_known_keys
     from torchrl_warmstart.evaluate import validate_evaluation
     from torchrl_warmstart.config.warmstarts import WARMSTARTS
 
@@ -379,7 +379,7 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     if problem.name == "navigation":
         return _run_navigation_frontier(c, out, on_accept, problem)
     validate_frontier(c, problem)
-    from torchrl_warmstart.config.checks import check_output_location
+    from torchrl_warmstart.infra.config_checks import check_output_location
 
     check_output_location(out, "output_dir", need_bytes=1 << 20)
     caps = [int(k) for k in c["caps"]]
@@ -420,7 +420,7 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
     """The MPPI sample ladder (:mod:`torchrl_warmstart.mppi_frontier`) for ``env=nav``."""
     from tqdm.auto import tqdm
 
-    from torchrl_warmstart.config.checks import (FRONTIER_KEYS, check_known_keys,
+    from torchrl_warmstart.infra.config_checks import (FRONTIER_KEYS, check_known_keys,
                                                  check_output_location)
     from torchrl_warmstart.evaluate import validate_evaluation
     from torchrl_warmstart.mppi_frontier import run_navigation_frontier
@@ -482,7 +482,7 @@ def _print_summary(result: Mapping) -> None:
 @cli_errors(resume="the frontier is not resumable: rerun the same command to start it again")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: prints both tables and the headline."""
-    from torchrl_warmstart.config.checks import check_threads
+    from torchrl_warmstart.infra.config_checks import check_threads
 
     logging.getLogger("torchrl_warmstart").setLevel(logging.INFO)
     torch.set_num_threads(check_threads(cfg["threads"]))

@@ -32,7 +32,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_warmstart.config import validate_structure
-from torchrl_warmstart.config.checks import check_output_location, check_train_values
+from torchrl_warmstart.infra.config_checks import check_output_location, check_train_values
 from torchrl_warmstart.config.finetune_builders import (check_finetune_capabilities,
                                                       make_finetune_settings, run_finetune)
 from torchrl_warmstart.mpc.warmstart import CLASSICAL

@@ -2,7 +2,7 @@
 agrees with the config group it mirrors, so a second definition cannot drift.
 
 The source is the yaml (``conf/<group>/<option>.yaml``, read by ``group_declaration``) or
-the structured schema (:mod:`torchrl_warmstart.config.schema`). Where a Python default
+the structured schema (:mod:`torchrl_warmstart.infra.config_schema`). Where a Python default
 differs from the config on purpose, it is listed here with the reason.
 """
 from __future__ import annotations
@@ -12,8 +12,8 @@ import inspect
 
 import pytest
 
-from torchrl_warmstart.config.paths import group_declaration
-from torchrl_warmstart.config.schema import CollectorConfig, TrainConfig
+from torchrl_warmstart.infra.config_files import group_declaration
+from torchrl_warmstart.infra.config_schema import CollectorConfig, TrainConfig
 from torchrl_warmstart.learning.finetune import FinetuneSettings
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
 from torchrl_warmstart.mpc.mppi import MPPISolver
@@ -120,7 +120,7 @@ def test_the_logger_defaults_are_the_logger_config():
     """``infra`` does not import the config schema (it is below it): the duplicates agree."""
     import re
 
-    from torchrl_warmstart.config.schema import LOGGER_BACKENDS, LoggerConfig
+    from torchrl_warmstart.infra.config_schema import LOGGER_BACKENDS, LoggerConfig
     from torchrl_warmstart.infra import loggers
 
     assert loggers.LOGGER_BACKENDS == LOGGER_BACKENDS
@@ -134,7 +134,8 @@ def test_the_logger_defaults_are_the_logger_config():
 def test_the_command_keys_are_read_from_its_yaml(command, extra):
     from omegaconf import OmegaConf
 
-    from torchrl_warmstart.config import checks, conf_dir
+    from torchrl_warmstart.infra import config_checks as checks
+    from torchrl_warmstart.infra.config_files import conf_dir
 
     keys = getattr(checks, f"{command.upper()}_KEYS")
     raw = OmegaConf.load(conf_dir() / f"{command}.yaml")

@@ -59,7 +59,7 @@ def test_every_module_takes_the_names_from_the_one_registry():
     assert ws.WARMSTARTS == ("zeros", "previous", "learned")  # the order rows are written in
     assert ws.PORTFOLIO_CANDIDATES == ("guess", "previous", "zeros")  # the tie-break order
     assert set(ws.WARM_STARTS) == {"zeros", "previous", "learned", "residual", "guess"}
-    from torchrl_warmstart.config.schema import EvalConfig
+    from torchrl_warmstart.infra.config_schema import EvalConfig
 
     assert set(EvalConfig().baselines) <= set(ws.CLASSICAL)  # the schema cannot import it
 

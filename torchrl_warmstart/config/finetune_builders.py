@@ -7,8 +7,8 @@ The entry-point layer, as in TorchRL's ``sota-implementations/ddpg/utils.py``: e
 :func:`run_finetune` assembles them the way ``train`` does.
 
 Every key is read as ``cfg[group][key]``: the config is the composed (and validated,
-:func:`~torchrl_warmstart.config.schema.validate_structure`) train config, whose defaults
-live in one place, the structured groups of :mod:`torchrl_warmstart.config.schema` (``loss``,
+:func:`~torchrl_warmstart.infra.config_schema.validate_structure`) train config, whose defaults
+live in one place, the structured groups of :mod:`torchrl_warmstart.infra.config_schema` (``loss``,
 ``buffer``, ``collector``, ``policy``) or the problem's group files (``env``, ``solver``,
 ``expert``); nothing here repeats them. The run's
 :class:`~torchrl_warmstart.problems.Problem` is built once by the caller and passed along

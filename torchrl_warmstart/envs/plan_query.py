@@ -33,7 +33,7 @@ class PlanQueryRecorder(Transform):
     Examples:
         >>> from torchrl.envs import TransformedEnv
         >>> from torchrl_warmstart.problems import make_problem
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
         >>> scenes = p.load_scenes(["generated_0"])
         >>> env = p.make_env(scenes, seed=0)

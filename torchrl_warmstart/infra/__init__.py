@@ -6,7 +6,10 @@
 - :mod:`~torchrl_warmstart.infra.locking`: directory and run-directory locks;
 - :mod:`~torchrl_warmstart.infra.executors`: local, Ray and submitit task executors;
 - :mod:`~torchrl_warmstart.infra.loggers`: metric loggers (CSV, TensorBoard, W&B);
-- :mod:`~torchrl_warmstart.infra.run_info`: run metadata and config hashes.
+- :mod:`~torchrl_warmstart.infra.run_info`: run metadata and config hashes;
+- :mod:`~torchrl_warmstart.infra.config_files`: where ``conf/`` is, loading one config group;
+- :mod:`~torchrl_warmstart.infra.config_schema`: the structured configs (generic groups);
+- :mod:`~torchrl_warmstart.infra.config_checks`: the value checks run before any work.
 """
 from __future__ import annotations
 

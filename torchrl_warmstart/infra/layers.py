@@ -35,15 +35,14 @@ PACKAGE = "torchrl_warmstart"
 #: The layers, lowest first: each entry is ``(layer name, module prefixes)``; a module
 #: belongs to the layer of its longest matching prefix.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("infra", ("infra", "config", "config.paths", "config.schema")),
+    ("infra", ("infra",)),
     ("mpc", ("mpc",)),
     ("envs", ("envs",)),
     ("problems", ("problems",)),
     ("learning", ("learning",)),
     ("report", ("report",)),
     ("entry points", ("", "__main__", "cli", "train", "evaluate", "frontier", "mppi_frontier", "reproduce", "export", "calibrate",
-                      "tracks", "maps", "testing", "fit_value_head", "config.builders", "config.finetune_builders",
-                      "config.warmstarts")),
+                      "tracks", "maps", "testing", "fit_value_head", "config")),
 )
 #: problem packages every problem may import (the shared kinematic bicycle)
 SHARED_PROBLEM_PACKAGES: tuple[str, ...] = ("vehicle",)

@@ -32,7 +32,7 @@ from typing import Any, Sequence
 import torch
 from omegaconf import OmegaConf
 
-from torchrl_warmstart.config.schema import CollectorConfig
+from torchrl_warmstart.infra.config_schema import CollectorConfig
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class
 

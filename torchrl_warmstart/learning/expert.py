@@ -438,7 +438,7 @@ def collect_expert_data(problem: "Problem", track_names: Sequence[str], num_pair
         DirectoryLockedError: another collection holds ``out_dir`` past ``lock_timeout_s``.
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> from torchrl_warmstart.problems import make_problem
         >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
         ...                  {"max_evals": 60})

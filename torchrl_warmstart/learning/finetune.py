@@ -45,7 +45,7 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase
 from torchrl.objectives import LossModule, SoftUpdate
 
-from torchrl_warmstart.config.schema import CollectorConfig, TrainConfig
+from torchrl_warmstart.infra.config_schema import CollectorConfig, TrainConfig
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.learning.dagger import ensure_expert_keys, loss_mask_keys
 from torchrl_warmstart.learning.finetune_checkpoint import STATE_FILE, FinetuneCheckpointer
@@ -61,7 +61,7 @@ log = get_logger(__name__)
 @dataclass
 class FinetuneSettings:
     """Plain settings of the fine-tuning loop (no objects, no config); the defaults are the
-    train config's (:class:`~torchrl_warmstart.config.schema.CollectorConfig`).
+    train config's (:class:`~torchrl_warmstart.infra.config_schema.CollectorConfig`).
 
     Attributes:
         total_frames: env steps to collect (each one a real MPC solve).
@@ -89,7 +89,7 @@ class FinetuneSettings:
     total_frames: int
     frames_per_batch: int
     # the defaults are the train config's (``collector.*``, ``seed``, ``progress_bar``),
-    # written once, in :mod:`torchrl_warmstart.config.schema`
+    # written once, in :mod:`torchrl_warmstart.infra.config_schema`
     utd_ratio: float = CollectorConfig.utd_ratio
     critic_warmup_frames: int = CollectorConfig.critic_warmup_frames
     init_random_frames: int = CollectorConfig.init_random_frames

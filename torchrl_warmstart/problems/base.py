@@ -97,7 +97,7 @@ class Problem(ProblemDefinition, ProblemReporting, ABC):
 
     Examples:
         >>> from torchrl_warmstart.problems import make_problem
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> p = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
         ...                  load_group("expert", "cobyla"))
         >>> p.name, p.make_solver(budget=50).max_evals

@@ -80,7 +80,7 @@ def lean_rollout(env: EnvBase, policy: TensorDictModuleBase, max_steps: int,
     bit), at a fraction of its cost per step (``benchmarks/bench_controller.py``).
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> from torchrl_warmstart.mpc import ZerosWarmStart
         >>> from torchrl_warmstart.problems import make_problem
         >>> problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))

@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 from typing import Iterable
 
-from torchrl_warmstart.config.paths import config_dirs, load_group
+from torchrl_warmstart.infra.config_files import config_dirs, load_group
 from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.infra.scene_keys import upgrade_row
 from torchrl_warmstart.problems.registry import DEFAULT_PROBLEM, get_problem_class

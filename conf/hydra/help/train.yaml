@@ -35,7 +35,7 @@ template: |
               as the actor objective), self_supervised (cost objective, no BC, no DAgger)
   logger      the dashboard: csv (logs/<name>/dashboard.csv), tensorboard, wandb, none
   policy, loss, buffer, collector, bc, eval, data: one option each (their keys below;
-              types and ranges: torchrl_warmstart/config/schema.py)
+              types and ranges: torchrl_warmstart/infra/config_schema.py)
   hydra/launcher (with -m): basic (one job after the other), joblib (local processes:
               hydra.launcher.n_jobs=2), local_jobs (submitit processes), slurm (a SLURM
               array), submitit_local, submitit_slurm (the plugin's own defaults)

@@ -78,7 +78,7 @@ def _problem(stop):
 def test_the_problem_wraps_a_near_target_solver_with_the_shipped_head(gen_track):
     import yaml
 
-    from torchrl_warmstart.config.paths import conf_dir
+    from torchrl_warmstart.infra.config_files import conf_dir
     from torchrl_warmstart.problems.path_tracking.query import PathTrackingQuery
     from torchrl_warmstart.mpc.targeted import StopTargetSolver
 

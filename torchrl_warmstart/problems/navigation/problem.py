@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.config.paths import group_declaration
+from torchrl_warmstart.infra.config_files import group_declaration
 from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.mppi import MPPISolver
@@ -76,7 +76,7 @@ class NavigationProblem(Problem):
     """MPPI navigation on obstacle maps, one episode per spawn.
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> p = NavigationProblem(load_group("env", "nav"), load_group("solver", "mppi"),
         ...                       load_group("expert", "mppi"))
         >>> [m.name for m in p.load_scenes(p.scene_names("train"))][:2]

@@ -46,7 +46,7 @@ def controller_episode(env, warm_start: Any, max_steps: int | None = None,
         ``step_time`` (s): the controller's whole step.
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> from torchrl_warmstart.problems import make_problem
         >>> problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
         >>> env = problem.make_env(problem.load_scenes(["generated_0"]), seed=0,

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from tensordict import TensorDictBase
 
-from torchrl_warmstart.config.paths import group_declaration
+from torchrl_warmstart.infra.config_files import group_declaration
 from torchrl_warmstart.infra.errors import ConfigError, UnknownKeysError
 from torchrl_warmstart.infra.scene_keys import SCENE_COLUMN
 from torchrl_warmstart.mpc.cobyla import CobylaSolver
@@ -41,7 +41,7 @@ class PathTrackingProblem(Problem):
     """COBYLA path tracking on race tracks.
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> p = PathTrackingProblem(load_group("env", "f1tenth"), load_group("solver", "cobyla"),
         ...                         load_group("expert", "cobyla"))
         >>> env = p.make_env(p.load_scenes(["generated_0"]), seed=0)

@@ -21,7 +21,7 @@ class PendulumProblem(StateSpaceProblem):
     """Torque-limited pendulum swing-up.
 
     Examples:
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> p = PendulumProblem(load_group("env", "pendulum"), load_group("solver", "pendulum_mppi"))
         >>> p.scene_names("train"), p.make_env(p.load_scenes(["default"])).action_spec.shape
         (['default', 'heavy'], torch.Size([25, 1]))

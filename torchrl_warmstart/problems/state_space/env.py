@@ -43,7 +43,7 @@ class StateSpaceEnv(EnvBase):
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
         >>> from torchrl_warmstart.problems import make_problem
-        >>> from torchrl_warmstart.config import load_group
+        >>> from torchrl_warmstart.infra.config_files import load_group
         >>> p = make_problem(load_group("env", "pendulum"), load_group("solver", "pendulum_mppi"))
         >>> env = p.make_plant(p.load_scenes(["default"]), seed=0)
         >>> check_env_specs(env)

@@ -1,6 +1,6 @@
 """Value checks run before any work: one place per entry point, errors that name the key.
 
-The structured configs (:mod:`torchrl_warmstart.config.schema`) check keys and types;
+The structured configs (:mod:`torchrl_warmstart.infra.config_schema`) check keys and types;
 the problems check their own groups (``env``, ``solver``, ``expert``). What is left is
 here: ranges of the generic training values (learning rates, discount, soft-update rate,
 exploration noise, threads), flag combinations that mean nothing (``resume=true
@@ -23,8 +23,8 @@ import dataclasses
 import math
 from typing import Any, Iterable, Mapping
 
-from torchrl_warmstart.config.paths import command_declaration
-from torchrl_warmstart.config.schema import REMOVED_KEYS, AblationConfig, LossConfig
+from torchrl_warmstart.infra.config_files import command_declaration
+from torchrl_warmstart.infra.config_schema import REMOVED_KEYS, AblationConfig, LossConfig
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.infra.io import check_output_location
 
