@@ -131,8 +131,8 @@ def test_episodes_keyed_by_name_only_are_not_reused(tmp_path):
 def _base_key() -> str:
     """The episode key without the scene's content, as ``evaluate`` computes it (the keys a
     Python dict leaves out filled with the command's defaults)."""
-    from torchrl_warmstart.config.checks import EVALUATE_EXTRA_DEFAULTS
-    from torchrl_warmstart.config.paths import command_defaults
+    from torchrl_warmstart.infra.config_checks import EVALUATE_EXTRA_DEFAULTS
+    from torchrl_warmstart.infra.config_files import command_defaults
     from torchrl_warmstart.evaluate import _EPISODE_KEYS
     from torchrl_warmstart.infra.run_info import config_hash
 
