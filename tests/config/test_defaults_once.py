@@ -117,17 +117,18 @@ def test_finetune_settings_defaults_are_the_train_config():
 
 
 def test_the_logger_defaults_are_the_logger_config():
-    """``infra`` does not import the config schema (it is below it): the duplicates agree."""
+    """The loggers read the schema's defaults and backends (both in ``infra``): no literal."""
     import re
 
-    from torchrl_warmstart.infra.config_schema import LOGGER_BACKENDS, LoggerConfig
     from torchrl_warmstart.infra import loggers
+    from torchrl_warmstart.infra.config_schema import LOGGER_BACKENDS, LoggerConfig
 
-    assert loggers.LOGGER_BACKENDS == LOGGER_BACKENDS
+    assert loggers.LOGGER_BACKENDS is LOGGER_BACKENDS
     src = inspect.getsource(loggers.make_logger)
-    found = dict(re.findall(r'logger_cfg\.get\("(\w+)", "([^"]*)"\)', src))
-    assert found == {k: getattr(LoggerConfig, k) for k in found} and set(found) == {
-        "backend", "mode", "project"}
+    assert not re.findall(r'logger_cfg\.get\("\w+", "[^"]*"\)', src)  # a literal default
+    read = set(re.findall(r'logger_cfg\.get\("(\w+)", LoggerConfig\.(\w+)\)', src))
+    assert read == {("backend", "backend"), ("mode", "mode"), ("project", "project")}
+    assert {"backend", "mode", "project"} <= set(vars(LoggerConfig()))
 
 
 @pytest.mark.parametrize("command, extra", [("evaluate", ("verdict",)), ("frontier", ())])

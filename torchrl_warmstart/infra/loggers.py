@@ -28,6 +28,7 @@ from typing import Any, Mapping
 from torchrl.record.loggers import Logger
 from torchrl.record.loggers.csv import CSVExperiment, CSVLogger
 
+from torchrl_warmstart.infra.config_schema import LOGGER_BACKENDS, LoggerConfig
 from torchrl_warmstart.infra.dashboard import flat_hparams
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
@@ -35,7 +36,6 @@ from torchrl_warmstart.infra.logging import get_logger
 __all__ = ["LOGGER_BACKENDS", "ResumableCSVLogger", "make_logger", "log_metrics", "log_hparams",
            "log_summary", "close_logger", "flat_hparams"]
 
-LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
 log = get_logger(__name__)
 
 
@@ -123,7 +123,7 @@ def make_logger(logger_cfg: Mapping[str, Any], log_dir: str | os.PathLike, exp_n
         >>> lg = make_logger({"backend": "csv"}, tempfile.mkdtemp(), "demo")
         >>> lg.log_scalar("train/x", 1.0, step=0)
     """
-    backend = str(logger_cfg.get("backend", "csv")).lower()
+    backend = str(logger_cfg.get("backend", LoggerConfig.backend)).lower()
     if backend not in LOGGER_BACKENDS:
         raise ValueError(f"logger.backend={backend!r}; choose one of {LOGGER_BACKENDS}")
     if backend == "none":
@@ -137,13 +137,13 @@ def make_logger(logger_cfg: Mapping[str, Any], log_dir: str | os.PathLike, exp_n
     if backend == "wandb":
         if importlib.util.find_spec("wandb") is None:
             raise ImportError("logger.backend=wandb needs `pip install wandb` (or use logger=csv)")
-        mode = str(logger_cfg.get("mode", "offline"))
+        mode = str(logger_cfg.get("mode", LoggerConfig.mode))
         os.environ.setdefault("WANDB_MODE", mode)
         cfg = dict(config or {})
         group = logger_cfg.get("group") or cfg.get("exp_name")
         job_type = (cfg.get("ablation") or {}).get("name") if isinstance(cfg.get("ablation"),
                                                                         Mapping) else None
-        kwargs = {"mode": mode, "project": logger_cfg.get("project", "torchrl_warmstart"),
+        kwargs = {"mode": mode, "project": logger_cfg.get("project", LoggerConfig.project),
                   "config": cfg, "dir": log_dir, "group": str(group) if group else None,
                   "job_type": job_type}
         return trl_get_logger("wandb", logger_name=log_dir, experiment_name=exp_name,
