@@ -281,12 +281,12 @@ def _finetune(frames: int) -> dict:
                         "torchrl_warmstart.warmstarts").load_learned
 
     try:
-        from torchrl_warmstart.infra.config_schema import register_configs
-
-        register_configs()
-    except ImportError:
+        _mod("torchrl_warmstart.infra.config_schema",
+             "torchrl_warmstart.config.schema").register_configs()
+    except (ImportError, AttributeError):
         pass
-    from torchrl_warmstart.infra.config_files import conf_dir
+    conf_dir = _mod("torchrl_warmstart.infra.config_files",
+                    "torchrl_warmstart.config.paths").conf_dir
 
     conf = conf_dir()
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
