@@ -196,3 +196,37 @@ def test_every_job_warms_up_untimed_before_its_timed_episodes(tmp_path, monkeypa
     for a, b in zip(summary["runs"], cold["runs"]):
         assert (a["method"], a["n_evals_mean"], a["xte_abs_mean"]) == \
             (b["method"], b["n_evals_mean"], b["xte_abs_mean"])
+
+
+def test_a_timed_episode_starts_on_a_settled_heap():
+    """The objects alive before an episode are frozen, so a full collection of the
+    import heap is never charged to the step it happens to fall in; garbage cycles made
+    before the episode are collected first, not frozen."""
+    import gc
+    import weakref
+
+    from torchrl_warmstart.config.warmstarts import make_warmstart
+    from torchrl_warmstart.problems.runner import run_episode
+
+    class Node:
+        pass
+
+    problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
+    env = problem.make_env(problem.load_scenes(["generated_0"]), seed=0,
+                           solver=problem.make_solver(budget=5))
+    policy = make_warmstart("zeros", 25, control_dim=2)
+    gc.unfreeze()
+    gc.disable()  # no automatic collection until the episode's own
+    try:
+        cycle = Node()
+        cycle.self = cycle  # garbage only the cyclic collector frees
+        dead = weakref.ref(cycle)
+        del cycle
+        alive = len(gc.get_objects())
+        ep = run_episode(problem, env, policy, 0, max_steps=3)
+        assert ep.steps == 3
+        assert dead() is None, "a garbage cycle made before the episode was frozen, not freed"
+        assert gc.get_freeze_count() >= 0.9 * alive
+    finally:
+        gc.enable()
+        gc.unfreeze()

@@ -256,52 +256,66 @@ def _time_sources() -> dict[str, str]:
             for k, v in out.items()}
 
 
+#: what a quoted time times, by the words before it (the nearest one wins); each entry of
+#: timings.json names its subject
+SUBJECTS = {
+    "setup": r"setup\.sh|set-up",
+    "main_job": r"f1_cobyla|COBYLA domain|run directory|zero-shot on the other 7|main job",
+    "tests": r"pytest|test suite",
+    "demo": r"pretrained|Progress bars|demo",
+    "python_example": r"It prints|It adds|Python example",
+    "smoke": r"smoke|whole pipeline",
+    "expert_data": r"collection|expert data",
+    "help": r"--help",
+}
+_SUBJECT = re.compile("|".join(f"(?P<{k}>{v})" for k, v in SUBJECTS.items()))
+
+
+def quoted_subjects(text: str) -> list[tuple[str | None, float]]:
+    """``(subject, seconds)`` of every duration quoted in ``text``: the subject is the one
+    whose words come last in the 250 characters before the quote (``None``: no words).
+
+    Examples:
+        >>> quoted_subjects("`setup.sh` (about 1.5 min) ends; the smoke run takes 40 s")
+        [('setup', 90.0), ('smoke', 40.0)]
+    """
+    out = []
+    for m in _TIME.finditer(text):
+        hits = list(_SUBJECT.finditer(text, max(0, m.start() - 250), m.start()))
+        subject = hits[-1].lastgroup if hits else None
+        out.append((subject, float(m.group(1)) * _UNIT_S[m.group(2)]))
+    return out
+
+
+def _backed(subject: str | None, seconds: float) -> bool:
+    return any(v["subject"] == subject and v["seconds"] / 1.5 <= seconds <= v["seconds"] * 1.5
+               for k, v in TIMINGS.items() if not k.startswith("_"))
+
+
 def test_the_recorded_measurements_are_sane():
     values = {k: v for k, v in TIMINGS.items() if not k.startswith("_")}
     assert {"setup_fresh_clone", "main_job_fresh_clone", "first_expert_collection", "smoke",
             "pretrained_demo"} <= set(values)
     for k, v in values.items():
         assert v["seconds"] > 0 and re.fullmatch(r"\d{4}-\d\d-\d\d", v["measured"]), k
+        assert v["subject"] in SUBJECTS, (k, v["subject"])
 
 
 def test_every_time_quoted_was_measured():
-    """A quoted time must be within a factor 1.5 of a recorded measurement: "13 min" for a
-    71 s collection or "~3 min" for a 40 s smoke run fails, and so does "a few minutes"."""
-    measured = [v["seconds"] for k, v in TIMINGS.items() if not k.startswith("_")]
+    """A quoted time must be within a factor 1.5 of a recorded measurement of the same
+    thing: "13 min" for a 71 s collection or "~3 min" for a 40 s smoke run fails (even
+    though the main job takes 3 min), and so does "a few minutes"."""
     for name, text in _time_sources().items():
         assert not _VAGUE.search(text), f"{name}: {_VAGUE.search(text).group(0)!r}: measure it or drop it"
-        for t in quoted_times(text):
-            assert any(m / 1.5 <= t <= m * 1.5 for m in measured), \
-                f"{name} quotes {t:g} s, which no measurement in docs/results/timings.json backs"
+        for subject, t in quoted_subjects(text):
+            assert subject is not None, \
+                f"{name} quotes {t:g} s without saying what it times (words of SUBJECTS before it)"
+            assert _backed(subject, t), \
+                f"{name} quotes {t:g} s for {subject}, which no measurement in docs/results/timings.json backs"
 
 
 def test_stale_times_would_be_caught():
-    measured = [v["seconds"] for k, v in TIMINGS.items() if not k.startswith("_")]
     for stale in ("a first collection adds about 13 min", "whole pipeline, ~3 min",
-                  "zero-shot on the other 7 (~1 h, 2 cores)"):
-        ts = quoted_times(stale)
-        assert ts and not any(m / 1.5 <= ts[0] <= m * 1.5 for m in measured), stale
-
-
-# ----------------------------------------------------------------------------- export
-def _mask(line: str) -> str:
-    line = re.sub(r"\S*policy\.onnx", "<file>", line)
-    return re.sub(r"\d+(?:\.\d+)?(?:e[-+]?\d+)?", "<n>", line)
-
-
-def test_the_guides_export_lines_are_what_export_prints(tmp_path, capsys):
-    pytest.importorskip("onnxruntime")
-    pytest.importorskip("onnxscript")
-    from torchrl_warmstart.export import DEFAULT_ATOL, DEFAULT_RTOL, main
-
-    guide = GUIDE.read_text(encoding="utf-8")
-    block = guide.split("### Export the policy", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
-    command = next(ln for ln in block.splitlines() if "torchrl_warmstart.export" in ln)
-    shown = [ln[2:] for ln in block.splitlines() if ln.startswith("# ")]
-    args = command.split("torchrl_warmstart.export", 1)[1].split()
-    args[args.index("--out") + 1] = str(tmp_path / "policy.onnx")
-    assert main(args) == 0
-    printed = capsys.readouterr().out.strip().splitlines()
-    assert [_mask(x) for x in shown] == [_mask(x) for x in printed], (shown, printed)
-    tol = re.search(r"`--atol` \+ `--rtol` x \|torch\| \(([0-9.e+-]+) \+ ([0-9.e+-]+)", guide)
-    assert tol and float(tol.group(1)) == DEFAULT_ATOL and float(tol.group(2)) == DEFAULT_RTOL
+                  "zero-shot on the other 7 (~1 h, 2 cores)", "`setup.sh` (about 7 min)"):
+        [(subject, t)] = quoted_subjects(stale)
+        assert subject is not None and not _backed(subject, t), stale

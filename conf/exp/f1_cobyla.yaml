@@ -1,5 +1,5 @@
 # @package _global_
-# The paper's COBYLA domain: train on 3 tracks, zero-shot on the other 7 (about 5 min on 2
+# The paper's COBYLA domain: train on 3 tracks, zero-shot on the other 7 (about 3 min on 2
 # cores from a fresh clone)
 # Default ablation: cost (the guess trained on the solver's own cost; 3 seeds, training tracks:
 # 0.97x previous's evaluations at 0.77x its |xte|, where full, the paper's critic, took 1.10x /

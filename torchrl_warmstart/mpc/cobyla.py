@@ -33,6 +33,7 @@ per-solve work outside the evaluations is kept small (``benchmarks/bench_control
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import threading
 import time
@@ -368,38 +369,40 @@ class CobylaSolver(SymmetricBounds):
         return float(cost), float(quality)
 
     def first_evaluations(self, query, plans, rule=None
-                          ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], bool]:
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool]:
         """The first evaluation of a solve from each of ``plans``, in order, with one bind.
 
         For each plan: ``(cost, quality)`` of the point :meth:`solve` evaluates first from it,
-        and the solution a solve capped at one evaluation returns (the plan sanitized,
-        projected onto the knots, expanded and clipped), exactly as :meth:`solve` computes
-        them. With ``rule`` (``rule(cost, quality, 1) -> bool``) the evaluation stops after the
-        first plan that meets it, so the arrays may be shorter than ``plans``. What a
-        portfolio of starts costs per candidate: one kernel call, no per-candidate setup.
+        exactly as :meth:`solve` computes it (the plan sanitized and, with move blocking,
+        projected onto the knots). With ``rule`` (``rule(cost, quality, 1) -> bool``) the
+        evaluation stops after the first plan that meets it, so the arrays may be shorter
+        than ``plans``, and that plan's solution is returned: what a solve capped at one
+        evaluation returns from it (expanded and clipped). What a portfolio of starts costs
+        per candidate: one kernel call, no per-candidate setup.
 
         Returns:
-            ``(costs, qualities, solutions, met)``: a non-finite cost is returned as ``inf``;
-            ``met`` tells whether the last evaluated plan met ``rule``.
+            ``(costs, qualities, solution, met)``: a non-finite cost is returned as ``inf``;
+            ``met`` tells whether the last evaluated plan met ``rule``; ``solution`` is the
+            ``(H, m)`` solution from that plan when ``met``, else ``None``.
         """
         kernel, args = self.objective.bind(query)
         blocking = self.blocking
         if blocking is not None:
             kernel, args = blocking.bind(kernel, args)
-        costs, quals, sols = [], [], []
+        costs, quals = [], []
+        z_full = np.empty_like(self._z_full)
         for plan in plans:
-            z0 = self.sanitizer.normalized(plan, self.u_scale, np.empty_like(self._z_full))
+            z0 = self.sanitizer.normalized(plan, self.u_scale, z_full)
             if blocking is not None:
                 z0 = blocking.project(z0)
             c, q = kernel(z0, *args)
-            c = float(c) if np.isfinite(c) else np.inf
-            q = float(q) if np.isfinite(q) else np.inf
+            c = float(c) if math.isfinite(c) else math.inf
+            q = float(q) if math.isfinite(q) else math.inf
             costs.append(c)
             quals.append(q)
-            sols.append(self._solution(z0))
-            if rule is not None and c < np.inf and rule(c, q, 1):
-                return np.asarray(costs), np.asarray(quals), sols, True
-        return np.asarray(costs), np.asarray(quals), sols, False
+            if rule is not None and c < math.inf and rule(c, q, 1):
+                return np.asarray(costs), np.asarray(quals), self._solution(z0), True
+        return np.asarray(costs), np.asarray(quals), None, False
 
     def _solution(self, z: np.ndarray) -> np.ndarray:
         """The ``(H, m)`` plan (physical units) of the solver's variables ``z``: the same

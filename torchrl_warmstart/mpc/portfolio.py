@@ -42,7 +42,6 @@ guess of a zeros policy is the zeros plan) are evaluated once, under the first n
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any, Sequence
 
@@ -106,6 +105,7 @@ class PortfolioSolver(SolverWrapper):
         self.candidates = candidates
         self.counts = {c: 0 for c in candidates}
         self._previous: np.ndarray | None = None
+        self._shape = (int(solver.horizon), int(np.asarray(solver.u_scale).shape[0]))
 
     @property
     def max_evals(self) -> int:
@@ -127,18 +127,23 @@ class PortfolioSolver(SolverWrapper):
 
     def candidate_plans(self, initial_guess: np.ndarray) -> list[tuple[str, np.ndarray]]:
         """The ``(name, plan)`` pairs a solve from ``initial_guess`` evaluates, duplicates dropped."""
-        shape = (self.horizon, np.asarray(self.u_scale).shape[0])
+        shape = self._shape
         guess = np.asarray(initial_guess, dtype=np.float64)
         if guess.size != shape[0] * shape[1]:
             raise ValueError(f"initial guess has shape {guess.shape}, expected {shape} "
                              "(horizon, controls)")
-        plans = {GUESS: guess.reshape(shape), ZEROS: np.zeros(shape)}
-        if self._previous is not None:
-            plans[PREVIOUS] = shift_plan(self._previous)
         out: list[tuple[str, np.ndarray]] = []
         for name in self.candidates:
-            plan = plans.get(name)
-            if plan is not None and not any(np.array_equal(plan, p) for _, p in out):
+            if name == GUESS:
+                plan = guess.reshape(shape)
+            elif name == ZEROS:
+                plan = np.zeros(shape)
+            elif self._previous is not None:  # PREVIOUS
+                plan = shift_plan(self._previous)
+            else:
+                continue
+            # np.array_equal's values (NaN never equal), with a one-entry test first
+            if not any(p[0, 0] == plan[0, 0] and (p == plan).all() for _, p in out):
                 out.append((name, plan))
         return out
 
@@ -199,9 +204,9 @@ class PortfolioSolver(SolverWrapper):
         if callable(lean):
             # in order, one bind; the first candidate that meets the stop rule is the answer
             # (the solve from it would stop at its first evaluation and return it)
-            costs, quality, firsts, met = lean(query, [p for _, p in named], self._stop_rule(query))
+            costs, quality, first, met = lean(query, [p for _, p in named], self._stop_rule(query))
             if met:
-                return self._accepted(named[: len(costs)], costs, quality, firsts[-1], t0)
+                return self._accepted(named[: len(costs)], costs, quality, first, t0)
         else:
             costs, quality = self._assess(query, [p for _, p in named])
         if self.guard is not None and quality[0] <= self.guard:
@@ -216,8 +221,11 @@ class PortfolioSolver(SolverWrapper):
         info = dict(result.info)
         info.update(portfolio_choice=choice, portfolio_evals=len(named),
                     portfolio_costs={n: float(c) for (n, _), c in zip(named, costs)})
-        return dataclasses.replace(result, n_evals=result.n_evals + len(named),
-                                   solve_time=result.solve_time + t_choice, info=info)
+        # a new result (the wrapped solver's is left as it returned it), without the cost
+        # of dataclasses.replace on the per-step path
+        return SolveResult(result.solution, result.cost, result.n_evals + len(named),
+                           result.solve_time + t_choice, result.early_stop, result.status,
+                           result.quality, info)
 
 
 def with_portfolio(solver: Solver, candidates: Sequence[str] | None,

@@ -8,6 +8,7 @@ step is the solver's wall time plus the policy's (``"policy_time"``, written by
 """
 from __future__ import annotations
 
+import gc
 import time
 from typing import Callable
 
@@ -19,7 +20,7 @@ from torchrl.envs import EnvBase
 
 from torchrl_warmstart.problems.base import Episode, Problem
 
-__all__ = ["TimedPolicy", "lean_rollout", "rollout_episode", "run_episode"]
+__all__ = ["TimedPolicy", "lean_rollout", "rollout_episode", "run_episode", "settle_heap"]
 
 _NO_LIMIT = 10**9
 
@@ -149,6 +150,20 @@ def rollout_episode(env: EnvBase, policy: TensorDictModuleBase, max_steps: int |
                            callback=callback if on_step else None)
 
 
+def settle_heap() -> None:
+    """Collects garbage and freezes what survives (``gc.freeze``), before a timed episode.
+
+    A process that has imported torch, TorchRL and the library holds about 420k objects;
+    a full collection of them, when Python's collector happens to run one inside a timed
+    step, took 445 ms of CPU on the project's 2-core machine and so added ~160 µs to the
+    mean step of the one episode it fell in (whichever start was being timed). Frozen,
+    those objects are never traversed again; the episode's own garbage is still collected.
+    Real-time controllers do the same after start-up (see docs/controller.md).
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, seed: int,
                 start: int = 0, max_steps: int | None = None, progress_bar: bool = False,
                 desc: str = "episode", meta: dict | None = None, lean: bool = True) -> Episode:
@@ -174,6 +189,7 @@ def run_episode(problem: Problem, env: EnvBase, policy: TensorDictModuleBase, se
 
     torch.manual_seed(seed)
     problem.begin_episode(env, seed, start)
+    settle_heap()
     # per cent of the episode driven (no rate: "%/s" says nothing), or steps without a lap
     bar = tqdm(total=100, desc=desc, unit="%", leave=False, disable=not progress_bar,
                mininterval=0.5, bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}]")
