@@ -67,28 +67,9 @@ class Problem(ProblemDefinition, ProblemReporting, ABC):
     Subclasses set the class attributes and implement the abstract methods of both halves;
     everything else has a generic default.
 
-    Class attributes:
-        name: the registry key, equal to the ``env`` group's ``name``.
-        default_env_group: its ``conf/env`` option (the report's default splits).
-        scene_word: what a scene is called in messages ("track", "map").
-        quality_unit: the unit of :attr:`SolveResult.quality
-            <torchrl_warmstart.mpc.solver.SolveResult.quality>` (docs and logs).
-        success_key / failure_key: the plant's outcome entries (``next`` of the last
-            step); ``failure_key=None``: a terminated episode that did not succeed failed.
-        record_fields: the per-step records of an episode (CSV columns).
-        records_dir: the evaluation's folder of per-episode records.
-        default_solver_group: its ``conf/solver`` option: what ``env=<its env group>``
-            brings when no ``solver=`` is given (the env group declares it in its defaults
-            list, ``override /solver@_global_.solver: <option>``; tests/config check that the
-            two agree), and what scene-only uses and the Python API take when no solver
-            group is passed.
-        solver_groups: further ``conf/solver`` options it is solved with (named, with the
-            default, when a solver group that does not fit is refused); the first is the
-            ``default_solver_group`` when the class names none.
-        default_reward_mode: the MPC transform's reward when ``solver.reward_mode`` is unset.
-        tracking_key: the plant entry whose magnitude the effort reward adds as its
-            tracking term (``None``: effort only).
-        control_names: the names of the ``m`` controls (exports, records, docs).
+    Class attributes: those of :class:`ProblemDefinition` (name, scene word, quality unit,
+    outcome keys, solver groups, reward, controls) and of :class:`ProblemReporting`
+    (record fields, records folder, report layout); each is documented once, there.
 
     Args:
         env: the ``env`` group (its ``name`` selects the problem).

@@ -206,13 +206,25 @@ class ProblemReporting(ABC):
                 "failure": episode.failure, "completed": episode.completed,
                 **self.timing_summary(episode.records)}
 
-    def aggregate(self, rows: Sequence[dict]) -> list[dict]:
-        """Mean over seeds (and starts) per (scene, method, cap): counts are summed."""
+    @staticmethod
+    def rows_by_job(rows: Sequence[dict]) -> list[tuple[tuple, list[dict]]]:
+        """``((scene, method, cap), rows)`` groups of summary rows, sorted by key (what every
+        :meth:`aggregate` averages over: the seeds and starts of one job).
+
+        Examples:
+            >>> rows = [{SCENE_COLUMN: "b", "method": "zeros", "cap": 5, "seed": s} for s in (0, 1)]
+            >>> [(k, len(rs)) for k, rs in ProblemReporting.rows_by_job(rows)]
+            [(('b', 'zeros', 5), 2)]
+        """
         groups: dict[tuple, list[dict]] = defaultdict(list)
         for r in rows:
             groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
+        return sorted(groups.items())
+
+    def aggregate(self, rows: Sequence[dict]) -> list[dict]:
+        """Mean over seeds (and starts) per (scene, method, cap): counts are summed."""
         out = []
-        for (scene, method, cap), rs in sorted(groups.items()):
+        for (scene, method, cap), rs in self.rows_by_job(rows):
             row: dict[str, Any] = {SCENE_COLUMN: scene, "method": method, "cap": cap,
                                    "episodes": len(rs)}
             for k, v in rs[0].items():

@@ -10,7 +10,6 @@ contact); an episode runs from a spawn to the goal disc.
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -294,11 +293,8 @@ class NavigationProblem(Problem):
                 "plan_obstacle_border_mean": float(r["plan_obstacle_border"].mean())}
 
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
-        groups: dict[tuple, list[dict]] = defaultdict(list)
-        for r in rows:
-            groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
         out = []
-        for (track, method, cap), rs in sorted(groups.items()):
+        for (track, method, cap), rs in self.rows_by_job(rows):
             reached = [r["time_to_goal_s"] for r in rs if r["goal_reached"]]
             out.append({
                 SCENE_COLUMN: track, "method": method, "cap": cap, "episodes": len(rs),

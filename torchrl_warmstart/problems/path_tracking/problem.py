@@ -244,13 +244,8 @@ class PathTrackingProblem(Problem):
         }
 
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
-        from collections import defaultdict
-
-        groups: dict[tuple, list[dict]] = defaultdict(list)
-        for r in rows:
-            groups[(r[SCENE_COLUMN], r["method"], r["cap"])].append(r)
         out = []
-        for (track, method, cap), rs in sorted(groups.items()):
+        for (track, method, cap), rs in self.rows_by_job(rows):
             def m(k):
                 return float(np.mean([r[k] for r in rs]))
 

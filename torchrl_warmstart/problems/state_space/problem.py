@@ -331,12 +331,10 @@ class StateSpaceProblem(Problem):
     def aggregate(self, rows: Sequence[dict]) -> list[dict]:
         """The generic aggregate, with the success rate and the mean time to success over the
         episodes that got there."""
-        out = super().aggregate(rows)
-        for a in out:
-            key = (a[SCENE_COLUMN], a["method"], a["cap"])
-            times = [r["time_to_success_s"] for r in rows
-                     if (r[SCENE_COLUMN], r["method"], r["cap"]) == key and r["success"]
-                     and r.get("time_to_success_s") is not None]
+        out = super().aggregate(rows)  # one row per job, in rows_by_job's order
+        for a, (_, rs) in zip(out, self.rows_by_job(rows), strict=True):
+            times = [r["time_to_success_s"] for r in rs
+                     if r["success"] and r.get("time_to_success_s") is not None]
             a.pop("time_to_success_s", None)
             a["success_rate"] = a["success"] / a["episodes"]
             a["time_to_success_s_mean"] = float(np.mean(times)) if times else None
