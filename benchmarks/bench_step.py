@@ -12,7 +12,9 @@ rest, the env's noise, the shipped ``pretrained:f1_cobyla`` policy, the default 
   ``learned@5``, ``previous@25``, ``previous@100``, ``zeros@100`` and
   ``learned+portfolio@100``, with the ratio of each to ``previous@100``;
 - the loops the library runs around a step (wall per step, and overhead = wall - solve -
-  policy): TorchRL's ``env.rollout``, the lean rollout (same records) and the
+  policy): TorchRL's ``env.rollout``, the lean rollout (same records), TorchRL's
+  ``env.rollout`` of a batched env (``Problem.make_batched_env``, B = 8 and 32 plants: wall
+  per vehicle-step, and its ratio to the controller's step and loop) and the
   controller-driven episode that ``evaluate``/``frontier`` use (new revisions only);
 - the numpy policy alone;
 - fine-tuning frames/s (``+exp=f1_cobyla``, one worker, a short run) and its split.
@@ -41,6 +43,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 #: main before the deployed-step work
 DEFAULT_BASELINE = "05875f2"
+#: plants per batched TorchRL env (``Problem.make_batched_env``)
+BATCHES = (8, 32)
 METHODS = ("learned@1", "learned@5", "previous@25", "previous@100", "zeros@100",
            "learned+portfolio@100")
 
@@ -115,8 +119,23 @@ def _loops(problem, learned, track, steps: int) -> dict:
             s = float(ro.get(("next", "mpc", "solve_time")).double().mean())
             p = float(ro.get("policy_time").double().mean())
             out[f"{mode} {spec}"] = {"wall_us": 1e6 * w, "overhead_us": 1e6 * (w - s - p)}
+        if hasattr(problem, "make_batched_env") and spec == "learned@1":
+            # B plants behind one TorchRL env: its per-step cost paid once per B vehicle-steps
+            for b in BATCHES:
+                env = problem.make_batched_env([track], b, seed=0,
+                                               solver=problem.make_solver(budget=int(cap)))
+                env.rollout(5, policy, break_when_any_done=False)  # warm up
+                runner.settle_heap()
+                t_steps = max(steps * 4 // b, 50)
+                t0 = time.perf_counter()
+                env.rollout(t_steps, policy, break_when_any_done=False)
+                w = (time.perf_counter() - t0) / (t_steps * b)
+                out[f"torchrl batched x{b} {spec}"] = {"wall_us": 1e6 * w}
         if hasattr(problem, "controller_episode"):
             env = problem.make_env([track], seed=0, solver=problem.make_solver(budget=int(cap)))
+            # warm up (and the first episode's settle_heap, a full collection, outside the
+            # timed one)
+            runner.run_episode(problem, env, policy, 0, max_steps=20)
             env.set_seed(0)
             t0 = time.perf_counter()
             ep = runner.run_episode(problem, env, policy, 0, max_steps=steps)
@@ -213,7 +232,15 @@ def _rows(r: dict) -> list[tuple[str, float]]:
                  (f"step {spec}:   evaluations per step", x["evals"]),
                  (f"step {spec}: / previous@100 (x)", x["wall_us"] / base)]
     rows.append(("numpy policy alone (us)", r["policy_alone_us"]))
+    ctrl_loop = r["loops"].get("controller loop learned@1", {}).get("wall_us")
     for name, x in r["loops"].items():
+        if "batched" in name:
+            rows.append((f"loop {name}: wall per vehicle-step (us)", x["wall_us"]))
+            if ctrl_loop:
+                rows.append((f"loop {name}: / controller loop (x)", x["wall_us"] / ctrl_loop))
+            rows.append((f"loop {name}: / controller step (x)",
+                         x["wall_us"] / r["learned@1"]["wall_us"]))
+            continue
         rows += [(f"loop {name}: wall per step (us)", x["wall_us"]),
                  (f"loop {name}: overhead per step (us)", x["overhead_us"])]
     f = r.get("finetune")

@@ -7,6 +7,8 @@ collector works on it unchanged.
 """
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -90,6 +92,7 @@ class MPCTransform(Transform):
         self.action_key = action_key
         self._specs: dict = {}
         self._zero_mpc: dict = {}
+        self._batch_controllers: list[WarmStartedMPC] = []
 
     @property
     def solver(self) -> Solver:
@@ -99,6 +102,17 @@ class MPCTransform(Transform):
     @solver.setter
     def solver(self, solver: Solver) -> None:
         self.controller.solver = solver
+        self._batch_controllers = []  # rebuilt from the new solver on the next batched step
+
+    def batch_controllers(self, n: int) -> list[WarmStartedMPC]:
+        """One controller per element of a batched plant
+        (:class:`~torchrl_warmstart.envs.batched_plant.BatchedPlantEnv`), each solving with
+        its own deep copy of :attr:`solver` (a solver's state across solves -- the
+        portfolio's previous plan, MPPI's sample stream -- stays per vehicle)."""
+        if len(self._batch_controllers) != n:
+            self._batch_controllers = [WarmStartedMPC(copy.deepcopy(self.solver), "zeros")
+                                       for _ in range(n)]
+        return self._batch_controllers
 
     @property
     def last_result(self) -> SolveResult | None:
@@ -120,34 +134,37 @@ class MPCTransform(Transform):
         control = input_spec["full_action_spec", self.action_key]
         if not isinstance(control, Bounded):
             raise TypeError(f"MPCTransform needs a Bounded control spec, got {type(control)}")
-        low = control.space.low.expand(self.horizon, *control.shape[-1:]).clone()
-        high = control.space.high.expand(self.horizon, *control.shape[-1:]).clone()
+        # (*batch, m) -> (*batch, H, m): the control's bounds at every step of the plan
+        shape = (*control.shape[:-1], self.horizon, control.shape[-1])
+        low = control.space.low.unsqueeze(-2).expand(shape).clone()
+        high = control.space.high.unsqueeze(-2).expand(shape).clone()
         input_spec["full_action_spec", self.action_key] = Bounded(
-            low=low, high=high, shape=(self.horizon, *control.shape[-1:]), dtype=control.dtype,
-            device=control.device)
+            low=low, high=high, shape=shape, dtype=control.dtype, device=control.device)
         return input_spec
 
-    def _mpc_spec(self, device) -> Composite:
-        spec = self._specs.get(device)
+    def _mpc_spec(self, device, batch: tuple = ()) -> Composite:
+        spec = self._specs.get((device, batch))
         if spec is None:
-            spec = self._specs[device] = self._build_mpc_spec(device)
+            spec = self._specs[(device, batch)] = self._build_mpc_spec(device, batch)
         return spec.clone()
 
-    def _build_mpc_spec(self, device) -> Composite:
+    def _build_mpc_spec(self, device, batch: tuple = ()) -> Composite:
         h = self.horizon
         return Composite(
-            solution=Unbounded(shape=(h, self.control_dim), dtype=torch.float32, device=device),
-            solve_time=Unbounded(shape=(1,), dtype=torch.float32, device=device),
-            n_evals=Unbounded(shape=(1,), dtype=torch.int64, device=device),
-            early_stop=Binary(n=1, shape=(1,), dtype=torch.bool, device=device),
-            quality=Unbounded(shape=(1,), dtype=torch.float32, device=device),
-            cost=Unbounded(shape=(1,), dtype=torch.float32, device=device),
-            shape=(),
+            solution=Unbounded(shape=(*batch, h, self.control_dim), dtype=torch.float32,
+                               device=device),
+            solve_time=Unbounded(shape=(*batch, 1), dtype=torch.float32, device=device),
+            n_evals=Unbounded(shape=(*batch, 1), dtype=torch.int64, device=device),
+            early_stop=Binary(n=1, shape=(*batch, 1), dtype=torch.bool, device=device),
+            quality=Unbounded(shape=(*batch, 1), dtype=torch.float32, device=device),
+            cost=Unbounded(shape=(*batch, 1), dtype=torch.float32, device=device),
+            shape=batch,
             device=device,
         )
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        observation_spec["mpc"] = self._mpc_spec(observation_spec.device)
+        observation_spec["mpc"] = self._mpc_spec(observation_spec.device,
+                                                 tuple(observation_spec.shape))
         return observation_spec
 
     # ------------------------------------------------------------------ data
@@ -172,15 +189,45 @@ class MPCTransform(Transform):
         # _new_unsafe: no per-entry validation (TorchRL's own envs build their outputs so)
         return TensorDict._new_unsafe(source, batch_size=torch.Size([]), device=device)
 
-    def _zero_mpc_td(self, device) -> TensorDictBase:
-        zero = self._zero_mpc.get(device)
+    def _zero_mpc_td(self, device, batch: tuple = ()) -> TensorDictBase:
+        zero = self._zero_mpc.get((device, batch))
         if zero is None:
-            zero = self._zero_mpc[device] = self._mpc_spec(device).zero()
+            zero = self._zero_mpc[(device, batch)] = self._mpc_spec(device, batch).zero()
         return zero.clone()
+
+    def _inv_call_batched(self, tensordict: TensorDictBase, queries: list) -> TensorDictBase:
+        """A batched plant's step: one solve per element, by its own controller; the same
+        values, element by element, as the unbatched path."""
+        guess = tensordict.get(self.action_key)
+        g = guess.detach()
+        g = g.numpy() if g.device.type == "cpu" else g.cpu().numpy()
+        n = len(queries)
+        ctrls = self.batch_controllers(n)
+        sol = np.empty((n, self.horizon, self.control_dim), dtype=np.float32)
+        f32 = np.empty((3, n, 1), dtype=np.float32)  # solve time, quality, cost
+        n_evals = np.empty((n, 1), dtype=np.int64)
+        early = np.empty((n, 1), dtype=bool)
+        for i, (ctrl, query) in enumerate(zip(ctrls, queries)):
+            r = ctrl.solve(query, g[i])
+            sol[i] = r.solution
+            f32[0, i, 0], f32[1, i, 0], f32[2, i, 0] = r.solve_time, r.quality, r.cost
+            n_evals[i, 0] = r.n_evals
+            early[i, 0] = r.early_stop
+        dev = guess.device
+        s = torch.from_numpy(sol).to(dtype=guess.dtype, device=dev)
+        f = torch.from_numpy(f32).to(dev)
+        tensordict.set(self.action_key, s[:, 0])
+        tensordict.set("mpc", TensorDict._new_unsafe(
+            {"solution": s, "solve_time": f[0], "n_evals": torch.from_numpy(n_evals).to(dev),
+             "early_stop": torch.from_numpy(early).to(dev), "quality": f[1], "cost": f[2]},
+            batch_size=torch.Size([n]), device=dev))
+        return tensordict
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         guess = tensordict.get(self.action_key)
         query = self._base_env().mpc_query()
+        if isinstance(query, list):  # a batched plant: one query per element
+            return self._inv_call_batched(tensordict, query)
         g = guess.detach()
         result = self.controller.solve(query, g.numpy() if g.device.type == "cpu"
                                        else g.cpu().numpy())
@@ -203,7 +250,8 @@ class MPCTransform(Transform):
                 raise KeyError(f"MPCTransform(tracking_key={self.tracking_key!r}): the plant "
                                f"wrote no {self.tracking_key!r} entry; set tracking_key to the "
                                "plant's tracking-error entry, or None for an effort-only reward")
-            if tracking.device.type != "cpu" or tracking.numel() != 1:
+            if (tracking.device.type != "cpu" or tracking.numel() != 1
+                    or next_tensordict.batch_dims):
                 return self._step_batched(mpc, next_tensordict, tracking)
         # float32 scalar arithmetic, as the tensors' (the same IEEE operations, one tensor)
         f32 = np.float32
@@ -231,6 +279,15 @@ class MPCTransform(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
                ) -> TensorDictBase:
-        self.controller.reset()  # and the solver's optional reset() (Solver protocol)
-        tensordict_reset.set("mpc", self._zero_mpc_td(tensordict_reset.device))
+        batch = tuple(tensordict_reset.batch_size)
+        if batch:  # a batched plant: reset the controllers of the elements being reset
+            mask = None if tensordict is None else tensordict.get("_reset", None)
+            rows = (range(batch[0]) if mask is None
+                    else np.flatnonzero(mask.reshape(batch[0], -1).any(-1).cpu().numpy()))
+            ctrls = self.batch_controllers(batch[0])
+            for i in rows:
+                ctrls[int(i)].reset()
+        else:
+            self.controller.reset()  # and the solver's optional reset() (Solver protocol)
+        tensordict_reset.set("mpc", self._zero_mpc_td(tensordict_reset.device, batch))
         return tensordict_reset

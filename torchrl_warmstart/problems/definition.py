@@ -326,6 +326,34 @@ class ProblemDefinition(ABC):
         plant = self.make_plant(scenes, seed=seed, solver=solver, **plant_overrides)
         return TransformedEnv(plant, self.mpc_transform(solver))
 
+    def make_batched_env(self, scenes: Sequence[Any], num_envs: int, seed: int | None = None,
+                         solver: Solver | None = None, **plant_overrides: Any) -> TransformedEnv:
+        """``num_envs`` plants on ``scenes`` as one env of batch size ``[num_envs]`` under the
+        MPC transform (:class:`~torchrl_warmstart.envs.batched_plant.BatchedPlantEnv`): the
+        TorchRL loop's per-step cost is paid once for all of them. Element ``i`` is
+        :meth:`make_env`'s env seeded with ``env.base_env.seeds[i]``, bit for bit.
+
+        Examples:
+            >>> from torchrl_warmstart.infra.config_files import load_group
+            >>> from torchrl_warmstart.problems import make_problem
+            >>> problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
+            >>> env = problem.make_batched_env(problem.load_scenes(["generated_0"]), 4, seed=0,
+            ...                                solver=problem.make_solver(budget=5))
+            >>> env.rollout(3, break_when_any_done=False)["next", "mpc", "n_evals"].shape
+            torch.Size([4, 3, 1])
+        """
+        from torchrl_warmstart.envs.batched_plant import BatchedPlantEnv
+
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        solver = solver if solver is not None else self.make_solver(seed=seed)
+        plants = [self.make_plant(scenes, seed=None, solver=solver, **plant_overrides)
+                  for _ in range(int(num_envs))]
+        env = TransformedEnv(BatchedPlantEnv(plants), self.mpc_transform(solver))
+        if seed is not None:
+            env.set_seed(seed)
+        return env
+
     def expert_env(self, scene_index: int, seed: int, solver: Solver,
                    scene_names: Sequence[str]) -> TransformedEnv:
         """The env the expert drives for its data (random starts) on one training scene."""

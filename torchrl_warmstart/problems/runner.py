@@ -77,8 +77,9 @@ def lean_rollout(env: EnvBase, policy: TensorDictModuleBase, max_steps: int,
     skips what only costs time on this env: spec and device handling, the transform
     chain's dispatch and ``step_mdp``'s key bookkeeping (the next root is the ``next``
     entry without the reward). The stacked rollout has the entries of ``env.rollout``'s
-    (``tests/test_lean_rollout.py`` checks the records of every shipped problem bit for
-    bit), at a fraction of its cost per step (``benchmarks/bench_controller.py``).
+    (``ProblemConformance.test_lean_loop_matches_torchrl`` checks the records of every
+    shipped problem bit for bit), at a fraction of its cost per step
+    (``benchmarks/bench_step.py``).
 
     Examples:
         >>> from torchrl_warmstart.infra.config_files import load_group

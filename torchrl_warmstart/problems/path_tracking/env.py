@@ -86,6 +86,7 @@ class PathTrackingEnv(BicyclePlant):
         self._s = 0.0
         self._progress = 0.0
         self._frame = None
+        self._lap_flag = False
         if seed is not None:
             self.set_seed(seed)
 
@@ -149,6 +150,29 @@ class PathTrackingEnv(BicyclePlant):
         off = self._frame.off_track
         truncated = (not lap and not off) and self._steps >= self._max_steps()
         return bool(lap), bool(off), bool(truncated)
+
+    # ------------------------------------------------------------------ PlantCore (batching)
+    def core_reset(self) -> None:
+        """:class:`~torchrl_warmstart.envs.batched_plant.PlantCore`: :meth:`begin_lap`."""
+        self.begin_lap()
+        self._lap_flag = False
+
+    def core_step(self, control: np.ndarray) -> tuple[float, bool, bool]:
+        """:class:`~torchrl_warmstart.envs.batched_plant.PlantCore`: one step, what
+        :meth:`_step` computes, as ``(reward, terminated, truncated)``."""
+        self.advance(control)
+        lap, off, truncated = self.track_step()
+        self._lap_flag = lap
+        return -abs(self._frame.xte), bool(lap or off), bool(truncated)
+
+    def core_write(self, buffers: dict[str, np.ndarray], i: int) -> None:
+        """:class:`~torchrl_warmstart.envs.batched_plant.PlantCore`: row ``i`` of the
+        observation entries (the float32 values :meth:`_observe` writes)."""
+        buffers["observation"][i] = self._obs
+        buffers["state"][i] = self._state
+        buffers["xte"][i, 0] = self._frame.xte
+        buffers["progress"][i, 0] = self._progress / self.track.length
+        buffers["lap_completed"][i, 0] = self._lap_flag
 
     @property
     def progress(self) -> float:

@@ -9,7 +9,7 @@ and :meth:`~torchrl_warmstart.problems.path_tracking.env.PathTrackingEnv.track_s
 same seeded noise), the controller sees the state and the control applied last, and each
 step's wall time is the controller's whole step (observation, warm start, query, solve).
 Its records are those of the TorchRL rollout bit for bit (every column but the timings;
-``tests/test_lean_rollout.py``), at the controller's cost per step.
+``ProblemConformance.test_lean_loop_matches_torchrl``), at the controller's cost per step.
 """
 from __future__ import annotations
 

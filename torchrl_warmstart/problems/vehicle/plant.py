@@ -88,7 +88,8 @@ class BicyclePlant(EnvBase):
     #: per-step episode state (plain Python / numpy values): assigned without
     #: ``nn.Module.__setattr__``'s checks, which cost more than a plant step
     _episode_attrs = frozenset({"_state", "_last_u", "_steps", "_frame", "_segment", "_s",
-                                "_progress", "_obs", "_goal_dist", "_n_hits", "_pinned", "track"})
+                                "_progress", "_obs", "_goal_dist", "_n_hits", "_pinned", "track",
+                                "_lap_flag"})
 
     def __setattr__(self, name: str, value) -> None:
         if name in self._episode_attrs:
