@@ -117,14 +117,39 @@ def test_partial_reset_resets_only_the_done_elements_controllers(problem, scenes
     assert ctrls[0].solver is not ctrls[1].solver
 
 
-def test_a_plant_without_the_numpy_core_is_refused(problem, scenes):
+def test_a_plant_without_the_numpy_core_runs_through_its_own_step_bit_for_bit():
+    """Navigation (MPPI, a stochastic solver) has no PlantCore methods: it is batched
+    through EnvCore, and element i still equals make_env(seed=seeds[i]), the solver's
+    sample stream included (each element's solver copy is reseeded with its plant seed)."""
     nav = make_problem(load_group("env", "nav"), load_group("solver", "mppi"))
-    plant = nav.make_plant(nav.load_scenes(["curved_2"]), seed=0)
-    assert not callable(getattr(plant, "core_step", None))  # (until it gets one)
-    with pytest.raises(TypeError, match="cannot be batched.*core_reset"):
-        BatchedPlantEnv([plant])
+    scenes = nav.load_scenes(["straight_0", "curved_2"])
+    env = nav.make_batched_env(scenes, 2, seed=4, solver=nav.make_solver(budget=16))
+    assert not callable(getattr(env.base_env.plants[0], "core_step", None))
+    check_env_specs(env)
+    env.set_seed(4)
+    ro = env.rollout(6, RowwiseGuess(), break_when_any_done=False)
+    for i in range(2):
+        seed = env.base_env.seeds[i]
+        single = nav.make_env(scenes, seed=seed, solver=nav.make_solver(budget=16, seed=seed))
+        single.set_seed(seed)
+        ref = single.rollout(6, RowwiseGuess(), break_when_any_done=False)
+        for key in ref.keys(True, True):
+            if (key if isinstance(key, str) else key[-1]) == "solve_time":
+                continue
+            np.testing.assert_array_equal(ro[i].get(key).numpy(), ref.get(key).numpy(),
+                                          err_msg=str(key))
+    # the two solver copies drew different samples (not one stream twice)
+    assert not torch.equal(ro[0]["next", "mpc", "solution"], ro[1]["next", "mpc", "solution"])
+
+
+def test_plants_that_cannot_be_batched_are_refused(problem, scenes):
     with pytest.raises(ValueError, match="at least one plant"):
         BatchedPlantEnv([])
+    with pytest.raises(TypeError, match="batches TorchRL plant envs"):
+        BatchedPlantEnv([object()])
+    other = problem.make_plant(scenes, lookahead_points=4)
+    with pytest.raises(ValueError, match="one observation and action spec"):
+        BatchedPlantEnv([problem.make_plant(scenes), other])
 
 
 def test_make_batched_env_runs_the_learned_policy_in_one_batch(problem, scenes):

@@ -15,7 +15,9 @@ Each element is the same process as an unbatched plant seeded alike: its records
 of ``Problem.make_env``'s env bit for bit (``tests/test_batched_plant.py``).
 
 A plant takes part through four numpy-level methods (:class:`PlantCore`); the path-tracking
-plant has them.
+plant has them. Any other unbatched plant env (navigation, the pendulum, a user's own) takes
+part through its own ``_reset``/``_step`` (one small TensorDict per plant and step, the same
+values; TorchRL's machinery is still paid once per batch).
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-__all__ = ["BatchedPlantEnv", "PlantCore"]
+__all__ = ["BatchedPlantEnv", "PlantCore", "EnvCore"]
 
 _DONE = ("terminated", "truncated", "done")
 
@@ -55,6 +57,44 @@ class PlantCore(Protocol):
         ...
 
 
+class EnvCore:
+    """:class:`PlantCore` of any unbatched plant env, through its own TorchRL ``_reset`` and
+    ``_step`` (the same code, so the same values as the plant stepped alone).
+
+    Examples:
+        >>> from torchrl_warmstart.problems.navigation.env import NavigationEnv
+        >>> from torchrl_warmstart.problems.navigation.maps import get_map
+        >>> core = EnvCore(NavigationEnv(get_map("straight_0"), seed=0))
+        >>> core.core_reset()
+        >>> reward, terminated, truncated = core.core_step(np.zeros(2))
+        >>> terminated, truncated
+        (False, False)
+    """
+
+    def __init__(self, env: EnvBase) -> None:
+        self.env = env
+        self._td: TensorDictBase | None = None
+
+    def core_reset(self) -> None:
+        self._td = self.env._reset(None)
+
+    def core_step(self, control: np.ndarray) -> tuple[float, bool, bool]:
+        # the action as the env would get it: float32 (control came from float32: exact)
+        action = torch.from_numpy(np.asarray(control, dtype=np.float32)).to(self.env.device)
+        out = self.env._step(TensorDict._new_unsafe({"action": action}, batch_size=torch.Size([]),
+                                                    device=self.env.device))
+        self._td = out
+        return (float(out.get("reward").reshape(-1)[0]), bool(out.get("terminated")),
+                bool(out.get("truncated")))
+
+    def core_write(self, buffers: dict[str, np.ndarray], i: int) -> None:
+        for key, buf in buffers.items():
+            buf[i] = self._td.get(key).detach().cpu().numpy()
+
+    def mpc_query(self):
+        return self.env.mpc_query()
+
+
 class BatchedPlantEnv(EnvBase):
     """``B`` unbatched plant envs of one kind as a single env of batch size ``[B]``.
 
@@ -62,7 +102,10 @@ class BatchedPlantEnv(EnvBase):
         plants: the plants (``Problem.make_plant``'s), all with the same specs; each keeps its
             scenes, seed and noise. Seeding this env seeds them in turn with TorchRL's chain
             (``seed`` for the first, the seed its ``set_seed`` returns for the next, as
-            ``SerialEnv`` does), recorded in :attr:`seeds`.
+            ``SerialEnv`` does), recorded in :attr:`seeds` (and :attr:`seed_epoch` counts the
+            seedings: the MPC transform reseeds its per-element solvers from them).
+            A plant without the :class:`PlantCore` methods is driven through
+            :class:`EnvCore`.
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -81,20 +124,26 @@ class BatchedPlantEnv(EnvBase):
         plants = list(plants)
         if not plants:
             raise ValueError("BatchedPlantEnv needs at least one plant")
+        first = plants[0]
         for p in plants:
-            missing = [m for m in ("core_reset", "core_step", "core_write", "mpc_query")
-                       if not callable(getattr(p, m, None))]
-            if missing:
-                raise TypeError(f"{type(p).__name__} cannot be batched: it lacks "
-                                f"{', '.join(missing)} (the PlantCore protocol of "
-                                "torchrl_warmstart.envs.batched_plant); step it unbatched")
+            if not isinstance(p, EnvBase):
+                raise TypeError(f"BatchedPlantEnv batches TorchRL plant envs; got "
+                                f"{type(p).__name__}")
             if p.batch_size != torch.Size([]):
                 raise ValueError(f"BatchedPlantEnv batches unbatched plants; got batch size "
                                  f"{tuple(p.batch_size)}")
-        first = plants[0]
+            if p.observation_spec != first.observation_spec or p.action_spec != first.action_spec:
+                raise ValueError(f"BatchedPlantEnv needs plants with one observation and action "
+                                 f"spec; {type(p).__name__} #{plants.index(p)} differs from the "
+                                 "first (build them with the same env config)")
+        self_cores = [p if all(callable(getattr(p, m, None)) for m in
+                               ("core_reset", "core_step", "core_write", "mpc_query"))
+                      else EnvCore(p) for p in plants]
         super().__init__(device=first.device, batch_size=torch.Size([len(plants)]))
         self.plants = plants
+        self._cores = self_cores
         self.seeds: list[int | None] = [None] * len(plants)
+        self.seed_epoch = 0
         n = len(plants)
         self.observation_spec = first.observation_spec.clone().expand(n, *first.observation_spec.shape)
         self.action_spec = first.action_spec.clone().expand(n, *first.action_spec.shape)
@@ -108,13 +157,14 @@ class BatchedPlantEnv(EnvBase):
     # ------------------------------------------------------------------ the plant's view
     def mpc_query(self) -> list:
         """The solver's problem of every plant, in batch order."""
-        return [p.mpc_query() for p in self.plants]
+        return [c.mpc_query() for c in self._cores]
 
     # ------------------------------------------------------------------ TorchRL API
     def _set_seed(self, seed: int | None) -> None:
         for i, p in enumerate(self.plants):
             self.seeds[i] = seed
             seed = p.set_seed(seed)
+        self.seed_epoch += 1
 
     def _new_buffers(self) -> dict[str, np.ndarray]:
         return {k: np.empty(shape, dtype) for k, (shape, dtype) in self._layout.items()}
@@ -126,10 +176,10 @@ class BatchedPlantEnv(EnvBase):
             if m is not None:
                 mask = m.reshape(len(self.plants), -1).any(-1).tolist()
         bufs = self._new_buffers()
-        for i, p in enumerate(self.plants):
+        for i, c in enumerate(self._cores):
             if mask is None or mask[i]:
-                p.core_reset()
-            p.core_write(bufs, i)
+                c.core_reset()
+            c.core_write(bufs, i)
         out = self._to_td(bufs)
         flags = torch.zeros((len(self.plants), 1), dtype=torch.bool, device=self.device)
         for k in _DONE:
@@ -143,10 +193,10 @@ class BatchedPlantEnv(EnvBase):
         bufs = self._new_buffers()
         reward = np.empty((n, 1), dtype=np.float32)
         flags = np.zeros((3, n, 1), dtype=bool)
-        for i, p in enumerate(self.plants):
+        for i, c in enumerate(self._cores):
             # a copy per plant: the plant keeps it as its last control
-            r, term, trunc = p.core_step(u[i].copy())
-            p.core_write(bufs, i)
+            r, term, trunc = c.core_step(u[i].copy())
+            c.core_write(bufs, i)
             reward[i, 0] = r
             flags[0, i, 0] = term
             flags[1, i, 0] = trunc

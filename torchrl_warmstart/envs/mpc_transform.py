@@ -93,6 +93,7 @@ class MPCTransform(Transform):
         self._specs: dict = {}
         self._zero_mpc: dict = {}
         self._batch_controllers: list[WarmStartedMPC] = []
+        self._batch_epoch = -1
 
     @property
     def solver(self) -> Solver:
@@ -108,10 +109,21 @@ class MPCTransform(Transform):
         """One controller per element of a batched plant
         (:class:`~torchrl_warmstart.envs.batched_plant.BatchedPlantEnv`), each solving with
         its own deep copy of :attr:`solver` (a solver's state across solves -- the
-        portfolio's previous plan, MPPI's sample stream -- stays per vehicle)."""
+        portfolio's previous plan, MPPI's sample stream -- stays per vehicle). A solver with
+        ``reseed(seed)`` (MPPI) is reseeded with element ``i``'s plant seed whenever the
+        batched plant is seeded, as ``make_env(seed=...)`` seeds its solver."""
         if len(self._batch_controllers) != n:
             self._batch_controllers = [WarmStartedMPC(copy.deepcopy(self.solver), "zeros")
                                        for _ in range(n)]
+            self._batch_epoch = -1
+        base = self.parent.base_env if self.parent is not None else None
+        epoch = getattr(base, "seed_epoch", None)
+        if epoch is not None and epoch != self._batch_epoch:
+            self._batch_epoch = epoch
+            for ctrl, seed in zip(self._batch_controllers, base.seeds):
+                reseed = getattr(ctrl.solver, "reseed", None)
+                if reseed is not None and seed is not None:
+                    reseed(seed)
         return self._batch_controllers
 
     @property
