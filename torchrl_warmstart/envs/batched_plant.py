@@ -105,7 +105,8 @@ class BatchedPlantEnv(EnvBase):
             ``SerialEnv`` does), recorded in :attr:`seeds` (and :attr:`seed_epoch` counts the
             seedings: the MPC transform reseeds its per-element solvers from them).
             A plant without the :class:`PlantCore` methods is driven through
-            :class:`EnvCore`.
+            :class:`EnvCore`. The plants' done flags are the root ``terminated``,
+            ``truncated`` and ``done`` of shape ``(1,)`` (every plant of this library).
 
     Examples:
         >>> from torchrl.envs.utils import check_env_specs
@@ -136,12 +137,12 @@ class BatchedPlantEnv(EnvBase):
                 raise ValueError(f"BatchedPlantEnv needs plants with one observation and action "
                                  f"spec; {type(p).__name__} #{plants.index(p)} differs from the "
                                  "first (build them with the same env config)")
-        self_cores = [p if all(callable(getattr(p, m, None)) for m in
-                               ("core_reset", "core_step", "core_write", "mpc_query"))
-                      else EnvCore(p) for p in plants]
+        cores = [p if all(callable(getattr(p, m, None)) for m in
+                          ("core_reset", "core_step", "core_write", "mpc_query"))
+                 else EnvCore(p) for p in plants]
         super().__init__(device=first.device, batch_size=torch.Size([len(plants)]))
         self.plants = plants
-        self._cores = self_cores
+        self._cores = cores
         self.seeds: list[int | None] = [None] * len(plants)
         self.seed_epoch = 0
         n = len(plants)
@@ -152,7 +153,6 @@ class BatchedPlantEnv(EnvBase):
         # one numpy layout per observation entry: (B, *leaf shape), the spec's dtype
         self._layout = {k: (tuple(s.shape), _np_dtype(s.dtype))
                         for k, s in self.observation_spec.items(True, True)}
-        self._cached_obs: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ the plant's view
     def mpc_query(self) -> list:
