@@ -17,7 +17,7 @@ for a trained policy (a ``train +exp=pendulum`` checkpoint):
 
 Usage::
 
-    python benchmarks/diagnose_pendulum_start.py --checkpoint runs/pendulum/no_rl/seed0
+    python benchmarks/diagnose_pendulum_start.py --checkpoint runs/pendulum/no_rl/seed0/policy.pt
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from tensordict import TensorDict
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--checkpoint", required=True, help="a run directory or checkpoint")
+    ap.add_argument("--checkpoint", required=True, help="a policy checkpoint (a run directory's policy.pt)")
     ap.add_argument("--states", type=int, default=64, help="hanging states for the expert")
     ap.add_argument("--cap", type=int, default=128, help="MPPI samples K in closed loop")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -102,13 +102,31 @@ def main(argv=None) -> int:
           f"{out['expert']['mean_abs_first10']:.3f} N m")
     print(f"learned guess there: mean first-10 torque {out['learned_guess']['mean_first10']:.3f}, "
           f"mean |.| {out['learned_guess']['mean_abs_first10']:.3f} N m")
-    print(f"\n{'start':10s}{'swung up':>10s}{'steps':>8s}{'|guess| 60':>12s}{'sign flips 60':>15s}")
+    # steps to upright: the episode's steps less the hold (an episode that never swings up
+    # counts its full length: it is the worse of any pair)
+    hold = int(problem.env_cfg["hold_steps"])
+    for r in rows:
+        r["steps_to_upright"] = r["steps"] - hold if r["swung_up"] else r["steps"]
+    print(f"\n{'start':10s}{'swung up':>10s}{'steps':>8s}{'to upright':>12s}{'|guess| 60':>12s}"
+          f"{'sign flips 60':>15s}")
     for name in ("zeros", "previous", "learned"):
         r = [x for x in rows if x["start"] == name]
         print(f"{name:10s}{sum(x['swung_up'] for x in r):>6d}/{len(r):<3d}"
               f"{np.mean([x['steps'] for x in r]):8.1f}"
+              f"{np.mean([x['steps_to_upright'] for x in r]):12.1f}"
               f"{np.mean([x['guess_abs_first10_60'] for x in r]):12.3f}"
               f"{np.mean([x['guess_sign_flips_60'] for x in r]):15.2f}")
+    from torchrl_warmstart.report.stats import paired_wilcoxon
+
+    key = lambda x: (x["scene"], x["seed"])  # noqa: E731
+    prev = {key(x): x["steps_to_upright"] for x in rows if x["start"] == "previous"}
+    learned = [x for x in rows if x["start"] == "learned"]
+    a = [x["steps_to_upright"] for x in learned]
+    b = [prev[key(x)] for x in learned]
+    test = paired_wilcoxon(a, b)
+    out["learned_vs_previous"] = {"ratio": float(np.mean(a) / np.mean(b)), **test}
+    print(f"learned / previous, steps to upright: {np.mean(a) / np.mean(b):.3f}x over "
+          f"{test['n']} (scene, seed) pairs, Wilcoxon p = {test['p']:.3g}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)

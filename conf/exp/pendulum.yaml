@@ -1,9 +1,12 @@
 # @package _global_
-# The pendulum swing-up (MPPI): 2 train variants (default, heavy), zero-shot on long
+# The pendulum swing-up (MPPI): 2 train variants (default, heavy), zero-shot on long.
+# Default ablation: cost (chosen on the train variants, seed 0: steps to upright 0.88x
+# previous's, against no_rl 0.91x and full 0.96x; docs/results/2026-12-25_pendulum/README.md)
 defaults:
   - override /env: pendulum
   - override /solver: pendulum_mppi
   - override /expert: pendulum_mppi
+  - override /ablation: cost
 
 exp_name: pendulum
 expert:
