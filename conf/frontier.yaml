@@ -22,7 +22,7 @@ max_steps: null                # hard stop per lap (null: the env's own truncati
 
 # env=nav solver=mppi: the MPPI sample ladder instead (caps are K; set caps=[10,25,50,100,200]
 # reference_cap=200); per (start, K): goals, hit-free episodes, hit steps, steps, ms/step
-nav_maps: null                 # navigation maps of the ladder (null: env.test_maps)
+nav_maps: null                 # navigation maps of the ladder (null: scenes= when given, else env.test_maps)
 seeds: null                    # navigation episode seeds (null: [seed])
 
 # the headline: the smallest cap at which the candidate matches the baseline

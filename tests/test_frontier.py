@@ -109,3 +109,16 @@ def test_frontier_command_on_navigation_runs_the_sample_ladder(tmp_path):
     result = json.loads((out / "frontier_mppi.json").read_text())
     assert all(r["episodes"] == 2 for r in result["table"])  # the map's two spawns
     assert result["headline"]["reference_k"] == 8 and result["headline"]["candidate"] == "learned"
+
+
+def test_navigation_ladder_takes_scenes_like_every_command():
+    """`frontier env=nav scenes=[...]` drives those maps (it used to fall silently to the test
+    maps); the config's default track list is not taken for maps."""
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.frontier import _requested_scenes
+
+    default = list(OmegaConf.load(REPO / "conf" / "frontier.yaml").scenes)
+    assert _requested_scenes({"scenes": default}) is None
+    assert _requested_scenes({"scenes": None}) is None
+    assert _requested_scenes({"scenes": ["straight_0", "curved_2"]}) == ["straight_0", "curved_2"]

@@ -415,6 +415,21 @@ def run_frontier(cfg: DictConfig | Mapping[str, Any], output_dir: str | Path,
     return result
 
 
+def _requested_scenes(c: dict) -> list[str] | None:
+    """``scenes=[...]`` when the user set it: the ladder's maps (``scenes`` is the word every
+    command takes). ``None`` when it is still ``conf/frontier.yaml``'s default, whose race
+    tracks are the path-tracking ladder's, not maps."""
+    from omegaconf import OmegaConf
+
+    from torchrl_warmstart.infra.config_files import conf_dir
+
+    scenes = c.get("scenes")
+    if not scenes:
+        return None
+    default = OmegaConf.load(conf_dir() / "frontier.yaml").get("scenes")
+    return None if list(scenes) == list(default or []) else [str(s) for s in scenes]
+
+
 def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
                              problem: Problem | None = None) -> dict:
     """The MPPI sample ladder (:mod:`torchrl_warmstart.mppi_frontier`) for ``env=nav``."""
@@ -427,7 +442,7 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
 
     check_known_keys(c, FRONTIER_KEYS, "frontier")
     problem = _problem_of(c, problem)
-    maps = list(c["nav_maps"] or problem.scene_names("test"))
+    maps = list(c["nav_maps"] or _requested_scenes(c) or problem.scene_names("test"))
     seeds = list(c["seeds"] or [c["seed"]])
     validate_evaluation({"tracks": maps, "methods": c["methods"], "caps": c["caps"],
                          "seeds": seeds, "checkpoint": c.get("checkpoint"),
