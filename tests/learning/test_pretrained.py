@@ -12,10 +12,12 @@ from tensordict import TensorDict
 from torchrl_warmstart.infra.errors import ConfigError
 from torchrl_warmstart.learning.checkpoint import load_policy
 from torchrl_warmstart.learning.pretrained import (list_pretrained, pretrained_card,
+                                                   reference_input,
                                                    pretrained_dir, publish_pretrained,
                                                    resolve_checkpoint)
 
-SHIPPED = {"f1_cobyla": "path_tracking", "nav_mppi": "navigation"}
+SHIPPED = {"f1_cobyla": "path_tracking", "nav_mppi": "navigation",
+           "nav_mppi_residual": "navigation"}
 
 
 def test_both_domains_ship_a_policy():
@@ -26,15 +28,16 @@ def test_both_domains_ship_a_policy():
 def test_pretrained_policy_reproduces_its_card(name):
     card = pretrained_card(name)
     assert card["problem"] == SHIPPED[name]
-    # f1_cobyla ships the cost-objective run (issue 19), nav_mppi the paper's full method
-    assert card["ablation"] in ("full", "cost") and card["seed"] == 0
+    # f1_cobyla ships the cost-objective run (issue 19), nav_mppi the paper's full method,
+    # nav_mppi_residual the residual BC policy (issue 26: its seed chosen on the train maps)
+    assert card["ablation"] in ("full", "cost", "no_rl") and card["seed"] in (0, 1, 2)
     assert card["config_hash"] and card["versions"]["torch"] and card["expert_data"]["num_pairs"] > 0
     assert resolve_checkpoint(f"pretrained:{name}").stat().st_size < 1_000_000  # a few 100 KB
     policy = load_policy(f"pretrained:{name}")
     ref = card["reference"]
     obs = torch.tensor(ref["observation"], dtype=torch.float32)
     with torch.no_grad():
-        guess = policy(TensorDict({"observation": obs}, []))["action"]
+        guess = policy(reference_input(policy, obs))["action"]
     want = torch.tensor(ref["guess"], dtype=torch.float32)
     assert guess.shape == want.shape == (card["architecture"]["horizon"],
                                          len(card["architecture"]["action_high"]))
@@ -43,12 +46,13 @@ def test_pretrained_policy_reproduces_its_card(name):
     assert (guess.abs() <= high + 1e-6).all()
     # the guess depends on the observation (not a constant output)
     with torch.no_grad():
-        other = policy(TensorDict({"observation": obs.flip(0)}, []))["action"]
+        other = policy(reference_input(policy, obs.flip(0)))["action"]
     assert not torch.allclose(other, guess)
 
 
 @pytest.mark.parametrize("name,env,solver", [("f1_cobyla", "f1tenth", "cobyla"),
-                                             ("nav_mppi", "nav", "mppi")])
+                                             ("nav_mppi", "nav", "mppi"),
+                                             ("nav_mppi_residual", "nav", "mppi")])
 def test_pretrained_policy_fits_its_problem_env(name, env, solver):
     from torchrl_warmstart.config import load_group
     from torchrl_warmstart.problems import make_problem

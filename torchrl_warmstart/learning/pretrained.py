@@ -43,6 +43,7 @@ from torchrl_warmstart.learning.shipped import (CARD_FILE, POLICY_FILE, PRETRAIN
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "check_publish_name", "publish_pretrained",
+           "reference_input",
            "card_evaluation", "recard", "CARD_ROW_KEYS", "build_parser", "main"]
 
 log = get_logger(__name__)
@@ -117,8 +118,24 @@ def _reference_io(cfg: dict[str, Any], policy_file: Path) -> dict[str, Any] | No
     obs = env.reset()["observation"].to(torch.float32)
     policy = load_policy(policy_file)
     with torch.no_grad():
-        guess = policy(TensorDict({"observation": obs}, []))["action"]
+        guess = policy(reference_input(policy, obs))["action"]
     return {"scene": scene, "seed": 0, "observation": obs.tolist(), "guess": guess.tolist()}
+
+
+def reference_input(policy, observation):
+    """The tensordict a card's reference guess is computed from: the observation and, for a
+    residual policy (``policy.residual=true``, it corrects the previous plan), the all-zero
+    previous solution of an episode's first step."""
+    import torch
+    from tensordict import TensorDict
+
+    from torchrl_warmstart.mpc.warmstart import reads_previous
+
+    td = TensorDict({"observation": observation}, [])
+    net = getattr(policy, "module", policy)
+    if reads_previous(net):
+        td.set(("mpc", "solution"), torch.zeros(net.horizon, net.control_dim))
+    return td
 
 
 def _run_config(run_dir: Path) -> dict[str, Any]:
@@ -253,7 +270,9 @@ def card_evaluation(eval_dir: str | os.PathLike, command: str, note: str = "") -
                      for k in CARD_ROW_KEYS if k in a and a[k] is not None})
     machine = meta.get("machine") or {}
     return {"command": command,
-            "rule": (solver.get("stop") or {}).get("rule"),
+            "rule": (solver.get("stop") or {}).get("rule") or (
+                f"none ({str(solver.get('name', 'the solver')).upper()}: a fixed number of "
+                "samples per solve, solver.num_samples)" if "num_samples" in solver else None),
             "solver": solver, "max_steps": cfg.get("max_steps"), "seeds": cfg.get("seeds"),
             "date": str(meta.get("time_utc", ""))[:10],
             "machine": machine,
