@@ -95,11 +95,13 @@ def main(argv=None) -> int:
                              "guess_abs_first10_60": float(np.abs(g).mean()),
                              "guess_sign_flips_60": flips})
     out["closed_loop"] = rows
+    ex = out["expert"]
+    sides = ", ".join(f"{ex[k]:+.2f} ({side} side)" for k, side in
+                      (("mean_first10_positive", "positive"), ("mean_first10_negative", "negative"))
+                      if ex[k] is not None)
     print(f"expert at the hanging state ({args.states} noise draws x expert seeds): "
-          f"{100 * out['expert']['share_positive']:.0f}% of plans pump positive first; "
-          f"mean first-10 torque {out['expert']['mean_first10_positive']} (positive side), "
-          f"{out['expert']['mean_first10_negative']} (negative side), mean |.| "
-          f"{out['expert']['mean_abs_first10']:.3f} N m")
+          f"{100 * ex['share_positive']:.0f}% of plans pump positive first; mean first-10 "
+          f"torque {sides}; mean |.| {ex['mean_abs_first10']:.3f} N m")
     print(f"learned guess there: mean first-10 torque {out['learned_guess']['mean_first10']:.3f}, "
           f"mean |.| {out['learned_guess']['mean_abs_first10']:.3f} N m")
     # steps to upright: the episode's steps less the hold (an episode that never swings up

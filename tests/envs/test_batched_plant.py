@@ -54,12 +54,9 @@ def _transform(solver):
 
 
 def _compare(got: TensorDict, ref: TensorDict) -> None:
-    skip = {"solve_time", "reward"}
+    """Every entry bit for bit but the solve's wall time (the reward counts evaluations)."""
     for key in ref.keys(True, True):
-        name = key if isinstance(key, str) else key[-1]
-        if name in skip and key != ("next", "reward"):
-            continue
-        if key == ("next", "mpc", "solve_time") or key == ("mpc", "solve_time"):
+        if (key if isinstance(key, str) else key[-1]) == "solve_time":
             continue
         np.testing.assert_array_equal(got.get(key).numpy(), ref.get(key).numpy(),
                                       err_msg=str(key))
