@@ -132,3 +132,65 @@ def test_control_names_come_from_the_checkpoints_problem(tmp_path):
     with pytest.raises(ValueError, match="names 1 controls"):
         export_metadata(module, None, ["a"])
 
+
+
+def _residual_policy(seed: int = 0):
+    """A navigation residual policy (``policy.residual=true``) with a fitted normalizer and a
+    trained-looking last layer (an untrained one is the shifted previous plan exactly)."""
+    obs_dim, high = DOMAINS["navigation"]
+    torch.manual_seed(seed)
+    policy = make_policy(obs_dim, 25, torch.tensor(high), hidden=(64, 64), residual=True)
+    policy.module.normalizer.fit(torch.randn(500, obs_dim) * 3.0 + 1.0)
+    torch.nn.init.normal_(policy.module.mlp[-1].weight, std=0.05)
+    return policy.eval()
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_residual_policy_exports_with_the_previous_solution_as_second_input(fmt, tmp_path):
+    """The shipped safe start (``pretrained:nav_mppi_residual``) is a residual policy: its file
+    takes the MPC's last solution too, shifts it as the previous start does and adds the
+    correction, the same numbers as the torch policy."""
+    policy = _residual_policy()
+    ckpt = save_checkpoint(tmp_path / "policy.pt", policy)
+    out = export_policy(ckpt, tmp_path / f"res.{fmt}", fmt)
+    assert check_export(out, policy, fmt) <= 1e-5
+    run = load_exported(out, fmt)
+    assert run.residual and run.input_names == ("observation", "previous_solution")
+    obs = np.zeros((2, 24), dtype=np.float32)
+    prev = np.random.default_rng(0).uniform(-0.5, 0.5, (2, 25, 2)).astype(np.float32)
+    guess = run(obs, prev)
+    assert guess.shape == (2, 25, 2) and (np.abs(guess) <= np.array([0.6, 5.0]) + 1e-6).all()
+    # it reads the previous solution: another one gives another guess
+    assert np.abs(run(obs, prev[::-1].copy()) - guess).max() > 1e-3
+    with pytest.raises(ValueError, match="previous_solution"):
+        run(obs)
+    # a different residual policy is caught by the check
+    assert check_export(out, _residual_policy(seed=1), fmt) > 1e-3
+    # an untrained residual policy's file is the previous start: the shifted solution
+    fresh = make_policy(24, 25, torch.tensor([0.6, 5.0]), hidden=(8,), residual=True)
+    shifted = load_exported(export_policy(fresh, tmp_path / f"fresh.{fmt}", fmt), fmt)(obs, prev)
+    np.testing.assert_array_equal(shifted[:, :-1], prev[:, 1:])
+    np.testing.assert_array_equal(shifted[:, -1], prev[:, -1])
+
+
+def test_residual_export_metadata_and_cli_name_both_inputs(tmp_path, capsys):
+    from torchrl_warmstart.export import export_metadata
+    from torchrl_warmstart.learning.policy import ExportedResidualWarmStart, exported_module
+
+    policy = _residual_policy()
+    module = exported_module(policy)
+    assert isinstance(module, ExportedResidualWarmStart)
+    meta = export_metadata(module)
+    assert meta["inputs"] == "observation,previous_solution" and meta["residual"] == "true"
+    assert export_metadata(exported_module(_policy("navigation")))["inputs"] == "observation"
+    with pytest.raises(TypeError, match="residual"):
+        ExportedWarmStart(policy)
+    ckpt = save_checkpoint(tmp_path / "policy.pt", policy)
+    assert main([str(ckpt), "--format", "torchscript", "--out", str(tmp_path / "r.ts"),
+                 "--check"]) == 0
+    text = capsys.readouterr().out
+    assert "'previous_solution' float32 (batch, 25, 2)" in text and "ok" in text
+    plain = load_exported(export_policy(_policy("navigation"), tmp_path / "p.ts", "torchscript"),
+                          "torchscript")
+    with pytest.raises(ValueError, match="observation only"):
+        plain(np.zeros((1, 24), np.float32), np.zeros((1, 25, 2), np.float32))

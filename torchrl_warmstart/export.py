@@ -14,13 +14,17 @@ raw observation and gets the guess in physical units:
   frame, ``obs_dim = 5 + 2 * lookahead_points`` = 25; navigation: ``[v, last_steer,
   last_throttle, heading_error, lateral_offset, goal_distance, goal_cos, goal_sin]``
   then ``n_beams`` ranges, ``obs_dim = 8 + n_beams`` = 24);
+- input ``"previous_solution"``, residual policies only (``policy.residual=true``, e.g.
+  ``pretrained:nav_mppi_residual``): float32 ``(batch, H, m)``, the MPC's last solution in
+  physical units as the solver returned it (zeros at an episode's start); the graph shifts
+  it by one step, as the ``previous`` warm start does, and adds the policy's correction;
 - output ``"action"``: float32 ``(batch, H, m)``, the initial guess in physical units, one
   column per control in the problem's order (``controls`` in the metadata: the problem's
   ``control_names``, e.g. ``steer,throttle``), row 0 the first control.
 
 The ONNX file's metadata (``metadata_props``) and the TorchScript file's extra file
-``meta.json`` hold ``obs_dim``, ``horizon``, ``controls``, ``action_high`` and the source
-checkpoint. ``--check`` runs the exported file (ONNX Runtime / ``torch.jit.load``) and
+``meta.json`` hold ``obs_dim``, ``horizon``, ``controls``, ``action_high``, ``inputs`` (the
+input names in order) and the source checkpoint. ``--check`` runs the exported file (ONNX Runtime / ``torch.jit.load``) and
 the torch policy on seeded observations and exits with status 1 unless every entry
 agrees within ``|exported - torch| <= atol + rtol * |torch|`` (:func:`export_check`).
 
@@ -79,9 +83,11 @@ if TYPE_CHECKING:  # torch and TensorDict are imported where a policy is exporte
     import torch
     from tensordict.nn import TensorDictModule
 
-    from torchrl_warmstart.learning.policy import ExportedWarmStart, WarmStartMLP
+    from torchrl_warmstart.learning.policy import (ExportedResidualWarmStart, ExportedWarmStart,
+                                                   WarmStartMLP)
 
-__all__ = ["FORMATS", "INPUT_NAME", "OUTPUT_NAME", "ExportedWarmStart", "export_policy",
+__all__ = ["FORMATS", "INPUT_NAME", "PREVIOUS_NAME", "OUTPUT_NAME", "ExportedWarmStart",
+           "ExportedResidualWarmStart", "export_policy",
            "load_exported", "check_export", "export_check", "export_metadata", "control_names",
            "DEFAULT_ATOL", "DEFAULT_RTOL", "SUFFIXES", "check_out_suffix", "build_parser", "main"]
 
@@ -89,6 +95,8 @@ log = get_logger(__name__)
 
 FORMATS = ("onnx", "torchscript")
 INPUT_NAME = "observation"
+#: the residual policy's second input: the MPC's last solution (physical units)
+PREVIOUS_NAME = "previous_solution"
 OUTPUT_NAME = "action"
 #: ``--check``'s tolerance, ``|exported - torch| <= atol + rtol |torch|`` (module docstring)
 DEFAULT_ATOL, DEFAULT_RTOL = 1e-4, 1e-4
@@ -115,11 +123,12 @@ def _quiet_jit() -> Iterator[None]:
 
 
 def __getattr__(name: str) -> Any:
-    """``ExportedWarmStart`` lives beside the policy (torch); imported on first use."""
-    if name == "ExportedWarmStart":
-        from torchrl_warmstart.learning.policy import ExportedWarmStart
+    """``ExportedWarmStart`` and ``ExportedResidualWarmStart`` live beside the policy (torch);
+    imported on first use."""
+    if name in ("ExportedWarmStart", "ExportedResidualWarmStart"):
+        from torchrl_warmstart.learning import policy
 
-        return ExportedWarmStart
+        return getattr(policy, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -152,6 +161,12 @@ def control_names(source: str | os.PathLike | None, control_dim: int) -> tuple[s
     return tuple(f"u{i}" for i in range(control_dim))
 
 
+def input_names(module: ExportedWarmStart) -> tuple[str, ...]:
+    """The exported graph's inputs, in order: ``observation`` (and ``previous_solution`` for a
+    residual policy)."""
+    return (INPUT_NAME, PREVIOUS_NAME) if module.residual else (INPUT_NAME,)
+
+
 def export_metadata(module: ExportedWarmStart, source: str | None = None,
                     controls: Sequence[str] | None = None) -> dict[str, str]:
     """What a consumer of the file needs to know (stored in it), as strings."""
@@ -159,7 +174,9 @@ def export_metadata(module: ExportedWarmStart, source: str | None = None,
     if len(controls) != module.control_dim:
         raise ValueError(f"controls={list(controls)} names {len(controls)} controls, the policy "
                          f"has {module.control_dim}")
+    inputs = input_names(module)
     return {"format": "torchrl_warmstart.warmstart_policy", "input": INPUT_NAME,
+            "inputs": ",".join(inputs), "residual": str(bool(module.residual)).lower(),
             "output": OUTPUT_NAME, "obs_dim": str(module.obs_dim),
             "horizon": str(module.horizon), "controls": ",".join(controls),
             "action_high": ",".join(f"{v:.9g}" for v in module.action_high.tolist()),
@@ -199,12 +216,15 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
     _require(fmt, "export")
     import torch
 
-    from torchrl_warmstart.learning.policy import ExportedWarmStart
+    from torchrl_warmstart.learning.policy import exported_module
 
     policy, source = _as_policy(policy)
-    module = ExportedWarmStart(policy)
+    module = exported_module(policy)
     meta = export_metadata(module, source, controls)
-    example = torch.zeros(2, module.obs_dim)
+    names = input_names(module)
+    example = (torch.zeros(2, module.obs_dim),)
+    if module.residual:
+        example += (torch.zeros(2, module.horizon, module.control_dim),)
     out = Path(out)
     if fmt == "torchscript":
         with _quiet_jit():
@@ -221,9 +241,13 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FutureWarning)
-                program = torch.onnx.export(module, (example,), input_names=[INPUT_NAME],
+                # a residual policy's two inputs share the one batch axis: torch notes that
+                # the second name is not used, which is what sharing it means
+                warnings.filterwarnings("ignore", message=r".*axis name.*shares the same shape",
+                                        category=UserWarning)
+                program = torch.onnx.export(module, example, input_names=list(names),
                                             output_names=[OUTPUT_NAME], opset_version=opset,
-                                            dynamic_shapes={"observation": {0: batch}},
+                                            dynamic_shapes=_dynamic_shapes(module, batch),
                                             dynamo=True, verbose=False)
         finally:
             quiet.setLevel(level)
@@ -232,15 +256,28 @@ def export_policy(policy: TensorDictModule | WarmStartMLP | str | os.PathLike,
             model.metadata_props.add(key=k, value=v)
         onnx.checker.check_model(model)
         atomic_write(out, lambda p: onnx.save_model(model, str(p)))
-    log.info("exported the policy (%d -> %d x %d) as %s to %s", module.obs_dim, module.horizon,
+    log.info("exported the %spolicy (%d -> %d x %d) as %s to %s",
+             "residual " if module.residual else "", module.obs_dim, module.horizon,
              module.control_dim, fmt, out)
     return out
 
 
+def _dynamic_shapes(module: ExportedWarmStart, batch) -> dict:
+    """The batch dimension of every input is dynamic (keyed by ``forward``'s argument names)."""
+    shapes = {"observation": {0: batch}}
+    if module.residual:
+        shapes["previous_solution"] = {0: batch}
+    return shapes
+
+
 def load_exported(path: str | os.PathLike, fmt: str):
-    """A ``numpy (B, obs_dim) float32 -> numpy (B, H, 2)`` function running the file.
+    """A function running the file: ``run(obs)`` (numpy ``(B, obs_dim)`` float32 -> numpy
+    ``(B, H, 2)``), or for a residual policy ``run(obs, previous_solution)`` (``(B, H, 2)``,
+    the MPC's last solution in physical units).
 
     ONNX runs on ONNX Runtime (CPU, one thread), TorchScript through ``torch.jit.load``.
+    The function has ``residual`` (whether the file takes ``previous_solution``) and
+    ``input_names``.
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; choose one of {list(FORMATS)}")
@@ -256,19 +293,38 @@ def load_exported(path: str | os.PathLike, fmt: str):
         opts.inter_op_num_threads = 1
         session = ort.InferenceSession(path, sess_options=opts,
                                        providers=["CPUExecutionProvider"])
+        names = tuple(i.name for i in session.get_inputs())
 
-        def run_onnx(obs: np.ndarray) -> np.ndarray:
-            return session.run(None, {INPUT_NAME: obs})[0]
+        def call(*arrays: np.ndarray) -> np.ndarray:
+            return session.run(None, dict(zip(names, arrays)))[0]
+    else:
+        extra = {"meta.json": ""}
+        with _quiet_jit():
+            module = torch.jit.load(path, map_location="cpu", _extra_files=extra)
+        meta = json.loads(extra["meta.json"] or "{}")
+        names = tuple(str(meta.get("inputs", INPUT_NAME)).split(","))
 
-        return run_onnx
-    with _quiet_jit():
-        module = torch.jit.load(path, map_location="cpu")
+        def call(*arrays: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return module(*(torch.from_numpy(a) for a in arrays)).numpy()
 
-    def run_ts(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return module(torch.from_numpy(obs)).numpy()
+    residual = PREVIOUS_NAME in names
 
-    return run_ts
+    def run(obs: np.ndarray, previous_solution: np.ndarray | None = None) -> np.ndarray:
+        if residual and previous_solution is None:
+            raise ValueError(f"{path} is a residual policy: call it with the MPC's last solution "
+                             f"too, run(obs, previous_solution) ((batch, H, m) float32, zeros at "
+                             "an episode's start)")
+        if not residual and previous_solution is not None:
+            raise ValueError(f"{path} takes the observation only (not a residual policy); "
+                             "call run(obs)")
+        arrays = (obs,) if not residual else (obs, np.ascontiguousarray(previous_solution,
+                                                                        dtype=np.float32))
+        return call(*arrays)
+
+    run.residual = residual
+    run.input_names = names
+    return run
 
 
 def _check_observations(net: WarmStartMLP, n: int, seed: int) -> torch.Tensor:
@@ -282,8 +338,22 @@ def _check_observations(net: WarmStartMLP, n: int, seed: int) -> torch.Tensor:
     return obs
 
 
+def _check_previous(net: WarmStartMLP, n: int, seed: int) -> torch.Tensor:
+    """Seeded previous solutions for a residual policy: uniform within the bounds, some
+    zero (an episode's start), some beyond them (the graph clips them)."""
+    import torch
+
+    g = torch.Generator().manual_seed(int(seed) + 1)
+    high = net.action_high.float()
+    prev = (2.0 * torch.rand(n, net.horizon, net.control_dim, generator=g) - 1.0) * high
+    prev[: max(1, n // 8)] = 0.0
+    prev[-max(1, n // 8):] *= 3.0
+    return prev
+
+
 def _outputs(path, policy, fmt: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(torch reference, exported batched, exported first-alone) on seeded observations."""
+    """(torch reference, exported batched, exported first-alone) on seeded observations (and,
+    for a residual policy, seeded previous solutions)."""
     import torch
     from tensordict import TensorDict
     from tensordict.nn import TensorDictModule
@@ -291,14 +361,21 @@ def _outputs(path, policy, fmt: str, n: int, seed: int) -> tuple[np.ndarray, np.
     policy, _ = _as_policy(policy)
     net = getattr(policy, "module", policy)
     run = load_exported(path, fmt)
+    if run.residual != bool(getattr(net, "residual", False)):
+        raise ValueError(f"{path} is {'' if run.residual else 'not '}a residual policy's export "
+                         f"and the torch policy is {'' if net.residual else 'not '}residual")
     obs = _check_observations(net, n, seed)
+    args = (obs,) + ((_check_previous(net, n, seed),) if run.residual else ())
     with torch.no_grad():
         if isinstance(policy, TensorDictModule):
-            ref = policy(TensorDict({"observation": obs}, [n]))["action"].numpy()
+            td = TensorDict({"observation": obs}, [n])
+            if run.residual:
+                td["mpc", "solution"] = args[1]
+            ref = policy(td)["action"].numpy()
         else:
-            ref = policy(obs).numpy()
-    got = run(obs.numpy())
-    one = run(obs[:1].numpy())
+            ref = policy(*args).numpy()
+    got = run(*(a.numpy() for a in args))
+    one = run(*(a[:1].numpy() for a in args))
     if got.shape != ref.shape or one.shape != (1, *ref.shape[1:]):
         raise ValueError(f"{path}: exported output shapes {got.shape} / {one.shape}, torch "
                          f"policy {ref.shape}")
@@ -443,7 +520,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: cannot write {args.out}: {err.strerror or err}", file=sys.stderr)
         return 2
     net = policy.module
-    print(f"wrote {out} ({args.format}): input {INPUT_NAME!r} float32 (batch, {net.obs_dim}) -> "
+    inputs = f"input {INPUT_NAME!r} float32 (batch, {net.obs_dim})"
+    if net.residual:
+        inputs += (f", {PREVIOUS_NAME!r} float32 (batch, {net.horizon}, {net.control_dim})")
+    print(f"wrote {out} ({args.format}): {inputs} -> "
           f"output {OUTPUT_NAME!r} float32 (batch, {net.horizon}, {net.control_dim}) "
           f"[{', '.join(controls or control_names(args.checkpoint, net.control_dim))}]")
     if not args.check:

@@ -5,6 +5,7 @@ num_samples: 200           # K per iteration
 iterations: 1              # standard MPPI: one update per control step
 temperature: 1.0           # lambda of the softmax weights (cost units)
 noise_sigma: [0.3, 1.5]    # std of the (steer rad, throttle m/s^2) perturbations
+noise_beta: 0.0            # AR(1) time correlation of the perturbations (0: white noise)
 perturbation_cost: false   # the paper's objective only (no information-theoretic term)
 v_ref: 8.0                 # m/s
 # Per-step cost weights (obstacles and borders dominate; vehicle_radius from env)

@@ -352,3 +352,28 @@ def test_a_whole_horizon_function_given_as_per_step_dynamics_is_refused():
     with pytest.raises(ValueError, match="exactly one of dynamics="):
         MPPISolver(dynamics=_pm_step, rollout=_double_integrator, running_cost=_pm_cost,
                    u_max=[1.0], noise_sigma=[1.0])
+
+
+def test_time_correlated_noise_colours_the_same_white_draws(open_road):
+    """``noise_beta``: the same seeded white draws, filtered AR(1) in time; unit marginal
+    variance kept, neighbouring steps correlated by beta; 0 is the white solver, bit for bit."""
+    from torchrl_warmstart.mpc.mppi import ar1_filter
+
+    white = navigation_mppi(num_samples=4000, seed=5)
+    coloured = navigation_mppi(num_samples=4000, seed=5, noise_beta=0.8)
+    z = white.sample_noise() / white._sigma
+    e = coloured.sample_noise() / coloured._sigma
+    assert torch.allclose(e, torch.matmul(ar1_filter(25, 0.8), z), atol=1e-5)
+    std = e.std(0)  # every step keeps the white std
+    assert float((std - 1).abs().max()) < 0.06
+    lag1 = float((e[:, 1:] * e[:, :-1]).mean())
+    assert abs(lag1 - 0.8) < 0.05 and abs(float((z[:, 1:] * z[:, :-1]).mean())) < 0.05
+    # beta = 0 is the default solver: the same solve
+    q, g = _query(open_road), np.zeros((25, 2))
+    a = navigation_mppi(num_samples=64, seed=3).solve(q, g)
+    b = navigation_mppi(num_samples=64, seed=3, noise_beta=0.0).solve(q, g)
+    c = navigation_mppi(num_samples=64, seed=3, noise_beta=0.5).solve(q, g)
+    assert np.array_equal(a.solution, b.solution)
+    assert not np.array_equal(a.solution, c.solution)
+    with pytest.raises(ValueError, match="noise_beta must be in"):
+        navigation_mppi(num_samples=8, noise_beta=1.0)

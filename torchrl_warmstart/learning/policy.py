@@ -21,7 +21,7 @@ from torchrl_warmstart.infra.logging import get_logger
 from torchrl_warmstart.mpc.warmstart import reads_previous, shift_solution
 
 __all__ = ["ObservationNormalizer", "WarmStartMLP", "make_policy", "ExportedWarmStart",
-           "DEFAULT_HIDDEN"]
+           "ExportedResidualWarmStart", "exported_module", "DEFAULT_HIDDEN"]
 
 log = get_logger(__name__)
 
@@ -209,7 +209,9 @@ class ExportedWarmStart(nn.Module):
 
     Same arithmetic as the policy (normalizer, MLP, ``tanh``, bounds), on a frozen copy of
     its weights, with no TensorDict and no Python-side shape logic, so it scripts, traces
-    and exports (what :mod:`torchrl_warmstart.export` writes as ONNX / TorchScript).
+    and exports (what :mod:`torchrl_warmstart.export` writes as ONNX / TorchScript). A
+    residual policy is :class:`ExportedResidualWarmStart` (two inputs); :func:`exported_module`
+    picks the one that fits.
 
     Args:
         policy: the policy from ``make_policy`` / ``load_policy`` (or its ``WarmStartMLP``).
@@ -220,15 +222,19 @@ class ExportedWarmStart(nn.Module):
         torch.Size([3, 25, 2])
     """
 
+    residual = False
+
     def __init__(self, policy: TensorDictModule | WarmStartMLP) -> None:
         super().__init__()
         net = getattr(policy, "module", policy)
-        if reads_previous(policy):
-            raise TypeError("export does not support residual policies (policy.residual=true: "
-                            "they read the previous solution too); export a plain policy")
         if not isinstance(net, WarmStartMLP):
             raise TypeError(f"export needs a policy from make_policy()/load_policy() (a "
                             f"WarmStartMLP), got {type(net).__name__}")
+        if net.residual != self.residual:
+            raise TypeError("a residual policy (policy.residual=true) reads the previous solution "
+                            "too: export it with ExportedResidualWarmStart (exported_module picks "
+                            "it)" if net.residual else "ExportedResidualWarmStart needs a residual "
+                            "policy (policy.residual=true); use ExportedWarmStart")
         import copy
 
         self.obs_dim, self.horizon, self.control_dim = net.obs_dim, net.horizon, net.control_dim
@@ -245,3 +251,48 @@ class ExportedWarmStart(nn.Module):
         x = ((observation - self.mean) / self.std).clamp(-self.clip, self.clip)
         y = torch.tanh(self.mlp(x)).reshape(-1, self.horizon, self.control_dim)
         return y * self.action_high
+
+
+class ExportedResidualWarmStart(ExportedWarmStart):
+    """A residual :class:`WarmStartMLP` as one tensor function
+    ``(observation (B, obs_dim), previous_solution (B, H, 2)) -> (B, H, 2)``.
+
+    ``previous_solution`` is the MPC's last solution in physical units, as the solver
+    returned it (zeros at an episode's start); the function shifts it by one step, as the
+    ``previous`` warm start does, and adds the policy's bounded correction (the arithmetic of
+    :meth:`WarmStartMLP.forward`).
+
+    Examples:
+        >>> policy = make_policy(24, 25, torch.tensor([0.6, 5.0]), hidden=(8,), residual=True)
+        >>> net = ExportedResidualWarmStart(policy)
+        >>> prev = torch.rand(3, 25, 2) - 0.5
+        >>> bool((net(torch.zeros(3, 24), prev)[:, :-1] == prev[:, 1:]).all())  # untrained
+        True
+    """
+
+    residual = True
+
+    def forward(self, observation: torch.Tensor, previous_solution: torch.Tensor
+                ) -> torch.Tensor:
+        x = ((observation - self.mean) / self.std).clamp(-self.clip, self.clip)
+        prev = torch.cat([previous_solution[:, 1:, :], previous_solution[:, -1:, :]], dim=1)
+        prev = torch.maximum(torch.minimum(prev, self.action_high), -self.action_high)
+        feat = torch.cat([x, (prev / self.action_high).reshape(-1, self.horizon * self.control_dim)],
+                         dim=1)
+        y = torch.tanh(self.mlp(feat)).reshape(-1, self.horizon, self.control_dim)
+        out = prev + 2.0 * y * self.action_high
+        return torch.maximum(torch.minimum(out, self.action_high), -self.action_high)
+
+
+def exported_module(policy: TensorDictModule | WarmStartMLP) -> ExportedWarmStart:
+    """The export face of ``policy``: :class:`ExportedResidualWarmStart` for a residual
+    policy, else :class:`ExportedWarmStart`.
+
+    Examples:
+        >>> type(exported_module(make_policy(24, 25, [0.6, 5.0], hidden=(8,)))).__name__
+        'ExportedWarmStart'
+    """
+    net = getattr(policy, "module", policy)
+    if isinstance(net, WarmStartMLP) and net.residual:
+        return ExportedResidualWarmStart(policy)
+    return ExportedWarmStart(policy)

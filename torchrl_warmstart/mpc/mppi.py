@@ -58,7 +58,8 @@ from torchrl_warmstart.mpc.solver import (GuessSanitizer, SolveResult, SolverDiv
                                           SolveStatus, SymmetricBounds)
 from torchrl_warmstart.mpc.warmstart import GUESS, PREVIOUS, shift_solution
 
-__all__ = ["MPPIModel", "FunctionalMPPIModel", "StepwiseMPPIModel", "MPPISolver", "resolve_device"]
+__all__ = ["MPPIModel", "FunctionalMPPIModel", "StepwiseMPPIModel", "MPPISolver", "resolve_device",
+           "ar1_filter"]
 
 
 @numba.njit(cache=True)
@@ -98,6 +99,33 @@ def _logits(costs, k, c, w):
             mn = costs[i]
     for i in range(k):
         w[i] = (mn - costs[i]) / temperature
+
+
+def ar1_filter(horizon: int, beta: float, device=None, dtype=torch.float32) -> torch.Tensor:
+    """The ``[H, H]`` lower-triangular filter ``L`` that turns white noise ``z`` into AR(1)
+    noise ``e = L z`` with unit marginal variance at every step::
+
+        e_0 = z_0,    e_t = beta e_{t-1} + sqrt(1 - beta^2) z_t
+
+    (``beta = 0``: ``L = I``). Correlated in time, a perturbation moves a whole stretch of
+    the plan the same way, which is what steering around an obstacle takes; white noise
+    averages out over the horizon.
+
+    Examples:
+        >>> ar1_filter(3, 0.5)
+        tensor([[1.0000, 0.0000, 0.0000],
+                [0.5000, 0.8660, 0.0000],
+                [0.2500, 0.4330, 0.8660]])
+        >>> torch.allclose((ar1_filter(25, 0.9) ** 2).sum(1), torch.ones(25))
+        True
+    """
+    t = torch.arange(horizon, dtype=torch.float64)
+    lag = t[:, None] - t[None, :]
+    scale = torch.full((horizon,), math.sqrt(1.0 - beta * beta), dtype=torch.float64)
+    scale[0] = 1.0
+    filt = torch.where(lag >= 0, torch.as_tensor(beta, dtype=torch.float64) ** lag.clamp(min=0),
+                       torch.zeros((), dtype=torch.float64)) * scale[None, :]
+    return filt.to(device=device, dtype=dtype)
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:
@@ -388,7 +416,7 @@ class MPPISolver(SymmetricBounds):
                  u_max: Sequence[float] | None = None, perturbation_cost: bool = False,
                  device: str | torch.device | None = None, seed: int | None = None,
                  dtype: torch.dtype = torch.float32, fallback: str | None = None,
-                 fallback_guard: float | None = None) -> None:
+                 fallback_guard: float | None = None, noise_beta: float = 0.0) -> None:
         if num_samples < 1 or iterations < 1 or horizon < 1:
             raise ValueError(f"horizon, num_samples and iterations must be >= 1, got "
                              f"{horizon}, {num_samples}, {iterations}")
@@ -418,6 +446,9 @@ class MPPISolver(SymmetricBounds):
         if fallback_guard is not None and not float(fallback_guard) >= 0:
             raise ValueError(f"fallback_guard must be a quality >= 0 (or None), got "
                              f"{fallback_guard!r}")
+        if not 0.0 <= float(noise_beta) < 1.0:
+            raise ValueError(f"noise_beta must be in [0, 1) (0: white noise), got {noise_beta!r}")
+        self.noise_beta = float(noise_beta)
         self.fallback = fallback
         self.fallback_guard = None if fallback_guard is None else float(fallback_guard)
         self.horizon = int(horizon)
@@ -440,6 +471,9 @@ class MPPISolver(SymmetricBounds):
         self._batch = torch.empty(self.num_samples + 1, self.horizon, m, **kw)
         self._eps = torch.empty(self.num_samples, self.horizon, m, **kw)
         self._w = torch.empty(self.num_samples, **kw)
+        # time-correlated noise: the white draws, and the AR(1) filter that colours them
+        self._white = torch.empty(self.num_samples, self.horizon, m, **kw) if self.noise_beta else None
+        self._ar = ar1_filter(self.horizon, self.noise_beta, **kw) if self.noise_beta else None
         self._guess64 = torch.empty(self.horizon * m, dtype=torch.float64)
         self._unit_scale = np.ones(m)
         # on CPU the update's elementwise ops run compiled, on numpy views of the buffers
@@ -505,6 +539,15 @@ class MPPISolver(SymmetricBounds):
         """
         h = self.horizon if horizon is None else horizon
         shape = (self.num_samples, h, self._sigma.shape[0])
+        if self.noise_beta:  # the same white draws, coloured in time (one matrix product)
+            white = self._white if h == self.horizon else None
+            z = torch.randn(shape, generator=self.generator, device=self.device,
+                            dtype=self.dtype, out=white)
+            ar = self._ar if h == self.horizon else ar1_filter(h, self.noise_beta,
+                                                                device=self.device, dtype=self.dtype)
+            if out is None:
+                return torch.matmul(ar, z).mul_(self._sigma)
+            return torch.matmul(ar, z, out=out).mul_(self._sigma)
         if out is None:
             z = torch.randn(shape, generator=self.generator, device=self.device,
                             dtype=self.dtype)

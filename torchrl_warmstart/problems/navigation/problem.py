@@ -182,7 +182,7 @@ class NavigationProblem(Problem):
                 horizon=int(d["horizon"]), num_samples=int(d["num_samples"]),
                 iterations=int(d["iterations"]), temperature=float(d["temperature"]),
                 noise_sigma=(float(sigma[0]), float(sigma[1])),
-                steer_max=float(e["steer_max"]), throttle_max=float(e["throttle_max"]),
+                noise_beta=float(d["noise_beta"]), steer_max=float(e["steer_max"]), throttle_max=float(e["throttle_max"]),
                 weights=nav_cost_weights(s, e), params=bicycle_params(e),
                 v_ref=float(d["v_ref"]), perturbation_cost=bool(d["perturbation_cost"]),
                 device=s.get("device"), seed=None if solver_seed is None else int(solver_seed),
