@@ -102,6 +102,8 @@ def test_frontier_command_on_navigation_runs_the_sample_ladder(tmp_path):
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "headline:" in proc.stdout
+    # the maps were given as the ladder's own key: no word of the deprecated tracks=
+    assert "deprecated" not in proc.stderr + proc.stdout
     header, rows = _rows(out / "frontier_mppi.csv")
     assert header == list(LADDER_FIELDS)
     assert [(r["method"], int(r["K"])) for r in rows] == [("zeros", 4), ("zeros", 8),

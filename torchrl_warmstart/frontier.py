@@ -444,7 +444,7 @@ def _run_navigation_frontier(c: dict, out: Path, on_accept: Any = None,
     problem = _problem_of(c, problem)
     maps = list(c["nav_maps"] or _requested_scenes(c) or problem.scene_names("test"))
     seeds = list(c["seeds"] or [c["seed"]])
-    validate_evaluation({"tracks": maps, "methods": c["methods"], "caps": c["caps"],
+    validate_evaluation({"scenes": maps, "methods": c["methods"], "caps": c["caps"],
                          "seeds": seeds, "checkpoint": c.get("checkpoint"),
                          "max_steps": c.get("max_steps")}, problem)
     if int(c["reference_cap"]) not in [int(k) for k in c["caps"]]:
