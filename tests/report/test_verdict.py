@@ -51,8 +51,9 @@ def test_losing_laps_significantly_is_named_before_any_effort_saving():
 def test_fewer_laps_that_are_not_significant_keep_an_effort_saving_from_reading_as_a_win():
     rows = _rows({"previous": 60.0, "learned": 50.0}, n_tracks=3, fail={("learned", 0)})
     (t,) = verdict_tables(rows, PT, {"train": ["T0", "T1", "T2"], "zero-shot": []})
-    assert "needs fewer evaluations than previous" in t["verdict"]
-    assert "; but laps: 4/6 vs 6/6, p = 0.500, not significant" in t["verdict"]
+    assert t["verdict"].startswith("learned completes fewer laps, not significantly, than "
+                                   "previous (4/6 vs 6/6, p = 0.500; though evaluations: 0.8")
+    assert "needs fewer" not in t["verdict"]
 
 
 def test_at_cap_1_completing_every_lap_beats_completing_none():
@@ -124,13 +125,15 @@ def test_navigation_ranks_hits_before_steps_and_more_hits_are_never_better():
     assert "though steps: 0.6" in v and "fewer steps" not in v
 
 
-def test_navigation_a_few_more_hits_without_significance_still_say_but():
+def test_navigation_a_few_more_hits_without_significance_lead_before_fewer_steps():
+    """Issue 26.3: a start with more hits is never called better, even when the hits are too
+    few to be significant and the steps are significantly fewer: the hits lead."""
     rows = _nav_rows({"previous": 0, "learned": 1}, {"previous": 135, "learned": 85}, hit_every=12)
     (t,) = verdict_tables(rows, NAV, {"train": [], "test": [f"M{i}" for i in range(6)]})
     v = t["verdict"]
-    assert v.startswith("learned needs fewer steps than previous (0.6")
-    assert "; but hit-free 11/12 vs 12/12, hit steps 0.08 vs 0.00 per episode" in v
-    assert "not significant" in v
+    assert v.startswith("learned has more hits, not significantly, than previous (hit-free "
+                        "11/12 vs 12/12, hit steps 0.08 vs 0.00 per episode, p = ")
+    assert "; though steps: 0.6" in v and "fewer steps" not in v
 
 
 def test_summary_md_prints_each_verdict_once_and_never_empty_parentheses(tmp_path):

@@ -11,7 +11,9 @@ The verdict ranks what decides first: successes, then hits, then effort, then qu
 first of these where the learned start differs significantly from a baseline (p < 0.05:
 exact McNemar test for counts, paired Wilcoxon for means, over at least :data:`MIN_PAIRS`
 pairs) decides "more"/"fewer"; a start that has fewer successes or more hits than the
-baseline (even not significantly) is never called better on a later criterion. With too few
+baseline (even not significantly) is never called better on a later criterion: the
+verdict leads with that loss ("has more hits, not significantly, than") and names the
+later gain after it ("though steps: 0.96x"). With too few
 pairs the verdict gives the plain numbers and says once that there was no test. Everything
 is read from the problem's :class:`~torchrl_warmstart.problems.ReportSpec` and the rows, so
 a new problem gets its verdict without code here.
@@ -231,7 +233,9 @@ _PHRASES = {("done", "better"): "completes more {done} than",
             ("effort", "better"): "needs fewer {effort} than",
             ("effort", "worse"): "needs more {effort} than",
             ("quality", "better"): "has a lower {quality} than",
-            ("quality", "worse"): "has a higher {quality} than"}
+            ("quality", "worse"): "has a higher {quality} than",
+            ("done", "worse_ns"): "completes fewer {done}, not significantly, than",
+            ("hits", "worse_ns"): "has more hits, not significantly, than"}
 
 
 def _with_p(text: str, p: float) -> str:
@@ -246,17 +250,26 @@ def _named(c: Mapping) -> str:
 def _clause(crit: Sequence[Mapping]) -> tuple[tuple, str]:
     """``(phrase key, detail)`` of one baseline. The first criterion that differs
     significantly decides; the earlier ones that differ in the raw numbers are named as
-    not significant, and one where ours is worse keeps a later "better" from reading as a
-    win ("but ..."); a later criterion that goes the other way significantly is named
-    ("though ...")."""
+    not significant. Where ours is worse on an earlier criterion, even not significantly,
+    that criterion leads ("has more hits, not significantly, than ...") and the later gain
+    follows it ("though ..."): a gain after a loss is never the headline. A later criterion
+    that goes the other way significantly is named ("though ...")."""
     for i, c in enumerate(crit):
         if c["state"] not in ("better", "worse"):
             continue
-        detail = _with_p(c["value"], c["p"])
         but = [e for e in crit[:i] if e["sign"] < 0] if c["state"] == "better" else []
-        if but:
-            detail += "; but " + "; ".join(f"{_named(e)}, not significant" for e in but)
-        other = [e for e in crit[:i] if e["sign"] and e not in but]
+        if but:  # worse first, if not significantly: the gain after it is no win
+            detail = "; ".join(_with_p(e["value"], e["p"]) for e in but)
+            detail += f"; though {_named(c)}"
+            other = [e for e in crit[:i] if e["sign"] and e not in but]
+            if other:
+                detail += "; no significant difference in " + "; ".join(map(_named, other))
+            after = [e for e in crit[i + 1:] if e["state"] == "worse"]
+            if after:
+                detail += "; and " + "; ".join(map(_named, after))
+            return (but[0]["key"], "worse_ns"), detail
+        detail = _with_p(c["value"], c["p"])
+        other = [e for e in crit[:i] if e["sign"]]
         if other:
             detail += "; no significant difference in " + "; ".join(map(_named, other))
         opposite = "worse" if c["state"] == "better" else "better"
@@ -303,7 +316,8 @@ def verdict_line(entry: Mapping, spec) -> str:
     for b, crit in entry["criteria"].items():
         key, detail = _clause(crit)
         groups[key].append(f"{b} ({detail})")
-    order = [(k, s) for k in ("done", "hits", "effort", "quality") for s in ("better", "worse")]
+    order = [(k, s) for k in ("done", "hits", "effort", "quality")
+             for s in ("better", "worse", "worse_ns")]
     parts = []
     for key in sorted(groups, key=lambda k: order.index(k) if k in order else len(order)):
         if key == ("none", "same"):
