@@ -1,4 +1,4 @@
-# The paper's scale (about 6 h on a 2-core CPU, estimated)
+# The paper's scale (about 1 h on a 2-core CPU, estimated)
 name: full
 overrides:
   f1_cobyla: ["eval.caps=[100,200]"]

@@ -7,10 +7,10 @@ defaults:
 
 exp_name: nav_mppi
 expert:
-  num_samples: 1000        # 0.155 s per solve on one CPU thread (2000 x 10: 0.87 s)
+  num_samples: 1000        # 8.8 ms per solve on one CPU thread (2000 x 10: 34 ms)
   iterations: 5
 data:
-  num_pairs: 4000          # about 7 min with 2 workers (docs/guide.md)
+  num_pairs: 4000          # about 50 s with 2 workers (docs/guide.md)
   shard_size: 250
 collector:
   total_frames: 3000       # each frame: a K = 200 MPPI solve, plus an expert solve when gated

@@ -120,3 +120,43 @@ def test_residual_policy_starts_as_previous_and_round_trips(tmp_path):
     assert torch.allclose(again(td.clone())["action"], out, atol=1e-6)
     with pytest.raises(ValueError, match="previous solution"):
         policy.module(td["observation"])
+
+
+def test_quality_term_adds_the_obstacle_cost_outside_the_log():
+    """Issue 26.1: ``loss.cost_quality_weight`` adds the guess's obstacle + border cost to
+    log(J + eps) unscaled, so its gradient is not divided by J near an obstacle; 0 is the
+    log alone, and a negative weight is refused."""
+    from torchrl_warmstart.infra.config_schema import LossConfig
+    from torchrl_warmstart.infra.errors import ConfigError
+    from tests.problems.test_plan_cost import _nav_queries
+
+    problem = make_problem(load_group("env", "nav"), load_group("solver", "mppi"),
+                           load_group("expert", "mppi"))
+    names = problem.scene_names("train")
+    query, _ = _nav_queries(problem, problem.load_scenes(names), 32)
+    high = torch.tensor([0.6, 5.0])
+    torch.manual_seed(0)
+    policy = make_policy(24, 25, high, hidden=(32,))
+    td = TensorDict({"observation": torch.randn(32, 24), "query": query,
+                     ("expert", "solution"): torch.zeros(32, 25, 2),
+                     ("expert", "valid"): torch.zeros(32, 1, dtype=torch.bool)}, [32])
+    cost = problem.plan_cost(names)
+    plain = PlanCostLoss(policy, cost, lambda_=1.0, action_scale=high)
+    weighted = PlanCostLoss(policy, cost, lambda_=1.0, action_scale=high, quality_weight=0.5)
+    with torch.no_grad():
+        j, q = cost(td["query"], policy(td.select("observation").clone())["action"])
+    assert float(q.max()) > 0  # some guesses touch a margin: the term is exercised
+    assert float(plain(td)["loss_actor"]) == pytest.approx(float(torch.log(j + 0.01).mean()),
+                                                           rel=1e-5)
+    assert float(weighted(td)["loss_actor"]) == pytest.approx(
+        float((torch.log(j + 0.01) + 0.5 * q).mean()), rel=1e-5)
+    grads = []
+    for loss in (plain, weighted):
+        policy.zero_grad()
+        loss(td)["loss_actor"].backward()
+        grads.append(torch.cat([p.grad.flatten() for p in policy.parameters()]))
+    assert float((grads[1] - grads[0]).abs().max()) > 1e-4  # the quality term has a gradient
+    with pytest.raises(ValueError, match="quality_weight must be >= 0"):
+        PlanCostLoss(policy, cost, quality_weight=-1.0)
+    with pytest.raises(ConfigError, match="cost_quality_weight"):
+        LossConfig(cost_quality_weight=-0.1)

@@ -63,7 +63,7 @@ def test_path_tracking_twin_matches_kernel(blocking):
     ref = np.array([_first_evaluation(solver, q, p) for q, p in zip(queries, plans.numpy())])
     assert problem.plan_cost_kind == "twin"
     np.testing.assert_allclose(cost.numpy(), ref[:, 0], rtol=1e-6)
-    np.testing.assert_allclose(quality.numpy(), ref[:, 1], rtol=1e-6)
+    np.testing.assert_allclose(quality.detach().numpy(), ref[:, 1], rtol=1e-6)
     # and it is the value a solve from that guess starts from (cap 1: one evaluation)
     one = problem.make_solver(budget=1)
     for q, p, c in zip(queries[:5], plans.numpy()[:5], cost.numpy()[:5]):
@@ -176,7 +176,7 @@ def test_mppi_plan_cost_matches_solver(env_group, solver_group, expert_group):
     ref = np.array([solver.evaluate_plan(problem.decode_query(r, scenes), p)
                     for r, p in zip(rows, plans.detach().numpy())])
     np.testing.assert_allclose(cost.detach().numpy(), ref[:, 0], rtol=1e-6)
-    np.testing.assert_allclose(quality.numpy(), ref[:, 1], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(quality.detach().numpy(), ref[:, 1], rtol=1e-6, atol=1e-12)
     cost.sum().backward()
     assert torch.isfinite(plans.grad).all() and plans.grad.abs().sum() > 0
     # the problem's own module is the same computation (navigation's model batches it)
@@ -239,7 +239,7 @@ def test_navigation_batched_plan_cost_matches_per_row():
         x = plans.clone().requires_grad_(True)
         cost, quality = fn(td, x)
         cost.sum().backward()
-        out[batched] = (cost.detach().numpy(), quality.numpy(), x.grad.numpy())
+        out[batched] = (cost.detach().numpy(), quality.detach().numpy(), x.grad.numpy())
     (c0, q0, g0), (c1, q1, g1) = out[False], out[True]
     # ... and plans in contact with one as well as clear of every margin
     assert (q0 > 100).any() and (q0 == 0).any()

@@ -278,7 +278,8 @@ def make_cost_loss(cfg: Mapping, policy: TensorDictModule, lambda_: float,
     lc = cfg["loss"]
     loss = PlanCostLoss(policy, problem.plan_cost(problem.scene_names("train")),
                         lambda_=float(lambda_), action_scale=action_high,
-                        eps=float(lc["cost_eps"]), transform=str(lc["cost_transform"]))
+                        eps=float(lc["cost_eps"]), transform=str(lc["cost_transform"]),
+                        quality_weight=float(lc.get("cost_quality_weight", 0.0)))
     loss.set_keys(expert_action=("next", "expert", "solution"),
                   expert_valid=("next", "expert", "valid"))
     return loss

@@ -121,6 +121,9 @@ class LossConfig:
     #: train refuses it at start-up; PlanCostLoss takes it on batches that carry the cost)
     cost_transform: str = "log"
     cost_eps: float = 0.01
+    #: cost objective: weight of the guess's plan quality (navigation: obstacle + border cost)
+    #: added outside the log, where its gradient is not divided by J (0: the log alone)
+    cost_quality_weight: float = 0.0
     #: cost objective: the actor's Adam step
     cost_lr: float = 1.0e-4
 
@@ -136,6 +139,9 @@ class LossConfig:
         if not float(self.cost_eps) > 0 or not float(self.cost_lr) > 0:
             raise ConfigError(f"loss.cost_eps={self.cost_eps} and loss.cost_lr={self.cost_lr} "
                               "must be > 0")
+        if not float(self.cost_quality_weight) >= 0:
+            raise ConfigError(f"loss.cost_quality_weight={self.cost_quality_weight} must be >= 0 "
+                              "(0: the log of the plan cost alone)")
         if self.loss_function not in ("l1", "l2", "smooth_l1"):
             raise ConfigError(f"loss.loss_function={self.loss_function!r}; choose l1, l2 or smooth_l1")
 

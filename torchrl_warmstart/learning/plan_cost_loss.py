@@ -62,10 +62,14 @@ class PlanCostLoss(LossModule):
 
     Output (sum the ``loss_*`` entries for the actor's step):
 
-    - ``loss_actor``: ``lambda_`` times the mean of ``f(J)`` over the batch, with
-      ``f(J) = log(J + eps)`` (``transform="log"``) or ``J / (J_expert + eps)``
+    - ``loss_actor``: ``lambda_`` times the mean of ``f(J) + quality_weight * Q`` over the
+      batch, with ``f(J) = log(J + eps)`` (``transform="log"``) or ``J / (J_expert + eps)``
       (``transform="ratio"``: the guess's cost relative to the expert's plan cost at that
-      state, over the samples that have one; needs ``expert_cost``).
+      state, over the samples that have one; needs ``expert_cost``) and ``Q`` the problem's
+      plan quality of the guess (navigation: its obstacle + border cost). Under the log a
+      term's gradient is divided by ``J``, so near an obstacle, where ``J`` is large, the
+      margin's pull fades exactly where it matters; ``quality_weight`` adds it back
+      unscaled (``0``, the default: the log alone).
     - ``loss_imitation``: ``(1 - lambda_)`` times ``imitation_mse`` (masked by
       ``expert_valid``; ``0`` with no valid label).
     - diagnostics: ``plan_cost`` (mean ``J``), ``plan_cost_median``, ``plan_quality`` (mean of
@@ -80,6 +84,8 @@ class PlanCostLoss(LossModule):
         eps: the offset of ``log(J + eps)`` (in the cost's units) or of the ratio's
             denominator.
         transform: ``"log"`` or ``"ratio"``.
+        quality_weight: weight of the plan quality ``Q``, added to ``f(J)`` outside the log
+            (``>= 0``; ``0``: none).
 
     Tensordict keys (``set_keys``): ``action`` (``"action"``), ``query`` (``"query"``, the
     encoded MPC query of the step), ``expert_action`` (``("expert", "solution")``),
@@ -138,7 +144,7 @@ class PlanCostLoss(LossModule):
 
     def __init__(self, actor_network: TensorDictModule, plan_cost: nn.Module | callable, *,
                  lambda_: float = 0.5, action_scale: torch.Tensor | None = None,
-                 eps: float = 0.01, transform: str = "log") -> None:
+                 eps: float = 0.01, transform: str = "log", quality_weight: float = 0.0) -> None:
         super().__init__()
         self.convert_to_functional(actor_network, "actor_network", create_target_params=False)
         self.actor_in_keys = list(actor_network.in_keys)
@@ -152,6 +158,10 @@ class PlanCostLoss(LossModule):
         if transform not in COST_TRANSFORMS:
             raise ValueError(f"transform={transform!r}; choose one of {COST_TRANSFORMS}")
         self.transform = transform
+        if not (math.isfinite(quality_weight) and quality_weight >= 0):
+            raise ValueError(f"quality_weight must be >= 0 (0: the cost transform alone), got "
+                             f"{quality_weight}")
+        self.quality_weight = float(quality_weight)
         scale = torch.ones(2) if action_scale is None else torch.as_tensor(
             action_scale, dtype=torch.float32).detach().clone()
         if not bool(torch.isfinite(scale).all()) or not bool((scale > 0).all()):
@@ -206,6 +216,10 @@ class PlanCostLoss(LossModule):
             ref = ref.reshape(cost.shape).to(cost.dtype)
             f = cost / (ref + self.eps)
             keep = torch.isfinite(f) & torch.isfinite(ref) & (ref > 0)
+        if self.quality_weight:
+            q = quality.to(f.dtype).reshape(f.shape)
+            keep = keep & torch.isfinite(q)
+            f = f + self.quality_weight * torch.where(keep, q, torch.zeros_like(q))
         f = torch.where(keep, f, torch.zeros_like(f))
         obj = f.sum() / keep.sum().clamp_min(1)
         expert = tensordict.get(keys.expert_action, default=None)

@@ -210,7 +210,8 @@ class MPPIPlanCost(nn.Module):
         return self.batched and callable(getattr(self.solver.model, "assess_batch", None))
 
     def forward(self, query: TensorDictBase, plan: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(cost, quality)``, each ``(B,)`` in ``plan``'s dtype; the cost is differentiable."""
+        """``(cost, quality)``, each ``(B,)`` in ``plan``'s dtype; both differentiable (the
+        torch model's own graph: ``PlanCostLoss(quality_weight=...)`` descends the quality)."""
         s = self.solver
         u_max = torch.as_tensor(s.u_scale, dtype=s.dtype, device=s.device)
         rows = query_rows(query)
@@ -218,14 +219,14 @@ class MPPIPlanCost(nn.Module):
         u_all = torch.maximum(torch.minimum(u_all, u_max), -u_max)
         if self.is_batched:
             c, q = s.model.assess_batch([self.decode(r) for r in rows], u_all)
-            return c.to(plan.dtype), q.detach().to(plan.dtype)
+            return c.to(plan.dtype), q.to(plan.dtype)
         costs, quals = [], []
         for i, r in enumerate(rows):
             ctx = s.prepare(self.decode(r))
             u = u_all[i:i + 1]
             c, q, _ = s.model.assess(ctx, s.model.rollout(ctx, u), u)
             costs.append(c.reshape(()))
-            quals.append(q.reshape(()).detach())
+            quals.append(q.reshape(()))
         return (torch.stack(costs).to(plan.dtype), torch.stack(quals).to(plan.dtype))
 
 
