@@ -136,6 +136,18 @@ def test_navigation_a_few_more_hits_without_significance_lead_before_fewer_steps
     assert "; though steps: 0.6" in v and "fewer steps" not in v
 
 
+def test_every_earlier_loss_can_lead_a_verdict_even_more_steps_before_smoother_steering():
+    """Each criterion can be the not-significant loss that leads ("needs more steps, not
+    significantly, than") before a later significant gain (a smoother steering)."""
+    rows = _nav_rows({"previous": 0, "learned": 0}, {"previous": 90, "learned": 90})
+    for k, r in enumerate(r for r in rows if r["method"] == "learned"):
+        r["steps"] += 1 if k == 0 else 0  # one episode one step longer: not significant
+        r["steer_std"] = 0.05 + 0.001 * k  # every episode smoother: significant
+    (t,) = verdict_tables(rows, NAV, {"train": [], "test": [f"M{i}" for i in range(6)]})
+    assert t["verdict"].startswith("learned needs more steps, not significantly, than previous (")
+    assert "; though steering std: 0.5" in t["verdict"]
+
+
 def test_summary_md_prints_each_verdict_once_and_never_empty_parentheses(tmp_path):
     problem = make_problem(load_group("env", "f1tenth"), load_group("solver", "cobyla"))
     rows = _rows({"zeros": 80.0, "previous": 60.0, "learned": 50.0}, n_tracks=2)

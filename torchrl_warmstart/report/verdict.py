@@ -235,7 +235,9 @@ _PHRASES = {("done", "better"): "completes more {done} than",
             ("quality", "better"): "has a lower {quality} than",
             ("quality", "worse"): "has a higher {quality} than",
             ("done", "worse_ns"): "completes fewer {done}, not significantly, than",
-            ("hits", "worse_ns"): "has more hits, not significantly, than"}
+            ("hits", "worse_ns"): "has more hits, not significantly, than",
+            ("effort", "worse_ns"): "needs more {effort}, not significantly, than",
+            ("quality", "worse_ns"): "has a higher {quality}, not significantly, than"}
 
 
 def _with_p(text: str, p: float) -> str:
