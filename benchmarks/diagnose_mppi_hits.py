@@ -51,7 +51,7 @@ def _recording(solver, log: list) -> None:
         braking = plan.clone()
         braking[:, -1] = brake
         b_cost, b_quality, _ = solver.model.rollout_assess(ctx, braking[None])
-        log.append({"free_samples": int((quality < contact).sum()),
+        log.append({"query": query, "free_samples": int((quality < contact).sum()),
                     "plan_contact": bool(res.quality >= contact), "plan_cost": float(res.cost),
                     "braking_free": bool(float(b_quality[0]) < contact),
                     "braking_cost": float(b_cost[0]), "v": float(query.state[3])})
@@ -60,8 +60,21 @@ def _recording(solver, log: list) -> None:
     solver.solve = recorded
 
 
-def _events(hit: np.ndarray, log: list) -> list[dict]:
-    """One row per hit event: the solve that led into it and the trap before it."""
+def _cloud_around(solver, query, centre: np.ndarray, seed: int) -> tuple[int, float]:
+    """``(contact-free samples, the centre's quality)`` of ``solver.num_samples`` samples drawn
+    as the solver draws them (its noise, clipped to the bounds) around ``centre``."""
+    contact = float(solver.model.weights.collision)
+    ctx = solver.prepare(query)
+    solver.reseed(seed)
+    u = torch.as_tensor(centre, dtype=solver.dtype)
+    batch = torch.clamp(u + solver.sample_noise(), solver._neg_u_max, solver._u_max)
+    _, quality, _ = solver.model.rollout_assess(ctx, torch.cat([batch, u[None]]))
+    return int((quality[:-1] < contact).sum()), float(quality[-1])
+
+
+def _events(hit: np.ndarray, log: list, solver=None, expert=None) -> list[dict]:
+    """One row per hit event: the solve that led into it and the trap before it; with an
+    ``expert``, the cloud of K samples around the expert's plan at the trap's first state."""
     out = []
     for t in np.flatnonzero(hit & ~np.r_[False, hit[:-1]]):
         first = t
@@ -69,12 +82,19 @@ def _events(hit: np.ndarray, log: list) -> list[dict]:
             first -= 1
         before = [log[j]["free_samples"] for j in range(max(0, t - 10), t)]
         out.append({"step": int(t), "free_samples": log[t]["free_samples"],
+                    "free_samples_at_trap_start": log[first]["free_samples"],
                     "free_samples_10_before": float(np.median(before)) if before else None,
                     "plan_contact": log[t]["plan_contact"], "trap_solves": int(t - first + 1),
                     "braking_free_at_trap_start": log[first]["braking_free"],
                     "braking_cheaper_at_trap_start":
                         log[first]["braking_cost"] < log[first]["plan_cost"],
                     "v_at_trap_start": log[first]["v"], "v_at_hit": log[t]["v"]})
+        if expert is not None:
+            q = log[first]["query"]
+            plan = expert.solve(q, np.zeros((solver.horizon, solver.u_scale.size))).solution
+            free, q_plan = _cloud_around(solver, q, plan, seed=t)
+            out[-1].update(expert_plan_contact=bool(q_plan >= float(solver.model.weights.collision)),
+                           free_samples_around_expert=free)
     return out
 
 
@@ -86,6 +106,10 @@ def main(argv=None) -> int:
     ap.add_argument("--maps", nargs="*", default=None, help="default: env.train_maps")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     ap.add_argument("--fallback", default=None, choices=[None, "split", "previous"])
+    ap.add_argument("--expert-centre", action="store_true",
+                    help="also count the contact-free samples of a K-sample cloud around the "
+                         "expert's plan (the problem's make_expert, from zeros) at each trap's "
+                         "first state: could a better centre have found a way out?")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -114,7 +138,8 @@ def main(argv=None) -> int:
                     env = problem.make_env([scene], seed=seed, solver=solver)
                     ep = run_episode(problem, env, policy, seed, start=spawn)
                     episodes += 1
-                    for e in _events(np.asarray(ep.records["hit"]) > 0.5, log):
+                    expert = problem.make_expert(seed=seed) if args.expert_centre else None
+                    for e in _events(np.asarray(ep.records["hit"]) > 0.5, log, solver, expert):
                         e.update(scene=scene.name, seed=seed, spawn=spawn)
                         events.append(e)
                         print(f"{method:9s} {scene.name} seed {seed} spawn {spawn}: hit at step "
@@ -132,6 +157,12 @@ def main(argv=None) -> int:
                    "trap_solves_median": float(np.median([e["trap_solves"] for e in events])) if n else None,
                    "braking_free_at_trap_start": sum(e["braking_free_at_trap_start"] for e in events),
                    "braking_cheaper_at_trap_start": sum(e["braking_cheaper_at_trap_start"] for e in events)}
+        if args.expert_centre and n:
+            summary["expert_plan_contact_at_trap_start"] = sum(e["expert_plan_contact"] for e in events)
+            summary["free_samples_around_expert_median"] = float(np.median(
+                [e["free_samples_around_expert"] for e in events]))
+            summary["free_samples_at_trap_start_median"] = float(np.median(
+                [e["free_samples_at_trap_start"] for e in events]))
         out["methods"][method] = {"summary": summary, "events": events}
         print(f"== {method}, K = {args.k}: {json.dumps(summary)}", flush=True)
     if args.json:

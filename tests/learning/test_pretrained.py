@@ -127,7 +127,9 @@ def _card_solver_today(card):
 def test_card_numbers_are_measured_under_todays_default_solver(name):
     ev = pretrained_card(name)["evaluation"]
     assert ev["rule"] and ev["rows"] and ev["command"]
-    assert ev["solver"] == _card_solver_today(pretrained_card(name)), (
+    from torchrl_warmstart.learning.pretrained import card_solver
+
+    assert card_solver(pretrained_card(name)) == _card_solver_today(pretrained_card(name)), (
         f"a solver default changed since {name}'s card was measured: re-measure it with its "
         f"command ({ev['command']}) and `python -m torchrl_warmstart.learning.pretrained "
         f"recard {name} OUTPUT_DIR --command ...`")

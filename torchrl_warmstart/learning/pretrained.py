@@ -31,7 +31,7 @@ import os
 import shutil
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 from torchrl_warmstart.infra.io import atomic_write
 from torchrl_warmstart.infra.logging import get_logger
@@ -43,10 +43,35 @@ from torchrl_warmstart.learning.shipped import (CARD_FILE, POLICY_FILE, PRETRAIN
 
 __all__ = ["PRETRAINED_PREFIX", "pretrained_dir", "list_pretrained", "is_pretrained",
            "resolve_checkpoint", "pretrained_card", "check_publish_name", "publish_pretrained",
-           "reference_input",
+           "reference_input", "NEUTRAL_SOLVER_ADDITIONS", "card_solver",
            "card_evaluation", "recard", "CARD_ROW_KEYS", "build_parser", "main"]
 
 log = get_logger(__name__)
+
+#: solver keys added after some cards were measured, each with the value that is the solver
+#: as it was before the key existed (bit-identical, tested where the key was added): a card
+#: that lacks such a key was measured under that value
+NEUTRAL_SOLVER_ADDITIONS: dict[str, dict[str, Any]] = {
+    # AR(1) time-correlated perturbations; 0 draws white noise, the same numbers as before
+    # (tests/mpc/test_mppi.py::test_time_correlated_noise_colours_the_same_white_draws)
+    "mppi": {"noise_beta": 0.0},
+}
+
+
+def card_solver(card: Mapping[str, Any]) -> dict[str, Any]:
+    """The solver config a card's rows were measured under, with the keys added since at
+    their neutral values (:data:`NEUTRAL_SOLVER_ADDITIONS`): what to compare with today's
+    solver group to know whether the card still holds.
+
+    Examples:
+        >>> card_solver({"evaluation": {"solver": {"name": "mppi", "num_samples": 200}}})
+        {'name': 'mppi', 'num_samples': 200, 'noise_beta': 0.0}
+    """
+    solver = dict(card["evaluation"]["solver"])
+    for key, value in NEUTRAL_SOLVER_ADDITIONS.get(str(solver.get("name")), {}).items():
+        solver.setdefault(key, value)
+    return solver
+
 
 def pretrained_card(spec: str, root: str | os.PathLike | None = None) -> dict[str, Any]:
     """The model card (``card.json``) of a shipped policy (``name`` or ``pretrained:name``).
