@@ -146,10 +146,11 @@ def test_quality_term_adds_the_obstacle_cost_outside_the_log():
     with torch.no_grad():
         j, q = cost(td["query"], policy(td.select("observation").clone())["action"])
     assert float(q.max()) > 0  # some guesses touch a margin: the term is exercised
-    assert float(plain(td)["loss_actor"]) == pytest.approx(float(torch.log(j + 0.01).mean()),
-                                                           rel=1e-5)
-    assert float(weighted(td)["loss_actor"]) == pytest.approx(
-        float((torch.log(j + 0.01) + 0.5 * q).mean()), rel=1e-5)
+    with torch.no_grad():
+        assert float(plain(td)["loss_actor"]) == pytest.approx(
+            float(torch.log(j + 0.01).mean()), rel=1e-5)
+        assert float(weighted(td)["loss_actor"]) == pytest.approx(
+            float((torch.log(j + 0.01) + 0.5 * q).mean()), rel=1e-5)
     grads = []
     for loss in (plain, weighted):
         policy.zero_grad()

@@ -275,7 +275,7 @@ class ExportedResidualWarmStart(ExportedWarmStart):
     def forward(self, observation: torch.Tensor, previous_solution: torch.Tensor
                 ) -> torch.Tensor:
         x = ((observation - self.mean) / self.std).clamp(-self.clip, self.clip)
-        prev = torch.cat([previous_solution[:, 1:, :], previous_solution[:, -1:, :]], dim=1)
+        prev = shift_solution(previous_solution)
         prev = torch.maximum(torch.minimum(prev, self.action_high), -self.action_high)
         feat = torch.cat([x, (prev / self.action_high).reshape(-1, self.horizon * self.control_dim)],
                          dim=1)

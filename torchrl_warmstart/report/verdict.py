@@ -236,8 +236,7 @@ _PHRASES = {("done", "better"): "completes more {done} than",
             ("quality", "worse"): "has a higher {quality} than",
             ("done", "worse_ns"): "completes fewer {done}, not significantly, than",
             ("hits", "worse_ns"): "has more hits, not significantly, than",
-            ("effort", "worse_ns"): "needs more {effort}, not significantly, than",
-            ("quality", "worse_ns"): "has a higher {quality}, not significantly, than"}
+            ("effort", "worse_ns"): "needs more {effort}, not significantly, than"}
 
 
 def _with_p(text: str, p: float) -> str:
@@ -319,7 +318,7 @@ def verdict_line(entry: Mapping, spec) -> str:
         key, detail = _clause(crit)
         groups[key].append(f"{b} ({detail})")
     order = [(k, s) for k in ("done", "hits", "effort", "quality")
-             for s in ("better", "worse", "worse_ns")]
+             for s in ("better", "worse", "worse_ns")]  # quality is last: never "worse_ns"
     parts = []
     for key in sorted(groups, key=lambda k: order.index(k) if k in order else len(order)):
         if key == ("none", "same"):
